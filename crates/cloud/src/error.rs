@@ -1,0 +1,114 @@
+//! The one error type of the cloud crate.
+//!
+//! Every variant that concerns a file carries its path, and parse errors carry the
+//! line (text formats) or byte offset (binary formats) where reading stopped, so a
+//! user can open the file and look.
+
+use std::path::PathBuf;
+
+/// Where in a file a problem was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Location {
+    /// 1-based line number in a text file or text header.
+    Line(usize),
+    /// 0-based byte offset in a binary file or binary body.
+    Byte(u64),
+    /// Index of the element (vertex, point, face) being read.
+    Element(usize),
+    /// Nowhere more specific than the whole file.
+    File,
+}
+
+impl std::fmt::Display for Location {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Location::Line(l) => write!(f, "line {l}"),
+            Location::Byte(b) => write!(f, "byte {b}"),
+            Location::Element(i) => write!(f, "element {i}"),
+            Location::File => write!(f, "file"),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CloudError {
+    /// The file could not be opened, read, written or renamed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file was read but its contents do not follow the format.
+    #[error("{}: {location}: {message}", path.display())]
+    Parse {
+        path: PathBuf,
+        location: Location,
+        message: String,
+    },
+    /// The file is well formed but uses a feature this crate does not read
+    /// (e.g. a PCD with no x/y/z fields, a big-endian NPY of complex numbers).
+    #[error("{}: unsupported: {message}", path.display())]
+    Unsupported { path: PathBuf, message: String },
+    /// The file extension names no format this crate knows.
+    #[error("{}: unknown extension; expected one of {expected}", path.display())]
+    UnknownFormat {
+        path: PathBuf,
+        expected: &'static str,
+    },
+    /// A per-point attribute does not have one entry per point.
+    #[error("{attribute} has {found} entries but the cloud has {expected} points")]
+    AttributeLength {
+        attribute: &'static str,
+        expected: usize,
+        found: usize,
+    },
+    /// A coordinate (or normal, or colour) is NaN or infinite.
+    #[error("{what} {index} is not finite")]
+    NonFinite { what: &'static str, index: usize },
+    /// A triangle refers to a vertex that does not exist.
+    #[error(
+        "triangle {triangle} refers to vertex {vertex} but the mesh has {vertex_count} vertices"
+    )]
+    BadTriangle {
+        triangle: usize,
+        vertex: u32,
+        vertex_count: usize,
+    },
+    /// An operation that needs points (or triangles) got none.
+    #[error("{operation} needs a non-empty input")]
+    Empty { operation: &'static str },
+    /// A parameter is out of its documented range.
+    #[error("invalid {name}: {message}")]
+    InvalidParameter { name: &'static str, message: String },
+}
+
+pub type Result<T, E = CloudError> = std::result::Result<T, E>;
+
+impl CloudError {
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        CloudError::Io {
+            path: path.into(),
+            source,
+        }
+    }
+
+    pub(crate) fn parse(
+        path: impl Into<PathBuf>,
+        location: Location,
+        message: impl Into<String>,
+    ) -> Self {
+        CloudError::Parse {
+            path: path.into(),
+            location,
+            message: message.into(),
+        }
+    }
+
+    pub(crate) fn invalid(name: &'static str, message: impl Into<String>) -> Self {
+        CloudError::InvalidParameter {
+            name,
+            message: message.into(),
+        }
+    }
+}

@@ -1,0 +1,27 @@
+//! Point clouds and triangle meshes for transsc-rs: the bottom of the workspace.
+//!
+//! This crate owns the data types every other crate passes around
+//! ([`PointCloud`], [`TriangleMesh`]), reading and writing them in the formats other
+//! tools produce ([`io`]), and the geometry that shape completion needs before any
+//! learning happens: surface sampling, exact farthest point sampling, outlier
+//! removal, voxel downsampling, normals, normalisation, nearest-neighbour search,
+//! and procedural YCB-like objects so the project has data on a machine without
+//! downloads.
+//!
+//! It is not for metrics (the `metrics` crate), datasets of frames and poses (the
+//! `dataset` crate), networks, grasps or physics. It depends on no other crate of
+//! the workspace.
+//!
+//! Units: metres for lengths, radians for angles, everywhere. Points are `f32`.
+//! Operation names follow Open3D where one exists (`voxel_down_sample`,
+//! `remove_radius_outlier`, `estimate_normals`, `farthest_point_down_sample`); where
+//! semantics differ, the function's documentation says so.
+
+pub mod error;
+pub mod mesh;
+pub mod point_cloud;
+
+pub use error::{CloudError, Location, Result};
+pub use mesh::TriangleMesh;
+pub use nalgebra;
+pub use point_cloud::{Color, PointCloud};

@@ -1,0 +1,202 @@
+//! [`TriangleMesh`]: an indexed triangle mesh in metres.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use crate::error::{CloudError, Result};
+use crate::point_cloud::{aabb, check_finite_points};
+
+/// An indexed triangle soup in metres. Triangles are counter-clockwise seen from
+/// outside when the producer follows that convention (OBJ/STL/PLY exporters
+/// usually do); nothing here relies on it except [`TriangleMesh::signed_volume`].
+///
+/// Constructors check that every index is in range and every vertex is finite.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TriangleMesh {
+    vertices: Vec<Point3<f32>>,
+    triangles: Vec<[u32; 3]>,
+}
+
+impl TriangleMesh {
+    pub fn new(vertices: Vec<Point3<f32>>, triangles: Vec<[u32; 3]>) -> Result<Self> {
+        check_finite_points(&vertices).map_err(|e| match e {
+            CloudError::NonFinite { index, .. } => CloudError::NonFinite {
+                what: "vertex",
+                index,
+            },
+            e => e,
+        })?;
+        for (t, tri) in triangles.iter().enumerate() {
+            if let Some(&v) = tri.iter().find(|&&v| v as usize >= vertices.len()) {
+                return Err(CloudError::BadTriangle {
+                    triangle: t,
+                    vertex: v,
+                    vertex_count: vertices.len(),
+                });
+            }
+        }
+        Ok(TriangleMesh {
+            vertices,
+            triangles,
+        })
+    }
+
+    pub fn vertices(&self) -> &[Point3<f32>] {
+        &self.vertices
+    }
+
+    pub fn triangles(&self) -> &[[u32; 3]] {
+        &self.triangles
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.triangles.is_empty()
+    }
+
+    /// The three corners of triangle `t`.
+    pub fn triangle(&self, t: usize) -> [Point3<f32>; 3] {
+        let [a, b, c] = self.triangles[t];
+        [
+            self.vertices[a as usize],
+            self.vertices[b as usize],
+            self.vertices[c as usize],
+        ]
+    }
+
+    /// Area of triangle `t` in square metres.
+    pub fn triangle_area(&self, t: usize) -> f32 {
+        let [a, b, c] = self.triangle(t);
+        0.5 * (b - a).cross(&(c - a)).norm()
+    }
+
+    /// Unit normal of triangle `t` by the right-hand rule, or zero if degenerate.
+    pub fn triangle_normal(&self, t: usize) -> Vector3<f32> {
+        let [a, b, c] = self.triangle(t);
+        (b - a)
+            .cross(&(c - a))
+            .try_normalize(f32::EPSILON)
+            .unwrap_or_else(Vector3::zeros)
+    }
+
+    /// Total surface area in square metres (accumulated in f64).
+    pub fn surface_area(&self) -> f64 {
+        (0..self.triangles.len())
+            .map(|t| self.triangle_area(t) as f64)
+            .sum()
+    }
+
+    /// Signed enclosed volume in cubic metres (divergence theorem); positive for a
+    /// closed mesh with outward-facing counter-clockwise triangles.
+    pub fn signed_volume(&self) -> f64 {
+        (0..self.triangles.len())
+            .map(|t| {
+                let [a, b, c] = self.triangle(t).map(|p| p.coords.cast::<f64>());
+                a.dot(&b.cross(&c)) / 6.0
+            })
+            .sum()
+    }
+
+    /// Axis-aligned bounds `(min, max)` of the vertices, or `None` when there are none.
+    pub fn aabb(&self) -> Option<(Point3<f32>, Point3<f32>)> {
+        aabb(&self.vertices)
+    }
+
+    pub fn transform(&mut self, pose: &Isometry3<f32>) {
+        for v in &mut self.vertices {
+            *v = pose * *v;
+        }
+    }
+
+    pub fn transformed(&self, pose: &Isometry3<f32>) -> TriangleMesh {
+        let mut out = self.clone();
+        out.transform(pose);
+        out
+    }
+
+    /// Uniform scale about the origin (e.g. millimetre models to metres: 0.001).
+    pub fn scale(&mut self, factor: f32) {
+        for v in &mut self.vertices {
+            v.coords *= factor;
+        }
+    }
+
+    /// Appends another mesh, re-indexing its triangles.
+    pub fn append(&mut self, other: &TriangleMesh) {
+        let offset = self.vertices.len() as u32;
+        self.vertices.extend_from_slice(&other.vertices);
+        self.triangles.extend(
+            other
+                .triangles
+                .iter()
+                .map(|t| [t[0] + offset, t[1] + offset, t[2] + offset]),
+        );
+    }
+
+    pub fn into_parts(self) -> (Vec<Point3<f32>>, Vec<[u32; 3]>) {
+        (self.vertices, self.triangles)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A unit cube [0,1]^3 with outward counter-clockwise faces.
+    fn unit_cube() -> TriangleMesh {
+        let v = (0..8)
+            .map(|i| Point3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32))
+            .collect();
+        let t = vec![
+            [0, 2, 1],
+            [1, 2, 3], // z = 0
+            [4, 5, 6],
+            [5, 7, 6], // z = 1
+            [0, 1, 4],
+            [1, 5, 4], // y = 0
+            [2, 6, 3],
+            [3, 6, 7], // y = 1
+            [0, 4, 2],
+            [2, 4, 6], // x = 0
+            [1, 3, 5],
+            [3, 7, 5], // x = 1
+        ];
+        TriangleMesh::new(v, t).unwrap()
+    }
+
+    #[test]
+    fn cube_area_and_volume() {
+        let m = unit_cube();
+        assert!((m.surface_area() - 6.0).abs() < 1e-9);
+        assert!((m.signed_volume() - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn rejects_out_of_range_index_and_nan_vertex() {
+        let err = TriangleMesh::new(vec![Point3::origin(); 2], vec![[0, 1, 2]]).unwrap_err();
+        assert!(matches!(
+            err,
+            CloudError::BadTriangle {
+                triangle: 0,
+                vertex: 2,
+                vertex_count: 2
+            }
+        ));
+        let err = TriangleMesh::new(vec![Point3::new(f32::NAN, 0.0, 0.0)], vec![]).unwrap_err();
+        assert!(matches!(
+            err,
+            CloudError::NonFinite {
+                what: "vertex",
+                index: 0
+            }
+        ));
+    }
+
+    #[test]
+    fn append_reindexes() {
+        let mut a = unit_cube();
+        let b = unit_cube();
+        a.append(&b);
+        assert_eq!(a.vertices().len(), 16);
+        assert_eq!(a.triangles()[12], [8, 10, 9]);
+        assert!((a.signed_volume() - 2.0).abs() < 1e-9);
+    }
+}
