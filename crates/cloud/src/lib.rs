@@ -18,8 +18,18 @@
 //! semantics differ, the function's documentation says so.
 
 pub mod error;
+pub mod filters;
+pub mod fps;
+pub mod io;
+pub mod kdtree;
 pub mod mesh;
+pub mod normalize;
+pub mod normals;
+pub mod parry_interop;
+pub mod partial_view;
 pub mod point_cloud;
+pub mod procedural;
+pub mod sampling;
 
 pub use error::{CloudError, Location, Result};
 pub use mesh::TriangleMesh;
