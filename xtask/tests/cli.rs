@@ -1,0 +1,157 @@
+//! The xtask binary as a user runs it: exit codes, error messages, JSON keys.
+
+use std::path::Path;
+use std::process::Command;
+
+use cloud::PointCloud;
+use cloud::nalgebra::Point3;
+
+fn xtask() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+}
+
+/// Points on a 10 cm cube's surface, deterministic.
+fn cube_cloud(n: usize, offset: f32) -> PointCloud {
+    let pts = (0..n)
+        .map(|i| {
+            let t = i as f32 / n as f32;
+            let u = (t * 97.0).fract() * 0.1;
+            let v = (t * 57.0).fract() * 0.1;
+            match i % 3 {
+                0 => Point3::new(u + offset, v, 0.0),
+                1 => Point3::new(u + offset, 0.1, v),
+                _ => Point3::new(0.1 + offset, u, v),
+            }
+        })
+        .collect();
+    PointCloud::new(pts)
+}
+
+fn write(dir: &Path, name: &str, c: &PointCloud) -> std::path::PathBuf {
+    let p = dir.join(name);
+    cloud::io::write_point_cloud(&p, c).unwrap();
+    p
+}
+
+#[test]
+fn metrics_json_has_the_documented_keys_and_matches_the_library() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = cube_cloud(300, 0.0);
+    let b = cube_cloud(300, 0.003);
+    let pa = write(dir.path(), "a.ply", &a);
+    let pb = write(dir.path(), "b.pcd", &b);
+    let out = xtask()
+        .args(["metrics", pa.to_str().unwrap(), pb.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in ["n", "chamfer_l2", "chamfer_l1", "emd", "emd_exact_gap_bound", "fscore_0.01"] {
+        assert!(v.get(key).is_some(), "missing key {key} in {v}");
+    }
+    assert_eq!(v["n"], 300);
+    let cd = metrics::chamfer::chamfer_distance(a.points(), b.points()).unwrap();
+    let rel = |x: f64, y: f64| (x - y).abs() <= 1e-9 + 1e-6 * y.abs();
+    assert!(rel(v["chamfer_l2"].as_f64().unwrap(), cd.l2()));
+    assert!(rel(v["chamfer_l1"].as_f64().unwrap(), cd.l1()));
+    // A pure 3 mm shift of the same points: the identity matching costs 3 mm, so
+    // the optimum is at most that, and the auction stays within its bound of it.
+    let emd = v["emd"].as_f64().unwrap();
+    let gap = v["emd_exact_gap_bound"].as_f64().unwrap();
+    assert!(emd <= 0.003 + gap + 1e-7, "emd {emd} gap {gap}");
+    assert!(gap >= 0.0);
+    let f = v["fscore_0.01"].as_f64().unwrap();
+    assert!((0.99..=1.0).contains(&f), "all points are within 1 cm: {f}");
+}
+
+#[test]
+fn metrics_on_a_missing_file_names_it_and_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let pa = write(dir.path(), "a.ply", &cube_cloud(10, 0.0));
+    let missing = dir.path().join("nope.pcd");
+    let out = xtask()
+        .args(["metrics", pa.to_str().unwrap(), missing.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("nope.pcd"), "{err}");
+}
+
+#[test]
+fn metrics_on_a_malformed_file_fails_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let pa = write(dir.path(), "a.ply", &cube_cloud(10, 0.0));
+    let bad = dir.path().join("bad.pcd");
+    std::fs::write(&bad, b"# .PCD v0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 5\nHEIGHT 1\nPOINTS 5\nDATA ascii\n1 2 3\n").unwrap();
+    let out = xtask()
+        .args(["metrics", pa.to_str().unwrap(), bad.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.pcd"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn metrics_refuses_unequal_sizes_unless_resampled() {
+    let dir = tempfile::tempdir().unwrap();
+    let pa = write(dir.path(), "a.xyz", &cube_cloud(100, 0.0));
+    let pb = write(dir.path(), "b.npy", &cube_cloud(150, 0.0));
+    let (sa, sb) = (pa.to_str().unwrap(), pb.to_str().unwrap());
+    let out = xtask().args(["metrics", sa, sb]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--resample"));
+    let out = xtask()
+        .args(["metrics", sa, sb, "--resample", "64", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["n"], 64);
+}
+
+#[test]
+fn demo_writes_its_outputs_and_is_deterministic() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |sub: &str| {
+        let out_dir = dir.path().join(sub);
+        let out = xtask()
+            .args(["demo", "--objects", "mug,box", "--points", "512", "--json", "--out"])
+            .arg(&out_dir)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        (out.stdout, out_dir)
+    };
+    let (first, d1) = run("one");
+    let (second, d2) = run("two");
+    assert_eq!(first, second, "same seed must give the same numbers");
+    for f in ["mug_partial.ply", "mug_complete.ply", "box_partial.ply", "metrics.json", "report.md"] {
+        assert_eq!(
+            std::fs::read(d1.join(f)).unwrap(),
+            std::fs::read(d2.join(f)).unwrap(),
+            "{f} differs between runs"
+        );
+    }
+    let v: serde_json::Value = serde_json::from_slice(&first).unwrap();
+    for obj in v["objects"].as_array().unwrap() {
+        let partial = obj["partial"]["emd"].as_f64().unwrap();
+        let oracle = obj["oracle"]["emd"].as_f64().unwrap();
+        // A one-sided scan is far from the whole shape; a resampling of the true
+        // surface is close: that gap is what completion has to close.
+        assert!(partial > 2.0 * oracle, "{obj}");
+        assert!(oracle > 0.0 && oracle < 0.01, "{obj}");
+    }
+    let partial = cloud::io::read_point_cloud(&d1.join("mug_partial.ply")).unwrap();
+    assert_eq!(partial.len(), 512);
+}
+
+#[test]
+fn unknown_object_lists_the_valid_ones() {
+    let out = xtask().args(["demo", "--objects", "teapot"]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("teapot") && err.contains("mug"), "{err}");
+}
