@@ -17,6 +17,7 @@
 //! `remove_radius_outlier`, `estimate_normals`, `farthest_point_down_sample`); where
 //! semantics differ, the function's documentation says so.
 
+pub mod camera;
 pub mod error;
 pub mod filters;
 pub mod fps;
