@@ -94,7 +94,8 @@ impl PinholeCamera {
     /// Whether `(u, v)` falls on a pixel of the image (within half a pixel of a
     /// pixel centre).
     pub fn contains(&self, u: f32, v: f32) -> bool {
-        (-0.5..self.width as f32 - 0.5).contains(&u) && (-0.5..self.height as f32 - 0.5).contains(&v)
+        (-0.5..self.width as f32 - 0.5).contains(&u)
+            && (-0.5..self.height as f32 - 0.5).contains(&v)
     }
 }
 
@@ -109,9 +110,16 @@ pub fn look_at(
     target: &Point3<f32>,
     up: &Vector3<f32>,
 ) -> Result<Isometry3<f32>> {
-    let finite = eye.iter().chain(target.iter()).chain(up.iter()).all(|c| c.is_finite());
+    let finite = eye
+        .iter()
+        .chain(target.iter())
+        .chain(up.iter())
+        .all(|c| c.is_finite());
     if !finite {
-        return Err(CloudError::invalid("look_at", "eye, target and up must be finite"));
+        return Err(CloudError::invalid(
+            "look_at",
+            "eye, target and up must be finite",
+        ));
     }
     let forward = (target - eye).try_normalize(1e-9).ok_or_else(|| {
         CloudError::invalid("look_at", format!("eye {eye} and target {target} coincide"))
@@ -170,7 +178,12 @@ mod tests {
             .unwrap();
         assert!(v_above < v);
         // Image right is forward × up: looking along +y from -y, world +x is right.
-        let pose = look_at(&Point3::new(0.0, -1.0, 0.0), &Point3::origin(), &Vector3::z()).unwrap();
+        let pose = look_at(
+            &Point3::new(0.0, -1.0, 0.0),
+            &Point3::origin(),
+            &Vector3::z(),
+        )
+        .unwrap();
         let (u_right, _) = cam
             .project(&(pose.inverse() * Point3::new(0.1, 0.0, 0.0)))
             .unwrap();
@@ -181,8 +194,22 @@ mod tests {
     fn bad_look_at_and_intrinsics_are_errors() {
         let p = Point3::new(1.0f32, 2.0, 3.0);
         assert!(look_at(&p, &p, &Vector3::z()).is_err());
-        assert!(look_at(&Point3::origin(), &Point3::new(0.0, 0.0, 1.0), &Vector3::z()).is_err());
-        assert!(look_at(&Point3::origin(), &Point3::new(f32::NAN, 0.0, 1.0), &Vector3::z()).is_err());
+        assert!(
+            look_at(
+                &Point3::origin(),
+                &Point3::new(0.0, 0.0, 1.0),
+                &Vector3::z()
+            )
+            .is_err()
+        );
+        assert!(
+            look_at(
+                &Point3::origin(),
+                &Point3::new(f32::NAN, 0.0, 1.0),
+                &Vector3::z()
+            )
+            .is_err()
+        );
         assert!(PinholeCamera::ycb_video().validate().is_ok());
         let bad = PinholeCamera {
             fx: 0.0,
@@ -190,7 +217,10 @@ mod tests {
         };
         assert!(matches!(
             bad.validate(),
-            Err(CloudError::InvalidParameter { name: "camera.fx", .. })
+            Err(CloudError::InvalidParameter {
+                name: "camera.fx",
+                ..
+            })
         ));
         let bad = PinholeCamera {
             width: 0,
