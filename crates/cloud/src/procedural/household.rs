@@ -242,12 +242,13 @@ pub struct BowlParams {
 }
 
 impl BowlParams {
-    /// Rim radius in [0.065, 0.085], foot [0.03, 0.045], height [0.045,
-    /// 0.065], wall [3, 6] mm.
+    /// Rim radius in [0.065, 0.085] m, foot 40–55 % of it, height [0.045,
+    /// 0.065] m, wall [3, 6] mm.
     pub(crate) fn sample(rng: &mut ChaCha8Rng) -> Self {
+        let rim_radius = uniform(rng, 0.065, 0.085);
         BowlParams {
-            rim_radius: uniform(rng, 0.065, 0.085),
-            foot_radius: uniform(rng, 0.03, 0.045),
+            rim_radius,
+            foot_radius: rim_radius * uniform(rng, 0.4, 0.55),
             height: uniform(rng, 0.045, 0.065),
             wall_thickness: uniform(rng, 0.003, 0.006),
         }
