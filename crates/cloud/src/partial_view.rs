@@ -24,7 +24,8 @@ use crate::point_cloud::PointCloud;
 pub const NEAR_PLANE_M: f32 = 1e-3;
 
 /// Axial depth noise of [`random_view_around`]'s views (1σ, metres): about what
-/// a structured-light sensor shows at half a metre.
+/// a Kinect-class structured-light sensor shows at half a metre (Nguyen et al.
+/// 2012 measure 1.2 mm there).
 pub const DEFAULT_DEPTH_NOISE_STD_M: f32 = 0.001;
 
 /// Elevation range of [`random_view_around`]'s cameras above the horizontal

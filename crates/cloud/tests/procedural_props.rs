@@ -302,6 +302,8 @@ fn mug_and_bowl_are_open_vessels() {
 fn names_round_trip_and_unknown_names_list_the_valid_ones() {
     for object in ProceduralObject::ALL {
         assert_eq!(object.name().parse::<ProceduralObject>().unwrap(), object);
+        let shouted = object.name().to_ascii_uppercase();
+        assert_eq!(shouted.parse::<ProceduralObject>().unwrap(), object);
         assert_eq!(object.to_string(), object.name());
         assert_eq!(object.sample_params(3).object(), object);
     }

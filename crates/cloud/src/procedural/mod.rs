@@ -77,7 +77,7 @@ impl ProceduralObject {
         ProceduralObject::Scissors,
     ];
 
-    /// Lower-case name, as accepted by [`FromStr`].
+    /// Lower-case name, as accepted (in any case) by [`FromStr`].
     pub fn name(&self) -> &'static str {
         match self {
             ProceduralObject::Box => "box",
@@ -127,7 +127,7 @@ impl FromStr for ProceduralObject {
     fn from_str(s: &str) -> Result<Self> {
         ProceduralObject::ALL
             .into_iter()
-            .find(|o| o.name() == s)
+            .find(|o| o.name().eq_ignore_ascii_case(s.trim()))
             .ok_or_else(|| {
                 let names: Vec<&str> = ProceduralObject::ALL.iter().map(|o| o.name()).collect();
                 CloudError::invalid(
