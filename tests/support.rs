@@ -9,11 +9,16 @@ use std::path::PathBuf;
 pub fn shared_data_dir() -> Option<PathBuf> {
     let dir = std::env::var_os("TRANSSC_SHARED_DATA")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data")));
+        .unwrap_or_else(|| {
+            PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data"))
+        });
     if dir.is_dir() {
         Some(dir)
     } else if std::env::var_os("CI").is_some() {
-        panic!("shared data folder {} is missing but CI is set", dir.display());
+        panic!(
+            "shared data folder {} is missing but CI is set",
+            dir.display()
+        );
     } else {
         eprintln!("skipping: shared data folder {} not found", dir.display());
         None

@@ -19,9 +19,11 @@ use serde::Serialize;
 use crate::output::{MarkdownTable, write_text_atomically};
 
 #[derive(Args)]
-#[command(after_help = "Example:\n  cargo xtask demo --objects mug,banana --seed 7\n\n\
+#[command(
+    after_help = "Example:\n  cargo xtask demo --objects mug,banana --seed 7\n\n\
 Writes DIR/<object>_{partial,complete}.ply, DIR/metrics.json and DIR/report.md\n\
-(default DIR: datasets/demo). Distances are metres; chamfer_l2 is m².")]
+(default DIR: datasets/demo). Distances are metres; chamfer_l2 is m²."
+)]
 pub struct DemoArgs {
     /// Comma-separated procedural objects (default: all of them).
     #[arg(long, value_delimiter = ',')]
@@ -126,7 +128,11 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn run_object(object: ProceduralObject, seed: u64, args: &DemoArgs) -> anyhow::Result<ObjectResult> {
+fn run_object(
+    object: ProceduralObject,
+    seed: u64,
+    args: &DemoArgs,
+) -> anyhow::Result<ObjectResult> {
     let mesh = object.generate(seed);
     // Ground truth as the paper: FPS of a dense uniform surface sampling.
     let dense = cloud::sampling::sample_points_uniformly(&mesh, 16 * args.points, seed)?;
@@ -147,8 +153,14 @@ fn run_object(object: ProceduralObject, seed: u64, args: &DemoArgs) -> anyhow::R
     );
     let partial = cloud::fps::resample_to_count(&filtered, args.points, seed)?;
 
-    save(&args.out.join(format!("{}_partial.ply", object.name())), &partial)?;
-    save(&args.out.join(format!("{}_complete.ply", object.name())), &complete)?;
+    save(
+        &args.out.join(format!("{}_partial.ply", object.name())),
+        &partial,
+    )?;
+    save(
+        &args.out.join(format!("{}_complete.ply", object.name())),
+        &complete,
+    )?;
     Ok(ObjectResult {
         object: object.name().to_string(),
         partial_points_raw: raw.len(),

@@ -11,12 +11,14 @@ use serde::Serialize;
 use crate::output::MarkdownTable;
 
 #[derive(Args)]
-#[command(after_help = "Example:\n  cargo xtask metrics completed.ply ground_truth.pcd --json\n\n\
+#[command(
+    after_help = "Example:\n  cargo xtask metrics completed.ply ground_truth.pcd --json\n\n\
 Units: chamfer_l2 is m² (mean squared nearest distance per side, summed: MSN/TransSC);\n\
 chamfer_l1 is m (mean unsquared nearest distance per side, averaged: PCN's CD-L1);\n\
 emd is m (mean unsquared distance of the optimal bijection, MSN's evaluation convention);\n\
 emd_exact_gap_bound is m (proven bound on emd minus the exact optimum);\n\
-fscore_0.01 is the F-score at a 0.01 m threshold. A is the prediction, B the reference.")]
+fscore_0.01 is the F-score at a 0.01 m threshold. A is the prediction, B the reference."
+)]
 pub struct MetricsArgs {
     /// Predicted (or first) cloud: .ply .pcd .npy .xyz/.txt/.pts, or .obj/.stl vertices.
     a: PathBuf,
@@ -89,7 +91,12 @@ pub fn run(args: MetricsArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         let mut t = MarkdownTable::new(["metric", "value", "unit", "convention"]);
-        t.push(["n".into(), report.n.to_string(), "points".into(), "per cloud".to_string()]);
+        t.push([
+            "n".into(),
+            report.n.to_string(),
+            "points".into(),
+            "per cloud".to_string(),
+        ]);
         t.push([
             "chamfer_l2".into(),
             format!("{:.6e}", report.chamfer_l2),

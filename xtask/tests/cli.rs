@@ -41,12 +41,28 @@ fn metrics_json_has_the_documented_keys_and_matches_the_library() {
     let pa = write(dir.path(), "a.ply", &a);
     let pb = write(dir.path(), "b.pcd", &b);
     let out = xtask()
-        .args(["metrics", pa.to_str().unwrap(), pb.to_str().unwrap(), "--json"])
+        .args([
+            "metrics",
+            pa.to_str().unwrap(),
+            pb.to_str().unwrap(),
+            "--json",
+        ])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in ["n", "chamfer_l2", "chamfer_l1", "emd", "emd_exact_gap_bound", "fscore_0.01"] {
+    for key in [
+        "n",
+        "chamfer_l2",
+        "chamfer_l1",
+        "emd",
+        "emd_exact_gap_bound",
+        "fscore_0.01",
+    ] {
         assert!(v.get(key).is_some(), "missing key {key} in {v}");
     }
     assert_eq!(v["n"], 300);
@@ -107,7 +123,11 @@ fn metrics_refuses_unequal_sizes_unless_resampled() {
         .args(["metrics", sa, sb, "--resample", "64", "--json"])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["n"], 64);
 }
@@ -118,17 +138,35 @@ fn demo_writes_its_outputs_and_is_deterministic() {
     let run = |sub: &str| {
         let out_dir = dir.path().join(sub);
         let out = xtask()
-            .args(["demo", "--objects", "mug,box", "--points", "512", "--json", "--out"])
+            .args([
+                "demo",
+                "--objects",
+                "mug,box",
+                "--points",
+                "512",
+                "--json",
+                "--out",
+            ])
             .arg(&out_dir)
             .output()
             .unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         (out.stdout, out_dir)
     };
     let (first, d1) = run("one");
     let (second, d2) = run("two");
     assert_eq!(first, second, "same seed must give the same numbers");
-    for f in ["mug_partial.ply", "mug_complete.ply", "box_partial.ply", "metrics.json", "report.md"] {
+    for f in [
+        "mug_partial.ply",
+        "mug_complete.ply",
+        "box_partial.ply",
+        "metrics.json",
+        "report.md",
+    ] {
         assert_eq!(
             std::fs::read(d1.join(f)).unwrap(),
             std::fs::read(d2.join(f)).unwrap(),
@@ -150,7 +188,10 @@ fn demo_writes_its_outputs_and_is_deterministic() {
 
 #[test]
 fn unknown_object_lists_the_valid_ones() {
-    let out = xtask().args(["demo", "--objects", "teapot"]).output().unwrap();
+    let out = xtask()
+        .args(["demo", "--objects", "teapot"])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("teapot") && err.contains("mug"), "{err}");

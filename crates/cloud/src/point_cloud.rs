@@ -7,6 +7,13 @@ use crate::error::{CloudError, Result};
 /// An RGB colour with channels in `[0, 1]` (Open3D's convention).
 pub type Color = [f32; 3];
 
+/// A cloud taken apart: points, then optional normals and colours.
+pub type CloudParts = (
+    Vec<Point3<f32>>,
+    Option<Vec<Vector3<f32>>>,
+    Option<Vec<Color>>,
+);
+
 /// An unordered set of 3D points, in metres, in whatever frame the producer states.
 ///
 /// Normals (unit length where known) and colours are optional; when present they
@@ -106,13 +113,7 @@ impl PointCloud {
     }
 
     /// Splits the cloud into its parts.
-    pub fn into_parts(
-        self,
-    ) -> (
-        Vec<Point3<f32>>,
-        Option<Vec<Vector3<f32>>>,
-        Option<Vec<Color>>,
-    ) {
+    pub fn into_parts(self) -> CloudParts {
         (self.points, self.normals, self.colors)
     }
 
