@@ -1,0 +1,1 @@
+//! The transsc-rs network engine (being written).
