@@ -182,17 +182,16 @@ pub fn write_point_cloud_with(path: &Path, cloud: &PointCloud, encoding: Encodin
 }
 
 /// Reads a triangle mesh from `.obj` (tobj: triangulated, all models merged,
-/// materials not loaded), `.stl` (ascii or binary; identical vertices merged)
-/// or `.ply` (faces fan-triangulated).
+/// materials not loaded, vertices numbered by first use), `.stl` (ascii or
+/// binary; identical vertices merged) or `.ply` (faces fan-triangulated).
 pub fn read_triangle_mesh(path: &Path) -> Result<TriangleMesh> {
-    let format = FileFormat::of(path, MESH_EXTENSIONS)?;
-    let bytes = read_bytes(path)?;
-    match format {
-        FileFormat::Ply => ply::parse_ply_mesh(&bytes, path),
-        FileFormat::Obj => obj::parse_obj_mesh(&bytes, path),
-        FileFormat::Stl => stl::parse_stl_mesh(&bytes, path),
-        _ => Err(unknown_mesh_format(path)),
-    }
+    let parse = match FileFormat::of(path, MESH_EXTENSIONS)? {
+        FileFormat::Ply => ply::parse_ply_mesh,
+        FileFormat::Obj => obj::parse_obj_mesh,
+        FileFormat::Stl => stl::parse_stl_mesh,
+        _ => return Err(unknown_mesh_format(path)),
+    };
+    parse(&read_bytes(path)?, path)
 }
 
 /// Writes a triangle mesh as `.ply` (binary little-endian), `.obj` or `.stl`

@@ -4,8 +4,10 @@
 //! merged into one, points and lines ignored, and materials NOT loaded: YCB's
 //! `.mtl` files name textures that are not shipped, and geometry needs none.
 //! Positions are indexed as the file indexes them (tobj's `single_index` is
-//! off), so texture seams do not split vertices; a model's vertices are those
-//! its faces use, so a vertex shared by two models appears once per model.
+//! off), so texture seams do not split vertices. tobj renumbers each model's
+//! vertices in order of first use by a face: a vertex no face uses is dropped,
+//! and one shared by two models appears once per model. The triangles' corners
+//! are always exactly the file's.
 //!
 //! As a point cloud, an OBJ is every `v` record in file order, used by faces
 //! or not (point-only OBJ files exist).
