@@ -776,7 +776,7 @@ fn decompress(h: &PcdHeader, body: &[u8], body_start: usize, path: &Path) -> Res
     }
     // One LZF back-reference (3 bytes) expands to at most 264 bytes; a larger
     // claim is corrupt, and believing it would allocate without bound.
-    if need / 88 > packed {
+    if packed.checked_mul(88).is_some_and(|most| need > most) {
         return Err(err(
             4,
             format!("{packed} compressed bytes cannot expand to {need}"),
@@ -803,6 +803,7 @@ fn decode_ascii(
     let total: usize = h.fields.iter().map(|f| f.count).sum();
     let mut cols = Columns::with_capacity(h.points.min(body.len() / 2), roles);
     let mut line_no = header_lines;
+    let mut last_data_line = header_lines;
     let mut tokens = Vec::with_capacity(total);
     for raw in body.split(|&b| b == b'\n') {
         if cols.points.len() == h.points {
@@ -817,6 +818,7 @@ fn decode_ascii(
         if tokens.is_empty() {
             continue;
         }
+        last_data_line = line_no;
         if tokens.len() != total {
             return Err(CloudError::parse(
                 path,
@@ -845,9 +847,10 @@ fn decode_ascii(
     if cols.points.len() != h.points {
         return Err(CloudError::parse(
             path,
-            Location::Line(line_no.max(header_lines + 1)),
+            Location::Line(last_data_line.max(header_lines + 1)),
             format!(
-                "header declares {} points but the data has {}",
+                "header declares {} points but the data has {} (it ends after line \
+                 {last_data_line})",
                 h.points,
                 cols.points.len()
             ),
