@@ -232,6 +232,19 @@ fn pcd_malformed_headers() {
         Location::Line(8),
         "VIEWPOINT needs 7",
     );
+    assert_parse(
+        pcd::parse_pcd(
+            with("DATA binary\n")
+                .replace("COUNT 1 1 1", "COUNT 1 1 1 3000000000000000000")
+                .replace("FIELDS x y z", "FIELDS x y z d")
+                .replace("SIZE 4 4 4", "SIZE 4 4 4 8")
+                .replace("TYPE F F F", "TYPE F F F F")
+                .as_bytes(),
+            path(),
+        ),
+        Location::Line(10),
+        "overflows",
+    );
     assert_unsupported(
         pcd::parse_pcd(
             with("DATA ascii\n")

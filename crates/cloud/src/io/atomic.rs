@@ -16,7 +16,8 @@ use crate::error::{CloudError, Result};
 /// within one file system. If `write`, the flush, the fsync or the rename fails
 /// (or `write` panics), the temporary file is removed and whatever was at `path`
 /// before is left untouched. The new file gets default permissions; those of a
-/// replaced file are not copied.
+/// replaced file are not copied, and a symbolic link at `path` is replaced by
+/// the file rather than followed.
 ///
 /// The writer handed to `write` is buffered; it need not buffer again.
 pub fn write_file_atomically(

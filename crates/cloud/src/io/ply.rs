@@ -273,17 +273,7 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData> {
 /// property names used).
 pub fn ply_to_cloud(data: &PlyData, path: &Path) -> Result<PointCloud> {
     let vertex = vertex_element(data, path)?;
-    let points = coords(vertex, ["x", "y", "z"], path)?.ok_or_else(|| {
-        unsupported(
-            path,
-            format!(
-                "the vertex element lacks scalar x, y and z (it has: {})",
-                names(&vertex.properties)
-            ),
-        )
-    })?;
-    let points: Vec<Point3<f32>> = points.into_iter().map(Point3::from).collect();
-    let mut cloud = PointCloud::new(points);
+    let mut cloud = PointCloud::new(positions(vertex, path)?);
     if let Some(n) = coords(vertex, ["nx", "ny", "nz"], path)? {
         cloud = cloud.with_normals(n.into_iter().map(Vector3::from).collect())?;
     }
@@ -296,8 +286,7 @@ pub fn ply_to_cloud(data: &PlyData, path: &Path) -> Result<PointCloud> {
 /// The triangle mesh in `data`: `vertex` positions and `face` polygons, fan
 /// triangulated. A file without a `face` element gives a mesh with no triangles.
 pub fn ply_to_mesh(data: &PlyData, path: &Path) -> Result<TriangleMesh> {
-    let cloud = ply_to_cloud(data, path)?;
-    let vertices = cloud.into_parts().0;
+    let vertices = positions(vertex_element(data, path)?, path)?;
     let mut triangles = Vec::new();
     if let Some(face) = data.element("face") {
         let list_name = ["vertex_indices", "vertex_index"]
@@ -595,6 +584,19 @@ fn vertex_element<'a>(data: &'a PlyData, path: &Path) -> Result<&'a PlyElement> 
             ),
         )
     })
+}
+
+fn positions(vertex: &PlyElement, path: &Path) -> Result<Vec<Point3<f32>>> {
+    let xyz = coords(vertex, ["x", "y", "z"], path)?.ok_or_else(|| {
+        unsupported(
+            path,
+            format!(
+                "the vertex element lacks scalar x, y and z (it has: {})",
+                names(&vertex.properties)
+            ),
+        )
+    })?;
+    Ok(xyz.into_iter().map(Point3::from).collect())
 }
 
 /// Three scalar properties as `f32` triples, or `None` if any is missing.

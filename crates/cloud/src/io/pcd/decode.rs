@@ -197,6 +197,13 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<(PcdHeader, usize, usize)> 
         (None, 1, Some(p)) => (p, 1, Some(p)),
         _ => return Err(CloudError::parse(path, at, "header has no WIDTH")),
     };
+    // Later code multiplies sizes, counts and POINTS freely once these hold.
+    let step = out_fields.iter().try_fold(0usize, |acc, f| {
+        f.size.checked_mul(f.count)?.checked_add(acc)
+    });
+    if step.is_none() {
+        return Err(CloudError::parse(path, at, "SIZE × COUNT overflows"));
+    }
     let points = points
         .filter(|&p| width.checked_mul(height) == Some(p))
         .ok_or_else(|| {
