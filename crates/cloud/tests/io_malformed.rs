@@ -728,6 +728,64 @@ proptest! {
     }
 }
 
+/// A count that is usually small, sometimes huge or not a count at all.
+fn count() -> impl Strategy<Value = String> {
+    prop_oneof![
+        4 => (0u64..6).prop_map(|v| v.to_string()),
+        1 => any::<u64>().prop_map(|v| v.to_string()),
+        1 => Just(u64::MAX.to_string()),
+        1 => Just("-1".to_owned()),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// Well-formed headers with hostile numbers: no count, size or shape may
+    /// overflow or allocate without bound.
+    #[test]
+    fn hostile_header_numbers_never_panic(
+        n in prop::collection::vec(count(), 8),
+        pick in prop::collection::vec(0usize..4, 4),
+        body in prop::collection::vec(any::<u8>(), 0..200),
+    ) {
+        let size = ["1", "2", "4", "8"][pick[0]];
+        let kind = ["I", "U", "F", "F"][pick[1]];
+        let data = ["ascii", "binary", "binary_compressed", "binary"][pick[2]];
+        let pcd = format!(
+            "VERSION 0.7\nFIELDS x y z w\nSIZE 4 4 4 {size}\nTYPE F F F {kind}\nCOUNT 1 1 1 {}\n\
+             WIDTH {}\nHEIGHT {}\nPOINTS {}\nDATA {data}\n",
+            n[0], n[1], n[2], n[3]
+        );
+        let format = ["ascii", "binary_little_endian", "binary_big_endian", "ascii"][pick[3]];
+        let ply = format!(
+            "ply\nformat {format} 1.0\nelement vertex {}\nproperty float x\nproperty float y\n\
+             property float z\nelement face {}\nproperty list uint int vertex_indices\n\
+             element empty {}\nend_header\n",
+            n[4], n[5], n[6]
+        );
+        let npy = {
+            let mut h = format!(
+                "{{'descr': '{}', 'fortran_order': False, 'shape': ({}, {}), }}",
+                ["<f4", ">f8", "<i4", "|b1"][pick[0]], n[7], n[3]
+            );
+            h.push('\n');
+            let mut out = b"\x93NUMPY\x01\x00".to_vec();
+            out.extend_from_slice(&(h.len() as u16).to_le_bytes());
+            out.extend_from_slice(h.as_bytes());
+            out
+        };
+        let obj = format!("v 0 0 0\nv 1 0 0\nvt 0 0\nf 1/{} 2/-{} -{}\n", n[0], n[1], n[2]);
+        for head in [pcd.into_bytes(), ply.into_bytes(), npy, obj.into_bytes()] {
+            let mut bytes = head;
+            bytes.extend_from_slice(&body);
+            for (name, parse) in parsers() {
+                check_names_path(name, parse(&bytes, path()))?;
+            }
+        }
+    }
+}
+
 #[test]
 fn seeds_are_valid_before_mutation() {
     // Otherwise the mutation test would only ever exercise error paths.

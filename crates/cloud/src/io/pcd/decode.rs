@@ -488,7 +488,7 @@ fn decode_ascii(
     let mut cols = Columns::with_capacity(h.points.min(body.len() / 2), roles);
     let mut line_no = header_lines;
     let mut last_data_line = header_lines;
-    let mut tokens = Vec::with_capacity(total);
+    let mut tokens = Vec::new();
     for raw in body.split(|&b| b == b'\n') {
         if cols.points.len() == h.points {
             break;
