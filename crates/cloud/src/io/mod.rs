@@ -5,7 +5,7 @@
 //! | extension | read cloud | read mesh | write cloud | write mesh |
 //! |---|---|---|---|---|
 //! | `.ply` | `vertex` element | vertices + faces | ascii, binary LE (default), binary BE | binary LE |
-//! | `.pcd` | x y z [normals] [rgb/rgba] | – | ascii, binary (default), binary_compressed | – |
+//! | `.pcd` | `x y z [normal_x normal_y normal_z] [rgb\|rgba]` | – | ascii, binary (default), binary_compressed | – |
 //! | `.npy` | N×3 or N×6 (xyz + normals) | – | N×3 `<f4` | – |
 //! | `.xyz` `.txt` | `x y z [nx ny nz]` lines | – | ascii | – |
 //! | `.pts` | `[count]` then `x y z [i] [r g b]` lines | – | ascii | – |
