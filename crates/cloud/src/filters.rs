@@ -27,8 +27,6 @@
 //! cancels to zero stays zero); and bad parameters are typed errors instead of
 //! Open3D's log-and-abort. Kept indices are ascending, as Open3D's.
 
-use std::collections::BTreeMap;
-
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 
@@ -146,52 +144,62 @@ pub fn voxel_down_sample(cloud: &PointCloud, voxel_size_m: f32) -> Result<PointC
         ));
     }
 
-    #[derive(Default)]
-    struct Acc {
-        count: usize,
-        point: Vector3<f64>,
-        normal: Vector3<f64>,
-        color: [f64; 3],
-    }
+    // Sorting (voxel, index) pairs groups each voxel's points in index order: the
+    // output order and every f64 sum are then independent of any hashing.
+    let mut keyed: Vec<([i32; 3], usize)> = cloud
+        .points()
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let rel = (p.coords.cast::<f64>() - origin) / size;
+            // In range by the check above, so the casts cannot saturate.
+            let key = [
+                rel.x.floor() as i32,
+                rel.y.floor() as i32,
+                rel.z.floor() as i32,
+            ];
+            (key, i)
+        })
+        .collect();
+    keyed.sort_unstable();
+
     let normals = cloud.normals();
     let colors = cloud.colors();
-    let mut voxels: BTreeMap<[i32; 3], Acc> = BTreeMap::new();
-    for (i, p) in cloud.points().iter().enumerate() {
-        let rel = (p.coords.cast::<f64>() - origin) / size;
-        // In range by the check above, so the casts cannot saturate.
-        let key = [
-            rel.x.floor() as i32,
-            rel.y.floor() as i32,
-            rel.z.floor() as i32,
-        ];
-        let acc = voxels.entry(key).or_default();
-        acc.count += 1;
-        acc.point += p.coords.cast::<f64>();
-        if let Some(n) = normals.and_then(|n| n.get(i))
-            && n.iter().all(|c| c.is_finite())
-        {
-            acc.normal += n.cast::<f64>();
-        }
-        if let Some(c) = colors.and_then(|c| c.get(i)) {
-            for k in 0..3 {
-                acc.color[k] += c[k] as f64;
+    let mut points = Vec::new();
+    let mut out_normals = Vec::new();
+    let mut out_colors = Vec::new();
+    for voxel in keyed.chunk_by(|a, b| a.0 == b.0) {
+        let count = voxel.len() as f64;
+        let mut point = Vector3::<f64>::zeros();
+        let mut normal = Vector3::<f64>::zeros();
+        let mut color = [0.0f64; 3];
+        for &(_, i) in voxel {
+            if let Some(p) = cloud.points().get(i) {
+                point += p.coords.cast::<f64>();
+            }
+            if let Some(n) = normals.and_then(|n| n.get(i))
+                && n.iter().all(|c| c.is_finite())
+            {
+                normal += n.cast::<f64>();
+            }
+            if let Some(c) = colors.and_then(|c| c.get(i)) {
+                for k in 0..3 {
+                    color[k] += c[k] as f64;
+                }
             }
         }
-    }
-
-    let mut points = Vec::with_capacity(voxels.len());
-    let mut out_normals = Vec::with_capacity(voxels.len());
-    let mut out_colors = Vec::with_capacity(voxels.len());
-    for acc in voxels.values() {
-        let n = acc.count as f64;
-        points.push(Point3::from((acc.point / n).cast::<f32>()));
-        out_normals.push(
-            acc.normal
-                .try_normalize(0.0)
-                .unwrap_or_else(Vector3::zeros)
-                .cast::<f32>(),
-        );
-        out_colors.push(acc.color.map(|c| (c / n) as f32));
+        points.push(Point3::from((point / count).cast::<f32>()));
+        if normals.is_some() {
+            out_normals.push(
+                normal
+                    .try_normalize(0.0)
+                    .unwrap_or_else(Vector3::zeros)
+                    .cast::<f32>(),
+            );
+        }
+        if colors.is_some() {
+            out_colors.push(color.map(|c| (c / count) as f32));
+        }
     }
     let mut out = PointCloud::new(points);
     if normals.is_some() {
