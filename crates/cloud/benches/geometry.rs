@@ -17,16 +17,18 @@ use rand_chacha::ChaCha8Rng;
 fn sphere_surface(n: usize, seed: u64) -> Vec<Point3<f32>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..n)
-        .map(|_| loop {
-            let v = [
-                rng.random_range(-1.0f32..1.0),
-                rng.random_range(-1.0f32..1.0),
-                rng.random_range(-1.0f32..1.0),
-            ];
-            let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-            if r2 > 1e-4 && r2 <= 1.0 {
-                let s = 0.1 / r2.sqrt();
-                break Point3::new(v[0] * s, v[1] * s, v[2] * s);
+        .map(|_| {
+            loop {
+                let v = [
+                    rng.random_range(-1.0f32..1.0),
+                    rng.random_range(-1.0f32..1.0),
+                    rng.random_range(-1.0f32..1.0),
+                ];
+                let r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+                if r2 > 1e-4 && r2 <= 1.0 {
+                    let s = 0.1 / r2.sqrt();
+                    break Point3::new(v[0] * s, v[1] * s, v[2] * s);
+                }
             }
         })
         .collect()
@@ -49,7 +51,9 @@ fn voxel(c: &mut Criterion) {
 
 fn kdtree(c: &mut Criterion) {
     let pts = sphere_surface(2048, 3);
-    c.bench_function("kdtree_build_2048", |b| b.iter(|| KdTree::build(black_box(&pts))));
+    c.bench_function("kdtree_build_2048", |b| {
+        b.iter(|| KdTree::build(black_box(&pts)))
+    });
 }
 
 fn normals(c: &mut Criterion) {

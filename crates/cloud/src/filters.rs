@@ -138,9 +138,7 @@ pub fn voxel_down_sample(cloud: &PointCloud, voxel_size_m: f32) -> Result<PointC
     if size * (i32::MAX as f64) < (far - origin).max() {
         return Err(CloudError::invalid(
             "voxel_size_m",
-            format!(
-                "{voxel_size_m} m is too small: the cloud spans more than i32::MAX voxels"
-            ),
+            format!("{voxel_size_m} m is too small: the cloud spans more than i32::MAX voxels"),
         ));
     }
 
@@ -248,18 +246,24 @@ mod tests {
         let empty = PointCloud::default();
         assert!(voxel_down_sample(&empty, 1.0).unwrap().is_empty());
         assert!(remove_radius_outlier(&empty, 1, 1.0).unwrap().1.is_empty());
-        assert!(remove_statistical_outlier(&empty, 3, 1.0).unwrap().1.is_empty());
+        assert!(
+            remove_statistical_outlier(&empty, 3, 1.0)
+                .unwrap()
+                .1
+                .is_empty()
+        );
     }
 
     #[test]
     fn radius_counts_self_and_is_strict() {
         // Points 1 m apart on a line: within r = 1 (strict) each point sees only
         // itself; within 1.5 the ends see one other point and the middle two.
-        let cloud = PointCloud::new(
-            (0..3).map(|i| Point3::new(i as f32, 0.0, 0.0)).collect(),
-        );
+        let cloud = PointCloud::new((0..3).map(|i| Point3::new(i as f32, 0.0, 0.0)).collect());
         assert!(remove_radius_outlier(&cloud, 1, 1.0).unwrap().1.is_empty());
-        assert_eq!(remove_radius_outlier(&cloud, 1, 1.5).unwrap().1, vec![0, 1, 2]);
+        assert_eq!(
+            remove_radius_outlier(&cloud, 1, 1.5).unwrap().1,
+            vec![0, 1, 2]
+        );
         assert_eq!(remove_radius_outlier(&cloud, 2, 1.5).unwrap().1, vec![1]);
     }
 }

@@ -151,10 +151,7 @@ fn validate(points: &[Point3<f32>], k: usize, start_index: usize) -> Result<()> 
     if start_index >= points.len() {
         return Err(CloudError::invalid(
             "start_index",
-            format!(
-                "{start_index} is out of range for {} points",
-                points.len()
-            ),
+            format!("{start_index} is out of range for {} points", points.len()),
         ));
     }
     check_finite_points(points)
@@ -246,9 +243,9 @@ impl LeafFps {
             let node = &mut fps.nodes[leaf_count + l];
             for pos in start..end {
                 let c = [fps.x[pos], fps.y[pos], fps.z[pos]];
-                for a in 0..3 {
-                    node.lo[a] = node.lo[a].min(c[a]);
-                    node.hi[a] = node.hi[a].max(c[a]);
+                for ((lo, hi), v) in node.lo.iter_mut().zip(&mut node.hi).zip(c) {
+                    *lo = lo.min(v);
+                    *hi = hi.max(v);
                 }
             }
             if let Some(&best) = fps.original[start..end].iter().min() {
@@ -293,7 +290,9 @@ impl LeafFps {
     fn visit(&mut self, node: usize, first: usize, count: usize, own_leaf: usize, s: [f64; 3]) {
         let on_path = (first..first + count).contains(&own_leaf);
         let n = self.nodes[node];
-        if !on_path && !(box_dist2(&n, s) < n.max_d) {
+        // No NaN can occur here (finite points; an empty node's box distance is
+        // +inf against a maximum of -inf), so `>=` is the negation of `<`.
+        if !on_path && box_dist2(&n, s) >= n.max_d {
             return;
         }
         if count == 1 {
@@ -348,6 +347,7 @@ fn better(a: Node, b: Node) -> (f64, usize) {
 /// new maximum of `md`. Four independent lanes so the compiler emits packed
 /// min/max instead of a serial dependency chain.
 #[inline]
+#[allow(clippy::needless_range_loop)] // explicit lane indices are the point here
 fn lower_and_max(x: &[f64], y: &[f64], z: &[f64], md: &mut [f64], s: [f64; 3]) -> f64 {
     const LANES: usize = 4;
     let n = md.len().min(x.len()).min(y.len()).min(z.len());
@@ -484,7 +484,10 @@ mod tests {
             .iter()
             .map(|&x| Point3::new(x, 0.0, 0.0))
             .collect();
-        assert_eq!(farthest_point_down_sample(&pts, 4).unwrap(), vec![0, 3, 2, 1]);
+        assert_eq!(
+            farthest_point_down_sample(&pts, 4).unwrap(),
+            vec![0, 3, 2, 1]
+        );
         assert_eq!(
             farthest_point_down_sample_from(&pts, 2, 3).unwrap(),
             vec![3, 0]

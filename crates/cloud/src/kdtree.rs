@@ -178,8 +178,7 @@ impl KdTree {
         let Some(q) = finite_query(q) else {
             return Vec::new();
         };
-        // NaN fails this test too.
-        if !(radius_m > 0.0) {
+        if radius_m.is_nan() || radius_m <= 0.0 {
             return Vec::new();
         }
         let r2 = radius_m * radius_m;
@@ -211,7 +210,7 @@ impl KdTree {
         max_nn: usize,
         radius_m: f32,
     ) -> Vec<(usize, f32)> {
-        if !(radius_m > 0.0) {
+        if radius_m.is_nan() || radius_m <= 0.0 {
             return Vec::new();
         }
         let r2 = radius_m * radius_m;

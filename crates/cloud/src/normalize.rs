@@ -39,9 +39,8 @@ impl UnitSphereNormalization {
                 operation: "UnitSphereNormalization::fit",
             });
         };
-        let center = Point3::from(
-            ((lo.coords.cast::<f64>() + hi.coords.cast::<f64>()) * 0.5).cast::<f32>(),
-        );
+        let center =
+            Point3::from(((lo.coords.cast::<f64>() + hi.coords.cast::<f64>()) * 0.5).cast::<f32>());
         let max_dist = points
             .iter()
             .map(|p| (p.coords.cast::<f64>() - center.coords.cast::<f64>()).norm())
@@ -99,7 +98,9 @@ impl UnitSphereNormalization {
 
 /// Fits a [`UnitSphereNormalization`] to `cloud` and applies it; keep the returned
 /// parameters to map predictions back with [`UnitSphereNormalization::undo`].
-pub fn normalize_to_unit_sphere(cloud: &PointCloud) -> Result<(PointCloud, UnitSphereNormalization)> {
+pub fn normalize_to_unit_sphere(
+    cloud: &PointCloud,
+) -> Result<(PointCloud, UnitSphereNormalization)> {
     let n = UnitSphereNormalization::fit(cloud.points())?;
     Ok((n.apply(cloud), n))
 }

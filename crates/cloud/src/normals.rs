@@ -158,7 +158,8 @@ mod tests {
         let mut c = PointCloud::new(vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0)]);
         estimate_normals(&mut c, NeighborSearch::Knn(5)).unwrap();
         assert_eq!(c.normals().unwrap(), &[Vector3::z(), Vector3::z()]);
-        c.set_normals(Some(vec![Vector3::x(), -Vector3::y()])).unwrap();
+        c.set_normals(Some(vec![Vector3::x(), -Vector3::y()]))
+            .unwrap();
         estimate_normals(&mut c, NeighborSearch::Knn(5)).unwrap();
         assert_eq!(c.normals().unwrap(), &[Vector3::x(), -Vector3::y()]);
     }

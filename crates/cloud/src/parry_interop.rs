@@ -53,7 +53,12 @@ impl TriangleMesh {
 ///
 /// Errors: a non-finite vertex or an out-of-range index (parry does not check).
 pub fn from_parry_trimesh(mesh: &TriMesh) -> Result<TriangleMesh> {
-    let vertices = mesh.vertices().iter().copied().map(point_from_parry).collect();
+    let vertices = mesh
+        .vertices()
+        .iter()
+        .copied()
+        .map(point_from_parry)
+        .collect();
     TriangleMesh::new(vertices, mesh.indices().to_vec())
 }
 

@@ -59,9 +59,7 @@ pub fn sample_points_uniformly(mesh: &TriangleMesh, n: usize, seed: u64) -> Resu
     let mut normals = Vec::with_capacity(n);
     for _ in 0..n {
         let u = rng.random::<f64>() * total;
-        let t = cumulative
-            .partition_point(|&c| c <= u)
-            .min(last_with_area);
+        let t = cumulative.partition_point(|&c| c <= u).min(last_with_area);
         let r1: f64 = rng.random();
         let r2: f64 = rng.random();
         let s = r1.sqrt();
@@ -98,7 +96,11 @@ mod tests {
             Err(CloudError::InvalidParameter { name: "mesh", .. })
         ));
         let tri = TriangleMesh::new(
-            vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0)],
+            vec![
+                Point3::origin(),
+                Point3::new(1.0, 0.0, 0.0),
+                Point3::new(0.0, 1.0, 0.0),
+            ],
             vec![[0, 1, 2]],
         )
         .unwrap();

@@ -127,11 +127,20 @@ fn kdtree_with_many_identical_points_and_a_few_others() {
     points.insert(5000, Point3::new(-1.0, 0.0, 0.0));
     let tree = KdTree::build(&points);
     assert_eq!(tree.len(), 10_002);
-    assert_eq!(tree.nearest(&Point3::new(0.9, 0.9, 0.9)).map(|r| r.0), Some(10_001));
-    assert_eq!(tree.nearest(&Point3::new(-0.9, 0.0, 0.0)).map(|r| r.0), Some(5000));
+    assert_eq!(
+        tree.nearest(&Point3::new(0.9, 0.9, 0.9)).map(|r| r.0),
+        Some(10_001)
+    );
+    assert_eq!(
+        tree.nearest(&Point3::new(-0.9, 0.0, 0.0)).map(|r| r.0),
+        Some(5000)
+    );
     let knn = tree.knn(&Point3::new(0.1, 0.2, 0.3), 3);
     assert_eq!(knn.iter().map(|r| r.0).collect::<Vec<_>>(), vec![0, 1, 2]);
-    assert_eq!(tree.within_radius(&Point3::new(0.1, 0.2, 0.3), 0.5).len(), 10_000);
+    assert_eq!(
+        tree.within_radius(&Point3::new(0.1, 0.2, 0.3), 0.5).len(),
+        10_000
+    );
 }
 
 // ---------------------------------------------------------------- FPS
@@ -151,10 +160,15 @@ fn fps_cases() -> Vec<(String, Vec<Point3<f32>>)> {
         dup[i] = dup[399 - i / 2];
     }
     cases.push(("duplicates".into(), dup));
-    cases.push(("one point 500x".into(), vec![Point3::new(0.3, 0.3, 0.3); 500]));
+    cases.push((
+        "one point 500x".into(),
+        vec![Point3::new(0.3, 0.3, 0.3); 500],
+    ));
     cases.push((
         "collinear".into(),
-        (0..700).map(|i| Point3::new((i % 97) as f32 * 0.01, 0.0, 0.0)).collect(),
+        (0..700)
+            .map(|i| Point3::new((i % 97) as f32 * 0.01, 0.0, 0.0))
+            .collect(),
     ));
     cases.push((
         "plane lattice".into(),
@@ -212,7 +226,8 @@ fn fps_spacing_properties() {
     // One pick more than k: its distance is the covering radius of the first k.
     let sel = farthest_point_down_sample(&pts, k + 1).unwrap();
     let d = |a: usize, b: usize| (pts[a] - pts[b]).norm();
-    let to_set = |i: usize, set: &[usize]| set.iter().map(|&s| d(s, i)).fold(f32::INFINITY, f32::min);
+    let to_set =
+        |i: usize, set: &[usize]| set.iter().map(|&s| d(s, i)).fold(f32::INFINITY, f32::min);
     // delta[j]: distance of pick j to the picks before it, when it was taken.
     let delta: Vec<f32> = (0..=k).map(|j| to_set(sel[j], &sel[..j])).collect();
     let tol = 1.0 + 1e-6;
@@ -392,9 +407,12 @@ fn voxel_down_sample_by_hand() {
     assert_eq!(out.len(), 4);
     for i in 0..4 {
         assert!((out.points()[i] - expected_points[i]).norm() < 1e-6, "{i}");
-        assert!((out.normals().unwrap()[i] - expected_normals[i]).norm() < 1e-6, "{i}");
-        for c in 0..3 {
-            assert!((out.colors().unwrap()[i][c] - expected_colors[i][c]).abs() < 1e-6);
+        assert!(
+            (out.normals().unwrap()[i] - expected_normals[i]).norm() < 1e-6,
+            "{i}"
+        );
+        for (got, want) in out.colors().unwrap()[i].iter().zip(expected_colors[i]) {
+            assert!((got - want).abs() < 1e-6, "{i}");
         }
     }
 }
@@ -417,7 +435,11 @@ fn voxel_down_sample_matches_a_direct_grouping() {
     assert_eq!(out.len(), keys.len());
     for (k, got) in keys.iter().zip(out.points()) {
         let g = &groups[k];
-        let mean = g.iter().map(|p| p.coords.cast::<f64>()).sum::<Vector3<f64>>() / g.len() as f64;
+        let mean = g
+            .iter()
+            .map(|p| p.coords.cast::<f64>())
+            .sum::<Vector3<f64>>()
+            / g.len() as f64;
         assert!((got.coords.cast::<f64>() - mean).norm() < 1e-6);
     }
 }
@@ -483,7 +505,11 @@ fn outlier_filters_match_brute_force_rules() {
         }
         for (k, ratio) in [(2, 1.0), (8, 2.0), (20, 0.5)] {
             let (out, keep) = remove_statistical_outlier(&cloud, k, ratio).unwrap();
-            assert_eq!(keep, statistical_reference(&pts, k, ratio as f64), "seed {seed} k {k}");
+            assert_eq!(
+                keep,
+                statistical_reference(&pts, k, ratio as f64),
+                "seed {seed} k {k}"
+            );
             assert_eq!(out, cloud.select(&keep));
             assert!(!keep.contains(&600) && !keep.contains(&601));
         }
@@ -502,7 +528,11 @@ fn statistical_filter_on_small_clouds_uses_the_sample_deviation() {
         let k = rng.random_range(2usize..5);
         let ratio = [0.3f32, 0.7, 1.0][case as usize % 3];
         let (_, keep) = remove_statistical_outlier(&cloud, k, ratio).unwrap();
-        assert_eq!(keep, statistical_reference(&pts, k, ratio as f64), "case {case}");
+        assert_eq!(
+            keep,
+            statistical_reference(&pts, k, ratio as f64),
+            "case {case}"
+        );
     }
 }
 
@@ -513,7 +543,10 @@ fn normals_of_a_tilted_plane() {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let pts: Vec<Point3<f32>> = (0..3000)
         .map(|_| {
-            let (x, y) = (rng.random_range(-0.1f32..0.1), rng.random_range(-0.1f32..0.1));
+            let (x, y) = (
+                rng.random_range(-0.1f32..0.1),
+                rng.random_range(-0.1f32..0.1),
+            );
             Point3::new(x, y, 0.3 * x - 0.2 * y + 0.5)
         })
         .collect();
@@ -521,7 +554,10 @@ fn normals_of_a_tilted_plane() {
     for search in [
         NeighborSearch::Knn(20),
         NeighborSearch::Radius(0.02),
-        NeighborSearch::Hybrid { radius: 0.02, max_nn: 30 },
+        NeighborSearch::Hybrid {
+            radius: 0.02,
+            max_nn: 30,
+        },
     ] {
         let mut c = PointCloud::new(pts.clone());
         estimate_normals(&mut c, search).unwrap();
@@ -530,7 +566,12 @@ fn normals_of_a_tilted_plane() {
             assert!(n.dot(&truth).abs() > 1.0 - 1e-4, "{search:?}: {n:?}");
         }
         orient_normals_towards_camera_location(&mut c, Point3::new(0.0, 0.0, 2.0)).unwrap();
-        assert!(c.normals().unwrap().iter().all(|n| (n - truth).norm() < 1e-2));
+        assert!(
+            c.normals()
+                .unwrap()
+                .iter()
+                .all(|n| (n - truth).norm() < 1e-2)
+        );
     }
 }
 
@@ -574,10 +615,20 @@ fn sphere_normals_are_radial_and_orient_towards_the_camera() {
 fn normals_do_not_depend_on_thread_count() {
     let pts = sphere(3000, 0.05, 12);
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         pool.install(|| {
             let mut c = PointCloud::new(pts.clone());
-            estimate_normals(&mut c, NeighborSearch::Hybrid { radius: 0.01, max_nn: 20 }).unwrap();
+            estimate_normals(
+                &mut c,
+                NeighborSearch::Hybrid {
+                    radius: 0.01,
+                    max_nn: 20,
+                },
+            )
+            .unwrap();
             c
         })
     };
@@ -603,7 +654,11 @@ fn unit_sphere_round_trip() {
     let normals: Vec<Vector3<f32>> = (0..1000).map(|_| Vector3::y()).collect();
     let cloud = PointCloud::new(pts).with_normals(normals).unwrap();
     let (unit, t) = normalize_to_unit_sphere(&cloud).unwrap();
-    let max = unit.points().iter().map(|p| p.coords.norm()).fold(0.0f32, f32::max);
+    let max = unit
+        .points()
+        .iter()
+        .map(|p| p.coords.norm())
+        .fold(0.0f32, f32::max);
     assert!(max <= 1.0 && max > 1.0 - 1e-5, "max norm {max}");
     assert_eq!(unit.normals(), cloud.normals());
     let back = t.undo(&unit);
@@ -659,8 +714,13 @@ fn parry_agrees_on_area_volume_and_bounds() {
     let tm = mesh.to_parry_trimesh().unwrap();
     let parry_area: f64 = tm.triangles().map(|t| t.area() as f64).sum();
     assert!((parry_area - mesh.surface_area()).abs() < 1e-4);
-    let mp = parry3d::mass_properties::MassProperties::from_trimesh(1.0, tm.vertices(), tm.indices());
-    assert!((mp.mass() as f64 - mesh.signed_volume()).abs() < 1e-3, "{}", mp.mass());
+    let mp =
+        parry3d::mass_properties::MassProperties::from_trimesh(1.0, tm.vertices(), tm.indices());
+    assert!(
+        (mp.mass() as f64 - mesh.signed_volume()).abs() < 1e-3,
+        "{}",
+        mp.mass()
+    );
     assert!((mp.local_com - parry3d::math::Vector::new(1.0, 2.0, 3.0)).length() < 1e-5);
     let aabb = tm.local_aabb();
     let (lo, hi) = mesh.aabb().unwrap();
