@@ -10,7 +10,10 @@
 //! rounding of near-ties. One deliberate difference: when every unselected point
 //! coincides with a selected one (all `d_i = 0`, only possible with duplicate
 //! points), Open3D repeats its last index, while here the lowest unselected index
-//! is taken, so the output never contains an index twice.
+//! is taken, so the output never contains an index twice. Open3D also returns the
+//! selected *cloud* in ascending index order (and the input unchanged for `k = N`);
+//! these functions return the indices in selection order, so
+//! `cloud.select(&indices)` lists points in the order they were picked.
 //!
 //! # Speed
 //!
