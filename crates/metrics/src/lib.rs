@@ -4,3 +4,24 @@
 //!
 //! Not for: point-cloud I/O or geometry (the `cloud` crate), network layers (the
 //! `nn` crate). Depends only on `cloud` for its types.
+//!
+//! Units: metres. Inputs are `&[Point3<f32>]`; results are f64. Every entry
+//! point validates its clouds (non-empty, finite, equal sizes where EMD needs
+//! them) and returns [`MetricsError`] instead of a NaN. Modules:
+//! - [`chamfer`]: CD-L2 (TransSC/MSN: sum of mean squared distances) and CD-L1
+//!   (PCN/PoinTr: average of mean distances), gradients.
+//! - [`fscore`]: F-score at a distance threshold.
+//! - [`emd`]: auction EMD with an accuracy guarantee, exact reference, gradients.
+//! - [`batch`]: the same over many pairs with rayon, deterministic.
+
+pub mod batch;
+pub mod chamfer;
+pub mod emd;
+pub mod error;
+pub mod fscore;
+mod validate;
+
+pub use chamfer::{ChamferDistance, chamfer_distance};
+pub use emd::{AuctionEmd, EmdSolution, exact_emd};
+pub use error::{MetricsError, Result};
+pub use fscore::{FScore, fscore};

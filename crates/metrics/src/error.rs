@@ -1,0 +1,50 @@
+//! The one error type of the metrics crate.
+//!
+//! Every entry point validates its inputs before computing anything, so a
+//! metric never silently returns NaN or a meaningless number: a wrong call
+//! gives one of these variants, naming the argument (`pred`, `gt`, `a`, `b`,
+//! `assignment`, ...) exactly as the function signature spells it.
+
+/// Errors from metric and loss computations.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MetricsError {
+    /// Two clouds that must have equal sizes (EMD is a bijection) do not.
+    #[error("{first} has {first_len} points but {second} has {second_len}; EMD needs equal sizes")]
+    SizeMismatch {
+        first: &'static str,
+        first_len: usize,
+        second: &'static str,
+        second_len: usize,
+    },
+    /// A cloud has no points, so no mean distance is defined.
+    #[error("{argument} is an empty point cloud")]
+    EmptyCloud { argument: &'static str },
+    /// A coordinate is NaN or infinite.
+    #[error("{argument} point {index} has a non-finite coordinate")]
+    NonFinite {
+        argument: &'static str,
+        index: usize,
+    },
+    /// A numeric parameter or an assignment is outside its valid range.
+    #[error("invalid {name}: {message}")]
+    InvalidParameter { name: &'static str, message: String },
+    /// One pair of a batch failed; `index` is its position in the batch.
+    #[error("batch pair {index}: {source}")]
+    InPair {
+        index: usize,
+        #[source]
+        source: Box<MetricsError>,
+    },
+}
+
+impl MetricsError {
+    pub(crate) fn invalid(name: &'static str, message: impl Into<String>) -> Self {
+        MetricsError::InvalidParameter {
+            name,
+            message: message.into(),
+        }
+    }
+}
+
+/// Result alias for the metrics crate.
+pub type Result<T> = std::result::Result<T, MetricsError>;
