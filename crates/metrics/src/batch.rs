@@ -17,7 +17,12 @@ pub type CloudPair<'a> = (&'a [Point3<f32>], &'a [Point3<f32>]);
 
 /// [`chamfer_distance`] of every pair, in order.
 pub fn chamfer_batch(pairs: &[CloudPair<'_>]) -> Result<Vec<ChamferDistance>> {
-    collect(pairs.par_iter().map(|(pred, gt)| chamfer_distance(pred, gt)).collect())
+    collect(
+        pairs
+            .par_iter()
+            .map(|(pred, gt)| chamfer_distance(pred, gt))
+            .collect(),
+    )
 }
 
 /// [`AuctionEmd::solve`] of every pair, in order.

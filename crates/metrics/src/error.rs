@@ -19,8 +19,9 @@ pub enum MetricsError {
     /// A cloud has no points, so no mean distance is defined.
     #[error("{argument} is an empty point cloud")]
     EmptyCloud { argument: &'static str },
-    /// A coordinate is NaN or infinite.
-    #[error("{argument} point {index} has a non-finite coordinate")]
+    /// A coordinate is NaN, infinite, or beyond ±10¹⁸ m (where f32 squared
+    /// distances overflow).
+    #[error("{argument} point {index} has a non-finite coordinate (or one beyond ±1e18 m)")]
     NonFinite {
         argument: &'static str,
         index: usize,

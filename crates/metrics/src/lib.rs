@@ -10,7 +10,7 @@
 //! them) and returns [`MetricsError`] instead of a NaN. Modules:
 //! - [`chamfer`]: CD-L2 (TransSC/MSN: sum of mean squared distances) and CD-L1
 //!   (PCN/PoinTr: average of mean distances), gradients.
-//! - [`fscore`]: F-score at a distance threshold.
+//! - [`fscore`](mod@fscore): F-score at a distance threshold.
 //! - [`emd`]: auction EMD with an accuracy guarantee, exact reference, gradients.
 //! - [`batch`]: the same over many pairs with rayon, deterministic.
 

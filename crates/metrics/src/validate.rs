@@ -5,12 +5,18 @@ use nalgebra::Point3;
 
 use crate::error::{MetricsError, Result};
 
-/// Fails on an empty cloud or on the first point with a NaN/infinite coordinate.
+/// Largest coordinate magnitude accepted (m): squared differences of larger
+/// ones overflow f32, so nearest neighbours could not be told apart.
+pub(crate) const MAX_COORDINATE_M: f32 = 1e18;
+
+/// Fails on an empty cloud or on the first point with a coordinate that is
+/// NaN, infinite or beyond ±[`MAX_COORDINATE_M`].
 pub(crate) fn cloud(points: &[Point3<f32>], argument: &'static str) -> Result<()> {
     if points.is_empty() {
         return Err(MetricsError::EmptyCloud { argument });
     }
-    match points.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
+    let usable = |c: &f32| c.abs() <= MAX_COORDINATE_M;
+    match points.iter().position(|p| !p.coords.iter().all(usable)) {
         Some(index) => Err(MetricsError::NonFinite { argument, index }),
         None => Ok(()),
     }
@@ -50,7 +56,10 @@ pub(crate) fn permutation(assignment: &[u32], n: usize) -> Result<()> {
     if assignment.len() != n {
         return Err(MetricsError::invalid(
             "assignment",
-            format!("has {} entries but the clouds have {n} points", assignment.len()),
+            format!(
+                "has {} entries but the clouds have {n} points",
+                assignment.len()
+            ),
         ));
     }
     let mut seen = vec![false; n];

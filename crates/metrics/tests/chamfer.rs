@@ -17,10 +17,26 @@ fn assert_close(got: f64, want: f64, what: &str) {
 fn assert_matches_reference(pred: &[Point3<f32>], gt: &[Point3<f32>]) {
     let fast = chamfer_distance(pred, gt).unwrap();
     let (p, g) = (to_f64(pred), to_f64(gt));
-    assert_close(fast.mean_sq_pred_to_gt, mean_nearest(&p, &g, 2), "mean_sq_pred_to_gt");
-    assert_close(fast.mean_sq_gt_to_pred, mean_nearest(&g, &p, 2), "mean_sq_gt_to_pred");
-    assert_close(fast.mean_pred_to_gt, mean_nearest(&p, &g, 1), "mean_pred_to_gt");
-    assert_close(fast.mean_gt_to_pred, mean_nearest(&g, &p, 1), "mean_gt_to_pred");
+    assert_close(
+        fast.mean_sq_pred_to_gt,
+        mean_nearest(&p, &g, 2),
+        "mean_sq_pred_to_gt",
+    );
+    assert_close(
+        fast.mean_sq_gt_to_pred,
+        mean_nearest(&g, &p, 2),
+        "mean_sq_gt_to_pred",
+    );
+    assert_close(
+        fast.mean_pred_to_gt,
+        mean_nearest(&p, &g, 1),
+        "mean_pred_to_gt",
+    );
+    assert_close(
+        fast.mean_gt_to_pred,
+        mean_nearest(&g, &p, 1),
+        "mean_gt_to_pred",
+    );
     let reference = chamfer_distance_reference(pred, gt).unwrap();
     assert_close(fast.l2(), reference.l2(), "l2");
     assert_close(fast.l1(), reference.l1(), "l1");
@@ -28,9 +44,34 @@ fn assert_matches_reference(pred: &[Point3<f32>], gt: &[Point3<f32>]) {
 
 #[test]
 fn chamfer_matches_brute_force_on_random_clouds_of_different_sizes() {
-    for (n, m, seed) in [(1, 1, 1), (1, 40, 2), (37, 5, 3), (300, 211, 4), (1000, 1500, 5)] {
+    for (n, m, seed) in [
+        (1, 1, 1),
+        (1, 40, 2),
+        (37, 5, 3),
+        (300, 211, 4),
+        (1000, 1500, 5),
+    ] {
         assert_matches_reference(&cube(n, seed), &sphere(m, seed + 100));
     }
+}
+
+#[test]
+fn chamfer_on_clouds_large_enough_for_the_kd_tree_matches_the_reference() {
+    // 40000 × 1000 pairs is past the brute-force limit on any CPU.
+    let (pred, gt) = (cube(40_000, 31), sphere(1000, 32));
+    let fast = chamfer_distance(&pred, &gt).unwrap();
+    let reference = chamfer_distance_reference(&pred, &gt).unwrap();
+    assert_close(
+        fast.mean_sq_pred_to_gt,
+        reference.mean_sq_pred_to_gt,
+        "pred→gt",
+    );
+    assert_close(
+        fast.mean_sq_gt_to_pred,
+        reference.mean_sq_gt_to_pred,
+        "gt→pred",
+    );
+    assert_close(fast.l1(), reference.l1(), "l1");
 }
 
 #[test]
@@ -56,8 +97,16 @@ fn chamfer_conventions_on_a_hand_case() {
     assert_eq!(cd.mean_sq_gt_to_pred, 2.0);
     assert_eq!(cd.mean_pred_to_gt, 0.5);
     assert_eq!(cd.mean_gt_to_pred, 1.0);
-    assert_eq!(cd.l2(), 2.5, "CD-L2 is the sum of the two mean squared distances");
-    assert_eq!(cd.l1(), 0.75, "CD-L1 is the average of the two mean distances");
+    assert_eq!(
+        cd.l2(),
+        2.5,
+        "CD-L2 is the sum of the two mean squared distances"
+    );
+    assert_eq!(
+        cd.l1(),
+        0.75,
+        "CD-L1 is the average of the two mean distances"
+    );
 }
 
 #[test]
@@ -82,12 +131,26 @@ fn chamfer_rejects_empty_and_non_finite_clouds() {
     bad[2].y = f32::NAN;
     assert_eq!(
         chamfer_distance(&x, &bad),
-        Err(MetricsError::NonFinite { argument: "gt", index: 2 })
+        Err(MetricsError::NonFinite {
+            argument: "gt",
+            index: 2
+        })
+    );
+    bad[2].y = 2e18;
+    assert_eq!(
+        chamfer_distance(&bad, &x),
+        Err(MetricsError::NonFinite {
+            argument: "pred",
+            index: 2
+        })
     );
     bad[2].y = f32::INFINITY;
     assert_eq!(
         chamfer_l2_gradient(&bad, &x).unwrap_err(),
-        MetricsError::NonFinite { argument: "pred", index: 2 }
+        MetricsError::NonFinite {
+            argument: "pred",
+            index: 2
+        }
     );
     assert!(matches!(
         chamfer_l1_gradient(&x, &[]),
@@ -143,7 +206,11 @@ fn chamfer_l1_gradient_is_zero_for_coincident_points_and_ties_go_to_the_lowest_i
     let (_, grad2) = chamfer_l2_gradient(&pred, &gt).unwrap();
     // pred 1 and 2 are each pulled toward gt 1 by pred→gt (1/3 · 2 · (±1) in y);
     // only pred 1 gets gt→pred's extra 1/2 · 2 · 1.
-    assert!((grad2[1].y - (2.0 / 3.0 + 1.0)).abs() < 1e-6, "{:?}", grad2[1]);
+    assert!(
+        (grad2[1].y - (2.0 / 3.0 + 1.0)).abs() < 1e-6,
+        "{:?}",
+        grad2[1]
+    );
     assert!((grad2[2].y + 2.0 / 3.0).abs() < 1e-6, "{:?}", grad2[2]);
 }
 
@@ -182,19 +249,31 @@ fn fscore_matches_brute_force_and_validates() {
     };
     assert_eq!(f.precision, within(&p, &g));
     assert_eq!(f.recall, within(&g, &p));
-    assert!(f.precision > 0.1 && f.precision < 0.9, "a non-trivial case: {f:?}");
+    assert!(
+        f.precision > 0.1 && f.precision < 0.9,
+        "a non-trivial case: {f:?}"
+    );
     for bad in [0.0, -1.0, f32::NAN, f32::INFINITY] {
         assert!(matches!(
             fscore(&pred, &gt, bad),
-            Err(MetricsError::InvalidParameter { name: "threshold_m", .. })
+            Err(MetricsError::InvalidParameter {
+                name: "threshold_m",
+                ..
+            })
         ));
     }
-    assert!(matches!(fscore(&pred, &[], 0.1), Err(MetricsError::EmptyCloud { argument: "gt" })));
+    assert!(matches!(
+        fscore(&pred, &[], 0.1),
+        Err(MetricsError::EmptyCloud { argument: "gt" })
+    ));
 }
 
 fn cloud_strategy(max: usize) -> impl Strategy<Value = Vec<Point3<f32>>> {
-    prop::collection::vec((-2.0f32..2.0, -2.0f32..2.0, -2.0f32..2.0), 1..max)
-        .prop_map(|v| v.into_iter().map(|(x, y, z)| Point3::new(x, y, z)).collect())
+    prop::collection::vec((-2.0f32..2.0, -2.0f32..2.0, -2.0f32..2.0), 1..max).prop_map(|v| {
+        v.into_iter()
+            .map(|(x, y, z)| Point3::new(x, y, z))
+            .collect()
+    })
 }
 
 proptest! {

@@ -21,7 +21,9 @@ pub fn chamfer_l2_gradient(
     validate::pair(pred, "pred", gt, "gt")?;
     let nearest = kernel::nearest_both_ways(pred, gt);
     // d|p − g|²/dp = 2 (p − g)
-    Ok(accumulate(pred, gt, &nearest, 1.0, |diff, d2| (d2, 2.0 * diff)))
+    Ok(accumulate(pred, gt, &nearest, 1.0, |diff, d2| {
+        (d2, 2.0 * diff)
+    }))
 }
 
 /// CD-L1 (`(mean_pred_to_gt + mean_gt_to_pred) / 2`, m) and its gradient with

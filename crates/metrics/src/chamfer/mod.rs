@@ -9,12 +9,16 @@
 //! - **CD-L1** ([`ChamferDistance::l1`], m): the *average* of the two mean
 //!   unsquared nearest-neighbour distances, as PCN and PoinTr report "CD-L1".
 //!
-//! Nearest neighbours are found in f32 (see [`kernel`]); the distances that
-//! enter the means are then recomputed in f64 from those neighbours, so the
-//! results carry f64 accuracy except at near-exact ties, where either neighbour
-//! is equally near anyway. Ties go to the lowest index.
+//! Nearest neighbours are found in f32: by one blocked SIMD pass over the
+//! distance matrix that serves both directions (up to about 5800² pairs with
+//! AVX-512, 2900² without; about 1 ms for 2048 × 2048 on one core), and by
+//! k-d trees beyond. The distances that enter the means are then recomputed in
+//! f64 from those neighbours, so the results carry f64 accuracy except at
+//! near-exact ties, where either neighbour is equally near anyway. Exact ties
+//! go to the lowest index, which fixes where gradients flow.
 
 mod gradient;
+mod kdtree;
 pub(crate) mod kernel;
 
 use nalgebra::Point3;
@@ -49,10 +53,8 @@ impl ChamferDistance {
     }
 }
 
-/// Chamfer distance of `pred` against `gt`; both non-empty and finite, sizes may differ.
-///
-/// Cost: one pass over the `|pred| × |gt|` distance matrix (about 1 ms for
-/// 2048 × 2048 on one AVX-512 core; see the `chamfer_2048` benchmark).
+/// Chamfer distance of `pred` against `gt`; both non-empty and finite, sizes
+/// may differ. Single-threaded; see the `chamfer_2048` benchmark.
 pub fn chamfer_distance(pred: &[Point3<f32>], gt: &[Point3<f32>]) -> Result<ChamferDistance> {
     validate::pair(pred, "pred", gt, "gt")?;
     let nearest = kernel::nearest_both_ways(pred, gt);

@@ -115,7 +115,9 @@ fn solve_generic(a: &[Point3<f32>], b: &[Point3<f32>], epsilon: f32) -> Result<E
                     .iter()
                     .map(|&j| objects.original(j as usize))
                     .collect();
-                return Ok(finish(a, b, assignment, gap_bound, epsilon, state.bids, phases));
+                return Ok(finish(
+                    a, b, assignment, gap_bound, epsilon, state.bids, phases,
+                ));
             }
         }
         // At the requested ε the gap is ≤ ε up to f32 rounding; if rounding
@@ -352,11 +354,11 @@ impl<'a> Auction<'a> {
     fn slack_estimate(&mut self) -> Vec<f32> {
         let n = self.objects.n();
         let mut slack = vec![0.0; n];
-        for i in 0..n {
+        for (i, s) in slack.iter_mut().enumerate() {
             let j = self.person_object[i] as usize;
             let own = targets::value(&self.persons[i], self.objects, &self.prices, j);
             let best = self.best_two(i).best;
-            slack[i] = (own - best).max(0.0);
+            *s = (own - best).max(0.0);
         }
         slack
     }
@@ -392,3 +394,31 @@ impl<'a> Auction<'a> {
     }
 }
 
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dispatched_solver_matches_the_portable_one_bit_for_bit() {
+        let cloud = |n: u32, salt: u32| -> Vec<Point3<f32>> {
+            (0..n)
+                .map(|i| {
+                    let h = i.wrapping_mul(2654435761) ^ salt.wrapping_mul(40503);
+                    let c = |s: u32| ((h >> s) % 1000) as f32 * 1e-3;
+                    Point3::new(c(0), c(7), c(14))
+                })
+                .collect()
+        };
+        for n in [2, 15, 16, 17, 300] {
+            let (a, b) = (cloud(n, 3), cloud(n, 4));
+            let fast = solve(&a, &b, 1e-3).unwrap();
+            let portable = solve_generic(&a, &b, 1e-3).unwrap();
+            assert_eq!(fast, portable, "n = {n}");
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: AVX2 support checked just above.
+                assert_eq!(unsafe { solve_avx2(&a, &b, 1e-3) }.unwrap(), portable);
+            }
+        }
+    }
+}

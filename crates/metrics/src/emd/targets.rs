@@ -190,7 +190,12 @@ impl LaneScan {
     #[inline(always)]
     fn visit(&mut self, a: &Point3<f32>, t: &Targets, prices: &[f32], chunk: usize) {
         let range = chunk * LANES..(chunk + 1) * LANES;
-        let (x, y, z, p) = (&t.x[range.clone()], &t.y[range.clone()], &t.z[range.clone()], &prices[range]);
+        let (x, y, z, p) = (
+            &t.x[range.clone()],
+            &t.y[range.clone()],
+            &t.z[range.clone()],
+            &prices[range],
+        );
         let j0 = (chunk * LANES) as u32;
         for l in 0..LANES {
             let v = cost_f32(a, x[l], y[l], z[l]) + p[l];
@@ -233,9 +238,9 @@ pub(crate) fn scan(
         }
     }
     let mut threshold = scan.threshold();
-    for c in 0..chunks {
+    for (c, &bound) in bounds[..chunks].iter().enumerate() {
         // Skip only strictly greater bounds: a skipped object never ties the best.
-        if bounds[c] <= threshold {
+        if bound <= threshold {
             scan.visit(a, t, prices, c);
             threshold = scan.threshold();
         }
@@ -250,7 +255,11 @@ fn min_lanes(mut v: [f32; LANES]) -> f32 {
     let mut width = LANES / 2;
     while width > 0 {
         for l in 0..width {
-            v[l] = if v[l + width] < v[l] { v[l + width] } else { v[l] };
+            v[l] = if v[l + width] < v[l] {
+                v[l + width]
+            } else {
+                v[l]
+            };
         }
         width /= 2;
     }
@@ -319,19 +328,20 @@ pub(crate) fn value(a: &Point3<f32>, t: &Targets, prices: &[f32], j: usize) -> f
 #[inline(always)]
 pub(crate) fn row_min_lower_bound(a: &Point3<f32>, t: &Targets, prices: &[f64]) -> f64 {
     let mut m = [f64::INFINITY; LANES];
-    let chunks = t
-        .x
-        .chunks_exact(LANES)
-        .zip(t.y.chunks_exact(LANES))
-        .zip(t.z.chunks_exact(LANES))
-        .zip(prices.chunks_exact(LANES));
+    let chunks =
+        t.x.chunks_exact(LANES)
+            .zip(t.y.chunks_exact(LANES))
+            .zip(t.z.chunks_exact(LANES))
+            .zip(prices.chunks_exact(LANES));
     for (((x, y), z), p) in chunks {
         for l in 0..LANES {
             let v = f64::from(cost_f32(a, x[l], y[l], z[l])) * COST_SHRINK + p[l];
             m[l] = if v < m[l] { v } else { m[l] };
         }
     }
-    let min = m.iter().fold(f64::INFINITY, |acc, &v| if v < acc { v } else { acc });
+    let min = m
+        .iter()
+        .fold(f64::INFINITY, |acc, &v| if v < acc { v } else { acc });
     min - COST_UNDERFLOW_M
 }
 
@@ -342,4 +352,3 @@ fn cost_f32(a: &Point3<f32>, x: f32, y: f32, z: f32) -> f32 {
     let dz = a.z - z;
     (dx * dx + dy * dy + dz * dz).sqrt()
 }
-
