@@ -7,7 +7,9 @@
 //!
 //! Units: metres. Inputs are `&[Point3<f32>]`; results are f64. Every entry
 //! point validates its clouds (non-empty, finite, equal sizes where EMD needs
-//! them) and returns [`MetricsError`] instead of a NaN. Modules:
+//! them) and returns [`MetricsError`] instead of a NaN. Everything runs on the
+//! CPU, one thread per call; hot loops use AVX-512 or AVX2 when the CPU has
+//! them, chosen at run time, with identical results on every path. Modules:
 //! - [`chamfer`]: CD-L2 (TransSC/MSN: sum of mean squared distances) and CD-L1
 //!   (PCN/PoinTr: average of mean distances), gradients.
 //! - [`fscore`](mod@fscore): F-score at a distance threshold.

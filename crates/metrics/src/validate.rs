@@ -15,6 +15,13 @@ pub(crate) fn cloud(points: &[Point3<f32>], argument: &'static str) -> Result<()
     if points.is_empty() {
         return Err(MetricsError::EmptyCloud { argument });
     }
+    if points.len() > u32::MAX as usize {
+        // Indices (assignments, nearest neighbours) are u32.
+        return Err(MetricsError::invalid(
+            argument,
+            format!("{} points; at most 2^32 - 1 are supported", points.len()),
+        ));
+    }
     let usable = |c: &f32| c.abs() <= MAX_COORDINATE_M;
     match points.iter().position(|p| !p.coords.iter().all(usable)) {
         Some(index) => Err(MetricsError::NonFinite { argument, index }),

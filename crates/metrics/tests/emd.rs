@@ -230,6 +230,11 @@ fn emd_rejects_bad_input() {
             })
         ));
     }
+    let big = cube(10_001, 5);
+    assert!(matches!(
+        exact_emd(&big, &big),
+        Err(MetricsError::InvalidParameter { .. })
+    ));
     // Finer than f32 resolves at this scale (joint extent ≈ 3.5 m): refused at solve.
     let err = AuctionEmd::new(1e-7)
         .unwrap()

@@ -28,7 +28,7 @@
 //!
 //! Persons are queued, and objects laid out, in a spatial order that depends
 //! only on the coordinates, so permuting either cloud permutes the assignment
-//! and changes nothing else.
+//! and changes nothing else (up to swaps among identical points).
 
 use std::collections::VecDeque;
 
@@ -241,10 +241,11 @@ impl<'a> Auction<'a> {
         // Until its first scan, a person's candidates are the objects of its
         // nearest chunk, where that scan starts.
         let mut bounds = vec![0.0; objects.chunk_slots()];
+        let floors = vec![0.0; objects.chunk_slots()];
         let candidates = persons
             .iter()
             .map(|p| {
-                let c = targets::nearest_chunk(p, objects, &mut bounds);
+                let c = targets::nearest_chunk(p, objects, &floors, &mut bounds);
                 std::array::from_fn(|l| {
                     let j = c * LANES + l;
                     (if j < n { j } else { c * LANES }) as u32
@@ -257,7 +258,7 @@ impl<'a> Auction<'a> {
             person_order,
             objects,
             prices: vec![0.0; objects.padded()],
-            floors: vec![0.0; objects.chunk_slots()],
+            floors,
             person_object: vec![UNASSIGNED; n],
             object_owner: vec![UNASSIGNED; n],
             candidates,

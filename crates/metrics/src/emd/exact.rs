@@ -11,11 +11,25 @@ use crate::chamfer::squared_distance_f64;
 use crate::error::{MetricsError, Result};
 use crate::validate;
 
-/// The optimal bijection of `a` onto `b` (equal sizes) under the mean
-/// unsquared distance. `gap_bound` and `epsilon` are 0, `bids` 0, `phases` 0.
+/// Largest cloud [`exact_emd`] accepts: its f64 cost matrix then takes
+/// 800 MB, and the O(n³) solve minutes.
+pub const EXACT_EMD_MAX_POINTS: usize = 10_000;
+
+/// The optimal bijection of `a` onto `b` (equal sizes, at most
+/// [`EXACT_EMD_MAX_POINTS`]) under the mean unsquared distance. `gap_bound`
+/// and `epsilon` are 0, `bids` 0, `phases` 0.
 pub fn exact_emd(a: &[Point3<f32>], b: &[Point3<f32>]) -> Result<EmdSolution> {
     validate::equal_pair(a, "a", b, "b")?;
     let n = a.len();
+    if n > EXACT_EMD_MAX_POINTS {
+        return Err(MetricsError::invalid(
+            "a, b",
+            format!(
+                "{n} points; exact_emd takes at most {EXACT_EMD_MAX_POINTS} \
+                 (n² memory, n³ time): use AuctionEmd"
+            ),
+        ));
+    }
     let mut costs = Vec::with_capacity(n * n);
     for p in a {
         costs.extend(b.iter().map(|q| squared_distance_f64(p, q).sqrt()));

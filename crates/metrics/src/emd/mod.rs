@@ -23,7 +23,7 @@ use nalgebra::Point3;
 use crate::error::Result;
 use crate::validate;
 
-pub use exact::exact_emd;
+pub use exact::{EXACT_EMD_MAX_POINTS, exact_emd};
 pub use gradient::{emd_gradient, emd_squared_gradient};
 
 /// An EMD matching and what is known about its optimality.

@@ -266,10 +266,15 @@ fn min_lanes(mut v: [f32; LANES]) -> f32 {
     v[0]
 }
 
-/// The chunk nearest to `a` (by bounding box); `bounds` is scratch.
-pub(crate) fn nearest_chunk(a: &Point3<f32>, t: &Targets, bounds: &mut [f32]) -> usize {
-    let floors = vec![0.0; t.chunk_slots()];
-    chunk_lower_bounds(a, t, &floors, bounds);
+/// The chunk with the lowest bound for `a` (with zero `floors`, the nearest by
+/// bounding box); `bounds` is scratch.
+pub(crate) fn nearest_chunk(
+    a: &Point3<f32>,
+    t: &Targets,
+    floors: &[f32],
+    bounds: &mut [f32],
+) -> usize {
+    chunk_lower_bounds(a, t, floors, bounds);
     let chunks = t.padded() / LANES;
     let mut nearest = 0;
     for (c, &b) in bounds[..chunks].iter().enumerate() {
