@@ -29,7 +29,7 @@ pub struct MetricsArgs {
     json: bool,
     /// Auction accuracy ε in metres: the EMD printed exceeds the exact optimum by at
     /// most ε (the measured bound, usually far smaller, is emd_exact_gap_bound).
-    #[arg(long, default_value_t = AuctionEmd::default().epsilon)]
+    #[arg(long, default_value_t = AuctionEmd::DEFAULT_EPSILON_M)]
     epsilon: f32,
     /// Resample both clouds to this many points first (farthest point sampling when a
     /// cloud has more, seeded replication when fewer), as the paper does; needed for
