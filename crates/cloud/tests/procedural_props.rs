@@ -2,6 +2,8 @@
 //! checked against independent references: edge counts and Euler
 //! characteristics, analytic volumes, brute-force ray casting, analytic normals.
 
+mod common;
+
 use std::collections::{HashMap, HashSet};
 use std::f64::consts::PI;
 
@@ -577,28 +579,9 @@ fn noisy_views_are_seeded_and_noise_is_axial_with_the_asked_spread() {
     assert!((std / sigma as f64 - 1.0).abs() < 0.05, "{std}");
 }
 
-/// The folder of real third-party files, or `None` (after saying so) when it is
-/// absent outside CI.
-fn shared_data_dir() -> Option<std::path::PathBuf> {
-    let dir = std::env::var_os("TRANSSC_SHARED_DATA")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data").into());
-    if dir.is_dir() {
-        Some(dir)
-    } else if std::env::var_os("CI").is_some() {
-        panic!(
-            "shared data folder {} is missing but CI is set",
-            dir.display()
-        );
-    } else {
-        eprintln!("skipping: shared data folder {} not found", dir.display());
-        None
-    }
-}
-
 #[test]
 fn a_real_ycb_scan_renders_to_its_first_surface() {
-    let Some(data) = shared_data_dir() else {
+    let Some(data) = common::shared_data_dir() else {
         return;
     };
     let path = data.join("ycb/006_mustard_bottle/textured.obj");

@@ -10,23 +10,7 @@ use cloud::io::ply::{PlyEncoding, read_ply};
 use cloud::io::{read_point_cloud, read_triangle_mesh};
 use cloud::{CloudError, Location, TriangleMesh};
 
-/// The shared data root, or `None` (after saying so) when it is absent and
-/// `CI` is not set.
-fn data_root() -> Option<PathBuf> {
-    let root = std::env::var_os("TRANSSC_SHARED_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"))
-        });
-    if root.join("formats").is_dir() {
-        return Some(root);
-    }
-    if std::env::var_os("CI").is_some() {
-        panic!("shared data not found at {} (CI is set)", root.display());
-    }
-    eprintln!("skipping: shared data not found at {}", root.display());
-    None
-}
+mod common;
 
 fn files_in(dir: &Path, ext: &str) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -53,7 +37,9 @@ fn fan_triangles(path: &Path) -> usize {
 
 #[test]
 fn every_ply_file_parses_except_the_truncated_one() {
-    let Some(root) = data_root() else { return };
+    let Some(root) = common::shared_data_dir() else {
+        return;
+    };
     let files = files_in(&root.join("formats/ply"), "ply");
     assert_eq!(files.len(), 24, "expected the 24 PLY files of SOURCES.md");
     for path in files {
@@ -78,7 +64,9 @@ fn every_ply_file_parses_except_the_truncated_one() {
 
 #[test]
 fn ply_counts_match_sources() {
-    let Some(root) = data_root() else { return };
+    let Some(root) = common::shared_data_dir() else {
+        return;
+    };
     let dir = root.join("formats/ply");
     // (file, vertices, face-element count, has normals, has colours)
     let table: &[(&str, usize, usize, bool, bool)] = &[
@@ -135,7 +123,9 @@ fn ply_counts_match_sources() {
 
 #[test]
 fn ply_encodings_and_headers_are_recognised() {
-    let Some(root) = data_root() else { return };
+    let Some(root) = common::shared_data_dir() else {
+        return;
+    };
     let dir = root.join("formats/ply");
     let enc = |n: &str| read_ply(&dir.join(n)).unwrap().encoding;
     assert_eq!(enc("trimesh_bunny.ply"), PlyEncoding::Ascii);
@@ -176,7 +166,9 @@ fn ply_encodings_and_headers_are_recognised() {
 
 #[test]
 fn ply_ascii_syntax_cases_give_the_written_values() {
-    let Some(root) = data_root() else { return };
+    let Some(root) = common::shared_data_dir() else {
+        return;
+    };
     let dir = root.join("formats/ply");
     let column = |file: &str, element: &str, name: &str| -> Vec<f64> {
         let data = read_ply(&dir.join(file)).unwrap();
@@ -216,7 +208,9 @@ fn ply_ascii_syntax_cases_give_the_written_values() {
 
 #[test]
 fn ply_twins_in_different_encodings_agree() {
-    let Some(root) = data_root() else { return };
+    let Some(root) = common::shared_data_dir() else {
+        return;
+    };
     let dir = root.join("formats/ply");
     let ascii = read_ply(&dir.join("plyrs_house_2_ok_ascii.ply")).unwrap();
     let binary = read_ply(&dir.join("plyrs_house_2_ok_little_endian.ply")).unwrap();
@@ -232,7 +226,9 @@ fn ply_twins_in_different_encodings_agree() {
 
 #[test]
 fn pcd_counts_and_headers_match_sources() {
-    let Some(root) = data_root() else { return };
+    let Some(root) = common::shared_data_dir() else {
+        return;
+    };
     let dir = root.join("formats/pcd");
     // (file, points, data, normals, colours)
     let table: &[(&str, usize, PcdData, bool, bool)] = &[
@@ -297,7 +293,9 @@ fn pcd_counts_and_headers_match_sources() {
 
 #[test]
 fn pcd_values_agree_across_files_and_with_the_text() {
-    let Some(root) = data_root() else { return };
+    let Some(root) = common::shared_data_dir() else {
+        return;
+    };
     let dir = root.join("formats/pcd");
     // The same scan stored compressed without and with colour.
     let milk = read_point_cloud(&dir.join("milk.pcd")).unwrap();
@@ -324,7 +322,9 @@ fn pcd_values_agree_across_files_and_with_the_text() {
 
 #[test]
 fn organized_pcd_with_nan_keeps_raw_points_and_drops_them_on_read() {
-    let Some(root) = data_root() else { return };
+    let Some(root) = common::shared_data_dir() else {
+        return;
+    };
     let path = root.join("formats/pcd/table_scene_mug_stereo_textured.pcd");
     let file = read_pcd(&path).unwrap();
     assert_eq!((file.header.width, file.header.height), (640, 480));
@@ -348,7 +348,9 @@ fn organized_pcd_with_nan_keeps_raw_points_and_drops_them_on_read() {
 
 #[test]
 fn rgba_only_pcd_is_unsupported_naming_the_missing_fields() {
-    let Some(root) = data_root() else { return };
+    let Some(root) = common::shared_data_dir() else {
+        return;
+    };
     let path = root.join("formats/pcd/stereo_left.pcd");
     match read_point_cloud(&path) {
         Err(CloudError::Unsupported { path: p, message }) => {
@@ -399,7 +401,9 @@ fn check_extent_in_metres(mesh: &TriangleMesh, name: &str) {
 
 #[test]
 fn ycb_meshes_read_with_the_counts_in_their_text() {
-    let Some(root) = data_root() else { return };
+    let Some(root) = common::shared_data_dir() else {
+        return;
+    };
     let mut objects = 0;
     for entry in std::fs::read_dir(root.join("ycb")).unwrap() {
         let dir = entry.unwrap().path();
@@ -441,7 +445,9 @@ fn ycb_meshes_read_with_the_counts_in_their_text() {
 
 #[test]
 fn grasp_and_gripper_meshes_read() {
-    let Some(root) = data_root() else { return };
+    let Some(root) = common::shared_data_dir() else {
+        return;
+    };
     let mug =
         root.join("formats/grasp/acronym/examples/meshes/Mug/10f6e09036350e92b3f21f1137c3c347.obj");
     let mesh = read_triangle_mesh(&mug).unwrap();
@@ -478,7 +484,9 @@ fn grasp_and_gripper_meshes_read() {
 
 #[test]
 fn ycb_video_model_points_read() {
-    let Some(root) = data_root() else { return };
+    let Some(root) = common::shared_data_dir() else {
+        return;
+    };
     let mut n = 0;
     for entry in std::fs::read_dir(root.join("formats/ycb_video/models")).unwrap() {
         let path = entry.unwrap().path().join("points.xyz");
