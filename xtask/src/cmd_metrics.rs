@@ -29,8 +29,10 @@ pub struct MetricsArgs {
     json: bool,
     /// Auction accuracy ε in metres: the EMD printed exceeds the exact optimum by at
     /// most ε (the measured bound, usually far smaller, is emd_exact_gap_bound).
-    #[arg(long, default_value_t = AuctionEmd::DEFAULT_EPSILON_M)]
-    epsilon: f32,
+    /// Default 1e-4 m, raised for very large clouds to the finest ε that f32
+    /// prices resolve (2^-18 of the largest point distance).
+    #[arg(long)]
+    epsilon: Option<f32>,
     /// Resample both clouds to this many points first (farthest point sampling when a
     /// cloud has more, seeded replication when fewer), as the paper does; needed for
     /// EMD when the files hold different counts.
@@ -86,7 +88,11 @@ pub fn run(args: MetricsArgs) -> anyhow::Result<()> {
             b.len()
         );
     }
-    let report = compute(&a, &b, args.epsilon, &args)?;
+    let solver = match args.epsilon {
+        Some(e) => AuctionEmd::new(e).context("--epsilon")?,
+        None => AuctionEmd::default_for(a.points(), b.points()).context("EMD")?,
+    };
+    let report = compute(&a, &b, &solver, &args)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -144,15 +150,12 @@ fn read(path: &std::path::Path) -> anyhow::Result<PointCloud> {
 fn compute(
     a: &PointCloud,
     b: &PointCloud,
-    epsilon: f32,
+    solver: &AuctionEmd,
     args: &MetricsArgs,
 ) -> anyhow::Result<MetricsReport> {
     let (pa, pb) = (a.points(), b.points());
     let cd = metrics::chamfer::chamfer_distance(pa, pb).context("Chamfer distance")?;
-    let emd = AuctionEmd::new(epsilon)
-        .context("--epsilon")?
-        .solve(pa, pb)
-        .context("EMD")?;
+    let emd = solver.solve(pa, pb).context("EMD")?;
     let f = metrics::fscore::fscore(pa, pb, 0.01).context("F-score")?;
     Ok(MetricsReport {
         n: a.len(),
@@ -161,7 +164,7 @@ fn compute(
         emd: emd.cost,
         emd_exact_gap_bound: emd.gap_bound,
         fscore_001: f.fscore,
-        epsilon,
+        epsilon: solver.epsilon(),
         a: args.a.display().to_string(),
         b: args.b.display().to_string(),
         units: Units {

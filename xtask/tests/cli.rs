@@ -196,3 +196,53 @@ fn unknown_object_lists_the_valid_ones() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("teapot") && err.contains("mug"), "{err}");
 }
+
+#[test]
+fn metrics_on_millimetre_scale_files_still_solves_with_a_coarser_epsilon() {
+    // Users feed files in millimetres; f32 prices cannot resolve 1e-4 at a
+    // 300-unit scale, so the default epsilon rises and says so in the JSON.
+    let dir = tempfile::tempdir().unwrap();
+    let big = |off: f32| {
+        PointCloud::new(
+            cube_cloud(200, 0.0)
+                .points()
+                .iter()
+                .map(|p| Point3::new(p.x * 3000.0 + off, p.y * 3000.0, p.z * 3000.0))
+                .collect(),
+        )
+    };
+    let pa = write(dir.path(), "a.ply", &big(0.0));
+    let pb = write(dir.path(), "b.ply", &big(5.0));
+    let out = xtask()
+        .args([
+            "metrics",
+            pa.to_str().unwrap(),
+            pb.to_str().unwrap(),
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let eps = v["epsilon"].as_f64().unwrap();
+    assert!(eps > 1e-4, "{eps}");
+    assert!(v["emd_exact_gap_bound"].as_f64().unwrap() <= eps);
+    assert!(v["emd"].as_f64().unwrap() <= 5.0 + eps, "{v}");
+    // An explicit epsilon below the floor is refused with the floor named.
+    let out = xtask()
+        .args([
+            "metrics",
+            pa.to_str().unwrap(),
+            pb.to_str().unwrap(),
+            "--epsilon",
+            "1e-6",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("use epsilon >="));
+}

@@ -46,7 +46,7 @@ const START_DIVISOR: f32 = 16.0;
 /// The finest ε a caller may ask for is `max_cost × 2⁻¹⁸`: f32 values `c + p`
 /// (up to a few `max_cost`) then round by under a sixteenth of ε, and price
 /// rises of ε still register.
-const RESOLUTION: f32 = 1.0 / (1u32 << 18) as f32;
+pub(crate) const RESOLUTION: f32 = 1.0 / (1u32 << 18) as f32;
 /// A phase finer than the requested ε (run only if rounding left the proven
 /// gap above ε) may go down to `max_cost × 2⁻²⁰`.
 const RESCUE_RESOLUTION: f32 = 1.0 / (1u32 << 20) as f32;
@@ -140,7 +140,7 @@ fn too_fine(epsilon: f32, floor: f32) -> MetricsError {
         format!(
             "{epsilon} m is too fine for f32 costs and prices at these clouds' scale; \
              use epsilon >= {floor:.3e} m (2^-18 of their joint bounding-box diagonal) \
-             or exact_emd"
+             or the exact solver (exact_emd)"
         ),
     )
 }

@@ -101,6 +101,22 @@ impl AuctionEmd {
         Ok(AuctionEmd { epsilon: epsilon_m })
     }
 
+    /// The default solver, with ε raised to [`AuctionEmd::finest_epsilon`] where
+    /// the clouds are so large (e.g. millimetre files read as metres) that f32
+    /// prices cannot resolve the default. The solution's `epsilon` and
+    /// `gap_bound` say what was achieved.
+    pub fn default_for(a: &[Point3<f32>], b: &[Point3<f32>]) -> Result<Self> {
+        Self::new(Self::DEFAULT_EPSILON_M.max(Self::finest_epsilon(a, b)?))
+    }
+
+    /// The finest ε that [`AuctionEmd::solve`] accepts for these clouds, metres:
+    /// 2⁻¹⁸ of the largest distance between their points, below which f32 costs
+    /// and prices can no longer register a price rise of ε.
+    pub fn finest_epsilon(a: &[Point3<f32>], b: &[Point3<f32>]) -> Result<f32> {
+        validate::equal_pair(a, "a", b, "b")?;
+        Ok(targets::max_distance(a, b) as f32 * auction::RESOLUTION)
+    }
+
     /// The accuracy bound, metres.
     pub fn epsilon(&self) -> f32 {
         self.epsilon
