@@ -1,1 +1,81 @@
-//! The transsc-rs network engine (being written).
+//! The network engine of transsc-rs: layers with explicit forward and backward passes over
+//! plain `f32` buffers, a parameter store, initialisers and the Adam optimiser, in the manner of
+//! llm.c's `train_gpt2.c`.
+//!
+//! What it is for: training and running the completion networks on a CPU. Each layer is a pair
+//! of functions, `*_forward`, which writes its output and whatever the backward pass needs, and
+//! `*_backward`, which takes the upstream gradient and **adds** into the gradients of its inputs
+//! and parameters (so fan-out and residual branches need no extra code; zero gradient buffers,
+//! and call [`ParamStore::zero_grad`], before each backward pass). Shapes are explicit
+//! arguments and every buffer length is checked against them: a mismatch is an
+//! [`NnError::Shape`], never a panic. Thin layer structs ([`Linear`], [`BatchNorm1d`],
+//! [`LayerNorm`], [`MultiHeadAttention`], ...) register their parameters in a [`ParamStore`]
+//! under PyTorch's names and shapes and call those functions.
+//!
+//! What it is not for: point-cloud I/O and geometry (`transsc-cloud`), datasets, metrics and
+//! losses (`transsc-metrics`), and the completion models themselves, which are assembled from
+//! these layers in the `completion` crate.
+//!
+//! Conventions:
+//! - Activations are row-major. A batch of point clouds is `[batch, points, channels]` with
+//!   channels contiguous, so a point-wise layer (PyTorch's `Conv1d` with kernel 1, or `Linear`)
+//!   over all `batch·points` points is one matrix product `[rows, c_in] × [c_in, c_out]`; the
+//!   functions that do not care about clouds just take `rows = batch·points`.
+//! - Weights use PyTorch's layout: a linear/1×1-conv weight is `[c_out, c_in]`.
+//! - Parallelism is a [`Par`] argument: `Par::Seq`, or `Par::rayon(n)` for faer's products and
+//!   the current rayon pool for the crate's own loops. Results are bit-identical for the same
+//!   inputs and thread count (the crate's own loops are identical for any thread count).
+//! - Nothing here knows about units; coordinates fed to the first layer are whatever the caller
+//!   uses (metres in transsc-rs).
+
+mod activation;
+mod adam;
+pub mod attention;
+mod batch_norm;
+mod combine;
+mod error;
+pub mod gemm;
+mod init;
+mod layer_norm;
+mod linear;
+mod linear_concat;
+mod mha;
+mod par;
+mod params;
+mod simd;
+
+pub use activation::{
+    apply_mask, dropout_backward, dropout_forward, relu_backward, relu_forward, tanh_backward,
+    tanh_forward,
+};
+pub use adam::{Adam, AdamConfig};
+pub use attention::{AttentionShape, AttentionStats, attention_backward, attention_forward};
+pub use batch_norm::{
+    BatchNorm1d, BatchNormCache, BatchNormConfig, BatchNormTensors, batch_norm_backward,
+    batch_norm_forward,
+};
+pub use combine::{
+    add_backward, add_forward, broadcast_concat_backward, broadcast_concat_forward,
+    broadcast_points_backward, broadcast_points_forward, concat_backward, concat_forward,
+    max_pool_points_backward, max_pool_points_forward,
+};
+pub use error::{NnError, Result};
+pub use faer::Par;
+pub use init::{FanMode, Init, Nonlinearity, fans};
+pub use layer_norm::{LayerNorm, LayerNormCache, layer_norm_backward, layer_norm_forward};
+pub use linear::{Linear, linear_backward, linear_forward};
+pub use linear_concat::{
+    BroadcastConcatLinear, ConcatShape, broadcast_concat_linear_backward,
+    broadcast_concat_linear_forward,
+};
+pub use mha::{DEFAULT_QUERY_CHUNK, MhaCache, MultiHeadAttention};
+pub use params::{Buffer, Entry, Param, ParamStore, StoreParts, disjoint_mut};
+
+/// Training or evaluation behaviour of BatchNorm and dropout.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Batch statistics (and running-statistics updates); random dropout masks.
+    Train,
+    /// Running statistics; dropout is the identity.
+    Eval,
+}

@@ -1,0 +1,115 @@
+//! Element-wise layers: ReLU, tanh and dropout. Backward passes read the forward *output*
+//! (ReLU's mask is `out > 0`, tanh's derivative is `1 − out²`), so the input need not be kept.
+
+use crate::Mode;
+use crate::error::{NnError, Result, check_len};
+use crate::par::chunks_mut;
+use faer::Par;
+use rand::Rng;
+
+/// Elements per parallel chunk of element-wise loops.
+const CHUNK: usize = 1 << 15;
+
+fn same_len(op: &'static str, names: [&'static str; 2], a: usize, b: usize) -> Result<()> {
+    check_len(op, names[1], b, a, || format!("[{a}] like `{}`", names[0]))
+}
+
+/// `out = max(inp, 0)`.
+pub fn relu_forward(out: &mut [f32], inp: &[f32], par: Par) -> Result<()> {
+    same_len("relu_forward", ["inp", "out"], inp.len(), out.len())?;
+    chunks_mut(par, out, CHUNK, |i, oc| {
+        for (o, &x) in oc.iter_mut().zip(&inp[i * CHUNK..]) {
+            *o = if x > 0.0 { x } else { 0.0 };
+        }
+    });
+    Ok(())
+}
+
+/// `dinp += dout` where `out > 0` (PyTorch's convention: the derivative at 0 is 0).
+pub fn relu_backward(dinp: &mut [f32], dout: &[f32], out: &[f32], par: Par) -> Result<()> {
+    same_len("relu_backward", ["out", "dout"], out.len(), dout.len())?;
+    same_len("relu_backward", ["out", "dinp"], out.len(), dinp.len())?;
+    chunks_mut(par, dinp, CHUNK, |i, dc| {
+        let s = i * CHUNK;
+        for ((d, &g), &y) in dc.iter_mut().zip(&dout[s..]).zip(&out[s..]) {
+            *d += if y > 0.0 { g } else { 0.0 };
+        }
+    });
+    Ok(())
+}
+
+/// `out = tanh(inp)`.
+pub fn tanh_forward(out: &mut [f32], inp: &[f32], par: Par) -> Result<()> {
+    same_len("tanh_forward", ["inp", "out"], inp.len(), out.len())?;
+    chunks_mut(par, out, CHUNK, |i, oc| {
+        for (o, &x) in oc.iter_mut().zip(&inp[i * CHUNK..]) {
+            *o = x.tanh();
+        }
+    });
+    Ok(())
+}
+
+/// `dinp += dout · (1 − out²)`.
+pub fn tanh_backward(dinp: &mut [f32], dout: &[f32], out: &[f32], par: Par) -> Result<()> {
+    same_len("tanh_backward", ["out", "dout"], out.len(), dout.len())?;
+    same_len("tanh_backward", ["out", "dinp"], out.len(), dinp.len())?;
+    chunks_mut(par, dinp, CHUNK, |i, dc| {
+        let s = i * CHUNK;
+        for ((d, &g), &y) in dc.iter_mut().zip(&dout[s..]).zip(&out[s..]) {
+            *d += g * (1.0 - y * y);
+        }
+    });
+    Ok(())
+}
+
+/// Inverted dropout: in training mode each element is zeroed with probability `p` and the
+/// survivors scaled by `1/(1 − p)`, so evaluation mode is the identity. `mask` receives the
+/// factor (0 or `1/(1 − p)`) applied to each element; it is drawn from `rng` in element order,
+/// so the same seed gives the same mask whatever the thread count.
+pub fn dropout_forward(
+    out: &mut [f32],
+    mask: &mut Vec<f32>,
+    inp: &[f32],
+    p: f32,
+    mode: Mode,
+    rng: &mut impl Rng,
+) -> Result<()> {
+    let op = "dropout_forward";
+    same_len(op, ["inp", "out"], inp.len(), out.len())?;
+    if !(0.0..1.0).contains(&p) {
+        return Err(NnError::InvalidParameter {
+            op,
+            name: "p",
+            message: format!("dropout probability must be in [0, 1), got {p}"),
+        });
+    }
+    mask.clear();
+    if mode == Mode::Eval || p == 0.0 {
+        mask.resize(inp.len(), 1.0);
+        out.copy_from_slice(inp);
+        return Ok(());
+    }
+    let keep = 1.0 / (1.0 - p);
+    mask.extend((0..inp.len()).map(|_| if rng.random::<f32>() < p { 0.0 } else { keep }));
+    apply_mask(out, inp, mask)
+}
+
+/// Applies a given mask: `out = inp ∘ mask` (the forward pass with a fixed mask).
+pub fn apply_mask(out: &mut [f32], inp: &[f32], mask: &[f32]) -> Result<()> {
+    same_len("apply_mask", ["inp", "out"], inp.len(), out.len())?;
+    same_len("apply_mask", ["inp", "mask"], inp.len(), mask.len())?;
+    for ((o, &x), &m) in out.iter_mut().zip(inp).zip(mask) {
+        *o = x * m;
+    }
+    Ok(())
+}
+
+/// `dinp += dout ∘ mask`.
+pub fn dropout_backward(dinp: &mut [f32], dout: &[f32], mask: &[f32]) -> Result<()> {
+    same_len("dropout_backward", ["mask", "dout"], mask.len(), dout.len())?;
+    same_len("dropout_backward", ["mask", "dinp"], mask.len(), dinp.len())?;
+    for ((d, &g), &m) in dinp.iter_mut().zip(dout).zip(mask) {
+        *d += g * m;
+    }
+    Ok(())
+}

@@ -1,0 +1,349 @@
+//! Scaled dot-product attention over head-major buffers, memory-aware.
+//!
+//! Buffers are `[batch·heads, points, d_head]` (each (cloud, head) pair contiguous). Each pair is
+//! one parallel task, and within it queries are processed `query_chunk` rows at a time, so the
+//! scratch is `query_chunk × points` per thread instead of the full `points × points` score
+//! matrix, and nothing of size `points²` is stored: the forward pass keeps each query row's
+//! score maximum and the reciprocal of its exponential sum, and the backward pass recomputes the
+//! probabilities from them — bit-identical to the forward ones, since the same products and the
+//! same element-wise kernel run again.
+
+use crate::error::{NnError, Result, check_len, check_nonzero};
+use crate::gemm::{Op, gemm};
+use crate::par::chunks3_mut;
+use crate::simd::{softmax_rows, softmax_rows_backward, softmax_rows_recompute};
+use faer::Par;
+
+/// Per-query softmax statistics kept by [`attention_forward`], `[batch·heads, points]` each.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AttentionStats {
+    /// Maximum scaled score of each query row.
+    pub row_max: Vec<f32>,
+    /// `1 / Σ_j exp(s_ij − max_i)` of each query row.
+    pub row_inv_sum: Vec<f32>,
+}
+
+/// Shape of an attention call.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AttentionShape {
+    /// Independent (cloud, head) pairs.
+    pub batch_heads: usize,
+    /// Points per cloud (queries = keys = values).
+    pub points: usize,
+    /// Channels per head.
+    pub d_head: usize,
+    /// Query rows processed at once (memory: `query_chunk · points` floats per thread).
+    pub query_chunk: usize,
+}
+
+impl AttentionShape {
+    fn check(&self, op: &'static str, bufs: &[(&'static str, usize)]) -> Result<()> {
+        check_nonzero(op, "points", self.points)?;
+        check_nonzero(op, "d_head", self.d_head)?;
+        check_nonzero(op, "query_chunk", self.query_chunk)?;
+        let len = self.batch_heads * self.points * self.d_head;
+        for &(name, got) in bufs {
+            check_len(op, name, got, len, || format!("{self:?}"))?;
+        }
+        Ok(())
+    }
+
+    fn scale(&self) -> f32 {
+        1.0 / (self.d_head as f32).sqrt()
+    }
+}
+
+/// `o = softmax(q·kᵀ/√d_head)·v` for every (cloud, head) pair; fills `stats`.
+pub fn attention_forward(
+    o: &mut [f32],
+    stats: &mut AttentionStats,
+    q: &[f32],
+    k: &[f32],
+    v: &[f32],
+    shape: AttentionShape,
+    par: Par,
+) -> Result<()> {
+    shape.check(
+        "attention_forward",
+        &[
+            ("o", o.len()),
+            ("q", q.len()),
+            ("k", k.len()),
+            ("v", v.len()),
+        ],
+    )?;
+    let AttentionShape {
+        batch_heads,
+        points: n,
+        d_head: dh,
+        query_chunk,
+    } = shape;
+    let chunk = query_chunk.min(n);
+    let scale = shape.scale();
+    stats.row_max.resize(batch_heads * n, 0.0);
+    stats.row_inv_sum.resize(batch_heads * n, 0.0);
+    let result = std::sync::Mutex::new(Ok(()));
+    chunks3_mut(
+        par,
+        o,
+        n * dh,
+        &mut stats.row_max,
+        n,
+        &mut stats.row_inv_sum,
+        n,
+        |t, o_t, rm_t, ri_t| {
+            let base = t * n * dh;
+            let (q_t, k_t, v_t) = (
+                &q[base..base + n * dh],
+                &k[base..base + n * dh],
+                &v[base..base + n * dh],
+            );
+            let mut s = vec![0.0f32; chunk * n];
+            let mut run = || -> Result<()> {
+                for i0 in (0..n).step_by(chunk) {
+                    let rows = chunk.min(n - i0);
+                    let s = &mut s[..rows * n];
+                    let q_c = &q_t[i0 * dh..(i0 + rows) * dh];
+                    gemm(
+                        s,
+                        q_c,
+                        Op::N,
+                        k_t,
+                        Op::T,
+                        (rows, n, dh),
+                        scale,
+                        false,
+                        Par::Seq,
+                    )?;
+                    softmax_rows(s, n, &mut rm_t[i0..i0 + rows], &mut ri_t[i0..i0 + rows]);
+                    let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
+                    gemm(
+                        o_c,
+                        s,
+                        Op::N,
+                        v_t,
+                        Op::N,
+                        (rows, dh, n),
+                        1.0,
+                        false,
+                        Par::Seq,
+                    )?;
+                }
+                Ok(())
+            };
+            record(&result, run());
+        },
+    );
+    take(result)
+}
+
+/// Keeps the first error a parallel task reports.
+fn record(slot: &std::sync::Mutex<Result<()>>, r: Result<()>) {
+    if let Err(e) = r
+        && let Ok(mut g) = slot.lock()
+        && g.is_ok()
+    {
+        *g = Err(e);
+    }
+}
+
+fn take(slot: std::sync::Mutex<Result<()>>) -> Result<()> {
+    slot.into_inner().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Gradients of [`attention_forward`]: adds into `dq`, `dk` and `dv` given `d_o` and the
+/// forward pass's inputs, output and statistics.
+#[allow(clippy::too_many_arguments)]
+pub fn attention_backward(
+    dq: &mut [f32],
+    dk: &mut [f32],
+    dv: &mut [f32],
+    d_o: &[f32],
+    q: &[f32],
+    k: &[f32],
+    v: &[f32],
+    o: &[f32],
+    stats: &AttentionStats,
+    shape: AttentionShape,
+    par: Par,
+) -> Result<()> {
+    let op = "attention_backward";
+    shape.check(
+        op,
+        &[
+            ("dq", dq.len()),
+            ("dk", dk.len()),
+            ("dv", dv.len()),
+            ("d_o", d_o.len()),
+            ("q", q.len()),
+            ("k", k.len()),
+            ("v", v.len()),
+            ("o", o.len()),
+        ],
+    )?;
+    let AttentionShape {
+        batch_heads,
+        points: n,
+        d_head: dh,
+        query_chunk,
+    } = shape;
+    for (name, len) in [
+        ("stats.row_max", stats.row_max.len()),
+        ("stats.row_inv_sum", stats.row_inv_sum.len()),
+    ] {
+        if len != batch_heads * n {
+            return Err(NnError::Shape {
+                op,
+                buffer: name,
+                expected: batch_heads * n,
+                got: len,
+                shape: format!("{shape:?}"),
+            });
+        }
+    }
+    let chunk = query_chunk.min(n);
+    let scale = shape.scale();
+    let result = std::sync::Mutex::new(Ok(()));
+    let task = |t: usize, dq_t: &mut [f32], dk_t: &mut [f32], dv_t: &mut [f32]| {
+        let base = t * n * dh;
+        let span = base..base + n * dh;
+        let (q_t, k_t, v_t) = (&q[span.clone()], &k[span.clone()], &v[span.clone()]);
+        let (o_t, do_t) = (&o[span.clone()], &d_o[span]);
+        let rm = &stats.row_max[t * n..(t + 1) * n];
+        let ri = &stats.row_inv_sum[t * n..(t + 1) * n];
+        let mut p = vec![0.0f32; chunk * n];
+        let mut dp = vec![0.0f32; chunk * n];
+        let mut delta = vec![0.0f32; chunk];
+        let mut run = || -> Result<()> {
+            for i0 in (0..n).step_by(chunk) {
+                let rows = chunk.min(n - i0);
+                let (p, dp, delta) = (&mut p[..rows * n], &mut dp[..rows * n], &mut delta[..rows]);
+                let rs = i0 * dh..(i0 + rows) * dh;
+                let (q_c, do_c) = (&q_t[rs.clone()], &do_t[rs.clone()]);
+                // δ_i = Σ_j P_ij dP_ij = dO_i · O_i.
+                for (r, d) in delta.iter_mut().enumerate() {
+                    let a = &do_c[r * dh..(r + 1) * dh];
+                    let b = &o_t[(i0 + r) * dh..(i0 + r + 1) * dh];
+                    *d = a.iter().zip(b).map(|(x, y)| x * y).sum();
+                }
+                gemm(
+                    p,
+                    q_c,
+                    Op::N,
+                    k_t,
+                    Op::T,
+                    (rows, n, dh),
+                    scale,
+                    false,
+                    Par::Seq,
+                )?;
+                softmax_rows_recompute(p, n, &rm[i0..i0 + rows], &ri[i0..i0 + rows]);
+                gemm(
+                    dv_t,
+                    p,
+                    Op::T,
+                    do_c,
+                    Op::N,
+                    (n, dh, rows),
+                    1.0,
+                    true,
+                    Par::Seq,
+                )?;
+                gemm(
+                    dp,
+                    do_c,
+                    Op::N,
+                    v_t,
+                    Op::T,
+                    (rows, n, dh),
+                    1.0,
+                    false,
+                    Par::Seq,
+                )?;
+                softmax_rows_backward(dp, p, n, delta);
+                let dq_c = &mut dq_t[rs];
+                gemm(
+                    dq_c,
+                    dp,
+                    Op::N,
+                    k_t,
+                    Op::N,
+                    (rows, dh, n),
+                    scale,
+                    true,
+                    Par::Seq,
+                )?;
+                gemm(
+                    dk_t,
+                    dp,
+                    Op::T,
+                    q_c,
+                    Op::N,
+                    (n, dh, rows),
+                    scale,
+                    true,
+                    Par::Seq,
+                )?;
+            }
+            Ok(())
+        };
+        record(&result, run());
+    };
+    chunks3_mut(par, dq, n * dh, dk, n * dh, dv, n * dh, task);
+    take(result)
+}
+
+/// Copies `[batch·points, ld]` token-major columns `col0 + h·d_head ..` into head-major
+/// `[batch, heads, points, d_head]` (`col0` picks Q, K or V out of a fused projection).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn split_heads(
+    dst: &mut [f32],
+    src: &[f32],
+    ld: usize,
+    col0: usize,
+    heads: usize,
+    points: usize,
+    dh: usize,
+    par: Par,
+) {
+    let per_batch = heads * points * dh;
+    if per_batch == 0 {
+        return;
+    }
+    crate::par::chunks_mut(par, dst, per_batch, |b, d_b| {
+        for h in 0..heads {
+            for n in 0..points {
+                let s = (b * points + n) * ld + col0 + h * dh;
+                let d = (h * points + n) * dh;
+                d_b[d..d + dh].copy_from_slice(&src[s..s + dh]);
+            }
+        }
+    });
+}
+
+/// The inverse of [`split_heads`]: head-major `src` into columns `col0 + h·d_head ..` of the
+/// token-major `dst [batch·points, ld]` (other columns untouched).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn merge_heads(
+    dst: &mut [f32],
+    ld: usize,
+    col0: usize,
+    src: &[f32],
+    heads: usize,
+    points: usize,
+    dh: usize,
+    par: Par,
+) {
+    if points == 0 || ld == 0 {
+        return;
+    }
+    crate::par::chunks_mut(par, dst, points * ld, |b, d_b| {
+        for h in 0..heads {
+            for n in 0..points {
+                let s = ((b * heads + h) * points + n) * dh;
+                let d = n * ld + col0 + h * dh;
+                d_b[d..d + dh].copy_from_slice(&src[s..s + dh]);
+            }
+        }
+    });
+}

@@ -1,0 +1,345 @@
+//! A point-wise linear layer applied to `global[b] ⊕ local[b, n]` (the decoder's latent vector
+//! concatenated with each point's seed) without building the concatenation.
+//!
+//! With the weight split by columns as `[W_g | W_l]`, the layer is
+//! `out[b, n] = W_g·global[b] + W_l·local[b, n] + bias`: the `W_g` product is computed once per
+//! cloud instead of once per point, which for a 1024-wide latent and a 2-D seed removes almost
+//! all of the first decoder layer's work. Parameters are those of a [`crate::Linear`] with
+//! `c_in = cg + cl` (same names, same layout), so checkpoints do not care which is used.
+
+use crate::combine::sum_points;
+use crate::error::{Result, check_len, check_nonzero};
+use crate::gemm::{Op, Strided, gemm_strided};
+use crate::init::Init;
+use crate::linear::{Linear, add_column_sums};
+use crate::par::{chunks_mut, rows_per_chunk};
+use crate::params::{Param, ParamStore, disjoint_mut};
+use faer::Par;
+
+/// Sizes of a [`broadcast_concat_linear_forward`] call.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConcatShape {
+    /// Clouds.
+    pub batch: usize,
+    /// Points per cloud.
+    pub points: usize,
+    /// Channels of the per-cloud vector.
+    pub cg: usize,
+    /// Channels of the per-point features.
+    pub cl: usize,
+    /// Output channels.
+    pub c_out: usize,
+}
+
+impl ConcatShape {
+    fn check(&self, op: &'static str, bufs: &[(&'static str, usize, usize)]) -> Result<()> {
+        check_nonzero(op, "c_out", self.c_out)?;
+        check_nonzero(op, "cg + cl", self.cg + self.cl)?;
+        for &(name, got, want) in bufs {
+            check_len(op, name, got, want, || format!("{self:?}"))?;
+        }
+        Ok(())
+    }
+}
+
+/// `out [batch, points, c_out] = [global[b] ⊕ local[b, n]] · weightᵀ + bias` with
+/// `global [batch, cg]`, `local [batch, points, cl]`, `weight [c_out, cg + cl]`.
+pub fn broadcast_concat_linear_forward(
+    out: &mut [f32],
+    global: &[f32],
+    local: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    s: ConcatShape,
+    par: Par,
+) -> Result<()> {
+    let ConcatShape {
+        batch,
+        points,
+        cg,
+        cl,
+        c_out,
+    } = s;
+    let (rows, c_in) = (batch * points, cg + cl);
+    s.check(
+        "broadcast_concat_linear_forward",
+        &[
+            ("out", out.len(), rows * c_out),
+            ("global", global.len(), batch * cg),
+            ("local", local.len(), rows * cl),
+            ("weight", weight.len(), c_out * c_in),
+            ("bias", bias.map_or(c_out, <[f32]>::len), c_out),
+        ],
+    )?;
+    // Per-cloud part, bias included: g[b] = W_g·global[b] + bias.
+    let mut g = vec![0.0f32; batch * c_out];
+    if let Some(b) = bias {
+        for row in g.chunks_exact_mut(c_out) {
+            row.copy_from_slice(b);
+        }
+    }
+    gemm_strided(
+        Strided::new(&mut g, c_out),
+        Strided::new(global, cg),
+        Op::N,
+        Strided::new(weight, c_in),
+        Op::T,
+        (batch, c_out, cg),
+        1.0,
+        true,
+        par,
+    )?;
+    if points == 0 {
+        return Ok(());
+    }
+    // Per-point part, a short dot product per output: loop directly over a transposed W_l.
+    let mut wt = vec![0.0f32; cl * c_out];
+    for o in 0..c_out {
+        for i in 0..cl {
+            wt[i * c_out + o] = weight[o * c_in + cg + i];
+        }
+    }
+    let rpc = rows_per_chunk(c_out);
+    chunks_mut(par, out, rpc * c_out, |chunk, oc| {
+        let r0 = chunk * rpc;
+        for (k, orow) in oc.chunks_exact_mut(c_out).enumerate() {
+            let r = r0 + k;
+            let b = r / points;
+            orow.copy_from_slice(&g[b * c_out..(b + 1) * c_out]);
+            for (i, &x) in local[r * cl..(r + 1) * cl].iter().enumerate() {
+                for (o, &w) in orow.iter_mut().zip(&wt[i * c_out..(i + 1) * c_out]) {
+                    *o += x * w;
+                }
+            }
+        }
+    });
+    Ok(())
+}
+
+/// Backward of [`broadcast_concat_linear_forward`]: adds into `dweight`, `dbias`, and (when
+/// given) `dglobal [batch, cg]` and `dlocal [batch, points, cl]`.
+#[allow(clippy::too_many_arguments)]
+pub fn broadcast_concat_linear_backward(
+    dglobal: Option<&mut [f32]>,
+    dlocal: Option<&mut [f32]>,
+    dweight: &mut [f32],
+    dbias: Option<&mut [f32]>,
+    dout: &[f32],
+    global: &[f32],
+    local: &[f32],
+    weight: &[f32],
+    s: ConcatShape,
+    par: Par,
+) -> Result<()> {
+    let ConcatShape {
+        batch,
+        points,
+        cg,
+        cl,
+        c_out,
+    } = s;
+    let (rows, c_in) = (batch * points, cg + cl);
+    s.check(
+        "broadcast_concat_linear_backward",
+        &[
+            ("dout", dout.len(), rows * c_out),
+            ("global", global.len(), batch * cg),
+            ("local", local.len(), rows * cl),
+            ("weight", weight.len(), c_out * c_in),
+            ("dweight", dweight.len(), c_out * c_in),
+            ("dbias", dbias.as_ref().map_or(c_out, |d| d.len()), c_out),
+            (
+                "dglobal",
+                dglobal.as_ref().map_or(batch * cg, |d| d.len()),
+                batch * cg,
+            ),
+            (
+                "dlocal",
+                dlocal.as_ref().map_or(rows * cl, |d| d.len()),
+                rows * cl,
+            ),
+        ],
+    )?;
+    // Σ over each cloud's points of dout: the gradient reaching the per-cloud part.
+    let mut sum = vec![0.0f32; batch * c_out];
+    sum_points(&mut sum, dout, batch, points, c_out);
+    if let Some(db) = dbias {
+        add_column_sums(db, &sum, batch, c_out, par);
+    }
+    // dW_g += sumᵀ · global
+    gemm_strided(
+        Strided::new(&mut *dweight, c_in),
+        Strided::new(&sum, c_out),
+        Op::T,
+        Strided::new(global, cg),
+        Op::N,
+        (c_out, cg, batch),
+        1.0,
+        true,
+        par,
+    )?;
+    // dW_l += doutᵀ · local
+    gemm_strided(
+        Strided::new(&mut dweight[cg..], c_in),
+        Strided::new(dout, c_out),
+        Op::T,
+        Strided::new(local, cl),
+        Op::N,
+        (c_out, cl, rows),
+        1.0,
+        true,
+        par,
+    )?;
+    if let Some(dg) = dglobal {
+        gemm_strided(
+            Strided::new(dg, cg),
+            Strided::new(&sum, c_out),
+            Op::N,
+            Strided::new(weight, c_in),
+            Op::N,
+            (batch, cg, c_out),
+            1.0,
+            true,
+            par,
+        )?;
+    }
+    if let Some(dl) = dlocal {
+        gemm_strided(
+            Strided::new(dl, cl),
+            Strided::new(dout, c_out),
+            Op::N,
+            Strided::new(&weight[cg..], c_in),
+            Op::N,
+            (rows, cl, c_out),
+            1.0,
+            true,
+            par,
+        )?;
+    }
+    Ok(())
+}
+
+/// A [`Linear`] over `global ⊕ local` evaluated without the concatenation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BroadcastConcatLinear {
+    /// Weight `[c_out, cg + cl]`.
+    pub weight: Param,
+    /// Bias `[c_out]`, if any.
+    pub bias: Option<Param>,
+    /// Per-cloud channels.
+    pub cg: usize,
+    /// Per-point channels.
+    pub cl: usize,
+    /// Output channels.
+    pub c_out: usize,
+}
+
+impl BroadcastConcatLinear {
+    /// Registers the layer as [`Linear::new`] would a `(cg + cl) → c_out` layer.
+    pub fn new(
+        store: &mut ParamStore,
+        name: &str,
+        cg: usize,
+        cl: usize,
+        c_out: usize,
+        bias: bool,
+    ) -> Result<Self> {
+        Ok(Self::from_linear(
+            Linear::new(store, name, cg + cl, c_out, bias)?,
+            cg,
+        ))
+    }
+
+    /// Registers the layer with the given initialisers.
+    pub fn with_init(
+        store: &mut ParamStore,
+        name: &str,
+        (cg, cl, c_out): (usize, usize, usize),
+        weight_init: Init,
+        bias_init: Option<Init>,
+    ) -> Result<Self> {
+        let l = Linear::with_init(store, name, cg + cl, c_out, weight_init, bias_init)?;
+        Ok(Self::from_linear(l, cg))
+    }
+
+    /// Views an existing `Linear` as acting on `[cg channels] ⊕ [c_in − cg channels]`.
+    pub fn from_linear(l: Linear, cg: usize) -> Self {
+        BroadcastConcatLinear {
+            weight: l.weight,
+            bias: l.bias,
+            cg: cg.min(l.c_in),
+            cl: l.c_in - cg.min(l.c_in),
+            c_out: l.c_out,
+        }
+    }
+
+    fn shape(&self, batch: usize, points: usize) -> ConcatShape {
+        ConcatShape {
+            batch,
+            points,
+            cg: self.cg,
+            cl: self.cl,
+            c_out: self.c_out,
+        }
+    }
+
+    /// Forward: `global [batch, cg]`, `local [batch, points, cl]` → `out [batch, points, c_out]`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn forward(
+        &self,
+        store: &ParamStore,
+        global: &[f32],
+        local: &[f32],
+        out: &mut [f32],
+        batch: usize,
+        points: usize,
+        par: Par,
+    ) -> Result<()> {
+        let w = store.value(self.weight)?;
+        let b = self.bias.map(|b| store.value(b)).transpose()?;
+        let s = self.shape(batch, points);
+        broadcast_concat_linear_forward(out, global, local, w, b, s, par)
+    }
+
+    /// Backward: adds parameter gradients into the store and input gradients where given.
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward(
+        &self,
+        store: &mut ParamStore,
+        global: &[f32],
+        local: &[f32],
+        dout: &[f32],
+        dglobal: Option<&mut [f32]>,
+        dlocal: Option<&mut [f32]>,
+        batch: usize,
+        points: usize,
+        par: Par,
+    ) -> Result<()> {
+        let s = self.shape(batch, points);
+        let (values, grads) = store.values_and_grads_mut();
+        let w = self.weight.of(values)?;
+        match self.bias {
+            Some(b) => {
+                let [dw, db] = disjoint_mut(grads, [self.weight, b])?;
+                broadcast_concat_linear_backward(
+                    dglobal,
+                    dlocal,
+                    dw,
+                    Some(db),
+                    dout,
+                    global,
+                    local,
+                    w,
+                    s,
+                    par,
+                )
+            }
+            None => {
+                let dw = self.weight.of_mut(grads)?;
+                broadcast_concat_linear_backward(
+                    dglobal, dlocal, dw, None, dout, global, local, w, s, par,
+                )
+            }
+        }
+    }
+}

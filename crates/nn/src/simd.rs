@@ -1,0 +1,195 @@
+//! Vector kernels for the few element-wise loops that are compute-bound (the attention
+//! softmax), compiled for AVX-512 and AVX2+FMA as well as the baseline target and chosen at
+//! run time, since a portable build only gets SSE2.
+//!
+//! The kernels are plain loops the compiler vectorises; they use only IEEE-exact operations
+//! (add, multiply, compare, integer bit tricks) and no fused multiply-add, so a value computed
+//! by the vector body and by the scalar tail is the same bit pattern, and recomputing a softmax
+//! in the backward pass reproduces the forward pass exactly.
+
+/// Defines a function three times (AVX-512, AVX2+FMA, baseline) and dispatches on the CPU.
+/// Helpers the body calls must be `#[inline(always)]` so they are compiled with its features.
+macro_rules! multiversion {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident : $ty:ty),* $(,)?) $body:block) => {
+        $(#[$meta])*
+        $vis fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                fn avx512($($arg: $ty),*) $body
+                #[target_feature(enable = "avx2,fma")]
+                fn avx2($($arg: $ty),*) $body
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the running CPU supports the features `avx512` was compiled for.
+                    unsafe { avx512($($arg),*) };
+                    return;
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: as above, for AVX2 and FMA.
+                    unsafe { avx2($($arg),*) };
+                    return;
+                }
+            }
+            #[inline(always)]
+            fn baseline($($arg: $ty),*) $body
+            baseline($($arg),*)
+        }
+    };
+}
+
+/// Lanes of the independent accumulators used in reductions (one AVX-512 register).
+const LANES: usize = 16;
+
+/// `e^x` to about 2 ulp, NaN in ⇒ NaN out, saturating near the ends of f32's range
+/// (`x < −87` gives ≈ 1.6e−38 instead of a subnormal, `x > 88` gives ≈ 1.7e38).
+#[inline(always)]
+pub(crate) fn exp(x: f32) -> f32 {
+    // Cody–Waite reduction x = n·ln2 + f with |f| ≤ ln2/2, then a degree-7 Taylor polynomial
+    // (truncation error f⁸/8! < 1e−8) and 2ⁿ assembled in the exponent bits.
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    // Adding 1.5·2²³ rounds any |t| < 2²² to an integer, which then sits in the low mantissa
+    // bits of the sum.
+    const ROUND: f32 = 12_582_912.0;
+    let x = if x < -87.0 { -87.0 } else { x };
+    let x = if x > 88.0 { 88.0 } else { x };
+    let r = x * LOG2E + ROUND;
+    let n = r - ROUND;
+    let f = (x - n * LN2_HI) - n * LN2_LO;
+    let p = 1.0
+        + f * (1.0
+            + f * (0.5
+                + f * (1.0 / 6.0
+                    + f * (1.0 / 24.0
+                        + f * (1.0 / 120.0 + f * (1.0 / 720.0 + f * (1.0 / 5040.0)))))));
+    let e = (r.to_bits() as i32 - ROUND.to_bits() as i32 + 127) << 23;
+    p * f32::from_bits(e as u32)
+}
+
+/// Largest element (−∞ for an empty slice; NaNs are skipped here and surface through `exp`).
+#[inline(always)]
+fn max_of(row: &[f32]) -> f32 {
+    let mut acc = [f32::NEG_INFINITY; LANES];
+    let mut chunks = row.chunks_exact(LANES);
+    for c in &mut chunks {
+        for j in 0..LANES {
+            acc[j] = if c[j] > acc[j] { c[j] } else { acc[j] };
+        }
+    }
+    let mut m = f32::NEG_INFINITY;
+    for &v in acc.iter().chain(chunks.remainder()) {
+        m = if v > m { v } else { m };
+    }
+    m
+}
+
+/// Replaces each element by `exp(v − m)` and returns their sum.
+#[inline(always)]
+fn exp_shifted_sum(row: &mut [f32], m: f32) -> f32 {
+    let mut acc = [0.0f32; LANES];
+    let mut chunks = row.chunks_exact_mut(LANES);
+    for c in &mut chunks {
+        for j in 0..LANES {
+            let e = exp(c[j] - m);
+            c[j] = e;
+            acc[j] += e;
+        }
+    }
+    let mut tail = 0.0f32;
+    for v in chunks.into_remainder() {
+        *v = exp(*v - m);
+        tail += *v;
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
+multiversion! {
+    /// Row-wise softmax of `s` (`[rows, n]`, in place), recording each row's maximum and the
+    /// reciprocal of its sum of exponentials so that the backward pass can recompute it.
+    pub(crate) fn softmax_rows(s: &mut [f32], n: usize, row_max: &mut [f32], row_inv_sum: &mut [f32]) {
+        for ((row, m_out), inv_out) in s.chunks_exact_mut(n).zip(row_max.iter_mut()).zip(row_inv_sum.iter_mut()) {
+            let m = max_of(row);
+            let inv = 1.0 / exp_shifted_sum(row, m);
+            for v in row.iter_mut() {
+                *v *= inv;
+            }
+            *m_out = m;
+            *inv_out = inv;
+        }
+    }
+}
+
+multiversion! {
+    /// Recomputes the softmax of `s` (`[rows, n]`, in place) from the recorded statistics,
+    /// bit-identical to [`softmax_rows`].
+    pub(crate) fn softmax_rows_recompute(s: &mut [f32], n: usize, row_max: &[f32], row_inv_sum: &[f32]) {
+        for ((row, &m), &inv) in s.chunks_exact_mut(n).zip(row_max).zip(row_inv_sum) {
+            for v in row.iter_mut() {
+                *v = exp(*v - m) * inv;
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// Softmax backward: `dp ← p ∘ (dp − δ)` row-wise, where `δ_i = Σ_j p_ij dp_ij`
+    /// is given as `row_dot` (computed from the output as `Σ dO ∘ O`).
+    pub(crate) fn softmax_rows_backward(dp: &mut [f32], p: &[f32], n: usize, row_dot: &[f32]) {
+        for ((g, pr), &d) in dp.chunks_exact_mut(n).zip(p.chunks_exact(n)).zip(row_dot) {
+            for (gv, &pv) in g.iter_mut().zip(pr) {
+                *gv = pv * (*gv - d);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_is_accurate_over_the_softmax_range() {
+        let mut worst = 0.0f64;
+        let mut x = -87.0f32;
+        while x < 88.0 {
+            let want = (x as f64).exp();
+            let got = exp(x) as f64;
+            worst = worst.max(((got - want) / want).abs());
+            x += 0.00731;
+        }
+        assert!(worst < 4e-7, "worst relative error {worst}");
+        assert_eq!(exp(0.0), 1.0);
+        assert!(exp(f32::NAN).is_nan());
+        assert!(exp(f32::NEG_INFINITY) < 2e-38);
+    }
+
+    #[test]
+    fn softmax_matches_f64_and_recompute_is_bit_identical() {
+        let n = 37;
+        let rows = 3;
+        let s0: Vec<f32> = (0..rows * n)
+            .map(|i| ((i * 7919) % 101) as f32 * 0.13 - 6.0)
+            .collect();
+        let mut s = s0.clone();
+        let (mut m, mut inv) = (vec![0.0; rows], vec![0.0; rows]);
+        softmax_rows(&mut s, n, &mut m, &mut inv);
+        for r in 0..rows {
+            let row = &s0[r * n..(r + 1) * n];
+            let mx = row.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b as f64));
+            let z: f64 = row.iter().map(|&v| (v as f64 - mx).exp()).sum();
+            for j in 0..n {
+                let want = (row[j] as f64 - mx).exp() / z;
+                assert!((s[r * n + j] as f64 - want).abs() < 1e-6 * want.max(1e-3));
+            }
+        }
+        let mut again = s0.clone();
+        softmax_rows_recompute(&mut again, n, &m, &inv);
+        assert_eq!(
+            again.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            s.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+    }
+}
