@@ -57,7 +57,7 @@ pub fn layer_norm_forward(
             ("beta", beta.len(), c),
         ],
     )?;
-    if !(eps > 0.0) {
+    if eps.is_nan() || eps <= 0.0 {
         return Err(NnError::InvalidParameter {
             op,
             name: "eps",

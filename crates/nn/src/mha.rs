@@ -63,7 +63,7 @@ impl MultiHeadAttention {
         let op = "MultiHeadAttention::new";
         check_nonzero(op, "d_model", d_model)?;
         check_nonzero(op, "heads", heads)?;
-        if d_model % heads != 0 {
+        if !d_model.is_multiple_of(heads) {
             return Err(NnError::InvalidParameter {
                 op,
                 name: "heads",

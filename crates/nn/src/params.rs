@@ -60,10 +60,10 @@ macro_rules! handle_methods {
             }
             /// Mutable views of several distinct tensors' slices of one array (e.g. a weight's
             /// and a bias's gradients), for layers whose backward writes more than one.
-            pub fn disjoint_mut<'a, const K: usize>(
-                array: &'a mut [f32],
+            pub fn disjoint_mut<const K: usize>(
+                array: &mut [f32],
                 handles: [Self; K],
-            ) -> Result<[&'a mut [f32]; K]> {
+            ) -> Result<[&mut [f32]; K]> {
                 let n = array.len();
                 let ranges = handles.map(|h| h.range());
                 array.get_disjoint_mut(ranges).map_err(|_| {
@@ -93,10 +93,10 @@ handle_methods!(Buffer, "buffer");
 
 /// Mutable views of several distinct parameters' slices of one array; see
 /// [`Param::disjoint_mut`].
-pub fn disjoint_mut<'a, const K: usize>(
-    array: &'a mut [f32],
+pub fn disjoint_mut<const K: usize>(
+    array: &mut [f32],
     params: [Param; K],
-) -> Result<[&'a mut [f32]; K]> {
+) -> Result<[&mut [f32]; K]> {
     Param::disjoint_mut(array, params)
 }
 
