@@ -214,6 +214,10 @@ pub fn attention_backward(
         let mut p = vec![0.0f32; chunk * n];
         let mut dp = vec![0.0f32; chunk * n];
         let mut delta = vec![0.0f32; chunk];
+        // dKᵀ and dVᵀ, `[d_head, points]`: as `dh × n` products of depth `rows` they run
+        // markedly faster than `n × dh` ones; transposed into dk/dv once at the end.
+        let mut dkt = vec![0.0f32; dh * n];
+        let mut dvt = vec![0.0f32; dh * n];
         let mut run = || -> Result<()> {
             for i0 in (0..n).step_by(chunk) {
                 let rows = chunk.min(n - i0);
@@ -239,12 +243,12 @@ pub fn attention_backward(
                 )?;
                 softmax_rows_recompute(p, n, &rm[i0..i0 + rows], &ri[i0..i0 + rows]);
                 gemm(
-                    dv_t,
-                    p,
-                    Op::T,
+                    &mut dvt,
                     do_c,
+                    Op::T,
+                    p,
                     Op::N,
-                    (n, dh, rows),
+                    (dh, n, rows),
                     1.0,
                     true,
                     Par::Seq,
@@ -274,16 +278,22 @@ pub fn attention_backward(
                     Par::Seq,
                 )?;
                 gemm(
-                    dk_t,
-                    dp,
-                    Op::T,
+                    &mut dkt,
                     q_c,
+                    Op::T,
+                    dp,
                     Op::N,
-                    (n, dh, rows),
+                    (dh, n, rows),
                     scale,
                     true,
                     Par::Seq,
                 )?;
+            }
+            for j in 0..n {
+                for c in 0..dh {
+                    dk_t[j * dh + c] += dkt[c * n + j];
+                    dv_t[j * dh + c] += dvt[c * n + j];
+                }
             }
             Ok(())
         };

@@ -5,13 +5,9 @@
 use crate::error::{Result, check_len, check_nonzero};
 use crate::gemm::{Op, gemm};
 use crate::init::Init;
-use crate::par::{chunks_mut, column_reduce, rows_per_chunk};
+use crate::par::column_reduce;
 use crate::params::{Param, ParamStore, disjoint_mut};
 use faer::Par;
-
-/// Inputs with at most this many channels (xyz coordinates, 2-D seeds) take a direct loop:
-/// a product of depth 3 is all overhead for a general GEMM.
-const DIRECT_MAX_C_IN: usize = 4;
 
 fn check_linear(
     op: &'static str,
@@ -49,10 +45,6 @@ pub fn linear_forward(
     if let Some(b) = bias {
         check_len(op, "bias", b.len(), c_out, || format!("[c_out={c_out}]"))?;
     }
-    if c_in <= DIRECT_MAX_C_IN {
-        direct_forward(out, inp, weight, bias, c_in, c_out, par);
-        return Ok(());
-    }
     if let Some(b) = bias {
         for row in out.chunks_exact_mut(c_out) {
             row.copy_from_slice(b);
@@ -69,40 +61,6 @@ pub fn linear_forward(
         bias.is_some(),
         par,
     )
-}
-
-fn direct_forward(
-    out: &mut [f32],
-    inp: &[f32],
-    weight: &[f32],
-    bias: Option<&[f32]>,
-    c_in: usize,
-    c_out: usize,
-    par: Par,
-) {
-    // Transposed weight so the inner loop runs over contiguous output channels.
-    let mut wt = vec![0.0f32; c_in * c_out];
-    for o in 0..c_out {
-        for i in 0..c_in {
-            wt[i * c_out + o] = weight[o * c_in + i];
-        }
-    }
-    let rpc = rows_per_chunk(c_out);
-    chunks_mut(par, out, rpc * c_out, |chunk, out_c| {
-        let r0 = chunk * rpc;
-        for (r, orow) in out_c.chunks_exact_mut(c_out).enumerate() {
-            match bias {
-                Some(b) => orow.copy_from_slice(b),
-                None => orow.fill(0.0),
-            }
-            let x = &inp[(r0 + r) * c_in..(r0 + r + 1) * c_in];
-            for (i, &xi) in x.iter().enumerate() {
-                for (o, &w) in orow.iter_mut().zip(&wt[i * c_out..(i + 1) * c_out]) {
-                    *o += xi * w;
-                }
-            }
-        }
-    });
 }
 
 /// Backward of [`linear_forward`]: adds `doutᵀ · inp` into `dweight`, the column sums of

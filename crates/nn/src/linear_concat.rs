@@ -12,7 +12,6 @@ use crate::error::{Result, check_len, check_nonzero};
 use crate::gemm::{Op, Strided, gemm_strided};
 use crate::init::Init;
 use crate::linear::{Linear, add_column_sums};
-use crate::par::{chunks_mut, rows_per_chunk};
 use crate::params::{Param, ParamStore, disjoint_mut};
 use faer::Par;
 
@@ -92,28 +91,22 @@ pub fn broadcast_concat_linear_forward(
     if points == 0 {
         return Ok(());
     }
-    // Per-point part, a short dot product per output: loop directly over a transposed W_l.
-    let mut wt = vec![0.0f32; cl * c_out];
-    for o in 0..c_out {
-        for i in 0..cl {
-            wt[i * c_out + o] = weight[o * c_in + cg + i];
-        }
+    // Per-point part: out[b, n] = g[b] + W_l·local[b, n].
+    for (r, orow) in out.chunks_exact_mut(c_out).enumerate() {
+        let b = r / points;
+        orow.copy_from_slice(&g[b * c_out..(b + 1) * c_out]);
     }
-    let rpc = rows_per_chunk(c_out);
-    chunks_mut(par, out, rpc * c_out, |chunk, oc| {
-        let r0 = chunk * rpc;
-        for (k, orow) in oc.chunks_exact_mut(c_out).enumerate() {
-            let r = r0 + k;
-            let b = r / points;
-            orow.copy_from_slice(&g[b * c_out..(b + 1) * c_out]);
-            for (i, &x) in local[r * cl..(r + 1) * cl].iter().enumerate() {
-                for (o, &w) in orow.iter_mut().zip(&wt[i * c_out..(i + 1) * c_out]) {
-                    *o += x * w;
-                }
-            }
-        }
-    });
-    Ok(())
+    gemm_strided(
+        Strided::new(out, c_out),
+        Strided::new(local, cl),
+        Op::N,
+        Strided::new(&weight[cg..], c_in),
+        Op::T,
+        (rows, c_out, cl),
+        1.0,
+        true,
+        par,
+    )
 }
 
 /// Backward of [`broadcast_concat_linear_forward`]: adds into `dweight`, `dbias`, and (when

@@ -33,6 +33,8 @@ pub struct MhaCache {
     stats: AttentionStats,
     /// Token-major scratch `[batch·points, 3·d]`.
     scratch: Vec<f32>,
+    /// Head-major gradient scratch for the backward pass: dO, then dQ, dK, dV.
+    grad_heads: Vec<f32>,
     /// Shape of the forward pass, `(batch, points)`.
     shape: Option<(usize, usize)>,
 }
@@ -232,9 +234,10 @@ impl MultiHeadAttention {
             d,
             par,
         )?;
-        let mut d_o = vec![0.0f32; n];
-        split_heads(&mut d_o, &cache.scratch, d, 0, heads, points, dh, par);
-        let mut dqkv = vec![0.0f32; 3 * n];
+        cache.grad_heads.resize(4 * n, 0.0);
+        let (d_o, dqkv) = cache.grad_heads.split_at_mut(n);
+        split_heads(d_o, &cache.scratch, d, 0, heads, points, dh, par);
+        dqkv.fill(0.0);
         {
             let (dq, rest) = dqkv.split_at_mut(n);
             let (dk, dv) = rest.split_at_mut(n);
@@ -245,7 +248,7 @@ impl MultiHeadAttention {
                 dq,
                 dk,
                 dv,
-                &d_o,
+                d_o,
                 q,
                 k,
                 v,

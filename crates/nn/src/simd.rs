@@ -2,10 +2,10 @@
 //! softmax), compiled for AVX-512 and AVX2+FMA as well as the baseline target and chosen at
 //! run time, since a portable build only gets SSE2.
 //!
-//! The kernels are plain loops the compiler vectorises; they use only IEEE-exact operations
-//! (add, multiply, compare, integer bit tricks) and no fused multiply-add, so a value computed
-//! by the vector body and by the scalar tail is the same bit pattern, and recomputing a softmax
-//! in the backward pass reproduces the forward pass exactly.
+//! The kernels are plain loops the compiler vectorises; they use only correctly rounded
+//! operations (add, multiply, fused multiply-add via `mul_add`, compare, integer bit tricks),
+//! so a value computed by the vector body and by the scalar tail is the same bit pattern, and
+//! recomputing a softmax in the backward pass reproduces the forward pass exactly.
 
 /// Defines a function three times (AVX-512, AVX2+FMA, baseline) and dispatches on the CPU.
 /// Helpers the body calls must be `#[inline(always)]` so they are compiled with its features.
@@ -15,11 +15,13 @@ macro_rules! multiversion {
         $vis fn $name($($arg: $ty),*) {
             #[cfg(target_arch = "x86_64")]
             {
-                #[target_feature(enable = "avx512f")]
+                #[target_feature(enable = "avx512f,fma")]
                 fn avx512($($arg: $ty),*) $body
                 #[target_feature(enable = "avx2,fma")]
                 fn avx2($($arg: $ty),*) $body
-                if std::arch::is_x86_feature_detected!("avx512f") {
+                if std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
                     // SAFETY: the running CPU supports the features `avx512` was compiled for.
                     unsafe { avx512($($arg),*) };
                     return;
@@ -44,29 +46,34 @@ const LANES: usize = 16;
 
 /// `e^x` to about 2 ulp, NaN in ⇒ NaN out, saturating near the ends of f32's range
 /// (`x < −87` gives ≈ 1.6e−38 instead of a subnormal, `x > 88` gives ≈ 1.7e38).
+///
+/// Written with `mul_add`, which is one instruction wherever FMA exists (the AVX2 and AVX-512
+/// builds, aarch64) and a correctly rounded library call on the x86 baseline — slow there but
+/// the same value, so every build computes the same function.
 #[inline(always)]
 pub(crate) fn exp(x: f32) -> f32 {
-    // Cody–Waite reduction x = n·ln2 + f with |f| ≤ ln2/2, then a degree-7 Taylor polynomial
-    // (truncation error f⁸/8! < 1e−8) and 2ⁿ assembled in the exponent bits.
+    // Cody–Waite reduction x = n·ln2 + f with |f| ≤ ln2/2, Cephes' degree-5 minimax
+    // polynomial for (e^f − 1 − f)/f², and 2ⁿ assembled in the exponent bits.
     const LOG2E: f32 = std::f32::consts::LOG2_E;
-    const LN2_HI: f32 = 0.693_145_75;
-    const LN2_LO: f32 = 1.428_606_8e-6;
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
     // Adding 1.5·2²³ rounds any |t| < 2²² to an integer, which then sits in the low mantissa
     // bits of the sum.
     const ROUND: f32 = 12_582_912.0;
     let x = if x < -87.0 { -87.0 } else { x };
     let x = if x > 88.0 { 88.0 } else { x };
-    let r = x * LOG2E + ROUND;
+    let r = x.mul_add(LOG2E, ROUND);
     let n = r - ROUND;
-    let f = (x - n * LN2_HI) - n * LN2_LO;
-    let p = 1.0
-        + f * (1.0
-            + f * (0.5
-                + f * (1.0 / 6.0
-                    + f * (1.0 / 24.0
-                        + f * (1.0 / 120.0 + f * (1.0 / 720.0 + f * (1.0 / 5040.0)))))));
-    let e = (r.to_bits() as i32 - ROUND.to_bits() as i32 + 127) << 23;
-    p * f32::from_bits(e as u32)
+    let f = n.mul_add(-LN2_LO, n.mul_add(-LN2_HI, x));
+    let p = 1.987_569_2e-4f32;
+    let p = p.mul_add(f, 1.398_199_9e-3);
+    let p = p.mul_add(f, 8.333_452e-3);
+    let p = p.mul_add(f, 4.166_579_6e-2);
+    let p = p.mul_add(f, 1.666_666_5e-1);
+    let p = p.mul_add(f, 0.5);
+    let e = p.mul_add(f * f, f) + 1.0;
+    let bits = (r.to_bits() as i32 - ROUND.to_bits() as i32 + 127) << 23;
+    e * f32::from_bits(bits as u32)
 }
 
 /// Largest element (−∞ for an empty slice; NaNs are skipped here and surface through `exp`).

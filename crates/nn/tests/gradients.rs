@@ -10,7 +10,7 @@ const SEQ: Par = Par::Seq;
 
 #[test]
 fn linear_gradients_direct_and_gemm_paths() {
-    // c_in = 3 takes the direct loop, c_in = 20 the faer product.
+    // The first shape is below the size at which products go to faer, the second above it.
     for &(rows, c_in, c_out) in &[(7, 3, 5), (40, 20, 12)] {
         let mut r = rng(10 + c_in as u64);
         let mut store = ParamStore::new(1);
