@@ -12,6 +12,14 @@
 //! [`LayerNorm`], [`MultiHeadAttention`], ...) register their parameters in a [`ParamStore`]
 //! under PyTorch's names and shapes and call those functions.
 //!
+//! [`BroadcastConcatLinear`] is the decoder's first layer over `latent ⊕ seed` computed without
+//! the concatenation (the latent's product once per cloud, not once per point), with the same
+//! parameters as the equivalent [`Linear`].
+//!
+//! Speed: matrix products go through faer (AVX2/AVX-512 kernels chosen at run time); the
+//! attention softmax uses the crate's own vector kernels, also dispatched at run time. Attention
+//! never stores a `points × points` matrix: see [`attention`].
+//!
 //! What it is not for: point-cloud I/O and geometry (`transsc-cloud`), datasets, metrics and
 //! losses (`transsc-metrics`), and the completion models themselves, which are assembled from
 //! these layers in the `completion` crate.
