@@ -1,0 +1,72 @@
+//! The crate's error type: every variant names the file (or parameter) and the
+//! field that was wrong, and what was expected.
+
+use std::path::{Path, PathBuf};
+
+use cloud::CloudError;
+
+/// Errors of the dataset crate.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A PNG that could not be decoded or encoded, or has the wrong pixel format.
+    #[error("{}: PNG: {message}", path.display())]
+    Png { path: PathBuf, message: String },
+    /// A MAT file that could not be parsed or written.
+    #[error("{}: MAT file: {message}", path.display())]
+    Mat { path: PathBuf, message: String },
+    /// A required field (MAT variable, manifest key) is missing.
+    #[error("{}: missing field `{field}`", path.display())]
+    MissingField { path: PathBuf, field: String },
+    /// A field is present but has the wrong type, shape or value.
+    #[error("{}: field `{field}`: expected {expected}, found {found}", path.display())]
+    BadField {
+        path: PathBuf,
+        field: String,
+        expected: String,
+        found: String,
+    },
+    /// A caller-supplied parameter is out of range.
+    #[error("invalid parameter `{name}`: {message}")]
+    InvalidParameter { name: &'static str, message: String },
+    /// An error of the geometry crate (filters, FPS, normalisation, I/O).
+    #[error(transparent)]
+    Cloud(#[from] CloudError),
+}
+
+pub type Result<T, E = DatasetError> = std::result::Result<T, E>;
+
+impl DatasetError {
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
+        DatasetError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    pub(crate) fn bad_field(
+        path: &Path,
+        field: &str,
+        expected: impl Into<String>,
+        found: impl Into<String>,
+    ) -> Self {
+        DatasetError::BadField {
+            path: path.to_path_buf(),
+            field: field.to_string(),
+            expected: expected.into(),
+            found: found.into(),
+        }
+    }
+
+    pub(crate) fn invalid(name: &'static str, message: impl Into<String>) -> Self {
+        DatasetError::InvalidParameter {
+            name,
+            message: message.into(),
+        }
+    }
+}

@@ -1,0 +1,21 @@
+//! Shape-completion training data for transsc-rs: partial/complete point-cloud
+//! pairs cut from RGB-D frames in the YCB-Video layout, as the TransSC paper
+//! builds its dataset (every 5th frame, each object's label mask back-projected,
+//! radius outlier removal, 2048 points; ground truth = 2048 FPS points of the
+//! object model).
+//!
+//! What it is for: reading and writing the YCB-Video frame layout ([`ycb`]),
+//! turning a frame plus object models into training pairs ([`pairs`]).
+//!
+//! What it is not for: geometry primitives (filters, FPS, normalisation, camera
+//! model live in the `cloud` crate), metrics, networks or training loops.
+//!
+//! Units: metres, radians. Camera frame: OpenCV (x right, y down, z forward).
+//! Poses are named `a_from_b`: applied to a point in frame `b` they give it in
+//! frame `a`; YCB-Video's `poses` are `camera_from_object`.
+
+pub mod error;
+pub mod pairs;
+pub mod ycb;
+
+pub use error::{DatasetError, Result};
