@@ -5,7 +5,9 @@
 //! object model).
 //!
 //! What it is for: reading and writing the YCB-Video frame layout ([`ycb`]),
-//! turning a frame plus object models into training pairs ([`pairs`]).
+//! turning a frame plus object models into training pairs ([`pairs`]), and
+//! synthetic table-top scenes rendered with a depth-sensor model into that
+//! same layout ([`synthetic`]).
 //!
 //! What it is not for: geometry primitives (filters, FPS, normalisation, camera
 //! model live in the `cloud` crate), metrics, networks or training loops.
@@ -16,6 +18,7 @@
 
 pub mod error;
 pub mod pairs;
+pub mod synthetic;
 pub mod ycb;
 
 pub use error::{DatasetError, Result};

@@ -174,7 +174,7 @@ pub fn parse_meta(bytes: &[u8], path: &Path) -> Result<FrameMeta> {
     for (k, m) in poses.iter().enumerate() {
         if pose_to_isometry(m).is_none() {
             return Err(DatasetError::bad_field(
-                &path.to_path_buf(),
+                path,
                 "poses",
                 "[R|t] with R a rotation (RᵀR = I, det = +1)",
                 format!("pose {k} = {m:?}"),
