@@ -7,7 +7,8 @@
 //! What it is for: reading and writing the YCB-Video frame layout ([`ycb`]),
 //! turning a frame plus object models into training pairs ([`pairs`]), and
 //! synthetic table-top scenes rendered with a depth-sensor model into that
-//! same layout ([`synthetic`]).
+//! same layout ([`synthetic`]), and building a sharded, resumable dataset
+//! directory with a `manifest.json` from them ([`build`]).
 //!
 //! What it is not for: geometry primitives (filters, FPS, normalisation, camera
 //! model live in the `cloud` crate), metrics, networks or training loops.
@@ -16,8 +17,10 @@
 //! Poses are named `a_from_b`: applied to a point in frame `b` they give it in
 //! frame `a`; YCB-Video's `poses` are `camera_from_object`.
 
+pub mod build;
 pub mod error;
 pub mod pairs;
+pub mod shards;
 pub mod synthetic;
 pub mod ycb;
 
