@@ -5,6 +5,7 @@
 //! end the process with a non-zero status; results go to stdout, progress and
 //! diagnostics to stderr.
 
+mod cmd_build_dataset;
 mod cmd_demo;
 mod cmd_metrics;
 mod output;
@@ -26,6 +27,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Build a dataset of partial/complete pairs from procedural scenes.
+    BuildDataset(cmd_build_dataset::BuildDatasetArgs),
     /// Run the main job end to end on procedural objects and print what it measured.
     Demo(cmd_demo::DemoArgs),
     /// Compare two point-cloud files: Chamfer (L2 and L1), EMD and F-score.
@@ -35,6 +38,7 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::BuildDataset(args) => cmd_build_dataset::run(args),
         Command::Demo(args) => cmd_demo::run(args),
         Command::Metrics(args) => cmd_metrics::run(args),
     };
