@@ -1,5 +1,5 @@
 //! `cargo xtask build-dataset`: a shape-completion dataset of partial/complete
-//! pairs from procedural table-top scenes, in the layout of
+//! pairs from procedural table-top scenes or real YCB-Video scenes, in the layout of
 //! `dataset::build` (shards + `manifest.json`), resumable.
 
 use std::path::PathBuf;
@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use dataset::build::{BuildConfig, build_dataset};
+use dataset::build::{BuildConfig, Source, build_dataset};
 use dataset::pairs::{PairConfig, PairFrame};
 use dataset::synthetic::{SceneConfig, SensorModel};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -25,19 +25,28 @@ enum FrameArg {
 Each scene: 3–6 procedural objects on a table, a camera arc of --frames frames rendered\n\
 with a structured-light sensor model (YCB-Video intrinsics, 640×480); every --every-th\n\
 frame is written in the YCB-Video layout under DIR/frames and cut into 2048-point pairs.\n\
+With --ycb-video ROOT instead, real frames 1, 1+K, ... of ROOT/data/NNNN are cut.\n\
 Killed builds resume: run the same command again (same flags) and completed shards are kept."
 )]
 pub struct BuildDatasetArgs {
     /// Output directory (created if needed).
     #[arg(long)]
     out: PathBuf,
-    /// Use procedural objects (the only source so far).
-    #[arg(long, required = true)]
+    /// Source: procedural table-top scenes rendered with the sensor model.
+    #[arg(
+        long,
+        required_unless_present = "ycb_video",
+        conflicts_with = "ycb_video"
+    )]
     procedural: bool,
+    /// Source: a YCB-Video root (ROOT/data/NNNN/ frames, ROOT/models/<class>/points.xyz);
+    /// the first --scenes scene directories in name order are used.
+    #[arg(long, value_name = "ROOT")]
+    ycb_video: Option<PathBuf>,
     /// Number of scenes (one shard each).
     #[arg(long)]
     scenes: usize,
-    /// Frames of each scene's camera trajectory.
+    /// Frames of each procedural scene's camera trajectory.
     #[arg(long, default_value_t = 50)]
     frames: u32,
     /// Use every K-th frame (the paper: 5).
@@ -54,10 +63,6 @@ pub struct BuildDatasetArgs {
 }
 
 pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        args.procedural,
-        "--procedural is required (mesh model sources come later)"
-    );
     let variants = match args.frame {
         FrameArg::Canonical => vec![PairFrame::Canonical],
         FrameArg::Camera => vec![PairFrame::Camera],
@@ -65,6 +70,10 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
     };
     let config = BuildConfig {
         out: args.out.clone(),
+        source: match &args.ycb_video {
+            Some(root) => Source::YcbVideo { root: root.clone() },
+            None => Source::Procedural,
+        },
         scenes: args.scenes,
         every: args.every,
         variants,

@@ -64,4 +64,30 @@ fn build_dataset_refuses_bad_flags() {
         .output()
         .unwrap();
     assert!(!run.status.success());
+    // Two sources at once are refused.
+    let run = xtask()
+        .args([
+            "build-dataset",
+            "--procedural",
+            "--ycb-video",
+            "x",
+            "--scenes",
+            "1",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("cannot be used with"));
+    // A YCB-Video root without scenes names what is missing.
+    let run = xtask()
+        .args(["build-dataset", "--ycb-video"])
+        .arg(dir.path())
+        .args(["--scenes", "1", "--out"])
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("data"));
 }

@@ -1,11 +1,12 @@
 //! Building a dataset directory: procedural scenes → YCB-Video frames → pairs
-//! → shards + `manifest.json`, resumable.
+//! (or real YCB-Video scenes → pairs) → shards + `manifest.json`, resumable.
 //!
 //! Layout of `out`:
 //!
 //! - `frames/data/NNNN/XXXXXX-{depth,label}.png`, `-meta.mat`: the rendered
 //!   frames that pairs were cut from (only every `every`-th frame is
 //!   rendered), read back through [`crate::ycb`] exactly as real data.
+//!   Absent for [`Source::YcbVideo`], whose frames are read in place.
 //! - `shards/NNNN-partial.npy`, `shards/NNNN-complete.npy`: float32
 //!   `[S, points, 3]`, one shard per scene, normalised coordinates.
 //! - `shards/NNNN.json`: the shard's sample records; written last, so its
@@ -34,7 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{DatasetError, Result};
 use crate::pairs::{
-    ModelLibrary, PairConfig, PairFrame, SCHEMA_VERSION, extract_pairs, sample_seed,
+    ModelLibrary, PairConfig, PairFrame, PairSample, SCHEMA_VERSION, extract_pairs, sample_seed,
 };
 use crate::shards::write_cloud_batch_npy;
 use crate::synthetic::scene::frame_seed;
@@ -44,10 +45,21 @@ use crate::ycb::YcbFrame;
 /// Share of scenes in the training split.
 pub const TRAIN_FRACTION: f64 = 0.8;
 
+/// Where the frames come from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Source {
+    /// Procedural scenes rendered with the sensor model ([`crate::synthetic`]).
+    Procedural,
+    /// A YCB-Video directory: scenes `root/data/NNNN/` (the first `scenes` in
+    /// name order) and models `root/models/<class name>/points.xyz`.
+    YcbVideo { root: PathBuf },
+}
+
 /// What to build.
 #[derive(Debug, Clone)]
 pub struct BuildConfig {
     pub out: PathBuf,
+    pub source: Source,
     pub scenes: usize,
     /// Use every `every`-th frame of each scene's trajectory (the paper: 5).
     pub every: u32,
@@ -80,8 +92,9 @@ pub struct SampleRecord {
     pub scale: f32,
     /// `camera_from_object`, row-major 3×4.
     pub camera_from_object: [[f64; 4]; 3],
-    /// Labelled pixels / pixels the object covers with nothing in front.
-    pub visible_fraction: f64,
+    /// Labelled pixels / pixels the object covers with nothing in front;
+    /// known for rendered scenes only (`null` for real frames).
+    pub visible_fraction: Option<f64>,
     pub mask_pixels: usize,
     pub depth_points: usize,
     pub kept_points: usize,
@@ -102,7 +115,8 @@ struct Manifest<'a> {
     source: &'static str,
     seed: u64,
     scenes: usize,
-    frames_per_scene: u32,
+    /// Trajectory length of procedural scenes; `null` for real data.
+    frames_per_scene: Option<u32>,
     every: u32,
     variants: Vec<&'static str>,
     points: usize,
@@ -151,6 +165,14 @@ pub fn build_dataset(config: &BuildConfig, on_shard: &(dyn Fn() + Sync)) -> Resu
     }
     let shards_dir = config.out.join("shards");
     std::fs::create_dir_all(&shards_dir).map_err(|e| DatasetError::io(&shards_dir, e))?;
+    let (names, library) = match &config.source {
+        Source::Procedural => ((0..config.scenes).map(scene_name).collect(), None),
+        Source::YcbVideo { root } => {
+            let names = list_scenes(&root.join("data"), config.scenes)?;
+            let library = ModelLibrary::load_ycb_video(&root.join("models"), config.pair.points)?;
+            (names, Some(library))
+        }
+    };
     let split = split_scenes(config.scenes, config.seed);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(config.jobs)
@@ -160,7 +182,14 @@ pub fn build_dataset(config: &BuildConfig, on_shard: &(dyn Fn() + Sync)) -> Resu
         (0..config.scenes)
             .into_par_iter()
             .map(|s| {
-                let r = build_scene(config, s, split[s], &shards_dir);
+                let r = build_scene(
+                    config,
+                    s,
+                    &names[s],
+                    split[s],
+                    &shards_dir,
+                    library.as_ref(),
+                );
                 on_shard();
                 r
             })
@@ -181,16 +210,22 @@ pub fn build_dataset(config: &BuildConfig, on_shard: &(dyn Fn() + Sync)) -> Resu
     let scenes_in = |name: &str| -> Vec<String> {
         (0..config.scenes)
             .filter(|&s| split[s] == name)
-            .map(scene_name)
+            .map(|s| names[s].clone())
             .collect()
     };
     let manifest = Manifest {
         schema_version: SCHEMA_VERSION,
         generator: format!("transsc-dataset {}", env!("CARGO_PKG_VERSION")),
-        source: "procedural",
+        source: match config.source {
+            Source::Procedural => "procedural",
+            Source::YcbVideo { .. } => "ycb_video",
+        },
         seed: config.seed,
         scenes: config.scenes,
-        frames_per_scene: config.scene.frames,
+        frames_per_scene: match config.source {
+            Source::Procedural => Some(config.scene.frames),
+            Source::YcbVideo { .. } => None,
+        },
         every: config.every,
         variants: config.variants.iter().map(|v| v.name()).collect(),
         points: config.pair.points,
@@ -214,27 +249,56 @@ pub fn build_dataset(config: &BuildConfig, on_shard: &(dyn Fn() + Sync)) -> Resu
     })
 }
 
-/// Builds one scene's shard, or reads it back when its record exists (`false`).
-fn build_scene(
-    config: &BuildConfig,
-    s: usize,
-    split: &str,
-    shards_dir: &Path,
-) -> Result<(ShardRecord, bool)> {
-    let name = scene_name(s);
-    let record_path = shards_dir.join(format!("{name}.json"));
-    if record_path.exists() {
-        let bytes = std::fs::read(&record_path).map_err(|e| DatasetError::io(&record_path, e))?;
-        let record: ShardRecord = serde_json::from_slice(&bytes).map_err(|e| {
-            DatasetError::bad_field(
-                &record_path,
-                "shard record",
-                "the JSON this builder writes",
-                e.to_string(),
-            )
-        })?;
-        return Ok((record, false));
+/// The first `count` scene directories of a YCB-Video `data` directory, in
+/// name order.
+fn list_scenes(data_dir: &Path, count: usize) -> Result<Vec<String>> {
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(data_dir).map_err(|e| DatasetError::io(data_dir, e))? {
+        let entry = entry.map_err(|e| DatasetError::io(data_dir, e))?;
+        if entry.path().is_dir()
+            && let Some(name) = entry.file_name().to_str()
+        {
+            names.push(name.to_string());
+        }
     }
+    names.sort();
+    if names.len() < count {
+        return Err(DatasetError::bad_field(
+            data_dir,
+            "scene directories",
+            format!("at least {count} (--scenes)"),
+            names.len().to_string(),
+        ));
+    }
+    names.truncate(count);
+    Ok(names)
+}
+
+/// Frame numbers of a YCB-Video scene directory (files `XXXXXX-meta.mat`),
+/// ascending.
+fn list_frames(scene_dir: &Path) -> Result<Vec<u32>> {
+    let mut frames = Vec::new();
+    for entry in std::fs::read_dir(scene_dir).map_err(|e| DatasetError::io(scene_dir, e))? {
+        let entry = entry.map_err(|e| DatasetError::io(scene_dir, e))?;
+        if let Some(n) = entry
+            .file_name()
+            .to_str()
+            .and_then(|f| f.strip_suffix("-meta.mat"))
+            .and_then(|n| n.parse::<u32>().ok())
+        {
+            frames.push(n);
+        }
+    }
+    frames.sort_unstable();
+    Ok(frames)
+}
+
+/// A sample with the frame it came from and its visible fraction.
+type Cut = (PairSample, u32, Option<f64>);
+
+/// Pairs of procedural scene `s`: frames rendered, written under
+/// `out/frames/data/<name>` and read back through the YCB-Video reader.
+fn procedural_cuts(config: &BuildConfig, s: usize, name: &str) -> Result<Vec<Cut>> {
     let scene_seed = sample_seed(config.seed, "scene", s as u32, 0);
     let scene = generate_scene(&config.scene, scene_seed)?;
     let mut library = ModelLibrary::new();
@@ -247,11 +311,9 @@ fn build_scene(
             o.shape_seed,
         )?;
     }
-    let frames_dir = config.out.join("frames").join("data").join(&name);
+    let frames_dir = config.out.join("frames").join("data").join(name);
     std::fs::create_dir_all(&frames_dir).map_err(|e| DatasetError::io(&frames_dir, e))?;
-    let mut samples = Vec::new();
-    let mut partials = Vec::new();
-    let mut completes = Vec::new();
+    let mut cuts = Vec::new();
     for i in (0..scene.trajectory.len()).step_by(config.every as usize) {
         let frame_number = i as u32 + 1;
         let frame = scene.frame(i, &config.sensor, frame_seed(scene_seed, i))?;
@@ -263,7 +325,7 @@ fn build_scene(
             &library,
             &config.pair,
             &config.variants,
-            &name,
+            name,
             frame_number,
             config.seed,
         )?;
@@ -283,40 +345,104 @@ fn build_scene(
                 &scene.trajectory[i],
             )?
             .label_count(1);
-            let n = sample.normalization;
-            samples.push(SampleRecord {
-                object: sample.object,
-                class_index: sample.class_index,
-                split: split.to_string(),
-                scene: name.clone(),
-                frame: frame_number,
-                frame_variant: sample.frame.name().to_string(),
-                shard: name.clone(),
-                index: samples.len(),
-                center: [n.center.x, n.center.y, n.center.z],
-                scale: n.scale,
-                camera_from_object: sample.camera_from_object,
-                visible_fraction: if alone == 0 {
-                    0.0
-                } else {
-                    sample.mask_pixels as f64 / alone as f64
-                },
-                mask_pixels: sample.mask_pixels,
-                depth_points: sample.depth_points,
-                kept_points: sample.kept_points,
-                seed: sample.seed,
-                schema_version: SCHEMA_VERSION,
-            });
-            partials.push(sample.partial);
-            completes.push(sample.complete);
+            let visible = if alone == 0 {
+                0.0
+            } else {
+                sample.mask_pixels as f64 / alone as f64
+            };
+            cuts.push((sample, frame_number, Some(visible)));
         }
+    }
+    Ok(cuts)
+}
+
+/// Pairs of real YCB-Video scene `name`: frames 1, 1 + every, ... present.
+fn ycb_video_cuts(
+    config: &BuildConfig,
+    root: &Path,
+    name: &str,
+    library: &ModelLibrary,
+) -> Result<Vec<Cut>> {
+    let scene_dir = root.join("data").join(name);
+    let mut cuts = Vec::new();
+    for frame_number in list_frames(&scene_dir)? {
+        if (frame_number.saturating_sub(1)) % config.every != 0 {
+            continue;
+        }
+        let frame = YcbFrame::read(&scene_dir, frame_number)?;
+        let ex = extract_pairs(
+            &frame,
+            library,
+            &config.pair,
+            &config.variants,
+            name,
+            frame_number,
+            config.seed,
+        )?;
+        cuts.extend(ex.samples.into_iter().map(|s| (s, frame_number, None)));
+    }
+    Ok(cuts)
+}
+
+/// Builds one scene's shard, or reads it back when its record exists (`false`).
+fn build_scene(
+    config: &BuildConfig,
+    s: usize,
+    name: &str,
+    split: &str,
+    shards_dir: &Path,
+    library: Option<&ModelLibrary>,
+) -> Result<(ShardRecord, bool)> {
+    let record_path = shards_dir.join(format!("{name}.json"));
+    if record_path.exists() {
+        let bytes = std::fs::read(&record_path).map_err(|e| DatasetError::io(&record_path, e))?;
+        let record: ShardRecord = serde_json::from_slice(&bytes).map_err(|e| {
+            DatasetError::bad_field(
+                &record_path,
+                "shard record",
+                "the JSON this builder writes",
+                e.to_string(),
+            )
+        })?;
+        return Ok((record, false));
+    }
+    let cuts = match (&config.source, library) {
+        (Source::YcbVideo { root }, Some(library)) => ycb_video_cuts(config, root, name, library)?,
+        _ => procedural_cuts(config, s, name)?,
+    };
+    let mut samples = Vec::new();
+    let mut partials = Vec::new();
+    let mut completes = Vec::new();
+    for (sample, frame_number, visible_fraction) in cuts {
+        let n = sample.normalization;
+        samples.push(SampleRecord {
+            object: sample.object,
+            class_index: sample.class_index,
+            split: split.to_string(),
+            scene: name.to_string(),
+            frame: frame_number,
+            frame_variant: sample.frame.name().to_string(),
+            shard: name.to_string(),
+            index: samples.len(),
+            center: [n.center.x, n.center.y, n.center.z],
+            scale: n.scale,
+            camera_from_object: sample.camera_from_object,
+            visible_fraction,
+            mask_pixels: sample.mask_pixels,
+            depth_points: sample.depth_points,
+            kept_points: sample.kept_points,
+            seed: sample.seed,
+            schema_version: SCHEMA_VERSION,
+        });
+        partials.push(sample.partial);
+        completes.push(sample.complete);
     }
     let p: Vec<&[_]> = partials.iter().map(|c| c.as_slice()).collect();
     let c: Vec<&[_]> = completes.iter().map(|c| c.as_slice()).collect();
     write_cloud_batch_npy(&shards_dir.join(format!("{name}-partial.npy")), &p)?;
     write_cloud_batch_npy(&shards_dir.join(format!("{name}-complete.npy")), &c)?;
     let record = ShardRecord {
-        shard: name,
+        shard: name.to_string(),
         samples,
     };
     let json = serde_json::to_vec_pretty(&record)

@@ -1,16 +1,20 @@
 //! Building a dataset directory: manifest contents, shards matching it, splits
-//! by scene, independence of the job count, and byte-identical resumption.
+//! by scene, independence of the job count, and byte-identical resumption;
+//! and a build from the two real YCB-Video frames.
+
+mod common;
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use dataset::build::{BuildConfig, build_dataset};
+use dataset::build::{BuildConfig, Source, build_dataset};
 use dataset::pairs::{PairConfig, PairFrame};
 use dataset::synthetic::{SceneConfig, SensorModel};
 
 fn config(out: &Path, jobs: usize) -> BuildConfig {
     BuildConfig {
         out: out.to_path_buf(),
+        source: Source::Procedural,
         scenes: 5,
         every: 5,
         variants: vec![PairFrame::Canonical, PairFrame::Camera],
@@ -165,4 +169,64 @@ fn bad_build_parameters_are_errors() {
     let mut c = config(dir.path(), 1);
     c.variants.clear();
     assert!(build_dataset(&c, &|| {}).is_err());
+}
+
+#[test]
+fn build_from_real_ycb_video_frames() {
+    let (Some(data), Some(models)) = (
+        common::shared_data("formats/ycb_video/data"),
+        common::shared_data("formats/ycb_video/models"),
+    ) else {
+        return;
+    };
+    // A YCB-Video root whose scene 0000 holds the shared frames 000001/000002.
+    let root = tempfile::tempdir().unwrap();
+    std::fs::create_dir(root.path().join("data")).unwrap();
+    std::os::unix::fs::symlink(&data, root.path().join("data/0000")).unwrap();
+    std::os::unix::fs::symlink(&models, root.path().join("models")).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let mut c = config(out.path(), 1);
+    c.source = Source::YcbVideo {
+        root: root.path().to_path_buf(),
+    };
+    c.scenes = 1;
+    c.every = 1;
+    c.variants = vec![PairFrame::Canonical];
+    let report = build_dataset(&c, &|| {}).unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.path().join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["source"], "ycb_video");
+    let samples = manifest["samples"].as_array().unwrap();
+    assert_eq!(samples.len(), report.samples);
+    // Frame 1 shows 3 classes, frame 2 four; the shared models cover 5 of those 7.
+    assert!(samples.len() >= 5, "{}", samples.len());
+    let frames: std::collections::BTreeSet<u64> = samples
+        .iter()
+        .map(|s| s["frame"].as_u64().unwrap())
+        .collect();
+    assert_eq!(frames, [1, 2].into_iter().collect());
+    assert!(
+        samples
+            .iter()
+            .all(|s| s["visible_fraction"].is_null() && s["scene"] == "0000")
+    );
+    assert!(!out.path().join("frames").exists());
+    // --every 5 keeps frame 1 only (frames 1, 6, 11, ...).
+    let out5 = tempfile::tempdir().unwrap();
+    c.out = out5.path().to_path_buf();
+    c.every = 5;
+    build_dataset(&c, &|| {}).unwrap();
+    let m5: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out5.path().join("manifest.json")).unwrap()).unwrap();
+    assert!(
+        m5["samples"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|s| s["frame"] == 1)
+    );
+    // Asking for more scenes than exist names the directory.
+    c.scenes = 2;
+    let err = build_dataset(&c, &|| {}).unwrap_err();
+    assert!(err.to_string().contains("scene directories"), "{err}");
 }
