@@ -152,7 +152,7 @@ pub fn parse_meta(bytes: &[u8], path: &Path) -> Result<FrameMeta> {
         [3, 4, k] => *k == n,
         _ => false,
     };
-    if !dims_ok {
+    if !dims_ok || poses_raw.len() != 12 * n {
         return Err(DatasetError::bad_field(
             path,
             "poses",
@@ -183,7 +183,7 @@ pub fn parse_meta(bytes: &[u8], path: &Path) -> Result<FrameMeta> {
     }
 
     let (dims, k_raw) = field("intrinsic_matrix")?;
-    if dims != [3, 3] {
+    if dims != [3, 3] || k_raw.len() != 9 {
         return Err(DatasetError::bad_field(
             path,
             "intrinsic_matrix",
