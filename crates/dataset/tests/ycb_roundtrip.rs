@@ -109,3 +109,99 @@ fn bad_files_name_the_field() {
     let err = YcbFrame::read(dir.path(), 7).unwrap_err();
     assert!(err.to_string().contains("000007-depth.png"), "{err}");
 }
+
+/// Writes a MAT file with the given `(name, dims, values)` doubles via matrw.
+fn write_raw_mat(path: &std::path::Path, vars: &[(&str, Vec<usize>, Vec<f64>)]) {
+    let mut mat = matrw::MatFile::new();
+    for (name, dims, values) in vars {
+        let array =
+            matrw::NumericArray::new(dims.clone(), matrw::MatlabType::F64(values.clone()), None)
+                .unwrap();
+        mat.insert(name, matrw::MatVariable::NumericArray(array));
+    }
+    matrw::save_matfile_v7(path.to_str().unwrap(), mat, true).unwrap();
+}
+
+#[test]
+fn inconsistent_meta_fields_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m-meta.mat");
+    let identity_pose = vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.5];
+    let k = vec![1000.0, 0.0, 0.0, 0.0, 1000.0, 0.0, 320.0, 240.0, 1.0];
+    let good = |cls: Vec<f64>, poses: (Vec<usize>, Vec<f64>), k: Vec<f64>, factor: Vec<f64>| {
+        vec![
+            ("cls_indexes", vec![cls.len(), 1], cls),
+            ("poses", poses.0, poses.1),
+            ("intrinsic_matrix", vec![3, 3], k),
+            ("factor_depth", vec![1, 1], factor),
+        ]
+    };
+    let field_of = |vars: &[(&str, Vec<usize>, Vec<f64>)]| {
+        write_raw_mat(&path, vars);
+        match read_meta(&path) {
+            Err(DatasetError::BadField { field, .. }) => field,
+            Err(DatasetError::MissingField { field, .. }) => format!("missing {field}"),
+            other => panic!("expected a field error, got {other:?}"),
+        }
+    };
+    // A valid single-object file (3×4 poses) reads.
+    write_raw_mat(
+        &path,
+        &good(
+            vec![5.0],
+            (vec![3, 4], identity_pose.clone()),
+            k.clone(),
+            vec![10000.0],
+        ),
+    );
+    let meta = read_meta(&path).unwrap();
+    assert_eq!(meta.cls_indexes, vec![5]);
+    assert_eq!(meta.poses[0][2][3], 0.5);
+    assert_eq!(meta.intrinsic_matrix[0][2], 320.0);
+    // Two classes, one pose.
+    assert_eq!(
+        field_of(&good(
+            vec![5.0, 6.0],
+            (vec![3, 4, 1], identity_pose.clone()),
+            k.clone(),
+            vec![1e4]
+        )),
+        "poses"
+    );
+    // A class index that is no label value.
+    assert_eq!(
+        field_of(&good(
+            vec![5.5],
+            (vec![3, 4], identity_pose.clone()),
+            k.clone(),
+            vec![1e4]
+        )),
+        "cls_indexes"
+    );
+    // Skewed camera matrix.
+    let mut skew = k.clone();
+    skew[3] = 2.0;
+    assert_eq!(
+        field_of(&good(
+            vec![5.0],
+            (vec![3, 4], identity_pose.clone()),
+            skew,
+            vec![1e4]
+        )),
+        "intrinsic_matrix"
+    );
+    // Zero depth factor.
+    assert_eq!(
+        field_of(&good(
+            vec![5.0],
+            (vec![3, 4], identity_pose.clone()),
+            k.clone(),
+            vec![0.0]
+        )),
+        "factor_depth"
+    );
+    // A missing variable.
+    let mut vars = good(vec![5.0], (vec![3, 4], identity_pose), k, vec![1e4]);
+    vars.remove(3);
+    assert_eq!(field_of(&vars), "missing factor_depth");
+}
