@@ -247,3 +247,93 @@ fn scene_frames_round_trip_and_give_aligned_pairs() {
     }
     assert!(pairs >= 3, "{pairs}");
 }
+
+/// A 10 cm square 0.5 m from the camera in front of a wall at 1 m.
+fn step_scene() -> dataset::synthetic::RenderedView {
+    let cam = PinholeCamera::ycb_video();
+    let (wall, square) = (quad(5.0), quad(0.05));
+    let pose = look_at(
+        &Point3::new(0.0, 0.0, 1.0),
+        &Point3::origin(),
+        &Vector3::y(),
+    )
+    .unwrap();
+    let meshes = [
+        LabeledMesh {
+            mesh: &wall,
+            world_from_object: Isometry3::identity(),
+            label: 0,
+        },
+        LabeledMesh {
+            mesh: &square,
+            world_from_object: Isometry3::translation(0.0, 0.0, 0.5),
+            label: 4,
+        },
+    ];
+    render_labeled(&meshes, &cam, &pose).unwrap()
+}
+
+#[test]
+fn projector_shadow_has_the_disparity_width() {
+    let cam = PinholeCamera::ycb_video();
+    let view = step_scene();
+    let sensor = SensorModel {
+        baseline_m: 0.075,
+        ..SensorModel::ideal()
+    };
+    let out = sensor.apply(&view, cam.fx, 0).unwrap();
+    let row = 241 * cam.width as usize;
+    let last_near = (0..cam.width as usize)
+        .filter(|&u| view.label[row + u] == 4)
+        .max()
+        .unwrap();
+    // Disparity between 0.5 m and 1 m: 0.075 · fx · (1/0.5 − 1/1) ≈ 40 px.
+    let width = (0.075 * cam.fx * (1.0 / 0.5 - 1.0 / 1.0)).ceil() as usize;
+    for u in last_near + 1..=last_near + width {
+        assert_eq!(out.data[row + u], 0, "u {u} should be in shadow");
+    }
+    assert_eq!(out.data[row + last_near + width + 1], 10000);
+    assert_eq!(out.data[row + last_near], 5000);
+    // The side away from the projector casts no shadow.
+    let first_near = (0..cam.width as usize)
+        .find(|&u| view.label[row + u] == 4)
+        .unwrap();
+    assert_eq!(out.data[row + first_near - 1], 10000);
+}
+
+#[test]
+fn flying_pixels_lie_between_the_surfaces_on_the_near_edge() {
+    let cam = PinholeCamera::ycb_video();
+    let view = step_scene();
+    let sensor = SensorModel {
+        flying_pixel_probability: 1.0,
+        ..SensorModel::ideal()
+    };
+    let out = sensor.apply(&view, cam.fx, 0).unwrap();
+    let w = cam.width as usize;
+    let (mut edge, mut between) = (0, 0);
+    for i in 0..out.data.len() {
+        let z = out.data[i];
+        let (u, v) = (i % w, i / w);
+        let near = view.label[i] == 4;
+        let on_edge = near
+            && [
+                (u > 0).then(|| i - 1),
+                (u + 1 < w).then(|| i + 1),
+                (v > 0).then(|| i - w),
+                Some(i + w),
+            ]
+            .iter()
+            .flatten()
+            .any(|&j| view.label.get(j) == Some(&0));
+        if on_edge {
+            edge += 1;
+            assert!((5000..=10000).contains(&z), "{z}");
+            between += usize::from(z > 5100);
+        } else {
+            // Everything else is untouched (only quantised).
+            assert!(z == 5000 || z == 10000, "pixel {i}: {z}");
+        }
+    }
+    assert!(edge > 100 && between * 10 > edge * 8, "{between} of {edge}");
+}
