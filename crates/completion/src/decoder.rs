@@ -1,0 +1,282 @@
+//! The paper's manifold-based decoder (its Fig. 2, "Manifold-based Decoder Module"), after
+//! AtlasNet: the complete cloud is the union of `surfaces` patches; each patch is an MLP that
+//! maps `latent ⊕ seed point` to a 3-D point, applied to `output_points / surfaces` seed
+//! points drawn afresh on every forward pass.
+//!
+//! Per surface `k` (AtlasNet's `PointGenCon`, parameters `decoder.{k}.conv{1..4}`,
+//! `decoder.{k}.bn{1..3}`):
+//!
+//! ```text
+//! [latent ⊕ seed] → w0 → w1 → w2 → 3      Linear+BatchNorm1d+ReLU, last layer Linear+tanh
+//! ```
+//!
+//! with the paper's widths `w = [1026, 513, 256]` ("M = 1026 or 1027" input channels, three
+//! hidden convolutions). The first layer is nn's [`BroadcastConcatLinear`]: the latent's
+//! product is computed once per cloud. The tanh keeps every output coordinate in [-1, 1], the
+//! range of the unit-sphere-normalised ground truth.
+//!
+//! Seeds ([`SeedKind`]): the paper's flat sampler `f` and spatial sampler `g` "limited in
+//! [-1, 1]" like the ground truth. Flat is AtlasNet's square, U(0, 1)² (inside that range);
+//! spatial is U(-1, 1)³, the whole cube the ground truth lives in. Gauss and zero are
+//! ablations: N(0, 0.5²)³ clamped to [-1, 1], and all-zero 2-D seeds (every point of a patch
+//! then coincides: a patch degenerates to one point, which the ablation is meant to show).
+
+use crate::error::{CompletionError, Result, check_shape};
+use crate::pointwise::{Activation, NormAct, PointwiseStack, StackSpec};
+use nn::{BatchNorm1d, BroadcastConcatLinear, Mode, Par, ParamStore};
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+
+/// How each surface's seed points are drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SeedKind {
+    /// U(0, 1)², AtlasNet's unit square (the paper's flat sampler `f`).
+    Flat,
+    /// U(-1, 1)³ (the paper's spatial sampler `g`).
+    Spatial,
+    /// N(0, 0.5²)³ clamped to [-1, 1] (ablation).
+    Gauss,
+    /// All-zero 2-D seeds (ablation).
+    Zero,
+}
+
+impl SeedKind {
+    /// Seed dimension: 2 or 3.
+    pub fn dim(self) -> usize {
+        match self {
+            SeedKind::Flat | SeedKind::Zero => 2,
+            SeedKind::Spatial | SeedKind::Gauss => 3,
+        }
+    }
+
+    /// Fills `out` with seed coordinates drawn from `rng`, in order.
+    pub fn fill<R: Rng>(self, out: &mut [f32], rng: &mut R) {
+        match self {
+            SeedKind::Flat => out.iter_mut().for_each(|v| *v = rng.random::<f32>()),
+            SeedKind::Spatial => out
+                .iter_mut()
+                .for_each(|v| *v = rng.random_range(-1.0f32..1.0)),
+            SeedKind::Gauss => {
+                // σ = 0.5 is a valid standard deviation, so this cannot fail.
+                if let Ok(normal) = Normal::new(0.0f32, 0.5) {
+                    out.iter_mut()
+                        .for_each(|v| *v = normal.sample(rng).clamp(-1.0, 1.0));
+                }
+            }
+            SeedKind::Zero => out.fill(0.0),
+        }
+    }
+}
+
+/// Decoder sizes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DecoderConfig {
+    /// Number of surfaces (the paper: 16; the issue also asks for 4, 8, 32).
+    pub surfaces: usize,
+    /// Seed sampler.
+    pub seed: SeedKind,
+    /// Hidden widths of each surface MLP (the paper: `[1026, 513, 256]`).
+    pub widths: [usize; 3],
+    /// Points in the output cloud, split evenly over the surfaces (the paper: 2048).
+    pub output_points: usize,
+}
+
+impl DecoderConfig {
+    /// The paper's decoder: 16 surfaces, 2048 points, widths 1026-513-256.
+    pub fn paper(seed: SeedKind) -> Self {
+        DecoderConfig {
+            surfaces: 16,
+            seed,
+            widths: [1026, 513, 256],
+            output_points: 2048,
+        }
+    }
+
+    /// Output points per surface, or an error when they do not divide evenly.
+    pub fn points_per_surface(&self) -> Result<usize> {
+        if self.surfaces == 0 || self.output_points == 0 {
+            return Err(crate::error::invalid(
+                "surfaces",
+                format!(
+                    "surfaces ({}) and output_points ({}) must be at least 1",
+                    self.surfaces, self.output_points
+                ),
+            ));
+        }
+        if !self.output_points.is_multiple_of(self.surfaces) {
+            return Err(crate::error::invalid(
+                "output_points",
+                format!(
+                    "{} points do not split evenly over {} surfaces",
+                    self.output_points, self.surfaces
+                ),
+            ));
+        }
+        Ok(self.output_points / self.surfaces)
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Surface {
+    first: BroadcastConcatLinear,
+    first_post: NormAct,
+    z1: Vec<f32>,
+    rest: PointwiseStack,
+    seeds: Vec<f32>,
+}
+
+/// The manifold decoder: latent `[batch, latent]` → cloud `[batch, output_points, 3]`.
+#[derive(Clone, Debug)]
+pub struct ManifoldDecoder {
+    config: DecoderConfig,
+    latent_width: usize,
+    per_surface: usize,
+    surfaces: Vec<Surface>,
+    latent: Vec<f32>,
+    out: Vec<f32>,
+    batch: Option<usize>,
+}
+
+impl ManifoldDecoder {
+    /// Registers `decoder.{k}.*` for every surface.
+    pub fn new(store: &mut ParamStore, latent: usize, config: DecoderConfig) -> Result<Self> {
+        let per_surface = config.points_per_surface()?;
+        let [w0, w1, w2] = config.widths;
+        let sd = config.seed.dim();
+        let mut surfaces = Vec::with_capacity(config.surfaces);
+        for k in 0..config.surfaces {
+            let p = format!("decoder.{k}");
+            let first = BroadcastConcatLinear::new(store, &format!("{p}.conv1"), latent, sd, w0, true)?;
+            let bn1 = BatchNorm1d::new(store, &format!("{p}.bn1"), w0)?;
+            let rest = PointwiseStack::new(
+                store,
+                StackSpec {
+                    prefix: &p,
+                    first_index: 2,
+                    widths: &[w0, w1, w2, 3],
+                    last_bn: false,
+                    last_act: Activation::Tanh,
+                },
+            )?;
+            surfaces.push(Surface {
+                first,
+                first_post: NormAct::new(Some(bn1), Activation::Relu),
+                z1: Vec::new(),
+                rest,
+                seeds: Vec::new(),
+            });
+        }
+        Ok(ManifoldDecoder {
+            config,
+            latent_width: latent,
+            per_surface,
+            surfaces,
+            latent: Vec::new(),
+            out: Vec::new(),
+            batch: None,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &DecoderConfig {
+        &self.config
+    }
+
+    /// The output of the last forward pass, `[batch, output_points, 3]`.
+    pub fn last_output(&self) -> &[f32] {
+        &self.out
+    }
+
+    /// The seed points of surface `k` used by the last forward pass, `[batch, points, dim]`.
+    pub fn seeds(&self, k: usize) -> Option<&[f32]> {
+        self.surfaces.get(k).map(|s| s.seeds.as_slice())
+    }
+
+    /// Decodes `latent [batch, latent]`, drawing fresh seeds from `rng` (surface by surface,
+    /// cloud by cloud, point by point). Surface `k` fills output points
+    /// `k·p .. (k+1)·p` of each cloud, `p = output_points / surfaces`.
+    pub fn forward<R: Rng>(
+        &mut self,
+        store: &mut ParamStore,
+        latent: &[f32],
+        batch: usize,
+        mode: Mode,
+        rng: &mut R,
+        par: Par,
+    ) -> Result<&[f32]> {
+        self.batch = None;
+        let lw = self.latent_width;
+        check_shape("latent", latent.len(), batch * lw, || {
+            format!("[batch={batch}, latent={lw}]")
+        })?;
+        let (pps, n) = (self.per_surface, self.config.output_points);
+        let rows = batch * pps;
+        self.latent.clear();
+        self.latent.extend_from_slice(latent);
+        self.out.resize(batch * n * 3, 0.0);
+        let sd = self.config.seed.dim();
+        for (k, s) in self.surfaces.iter_mut().enumerate() {
+            s.seeds.resize(rows * sd, 0.0);
+            self.config.seed.fill(&mut s.seeds, rng);
+            s.z1.resize(rows * s.first.c_out, 0.0);
+            s.first
+                .forward(store, &self.latent, &s.seeds, &mut s.z1, batch, pps, par)?;
+            s.first_post.forward(store, &s.z1, rows, mode, par)?;
+            s.rest.forward(store, &s.first_post.out, rows, mode, par)?;
+            let y = s.rest.output();
+            for b in 0..batch {
+                let dst = (b * n + k * pps) * 3;
+                self.out[dst..dst + pps * 3].copy_from_slice(&y[b * pps * 3..(b + 1) * pps * 3]);
+            }
+        }
+        self.batch = Some(batch);
+        Ok(&self.out)
+    }
+
+    /// Adds every parameter's gradient into the store and the latent's gradient into
+    /// `d_latent [batch, latent]`, for `d_output [batch, output_points, 3]`.
+    pub fn backward(
+        &mut self,
+        store: &mut ParamStore,
+        d_output: &[f32],
+        d_latent: &mut [f32],
+        par: Par,
+    ) -> Result<()> {
+        let batch = self.batch.ok_or(CompletionError::NoForward {
+            what: "ManifoldDecoder",
+        })?;
+        let (pps, n, lw) = (self.per_surface, self.config.output_points, self.latent_width);
+        check_shape("d_output", d_output.len(), batch * n * 3, || {
+            format!("[batch={batch}, points={n}, 3]")
+        })?;
+        check_shape("d_latent", d_latent.len(), batch * lw, || {
+            format!("[batch={batch}, latent={lw}]")
+        })?;
+        let rows = batch * pps;
+        let mut d_surface = vec![0.0f32; rows * 3];
+        let mut d_z1 = Vec::new();
+        for (k, s) in self.surfaces.iter_mut().enumerate() {
+            for b in 0..batch {
+                let src = (b * n + k * pps) * 3;
+                d_surface[b * pps * 3..(b + 1) * pps * 3]
+                    .copy_from_slice(&d_output[src..src + pps * 3]);
+            }
+            let mut d_a1 = vec![0.0f32; s.first_post.out.len()];
+            s.rest.backward(store, &d_surface, Some(&mut d_a1), par)?;
+            s.first_post
+                .backward(store, &s.z1, &d_a1, &mut d_z1, rows, par)?;
+            s.first.backward(
+                store,
+                &self.latent,
+                &s.seeds,
+                &d_z1,
+                Some(&mut *d_latent),
+                None,
+                batch,
+                pps,
+                par,
+            )?;
+        }
+        Ok(())
+    }
+}

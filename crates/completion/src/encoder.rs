@@ -1,0 +1,340 @@
+//! Encoders: a batch of partial clouds `[batch, points, 3]` → one latent vector per cloud
+//! `[batch, latent]`.
+//!
+//! - [`PointNetEncoder`], the paper's "MLP" baseline (its Fig. 1(a)): point-wise layers
+//!   `3 → 64 → 128 → latent`, each `Linear + BatchNorm1d + ReLU`, then a max-pool over the
+//!   points. The paper describes it only as "maps each point into different dimensions and
+//!   extracts the maximum value"; the ReLU on the last layer follows PF-Net's CMLP (which the
+//!   paper compares with), where AtlasNet's PointNet leaves it out.
+//! - [`TmlpEncoder`], the paper's TMLP (its Fig. 1(d)): the same point-wise `3 → 64 → 128`
+//!   front, then one [MHSA block](crate::mhsa_block) at width 128 in place of the
+//!   `128 → 256` convolution of the point-wise MLP, then `128 → latent` point-wise
+//!   (`Linear + BatchNorm1d + ReLU`) and a max-pool, "without an extra skip connection
+//!   structure and a maxpooling operation from different layers".
+//!
+//! Widths are configuration ([`EncoderWidths`]); the paper's are 64, 128 and a 1024-d latent.
+//! Parameter names follow PyTorch modules: `encoder.conv{i}`, `encoder.bn{i}`,
+//! `encoder.mhsa.{self_attn, norm1, linear1, linear2, norm2}`.
+
+use crate::error::{CompletionError, Result, check_shape};
+use crate::mhsa_block::MhsaBlock;
+use crate::pointwise::{Activation, PointwiseStack, StackSpec};
+use nn::{Mode, Par, ParamStore};
+use rand::Rng;
+
+/// Widths of an encoder.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EncoderWidths {
+    /// Point-wise layers before the latent layer (the paper: `[64, 128]`). For TMLP the last
+    /// one is the attention width.
+    pub point: Vec<usize>,
+    /// Latent width (the paper: 1024).
+    pub latent: usize,
+    /// TMLP: attention heads (the paper: 8).
+    pub heads: usize,
+    /// TMLP: hidden width of the feed-forward sub-layer (not given in the paper; 256 by default).
+    pub feed_forward: usize,
+    /// TMLP: dropout probability on the two residual branches (not given in the paper; 0.1,
+    /// `torch.nn.Transformer`'s default).
+    pub dropout: f32,
+}
+
+impl EncoderWidths {
+    /// The paper's widths.
+    pub fn paper() -> Self {
+        EncoderWidths {
+            point: vec![64, 128],
+            latent: 1024,
+            heads: 8,
+            feed_forward: 256,
+            dropout: 0.1,
+        }
+    }
+}
+
+fn check_input(input: &[f32], batch: usize, points: usize) -> Result<()> {
+    if batch == 0 || points == 0 {
+        return Err(crate::error::invalid(
+            "input",
+            format!("batch ({batch}) and points ({points}) must both be at least 1"),
+        ));
+    }
+    check_shape("input", input.len(), batch * points * 3, || {
+        format!("[batch={batch}, points={points}, 3]")
+    })?;
+    if let Some(i) = input.iter().position(|v| !v.is_finite()) {
+        return Err(crate::error::invalid(
+            "input",
+            format!("coordinate {} of point {} is not finite", i % 3, i / 3),
+        ));
+    }
+    Ok(())
+}
+
+/// Max-pool over points with its argmax, and the pooled latent.
+#[derive(Clone, Debug, Default)]
+struct MaxPool {
+    argmax: Vec<u32>,
+    latent: Vec<f32>,
+}
+
+impl MaxPool {
+    fn forward(&mut self, x: &[f32], batch: usize, points: usize, c: usize, par: Par) -> Result<()> {
+        self.latent.resize(batch * c, 0.0);
+        nn::max_pool_points_forward(&mut self.latent, &mut self.argmax, x, batch, points, c, par)?;
+        Ok(())
+    }
+
+    fn backward(&self, d_latent: &[f32], batch: usize, points: usize, c: usize) -> Result<Vec<f32>> {
+        let mut dx = vec![0.0; batch * points * c];
+        nn::max_pool_points_backward(&mut dx, d_latent, &self.argmax, batch, points, c)?;
+        Ok(dx)
+    }
+}
+
+/// PointNet-style point-wise MLP encoder with a max-pool (the paper's "MLP").
+#[derive(Clone, Debug)]
+pub struct PointNetEncoder {
+    stack: PointwiseStack,
+    pool: MaxPool,
+    shape: Option<(usize, usize)>,
+}
+
+impl PointNetEncoder {
+    /// Registers `encoder.conv{i}` / `encoder.bn{i}` for `3 → point… → latent`.
+    pub fn new(store: &mut ParamStore, widths: &EncoderWidths) -> Result<Self> {
+        let mut w = vec![3];
+        w.extend_from_slice(&widths.point);
+        w.push(widths.latent);
+        let stack = PointwiseStack::new(
+            store,
+            StackSpec {
+                prefix: "encoder",
+                first_index: 1,
+                widths: &w,
+                last_bn: true,
+                last_act: Activation::Relu,
+            },
+        )?;
+        Ok(PointNetEncoder {
+            stack,
+            pool: MaxPool::default(),
+            shape: None,
+        })
+    }
+
+    /// Latent width.
+    pub fn latent(&self) -> usize {
+        self.stack.c_out()
+    }
+
+    /// `input [batch, points, 3]` → latent `[batch, latent]`.
+    pub fn forward(
+        &mut self,
+        store: &mut ParamStore,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        mode: Mode,
+        par: Par,
+    ) -> Result<&[f32]> {
+        check_input(input, batch, points)?;
+        self.shape = None;
+        self.stack.forward(store, input, batch * points, mode, par)?;
+        let c = self.latent();
+        self.pool.forward(self.stack.output(), batch, points, c, par)?;
+        self.shape = Some((batch, points));
+        Ok(&self.pool.latent)
+    }
+
+    /// Adds every parameter's gradient for `d_latent [batch, latent]` into the store.
+    pub fn backward(&mut self, store: &mut ParamStore, d_latent: &[f32], par: Par) -> Result<()> {
+        let (batch, points) = self.shape.ok_or(CompletionError::NoForward {
+            what: "PointNetEncoder",
+        })?;
+        let c = self.latent();
+        check_shape("d_latent", d_latent.len(), batch * c, || {
+            format!("[batch={batch}, latent={c}]")
+        })?;
+        let dx = self.pool.backward(d_latent, batch, points, c)?;
+        self.stack.backward(store, &dx, None, par)
+    }
+}
+
+/// The paper's Transformer-based MLP encoder.
+#[derive(Clone, Debug)]
+pub struct TmlpEncoder {
+    front: PointwiseStack,
+    block: MhsaBlock,
+    head: PointwiseStack,
+    pool: MaxPool,
+    shape: Option<(usize, usize)>,
+}
+
+impl TmlpEncoder {
+    /// Registers `encoder.conv{i}`/`encoder.bn{i}` for the front and the latent layer and
+    /// `encoder.mhsa.*` for the block.
+    pub fn new(store: &mut ParamStore, widths: &EncoderWidths) -> Result<Self> {
+        let Some(&d) = widths.point.last() else {
+            return Err(crate::error::invalid(
+                "point",
+                "TMLP needs at least one point-wise layer before the attention block",
+            ));
+        };
+        if widths.heads == 0 || d % widths.heads != 0 {
+            return Err(crate::error::invalid(
+                "heads",
+                format!("{} heads must divide the attention width {d}", widths.heads),
+            ));
+        }
+        let mut w = vec![3];
+        w.extend_from_slice(&widths.point);
+        let front = PointwiseStack::new(
+            store,
+            StackSpec {
+                prefix: "encoder",
+                first_index: 1,
+                widths: &w,
+                last_bn: true,
+                last_act: Activation::Relu,
+            },
+        )?;
+        let block = MhsaBlock::new(
+            store,
+            "encoder.mhsa",
+            d,
+            widths.heads,
+            widths.feed_forward,
+            widths.dropout,
+        )?;
+        let head = PointwiseStack::new(
+            store,
+            StackSpec {
+                prefix: "encoder",
+                first_index: w.len(),
+                widths: &[d, widths.latent],
+                last_bn: true,
+                last_act: Activation::Relu,
+            },
+        )?;
+        Ok(TmlpEncoder {
+            front,
+            block,
+            head,
+            pool: MaxPool::default(),
+            shape: None,
+        })
+    }
+
+    /// Latent width.
+    pub fn latent(&self) -> usize {
+        self.head.c_out()
+    }
+
+    /// `input [batch, points, 3]` → latent `[batch, latent]`; dropout masks come from `rng`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn forward<R: Rng>(
+        &mut self,
+        store: &mut ParamStore,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        mode: Mode,
+        rng: &mut R,
+        par: Par,
+    ) -> Result<&[f32]> {
+        check_input(input, batch, points)?;
+        self.shape = None;
+        let rows = batch * points;
+        self.front.forward(store, input, rows, mode, par)?;
+        self.block
+            .forward(store, self.front.output(), batch, points, mode, rng, par)?;
+        self.head.forward(store, &self.block.out, rows, mode, par)?;
+        let c = self.latent();
+        self.pool.forward(self.head.output(), batch, points, c, par)?;
+        self.shape = Some((batch, points));
+        Ok(&self.pool.latent)
+    }
+
+    /// Adds every parameter's gradient for `d_latent [batch, latent]` into the store.
+    pub fn backward(&mut self, store: &mut ParamStore, d_latent: &[f32], par: Par) -> Result<()> {
+        let (batch, points) = self.shape.ok_or(CompletionError::NoForward {
+            what: "TmlpEncoder",
+        })?;
+        let c = self.latent();
+        check_shape("d_latent", d_latent.len(), batch * c, || {
+            format!("[batch={batch}, latent={c}]")
+        })?;
+        let d_head_out = self.pool.backward(d_latent, batch, points, c)?;
+        let d = self.front.c_out();
+        let mut d_block_out = vec![0.0; batch * points * d];
+        self.head
+            .backward(store, &d_head_out, Some(&mut d_block_out), par)?;
+        let mut d_front_out = vec![0.0; batch * points * d];
+        self.block
+            .backward(store, &d_block_out, &mut d_front_out, par)?;
+        self.front.backward(store, &d_front_out, None, par)
+    }
+}
+
+/// Which encoder a model uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EncoderKind {
+    /// [`PointNetEncoder`].
+    PointNet,
+    /// [`TmlpEncoder`].
+    Tmlp,
+}
+
+/// Either encoder.
+#[derive(Clone, Debug)]
+pub enum Encoder {
+    /// The paper's "MLP".
+    PointNet(PointNetEncoder),
+    /// The paper's TMLP.
+    Tmlp(TmlpEncoder),
+}
+
+impl Encoder {
+    /// Registers the encoder of the given kind.
+    pub fn new(store: &mut ParamStore, kind: EncoderKind, widths: &EncoderWidths) -> Result<Self> {
+        Ok(match kind {
+            EncoderKind::PointNet => Encoder::PointNet(PointNetEncoder::new(store, widths)?),
+            EncoderKind::Tmlp => Encoder::Tmlp(TmlpEncoder::new(store, widths)?),
+        })
+    }
+
+    /// Latent width.
+    pub fn latent(&self) -> usize {
+        match self {
+            Encoder::PointNet(e) => e.latent(),
+            Encoder::Tmlp(e) => e.latent(),
+        }
+    }
+
+    /// See [`TmlpEncoder::forward`]; PointNet draws nothing from `rng`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn forward<R: Rng>(
+        &mut self,
+        store: &mut ParamStore,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        mode: Mode,
+        rng: &mut R,
+        par: Par,
+    ) -> Result<&[f32]> {
+        match self {
+            Encoder::PointNet(e) => e.forward(store, input, batch, points, mode, par),
+            Encoder::Tmlp(e) => e.forward(store, input, batch, points, mode, rng, par),
+        }
+    }
+
+    /// Adds every parameter's gradient for `d_latent [batch, latent]` into the store.
+    pub fn backward(&mut self, store: &mut ParamStore, d_latent: &[f32], par: Par) -> Result<()> {
+        match self {
+            Encoder::PointNet(e) => e.backward(store, d_latent, par),
+            Encoder::Tmlp(e) => e.backward(store, d_latent, par),
+        }
+    }
+}

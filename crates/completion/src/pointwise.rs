@@ -1,0 +1,261 @@
+//! Point-wise layer stacks: `Linear → BatchNorm1d → activation` applied to every point of every
+//! cloud (PyTorch's `Conv1d(kernel_size=1)` + `BatchNorm1d` + activation), the building block
+//! of the encoders and of each decoder surface.
+//!
+//! A stack keeps every intermediate buffer for its backward pass and reuses them (and its
+//! gradient scratch) between calls, so a training loop allocates only on the first step.
+
+use crate::error::{CompletionError, Result};
+use nn::{BatchNorm1d, BatchNormCache, Linear, Mode, Par, ParamStore};
+
+/// The function applied after a layer's (optional) batch norm.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Activation {
+    Relu,
+    Tanh,
+}
+
+/// Normalisation and activation after a linear map: the part shared with the decoder's first
+/// layer, whose linear map is a broadcast-concat one.
+#[derive(Clone, Debug)]
+pub(crate) struct NormAct {
+    pub(crate) bn: Option<BatchNorm1d>,
+    pub(crate) act: Activation,
+    bn_cache: BatchNormCache,
+    /// Batch-norm output (the activation's input); empty without batch norm.
+    normed: Vec<f32>,
+    /// Activation output.
+    pub(crate) out: Vec<f32>,
+    /// Gradient scratch.
+    d_act_in: Vec<f32>,
+}
+
+impl NormAct {
+    pub(crate) fn new(bn: Option<BatchNorm1d>, act: Activation) -> Self {
+        NormAct {
+            bn,
+            act,
+            bn_cache: BatchNormCache::default(),
+            normed: Vec::new(),
+            out: Vec::new(),
+            d_act_in: Vec::new(),
+        }
+    }
+
+    /// `out = act(bn(z))` over `z [rows, c]`.
+    pub(crate) fn forward(
+        &mut self,
+        store: &mut ParamStore,
+        z: &[f32],
+        rows: usize,
+        mode: Mode,
+        par: Par,
+    ) -> Result<()> {
+        self.out.resize(z.len(), 0.0);
+        let act_in: &[f32] = match &self.bn {
+            Some(bn) => {
+                self.normed.resize(z.len(), 0.0);
+                bn.forward(
+                    store,
+                    z,
+                    &mut self.normed,
+                    &mut self.bn_cache,
+                    rows,
+                    mode,
+                    par,
+                )?;
+                &self.normed
+            }
+            None => z,
+        };
+        match self.act {
+            Activation::Relu => nn::relu_forward(&mut self.out, act_in, par)?,
+            Activation::Tanh => nn::tanh_forward(&mut self.out, act_in, par)?,
+        }
+        Ok(())
+    }
+
+    /// Writes (not adds) `d_z` from `d_out`, adding the batch norm's parameter gradients.
+    pub(crate) fn backward(
+        &mut self,
+        store: &mut ParamStore,
+        z: &[f32],
+        d_out: &[f32],
+        d_z: &mut Vec<f32>,
+        rows: usize,
+        par: Par,
+    ) -> Result<()> {
+        d_z.clear();
+        d_z.resize(z.len(), 0.0);
+        let d_act_in = match &self.bn {
+            Some(_) => {
+                self.d_act_in.clear();
+                self.d_act_in.resize(z.len(), 0.0);
+                &mut self.d_act_in
+            }
+            None => &mut *d_z,
+        };
+        match self.act {
+            Activation::Relu => nn::relu_backward(d_act_in, d_out, &self.out, par)?,
+            Activation::Tanh => nn::tanh_backward(d_act_in, d_out, &self.out, par)?,
+        }
+        if let Some(bn) = &self.bn {
+            bn.backward(
+                store,
+                z,
+                &self.d_act_in,
+                Some(d_z),
+                &self.bn_cache,
+                rows,
+                par,
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// One `Linear → [BatchNorm1d] → activation` layer and its buffers.
+#[derive(Clone, Debug)]
+struct Layer {
+    linear: Linear,
+    post: NormAct,
+    /// Linear output.
+    z: Vec<f32>,
+}
+
+/// A sequence of point-wise layers over `[rows, c_in]`, `rows = batch·points`.
+#[derive(Clone, Debug)]
+pub(crate) struct PointwiseStack {
+    layers: Vec<Layer>,
+    input: Vec<f32>,
+    rows: Option<usize>,
+    d_z: Vec<f32>,
+    d_a: Vec<f32>,
+}
+
+/// How the layers of a stack are registered.
+pub(crate) struct StackSpec<'a> {
+    /// Name prefix; layer `i` (from 1) registers `{prefix}.conv{i}` and `{prefix}.bn{i}`.
+    pub(crate) prefix: &'a str,
+    /// Number of the first layer (so a stack can continue another one's numbering).
+    pub(crate) first_index: usize,
+    /// Input width followed by every layer's output width.
+    pub(crate) widths: &'a [usize],
+    /// Whether the last layer has batch norm.
+    pub(crate) last_bn: bool,
+    /// The last layer's activation (the others use ReLU).
+    pub(crate) last_act: Activation,
+}
+
+impl PointwiseStack {
+    pub(crate) fn new(store: &mut ParamStore, spec: StackSpec<'_>) -> Result<Self> {
+        if spec.widths.len() < 2 {
+            return Err(crate::error::invalid(
+                "widths",
+                format!(
+                    "{}: a stack needs an input and at least one output width",
+                    spec.prefix
+                ),
+            ));
+        }
+        let n = spec.widths.len() - 1;
+        let mut layers = Vec::with_capacity(n);
+        for (i, w) in spec.widths.windows(2).enumerate() {
+            let idx = spec.first_index + i;
+            let last = i + 1 == n;
+            let linear = Linear::new(store, &format!("{}.conv{idx}", spec.prefix), w[0], w[1], true)?;
+            let bn = if !last || spec.last_bn {
+                Some(BatchNorm1d::new(store, &format!("{}.bn{idx}", spec.prefix), w[1])?)
+            } else {
+                None
+            };
+            let act = if last { spec.last_act } else { Activation::Relu };
+            layers.push(Layer {
+                linear,
+                post: NormAct::new(bn, act),
+                z: Vec::new(),
+            });
+        }
+        Ok(PointwiseStack {
+            layers,
+            input: Vec::new(),
+            rows: None,
+            d_z: Vec::new(),
+            d_a: Vec::new(),
+        })
+    }
+
+    pub(crate) fn c_out(&self) -> usize {
+        self.layers.last().map_or(0, |l| l.linear.c_out)
+    }
+
+    /// Runs the stack over `input [rows, c_in]`; the result is [`output`](Self::output).
+    pub(crate) fn forward(
+        &mut self,
+        store: &mut ParamStore,
+        input: &[f32],
+        rows: usize,
+        mode: Mode,
+        par: Par,
+    ) -> Result<()> {
+        self.rows = None;
+        self.input.clear();
+        self.input.extend_from_slice(input);
+        for i in 0..self.layers.len() {
+            let (before, rest) = self.layers.split_at_mut(i);
+            let layer = &mut rest[0];
+            let x: &[f32] = match before.last() {
+                Some(prev) => &prev.post.out,
+                None => &self.input,
+            };
+            layer.z.resize(rows * layer.linear.c_out, 0.0);
+            layer.linear.forward(store, x, &mut layer.z, rows, par)?;
+            layer.post.forward(store, &layer.z, rows, mode, par)?;
+        }
+        self.rows = Some(rows);
+        Ok(())
+    }
+
+    pub(crate) fn output(&self) -> &[f32] {
+        self.layers.last().map_or(&[], |l| &l.post.out)
+    }
+
+    /// Adds parameter gradients and, if given, the input's gradient into `d_input`.
+    pub(crate) fn backward(
+        &mut self,
+        store: &mut ParamStore,
+        d_output: &[f32],
+        d_input: Option<&mut [f32]>,
+        par: Par,
+    ) -> Result<()> {
+        let rows = self.rows.ok_or(CompletionError::NoForward {
+            what: "PointwiseStack",
+        })?;
+        self.d_a.clear();
+        self.d_a.extend_from_slice(d_output);
+        let mut d_input = d_input;
+        for i in (0..self.layers.len()).rev() {
+            let (before, rest) = self.layers.split_at_mut(i);
+            let layer = &mut rest[0];
+            layer
+                .post
+                .backward(store, &layer.z, &self.d_a, &mut self.d_z, rows, par)?;
+            let x: &[f32] = match before.last() {
+                Some(prev) => &prev.post.out,
+                None => &self.input,
+            };
+            if i > 0 {
+                self.d_a.clear();
+                self.d_a.resize(rows * layer.linear.c_in, 0.0);
+                layer
+                    .linear
+                    .backward(store, x, &self.d_z, Some(&mut self.d_a), rows, par)?;
+            } else {
+                layer
+                    .linear
+                    .backward(store, x, &self.d_z, d_input.take(), rows, par)?;
+            }
+        }
+        Ok(())
+    }
+}
