@@ -146,7 +146,8 @@ impl ManifoldDecoder {
         let mut surfaces = Vec::with_capacity(config.surfaces);
         for k in 0..config.surfaces {
             let p = format!("decoder.{k}");
-            let first = BroadcastConcatLinear::new(store, &format!("{p}.conv1"), latent, sd, w0, true)?;
+            let first =
+                BroadcastConcatLinear::new(store, &format!("{p}.conv1"), latent, sd, w0, true)?;
             let bn1 = BatchNorm1d::new(store, &format!("{p}.bn1"), w0)?;
             let rest = PointwiseStack::new(
                 store,
@@ -245,7 +246,11 @@ impl ManifoldDecoder {
         let batch = self.batch.ok_or(CompletionError::NoForward {
             what: "ManifoldDecoder",
         })?;
-        let (pps, n, lw) = (self.per_surface, self.config.output_points, self.latent_width);
+        let (pps, n, lw) = (
+            self.per_surface,
+            self.config.output_points,
+            self.latent_width,
+        );
         check_shape("d_output", d_output.len(), batch * n * 3, || {
             format!("[batch={batch}, points={n}, 3]")
         })?;

@@ -79,13 +79,26 @@ struct MaxPool {
 }
 
 impl MaxPool {
-    fn forward(&mut self, x: &[f32], batch: usize, points: usize, c: usize, par: Par) -> Result<()> {
+    fn forward(
+        &mut self,
+        x: &[f32],
+        batch: usize,
+        points: usize,
+        c: usize,
+        par: Par,
+    ) -> Result<()> {
         self.latent.resize(batch * c, 0.0);
         nn::max_pool_points_forward(&mut self.latent, &mut self.argmax, x, batch, points, c, par)?;
         Ok(())
     }
 
-    fn backward(&self, d_latent: &[f32], batch: usize, points: usize, c: usize) -> Result<Vec<f32>> {
+    fn backward(
+        &self,
+        d_latent: &[f32],
+        batch: usize,
+        points: usize,
+        c: usize,
+    ) -> Result<Vec<f32>> {
         let mut dx = vec![0.0; batch * points * c];
         nn::max_pool_points_backward(&mut dx, d_latent, &self.argmax, batch, points, c)?;
         Ok(dx)
@@ -140,9 +153,11 @@ impl PointNetEncoder {
     ) -> Result<&[f32]> {
         check_input(input, batch, points)?;
         self.shape = None;
-        self.stack.forward(store, input, batch * points, mode, par)?;
+        self.stack
+            .forward(store, input, batch * points, mode, par)?;
         let c = self.latent();
-        self.pool.forward(self.stack.output(), batch, points, c, par)?;
+        self.pool
+            .forward(self.stack.output(), batch, points, c, par)?;
         self.shape = Some((batch, points));
         Ok(&self.pool.latent)
     }
@@ -251,7 +266,8 @@ impl TmlpEncoder {
             .forward(store, self.front.output(), batch, points, mode, rng, par)?;
         self.head.forward(store, &self.block.out, rows, mode, par)?;
         let c = self.latent();
-        self.pool.forward(self.head.output(), batch, points, c, par)?;
+        self.pool
+            .forward(self.head.output(), batch, points, c, par)?;
         self.shape = Some((batch, points));
         Ok(&self.pool.latent)
     }
@@ -291,8 +307,8 @@ pub enum EncoderKind {
 pub enum Encoder {
     /// The paper's "MLP".
     PointNet(PointNetEncoder),
-    /// The paper's TMLP.
-    Tmlp(TmlpEncoder),
+    /// The paper's TMLP (boxed: it holds the attention block's many buffers).
+    Tmlp(Box<TmlpEncoder>),
 }
 
 impl Encoder {
@@ -300,7 +316,7 @@ impl Encoder {
     pub fn new(store: &mut ParamStore, kind: EncoderKind, widths: &EncoderWidths) -> Result<Self> {
         Ok(match kind {
             EncoderKind::PointNet => Encoder::PointNet(PointNetEncoder::new(store, widths)?),
-            EncoderKind::Tmlp => Encoder::Tmlp(TmlpEncoder::new(store, widths)?),
+            EncoderKind::Tmlp => Encoder::Tmlp(Box::new(TmlpEncoder::new(store, widths)?)),
         })
     }
 

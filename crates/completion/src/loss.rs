@@ -93,7 +93,9 @@ impl Loss {
                 let mean_sq = p
                     .iter()
                     .zip(&s.assignment)
-                    .map(|(a, &j)| (a.coords.cast::<f64>() - t[j as usize].coords.cast::<f64>()).norm_squared())
+                    .map(|(a, &j)| {
+                        (a.coords.cast::<f64>() - t[j as usize].coords.cast::<f64>()).norm_squared()
+                    })
                     .sum::<f64>()
                     / p.len() as f64;
                 Ok((mean_sq, emd_squared_gradient(p, t, &s.assignment)?))

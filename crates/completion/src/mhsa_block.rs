@@ -118,24 +118,52 @@ impl MhsaBlock {
             points,
             par,
         )?;
-        nn::dropout_forward(&mut self.r1, &mut self.mask1, &self.z, self.dropout, mode, rng)?;
+        nn::dropout_forward(
+            &mut self.r1,
+            &mut self.mask1,
+            &self.z,
+            self.dropout,
+            mode,
+            rng,
+        )?;
         for (r, &x) in self.r1.iter_mut().zip(&self.input) {
             *r += x;
         }
-        self.norm1
-            .forward(store, &self.r1, &mut self.a_out, &mut self.ln1_cache, rows, par)?;
+        self.norm1.forward(
+            store,
+            &self.r1,
+            &mut self.a_out,
+            &mut self.ln1_cache,
+            rows,
+            par,
+        )?;
         let d_ff = self.ff1.c_out;
         self.h.resize(rows * d_ff, 0.0);
         self.h_relu.resize(rows * d_ff, 0.0);
-        self.ff1.forward(store, &self.a_out, &mut self.h, rows, par)?;
+        self.ff1
+            .forward(store, &self.a_out, &mut self.h, rows, par)?;
         nn::relu_forward(&mut self.h_relu, &self.h, par)?;
-        self.ff2.forward(store, &self.h_relu, &mut self.ff, rows, par)?;
-        nn::dropout_forward(&mut self.r2, &mut self.mask2, &self.ff, self.dropout, mode, rng)?;
+        self.ff2
+            .forward(store, &self.h_relu, &mut self.ff, rows, par)?;
+        nn::dropout_forward(
+            &mut self.r2,
+            &mut self.mask2,
+            &self.ff,
+            self.dropout,
+            mode,
+            rng,
+        )?;
         for (r, &a) in self.r2.iter_mut().zip(&self.a_out) {
             *r += a;
         }
-        self.norm2
-            .forward(store, &self.r2, &mut self.out, &mut self.ln2_cache, rows, par)?;
+        self.norm2.forward(
+            store,
+            &self.r2,
+            &mut self.out,
+            &mut self.ln2_cache,
+            rows,
+            par,
+        )?;
         self.shape = Some((batch, points));
         Ok(())
     }
@@ -148,14 +176,21 @@ impl MhsaBlock {
         d_input: &mut [f32],
         par: Par,
     ) -> Result<()> {
-        let (batch, points) = self.shape.ok_or(CompletionError::NoForward {
-            what: "MhsaBlock",
-        })?;
+        let (batch, points) = self
+            .shape
+            .ok_or(CompletionError::NoForward { what: "MhsaBlock" })?;
         let rows = batch * points;
         let n = rows * self.mha.d_model;
         let mut d_r2 = vec![0.0f32; n];
-        self.norm2
-            .backward(store, &self.r2, d_out, Some(&mut d_r2), &self.ln2_cache, rows, par)?;
+        self.norm2.backward(
+            store,
+            &self.r2,
+            d_out,
+            Some(&mut d_r2),
+            &self.ln2_cache,
+            rows,
+            par,
+        )?;
         // The residual passes d_r2 to A_out unchanged; the branch gets it through the mask.
         let mut d_a_out = d_r2.clone();
         let mut d_ff = vec![0.0f32; n];
@@ -169,8 +204,15 @@ impl MhsaBlock {
             .backward(store, &self.a_out, &d_h, Some(&mut d_a_out), rows, par)?;
         let mut d_r1 = d_r2;
         d_r1.fill(0.0);
-        self.norm1
-            .backward(store, &self.r1, &d_a_out, Some(&mut d_r1), &self.ln1_cache, rows, par)?;
+        self.norm1.backward(
+            store,
+            &self.r1,
+            &d_a_out,
+            Some(&mut d_r1),
+            &self.ln1_cache,
+            rows,
+            par,
+        )?;
         nn::add_backward(d_input, &d_r1)?;
         let mut d_z = d_ff;
         d_z.fill(0.0);

@@ -105,7 +105,9 @@ impl TransSc {
     /// Adds the gradient of every parameter for `d_output [batch, output_points, 3]` into the
     /// store (call [`ParamStore::zero_grad`] first).
     pub fn backward(&mut self, d_output: &[f32]) -> Result<()> {
-        let batch = self.batch.ok_or(CompletionError::NoForward { what: "TransSc" })?;
+        let batch = self
+            .batch
+            .ok_or(CompletionError::NoForward { what: "TransSc" })?;
         let n = self.output_points();
         check_shape("d_output", d_output.len(), batch * n * 3, || {
             format!("[batch={batch}, points={n}, 3]")

@@ -163,13 +163,27 @@ impl PointwiseStack {
         for (i, w) in spec.widths.windows(2).enumerate() {
             let idx = spec.first_index + i;
             let last = i + 1 == n;
-            let linear = Linear::new(store, &format!("{}.conv{idx}", spec.prefix), w[0], w[1], true)?;
+            let linear = Linear::new(
+                store,
+                &format!("{}.conv{idx}", spec.prefix),
+                w[0],
+                w[1],
+                true,
+            )?;
             let bn = if !last || spec.last_bn {
-                Some(BatchNorm1d::new(store, &format!("{}.bn{idx}", spec.prefix), w[1])?)
+                Some(BatchNorm1d::new(
+                    store,
+                    &format!("{}.bn{idx}", spec.prefix),
+                    w[1],
+                )?)
             } else {
                 None
             };
-            let act = if last { spec.last_act } else { Activation::Relu };
+            let act = if last {
+                spec.last_act
+            } else {
+                Activation::Relu
+            };
             layers.push(Layer {
                 linear,
                 post: NormAct::new(bn, act),
