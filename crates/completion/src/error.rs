@@ -35,6 +35,23 @@ pub enum CompletionError {
         /// What was expected.
         message: String,
     },
+    /// A checkpoint file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A checkpoint file is malformed or does not fit the model.
+    #[error("checkpoint {}: {message}", path.display())]
+    Checkpoint {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong, naming the tensor.
+        message: String,
+    },
     /// `backward` was called without a matching `forward` before it.
     #[error("{what}: backward called before a forward pass")]
     NoForward {

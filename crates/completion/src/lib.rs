@@ -13,12 +13,13 @@
 //! What it is not for: data loading, mesh rendering and normalisation (`transsc-cloud`),
 //! evaluation metrics beyond the losses (`transsc-metrics`), the layers and the optimiser
 //! (`transsc-nn`), and command-line training (`xtask`). Not yet here: the CMLP and MSF
-//! encoders, the AtlasNet and MSN baselines, checkpoints.
+//! encoders, the AtlasNet and MSN baselines, optimiser state in checkpoints.
 //!
 //! Every random step (decoder seeds, dropout masks) draws from a generator the caller passes,
 //! and parameters initialise from a seed, so the same seeds and thread count give the same
 //! bytes. Backward passes *add* into the store's gradients, as in `nn`.
 
+mod checkpoint;
 mod decoder;
 pub mod encoder;
 mod error;
@@ -27,6 +28,7 @@ mod mhsa_block;
 mod model;
 mod pointwise;
 
+pub use checkpoint::{load_checkpoint, save_checkpoint};
 pub use decoder::{DecoderConfig, ManifoldDecoder, SeedKind};
 pub use encoder::{Encoder, EncoderKind, EncoderWidths, PointNetEncoder, TmlpEncoder};
 pub use error::{CompletionError, Result};

@@ -1,0 +1,150 @@
+//! Model checkpoints in the safetensors format: every trainable tensor and every buffer
+//! (BatchNorm running statistics) of a [`ParamStore`] under its PyTorch-style name
+//! (`encoder.conv1.weight`, `decoder.3.bn2.running_mean`, ...), as little-endian `f32`.
+//!
+//! Loading is strict: the file must hold exactly the store's tensors with the same shapes, so a
+//! checkpoint of another architecture is an error naming the first tensor that differs, never
+//! a silent partial load. The values round-trip bit for bit. Writes go to a temporary file in
+//! the same directory, then a rename, so a crash never leaves a truncated checkpoint.
+//!
+//! Linear weights are stored `[c_out, c_in]`; PyTorch's `Conv1d(kernel_size=1)` weights, as
+//! AtlasNet saves them, have a trailing `1` (`[c_out, c_in, 1]`), which a converter must add.
+
+use crate::error::{CompletionError, Result};
+use nn::ParamStore;
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::Path;
+
+fn checkpoint_err(path: &Path, message: impl Into<String>) -> CompletionError {
+    CompletionError::Checkpoint {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
+}
+
+fn io_err(path: &Path, source: std::io::Error) -> CompletionError {
+    CompletionError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// The store's tensors as `(name, shape, little-endian bytes)`: parameters, then buffers.
+fn tensors_of(store: &ParamStore) -> Vec<(String, Vec<usize>, Vec<u8>)> {
+    let params = store.param_entries().iter().map(|e| (e, store.values()));
+    let buffers = store.buffer_entries().iter().map(|e| (e, store.buffers()));
+    params
+        .chain(buffers)
+        .map(|(e, array)| {
+            let bytes = array[e.offset..e.offset + e.len]
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect();
+            (e.name.clone(), e.shape.clone(), bytes)
+        })
+        .collect()
+}
+
+/// Writes every parameter and buffer of `store` to `path` (safetensors), with `metadata`
+/// (e.g. the configuration and step) in the header.
+pub fn save_checkpoint(
+    store: &ParamStore,
+    path: &Path,
+    metadata: Option<HashMap<String, String>>,
+) -> Result<()> {
+    let owned = tensors_of(store);
+    let views = owned
+        .iter()
+        .map(|(name, shape, bytes)| {
+            TensorView::new(Dtype::F32, shape.clone(), bytes)
+                .map(|v| (name.as_str(), v))
+                .map_err(|e| checkpoint_err(path, format!("tensor `{name}`: {e}")))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let bytes = safetensors::serialize(views, metadata)
+        .map_err(|e| checkpoint_err(path, format!("serialising: {e}")))?;
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let file_name = path
+        .file_name()
+        .ok_or_else(|| checkpoint_err(path, "the path names no file"))?;
+    let tmp = dir.join(format!(".{}.tmp", file_name.to_string_lossy()));
+    let write = || -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(&bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    };
+    write().map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io_err(path, e)
+    })
+}
+
+/// Reads a checkpoint written by [`save_checkpoint`] into `store`, which must have exactly the
+/// same tensor names and shapes; returns the header's metadata. On error the store is left
+/// unchanged.
+pub fn load_checkpoint(
+    store: &mut ParamStore,
+    path: &Path,
+) -> Result<Option<HashMap<String, String>>> {
+    let bytes = std::fs::read(path).map_err(|e| io_err(path, e))?;
+    let (_, header) = SafeTensors::read_metadata(&bytes)
+        .map_err(|e| checkpoint_err(path, format!("header: {e}")))?;
+    let file = SafeTensors::deserialize(&bytes)
+        .map_err(|e| checkpoint_err(path, format!("contents: {e}")))?;
+    let expected = store.param_entries().len() + store.buffer_entries().len();
+    if file.len() != expected {
+        return Err(checkpoint_err(
+            path,
+            format!("holds {} tensors, the model has {expected}", file.len()),
+        ));
+    }
+    // Decode everything first, so a bad tensor leaves the store untouched.
+    let decode = |entries: &[nn::Entry]| -> Result<Vec<(usize, Vec<f32>)>> {
+        entries
+            .iter()
+            .map(|e| {
+                let t = file
+                    .tensor(&e.name)
+                    .map_err(|_| checkpoint_err(path, format!("tensor `{}` is missing", e.name)))?;
+                if t.dtype() != Dtype::F32 {
+                    return Err(checkpoint_err(
+                        path,
+                        format!("tensor `{}` is {:?}, expected F32", e.name, t.dtype()),
+                    ));
+                }
+                if t.shape() != e.shape.as_slice() {
+                    return Err(checkpoint_err(
+                        path,
+                        format!(
+                            "tensor `{}` has shape {:?}, the model expects {:?}",
+                            e.name,
+                            t.shape(),
+                            e.shape
+                        ),
+                    ));
+                }
+                let values = t
+                    .data()
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect();
+                Ok((e.offset, values))
+            })
+            .collect()
+    };
+    let params = decode(store.param_entries())?;
+    let buffers = decode(store.buffer_entries())?;
+    for (offset, v) in params {
+        store.values_mut()[offset..offset + v.len()].copy_from_slice(&v);
+    }
+    for (offset, v) in buffers {
+        store.buffers_mut()[offset..offset + v.len()].copy_from_slice(&v);
+    }
+    Ok(header.metadata().clone())
+}

@@ -1,0 +1,97 @@
+//! Checkpoints round-trip bit for bit (parameters and BatchNorm statistics), and files that do
+//! not fit the model are typed errors that leave the model unchanged.
+
+mod common;
+
+use completion::{
+    CompletionError, EncoderKind, Loss, SeedKind, TransSc, load_checkpoint, save_checkpoint,
+};
+use nn::{Adam, AdamConfig, Mode, Par};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::HashMap;
+
+fn trained(seed: u64) -> TransSc {
+    let cfg = common::tiny(EncoderKind::Tmlp, SeedKind::Spatial, 16);
+    let mut m = TransSc::new(cfg, seed, Par::Seq).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let x: Vec<f32> = (0..2 * 16 * 3)
+        .map(|_| rng.random_range(-1.0f32..1.0))
+        .collect();
+    let mut adam = Adam::new(AdamConfig::default(), m.store.num_params()).unwrap();
+    // Two steps move the parameters and the running statistics away from their initial values.
+    for _ in 0..2 {
+        m.train_step(&mut adam, &Loss::ChamferL2, &x, &x, 2, 16, 16, &mut rng)
+            .unwrap();
+    }
+    m
+}
+
+#[test]
+fn round_trip_restores_every_value_and_the_same_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.safetensors");
+    let a = trained(1);
+    let meta = HashMap::from([("step".to_string(), "2".to_string())]);
+    save_checkpoint(&a.store, &path, Some(meta.clone())).unwrap();
+    let mut b = trained(2);
+    assert_ne!(a.store.values(), b.store.values());
+    assert_ne!(a.store.buffers(), b.store.buffers());
+    assert_eq!(load_checkpoint(&mut b.store, &path).unwrap(), Some(meta));
+    assert_eq!(a.store.values(), b.store.values());
+    assert_eq!(a.store.buffers(), b.store.buffers());
+    let x = vec![0.25f32; 16 * 3];
+    let mut a = a;
+    let (mut ra, mut rb) = (ChaCha8Rng::seed_from_u64(5), ChaCha8Rng::seed_from_u64(5));
+    let oa = a.forward(&x, 1, 16, Mode::Eval, &mut ra).unwrap().to_vec();
+    let ob = b.forward(&x, 1, 16, Mode::Eval, &mut rb).unwrap().to_vec();
+    assert_eq!(oa, ob);
+    // No temporary file is left behind.
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+}
+
+#[test]
+fn mismatched_or_broken_files_are_errors_and_change_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.safetensors");
+    save_checkpoint(&trained(1).store, &path, None).unwrap();
+
+    // Another architecture: same names, other widths.
+    let mut cfg = common::tiny(EncoderKind::Tmlp, SeedKind::Spatial, 16);
+    cfg.encoder_widths.latent = 20;
+    let mut other = TransSc::new(cfg, 3, Par::Seq).unwrap();
+    let before = other.store.values().to_vec();
+    let err = load_checkpoint(&mut other.store, &path).unwrap_err();
+    assert!(
+        matches!(&err, CompletionError::Checkpoint { message, .. } if message.contains("shape")),
+        "{err}"
+    );
+    assert_eq!(other.store.values(), &before[..]);
+
+    // Another encoder: other tensors altogether.
+    let mut pointnet = TransSc::new(
+        common::tiny(EncoderKind::PointNet, SeedKind::Spatial, 16),
+        3,
+        Par::Seq,
+    )
+    .unwrap();
+    assert!(matches!(
+        load_checkpoint(&mut pointnet.store, &path),
+        Err(CompletionError::Checkpoint { .. })
+    ));
+
+    // A truncated file.
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.path().join("cut.safetensors");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let mut m = trained(4);
+    assert!(matches!(
+        load_checkpoint(&mut m.store, &cut),
+        Err(CompletionError::Checkpoint { .. })
+    ));
+
+    // A missing file names its path.
+    let missing = dir.path().join("absent.safetensors");
+    let err = load_checkpoint(&mut m.store, &missing).unwrap_err();
+    assert!(matches!(&err, CompletionError::Io { path, .. } if path == &missing));
+}
