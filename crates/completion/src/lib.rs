@@ -7,8 +7,8 @@
 //! have already been normalised into the unit sphere (`cloud::normalize::UnitSphereNormalization`
 //! fitted on the complete cloud), and running it to complete partial views. Inputs are
 //! `[batch, points, 3]` row-major `f32` buffers; outputs are `[batch, output_points, 3]` with
-//! every coordinate in [-1, 1] (a tanh ends the decoder). Coordinates are the normalised ones;
-//! multiply back by the normalisation's scale (metres) to get metres.
+//! every coordinate in [-1, 1] (a tanh ends the decoder). Coordinates are the normalised,
+//! dimensionless ones; `UnitSphereNormalization::undo` maps a completion back to metres.
 //!
 //! What it is not for: data loading, mesh rendering and normalisation (`transsc-cloud`),
 //! evaluation metrics beyond the losses (`transsc-metrics`), the layers and the optimiser

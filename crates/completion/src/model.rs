@@ -94,11 +94,6 @@ impl TransSc {
 
     /// The output of the last forward pass.
     pub fn output(&self) -> &[f32] {
-        self.decoder_output()
-    }
-
-    fn decoder_output(&self) -> &[f32] {
-        // The decoder keeps its output; expose it without another copy.
         self.decoder.last_output()
     }
 
