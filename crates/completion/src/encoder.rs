@@ -7,8 +7,11 @@
 //!   extracts the maximum value"; the ReLU on the last layer follows PF-Net's CMLP (which the
 //!   paper compares with), where AtlasNet's PointNet leaves it out.
 //! - [`TmlpEncoder`], the paper's TMLP (its Fig. 1(d)): the same point-wise `3 → 64 → 128`
-//!   front, then one [MHSA block](crate::mhsa_block) at width 128 in place of the
-//!   `128 → 256` convolution of the point-wise MLP, then `128 → latent` point-wise
+//!   front, then one MHSA block at width 128 in place of the `128 → 256` convolution of the
+//!   point-wise MLP (a post-norm transformer encoder layer, the paper's Eqs. 1–5:
+//!   `A_out = LayerNorm(A_in + dropout(MHA(A_in)))`, `FF_out = LayerNorm(A_out +
+//!   dropout(W2·ReLU(W1·A_out + b1) + b2))`, 8 heads, no positional encoding; LayerNorm
+//!   because the paper's "Norm" is the cited transformer's), then `128 → latent` point-wise
 //!   (`Linear + BatchNorm1d + ReLU`) and a max-pool, "without an extra skip connection
 //!   structure and a maxpooling operation from different layers".
 //!

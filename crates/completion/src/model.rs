@@ -1,5 +1,5 @@
 //! The whole completion network: an [encoder](crate::encoder) and the
-//! [manifold decoder](crate::decoder) over one [`ParamStore`], with a training step.
+//! [manifold decoder](crate::ManifoldDecoder) over one [`ParamStore`], with a training step.
 
 use crate::decoder::{DecoderConfig, ManifoldDecoder, SeedKind};
 use crate::encoder::{Encoder, EncoderKind, EncoderWidths};
