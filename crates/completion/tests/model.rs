@@ -164,3 +164,54 @@ fn bad_shapes_and_configs_are_typed_errors() {
         Err(CompletionError::Shape { what: "target", .. })
     ));
 }
+
+#[test]
+fn paper_size_model_has_the_papers_layers_and_parameter_count() {
+    let cfg = completion::ModelConfig::paper(EncoderKind::Tmlp, SeedKind::Flat);
+    let m = TransSc::new(cfg, 0, Par::Seq).unwrap();
+    let lin = |i: usize, o: usize| i * o + o;
+    let norm = |c: usize| 2 * c;
+    let encoder = lin(3, 64)
+        + norm(64)
+        + lin(64, 128)
+        + norm(128)
+        + lin(128, 3 * 128) // attention input projections Q, K, V
+        + lin(128, 128) // attention output projection
+        + norm(128)
+        + lin(128, 256)
+        + lin(256, 128)
+        + norm(128)
+        + lin(128, 1024)
+        + norm(1024);
+    let surface = lin(1024 + 2, 1026)
+        + norm(1026)
+        + lin(1026, 513)
+        + norm(513)
+        + lin(513, 256)
+        + norm(256)
+        + lin(256, 3);
+    assert_eq!(m.store.num_params(), encoder + 16 * surface);
+    let shape = |name: &str| {
+        m.store
+            .param_entries()
+            .iter()
+            .find(|e| e.name == name)
+            .map(|e| e.shape.clone())
+    };
+    assert_eq!(
+        shape("encoder.mhsa.self_attn.in_proj_weight"),
+        Some(vec![384, 128])
+    );
+    assert_eq!(shape("encoder.conv3.weight"), Some(vec![1024, 128]));
+    assert_eq!(shape("decoder.0.conv1.weight"), Some(vec![1026, 1026]));
+    assert_eq!(shape("decoder.15.conv4.weight"), Some(vec![3, 256]));
+    assert_eq!(shape("decoder.16.conv1.weight"), None);
+    // Spatial seeds add one input channel to each surface's first layer.
+    let spatial = TransSc::new(
+        completion::ModelConfig::paper(EncoderKind::Tmlp, SeedKind::Spatial),
+        0,
+        Par::Seq,
+    )
+    .unwrap();
+    assert_eq!(spatial.store.num_params(), m.store.num_params() + 16 * 1026);
+}
