@@ -2,6 +2,8 @@
 //! (BatchNorm running statistics) of a [`ParamStore`] under its PyTorch-style name
 //! (`encoder.conv1.weight`, `decoder.3.bn2.running_mean`, ...), as little-endian `f32`.
 //!
+//! [`save_training_checkpoint`] adds Adam's moments and step count, for resuming.
+//!
 //! Loading is strict: the file must hold exactly the store's tensors with the same shapes, so a
 //! checkpoint of another architecture is an error naming the first tensor that differs, never
 //! a silent partial load. The values round-trip bit for bit. Writes go to a temporary file in
@@ -11,7 +13,7 @@
 //! AtlasNet saves them, have a trailing `1` (`[c_out, c_in, 1]`), which a converter must add.
 
 use crate::error::{CompletionError, Result};
-use nn::ParamStore;
+use nn::{Adam, AdamConfig, ParamStore};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use std::collections::HashMap;
 use std::io::Write;
@@ -54,7 +56,62 @@ pub fn save_checkpoint(
     path: &Path,
     metadata: Option<HashMap<String, String>>,
 ) -> Result<()> {
-    let owned = tensors_of(store);
+    write_tensors(path, tensors_of(store), metadata)
+}
+
+/// [`save_checkpoint`] plus Adam's state: the moments as tensors `optimizer.exp_avg` and
+/// `optimizer.exp_avg_sq` (store layout, `[num_params]`) and the step count under the metadata
+/// key `optimizer.step`, so training resumes bit-identically with [`load_training_checkpoint`].
+pub fn save_training_checkpoint(
+    store: &ParamStore,
+    adam: &Adam,
+    path: &Path,
+    metadata: Option<HashMap<String, String>>,
+) -> Result<()> {
+    let mut owned = tensors_of(store);
+    for (name, v) in [(ADAM_M, adam.exp_avg()), (ADAM_V, adam.exp_avg_sq())] {
+        let bytes = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        owned.push((name.to_string(), vec![v.len()], bytes));
+    }
+    let mut metadata = metadata.unwrap_or_default();
+    metadata.insert(ADAM_STEP.to_string(), adam.step_count().to_string());
+    write_tensors(path, owned, Some(metadata))
+}
+
+/// Reads a checkpoint written by [`save_training_checkpoint`] into `store` and returns the
+/// optimiser (with `config`, which a checkpoint does not hold) and the remaining metadata.
+pub fn load_training_checkpoint(
+    store: &mut ParamStore,
+    path: &Path,
+    config: AdamConfig,
+) -> Result<(Adam, Option<HashMap<String, String>>)> {
+    let n = store.num_params();
+    let (mut extra, metadata) = read_into(store, path, &[ADAM_M, ADAM_V], n)?;
+    let mut metadata = metadata.unwrap_or_default();
+    let step = metadata
+        .remove(ADAM_STEP)
+        .ok_or_else(|| checkpoint_err(path, format!("metadata has no `{ADAM_STEP}`")))?;
+    let step = step.parse::<u64>().map_err(|_| {
+        checkpoint_err(
+            path,
+            format!("`{ADAM_STEP}` = {step:?} is not a step count"),
+        )
+    })?;
+    let v = extra.pop().unwrap_or_default();
+    let m = extra.pop().unwrap_or_default();
+    let adam = Adam::from_state(config, m, v, step)?;
+    Ok((adam, (!metadata.is_empty()).then_some(metadata)))
+}
+
+const ADAM_M: &str = "optimizer.exp_avg";
+const ADAM_V: &str = "optimizer.exp_avg_sq";
+const ADAM_STEP: &str = "optimizer.step";
+
+fn write_tensors(
+    path: &Path,
+    owned: Vec<(String, Vec<usize>, Vec<u8>)>,
+    metadata: Option<HashMap<String, String>>,
+) -> Result<()> {
     let views = owned
         .iter()
         .map(|(name, shape, bytes)| {
@@ -92,16 +149,39 @@ pub fn load_checkpoint(
     store: &mut ParamStore,
     path: &Path,
 ) -> Result<Option<HashMap<String, String>>> {
+    Ok(read_into(store, path, &[], 0)?.1)
+}
+
+/// Loads the store's tensors and returns the `extra` tensors (each `[extra_len]`) in order.
+#[allow(clippy::type_complexity)]
+fn read_into(
+    store: &mut ParamStore,
+    path: &Path,
+    extra: &[&str],
+    extra_len: usize,
+) -> Result<(Vec<Vec<f32>>, Option<HashMap<String, String>>)> {
     let bytes = std::fs::read(path).map_err(|e| io_err(path, e))?;
     let (_, header) = SafeTensors::read_metadata(&bytes)
         .map_err(|e| checkpoint_err(path, format!("header: {e}")))?;
     let file = SafeTensors::deserialize(&bytes)
         .map_err(|e| checkpoint_err(path, format!("contents: {e}")))?;
-    let expected = store.param_entries().len() + store.buffer_entries().len();
-    if file.len() != expected {
+    let expected = store.param_entries().len() + store.buffer_entries().len() + extra.len();
+    // Loading only the model from a training checkpoint skips the optimiser's tensors.
+    let skipped = if extra.is_empty() {
+        [ADAM_M, ADAM_V]
+            .iter()
+            .filter(|n| file.tensor(n).is_ok())
+            .count()
+    } else {
+        0
+    };
+    if file.len() != expected + skipped {
         return Err(checkpoint_err(
             path,
-            format!("holds {} tensors, the model has {expected}", file.len()),
+            format!(
+                "holds {} tensors, the model has {expected}",
+                file.len() - skipped
+            ),
         ));
     }
     // Decode everything first, so a bad tensor leaves the store untouched.
@@ -140,11 +220,24 @@ pub fn load_checkpoint(
     };
     let params = decode(store.param_entries())?;
     let buffers = decode(store.buffer_entries())?;
+    let extra_entries: Vec<nn::Entry> = extra
+        .iter()
+        .map(|name| nn::Entry {
+            name: name.to_string(),
+            shape: vec![extra_len],
+            offset: 0,
+            len: extra_len,
+        })
+        .collect();
+    let extras = decode(&extra_entries)?
+        .into_iter()
+        .map(|(_, v)| v)
+        .collect();
     for (offset, v) in params {
         store.values_mut()[offset..offset + v.len()].copy_from_slice(&v);
     }
     for (offset, v) in buffers {
         store.buffers_mut()[offset..offset + v.len()].copy_from_slice(&v);
     }
-    Ok(header.metadata().clone())
+    Ok((extras, header.metadata().clone()))
 }

@@ -13,7 +13,7 @@
 //! What it is not for: data loading, mesh rendering and normalisation (`transsc-cloud`),
 //! evaluation metrics beyond the losses (`transsc-metrics`), the layers and the optimiser
 //! (`transsc-nn`), and command-line training (`xtask`). Not yet here: the CMLP and MSF
-//! encoders, the AtlasNet and MSN baselines, optimiser state in checkpoints.
+//! encoders, the AtlasNet and MSN baselines.
 //!
 //! Every random step (decoder seeds, dropout masks) draws from a generator the caller passes,
 //! and parameters initialise from a seed, so the same seeds and thread count give the same
@@ -28,7 +28,9 @@ mod mhsa_block;
 mod model;
 mod pointwise;
 
-pub use checkpoint::{load_checkpoint, save_checkpoint};
+pub use checkpoint::{
+    load_checkpoint, load_training_checkpoint, save_checkpoint, save_training_checkpoint,
+};
 pub use decoder::{DecoderConfig, ManifoldDecoder, SeedKind};
 pub use encoder::{Encoder, EncoderKind, EncoderWidths, PointNetEncoder, TmlpEncoder};
 pub use error::{CompletionError, Result};

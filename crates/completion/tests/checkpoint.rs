@@ -95,3 +95,67 @@ fn mismatched_or_broken_files_are_errors_and_change_nothing() {
     let err = load_checkpoint(&mut m.store, &missing).unwrap_err();
     assert!(matches!(&err, CompletionError::Io { path, .. } if path == &missing));
 }
+
+#[test]
+fn training_resumes_bit_identically_from_a_training_checkpoint() {
+    use completion::{load_training_checkpoint, save_training_checkpoint};
+    let cfg = common::tiny(EncoderKind::Tmlp, SeedKind::Flat, 16);
+    let mut data = ChaCha8Rng::seed_from_u64(8);
+    let x: Vec<f32> = (0..2 * 16 * 3)
+        .map(|_| data.random_range(-1.0f32..1.0))
+        .collect();
+    let y: Vec<f32> = x.iter().map(|v| v * 0.5).collect();
+    let loss = Loss::ChamferL2;
+    let config = AdamConfig {
+        lr: 1e-3,
+        ..AdamConfig::default()
+    };
+    let step = |m: &mut TransSc, adam: &mut Adam, rng: &mut ChaCha8Rng| {
+        m.train_step(adam, &loss, &x, &y, 2, 16, 16, rng).unwrap()
+    };
+
+    // Four steps straight through.
+    let mut straight = TransSc::new(cfg.clone(), 1, Par::Seq).unwrap();
+    let mut adam = Adam::new(config, straight.store.num_params()).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let all: Vec<f64> = (0..4)
+        .map(|_| step(&mut straight, &mut adam, &mut rng))
+        .collect();
+
+    // Two steps, a checkpoint, a fresh model from another seed, two more steps.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("train.safetensors");
+    let mut first = TransSc::new(cfg.clone(), 1, Par::Seq).unwrap();
+    let mut adam = Adam::new(config, first.store.num_params()).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let mut resumed: Vec<f64> = (0..2)
+        .map(|_| step(&mut first, &mut adam, &mut rng))
+        .collect();
+    let meta = HashMap::from([("note".to_string(), "half way".to_string())]);
+    save_training_checkpoint(&first.store, &adam, &path, Some(meta.clone())).unwrap();
+    let mut second = TransSc::new(cfg, 99, Par::Seq).unwrap();
+    let (mut adam2, got) = load_training_checkpoint(&mut second.store, &path, config).unwrap();
+    assert_eq!(got, Some(meta));
+    assert_eq!(adam2.step_count(), 2);
+    resumed.extend((0..2).map(|_| step(&mut second, &mut adam2, &mut rng)));
+    assert_eq!(all, resumed);
+    assert_eq!(straight.store.values(), second.store.values());
+    assert_eq!(straight.store.buffers(), second.store.buffers());
+
+    // The model alone loads from a training checkpoint; a model-only checkpoint has no
+    // optimiser state to resume from.
+    let mut inference = TransSc::new(
+        common::tiny(EncoderKind::Tmlp, SeedKind::Flat, 16),
+        5,
+        Par::Seq,
+    )
+    .unwrap();
+    load_checkpoint(&mut inference.store, &path).unwrap();
+    assert_eq!(inference.store.values(), first.store.values());
+    let model_only = dir.path().join("model.safetensors");
+    save_checkpoint(&first.store, &model_only, None).unwrap();
+    assert!(matches!(
+        load_training_checkpoint(&mut inference.store, &model_only, config),
+        Err(CompletionError::Checkpoint { .. })
+    ));
+}
