@@ -132,19 +132,18 @@ pub fn render_depth(
         .iter()
         .map(|p| camera_from_world * p)
         .collect();
-    let mut target = DepthTarget {
-        camera,
-        depth: vec![f32::INFINITY; camera.width as usize * camera.height as usize],
-    };
+    let width = camera.width as usize;
+    let mut depth = vec![f32::INFINITY; width * camera.height as usize];
     for t in mesh.triangles() {
         let corners = t.map(|i| in_camera[i as usize]);
-        let (clipped, n) = clip_near(&corners);
-        for k in 1..n.saturating_sub(1) {
-            target.rasterise([clipped[0], clipped[k], clipped[k + 1]]);
-        }
+        rasterize_triangle(camera, &corners, |u, v, z| {
+            let slot = &mut depth[v * width + u];
+            if z < *slot {
+                *slot = z;
+            }
+        });
     }
-    let depth = target
-        .depth
+    let depth = depth
         .into_iter()
         .map(|d| if d.is_finite() { d } else { 0.0 })
         .collect();
@@ -184,58 +183,72 @@ fn clip_near(tri: &[Point3<f32>; 3]) -> ([Point3<f32>; 4], usize) {
     (out, n)
 }
 
-struct DepthTarget<'a> {
-    camera: &'a PinholeCamera,
-    depth: Vec<f32>,
+/// Calls `fragment(u, v, z)` for every pixel centre covered by the camera-frame
+/// triangle `tri` (metres, OpenCV camera frame), after clipping it at
+/// [`NEAR_PLANE_M`]; `z` is the perspective-correct depth along +z at that pixel
+/// centre. Both faces are drawn; a pixel centre exactly on a shared edge is
+/// covered by both triangles, so meshes render without cracks. The caller owns
+/// the depth test and whatever else it records per pixel (labels, normals).
+pub fn rasterize_triangle(
+    camera: &PinholeCamera,
+    tri: &[Point3<f32>; 3],
+    mut fragment: impl FnMut(usize, usize, f32),
+) {
+    let (clipped, n) = clip_near(tri);
+    for k in 1..n.saturating_sub(1) {
+        rasterize_in_front(
+            camera,
+            [clipped[0], clipped[k], clipped[k + 1]],
+            &mut fragment,
+        );
+    }
 }
 
-impl DepthTarget<'_> {
-    /// Draws one triangle lying entirely in front of the near plane.
-    fn rasterise(&mut self, tri: [Point3<f32>; 3]) {
-        let cam = self.camera;
-        // Screen positions in f64: edge functions of thin, far triangles lose
-        // too much in f32 and leave cracks along shared edges.
-        let screen = tri.map(|p| {
-            let iz = 1.0 / p.z as f64;
-            (
-                cam.fx as f64 * p.x as f64 * iz + cam.cx as f64,
-                cam.fy as f64 * p.y as f64 * iz + cam.cy as f64,
-                iz,
-            )
-        });
-        let [(x0, y0, iz0), (x1, y1, iz1), (x2, y2, iz2)] = screen;
-        let area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
-        if !area.is_finite() || area.abs() < 1e-12 {
-            return;
-        }
-        let (w, h) = (cam.width as f64, cam.height as f64);
-        let lo_u = x0.min(x1).min(x2).ceil().max(0.0);
-        let hi_u = x0.max(x1).max(x2).floor().min(w - 1.0);
-        let lo_v = y0.min(y1).min(y2).ceil().max(0.0);
-        let hi_v = y0.max(y1).max(y2).floor().min(h - 1.0);
-        if lo_u > hi_u || lo_v > hi_v {
-            return;
-        }
-        // Barycentric coordinates may dip this far below zero and still count
-        // as inside, so pixel centres on shared edges are never missed.
-        const EDGE_SLACK: f64 = -1e-9;
-        let inv_area = 1.0 / area;
-        for v in lo_v as usize..=hi_v as usize {
-            let py = v as f64;
-            for u in lo_u as usize..=hi_u as usize {
-                let px = u as f64;
-                let b0 = ((x1 - px) * (y2 - py) - (y1 - py) * (x2 - px)) * inv_area;
-                let b1 = ((x2 - px) * (y0 - py) - (y2 - py) * (x0 - px)) * inv_area;
-                let b2 = 1.0 - b0 - b1;
-                if b0 < EDGE_SLACK || b1 < EDGE_SLACK || b2 < EDGE_SLACK {
-                    continue;
-                }
-                let z = (1.0 / (b0 * iz0 + b1 * iz1 + b2 * iz2)) as f32;
-                let slot = &mut self.depth[v * cam.width as usize + u];
-                if z < *slot {
-                    *slot = z;
-                }
+/// Draws one triangle lying entirely in front of the near plane.
+fn rasterize_in_front(
+    cam: &PinholeCamera,
+    tri: [Point3<f32>; 3],
+    fragment: &mut impl FnMut(usize, usize, f32),
+) {
+    // Screen positions in f64: edge functions of thin, far triangles lose
+    // too much in f32 and leave cracks along shared edges.
+    let screen = tri.map(|p| {
+        let iz = 1.0 / p.z as f64;
+        (
+            cam.fx as f64 * p.x as f64 * iz + cam.cx as f64,
+            cam.fy as f64 * p.y as f64 * iz + cam.cy as f64,
+            iz,
+        )
+    });
+    let [(x0, y0, iz0), (x1, y1, iz1), (x2, y2, iz2)] = screen;
+    let area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
+    if !area.is_finite() || area.abs() < 1e-12 {
+        return;
+    }
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    let lo_u = x0.min(x1).min(x2).ceil().max(0.0);
+    let hi_u = x0.max(x1).max(x2).floor().min(w - 1.0);
+    let lo_v = y0.min(y1).min(y2).ceil().max(0.0);
+    let hi_v = y0.max(y1).max(y2).floor().min(h - 1.0);
+    if lo_u > hi_u || lo_v > hi_v {
+        return;
+    }
+    // Barycentric coordinates may dip this far below zero and still count
+    // as inside, so pixel centres on shared edges are never missed.
+    const EDGE_SLACK: f64 = -1e-9;
+    let inv_area = 1.0 / area;
+    for v in lo_v as usize..=hi_v as usize {
+        let py = v as f64;
+        for u in lo_u as usize..=hi_u as usize {
+            let px = u as f64;
+            let b0 = ((x1 - px) * (y2 - py) - (y1 - py) * (x2 - px)) * inv_area;
+            let b1 = ((x2 - px) * (y0 - py) - (y2 - py) * (x0 - px)) * inv_area;
+            let b2 = 1.0 - b0 - b1;
+            if b0 < EDGE_SLACK || b1 < EDGE_SLACK || b2 < EDGE_SLACK {
+                continue;
             }
+            let z = (1.0 / (b0 * iz0 + b1 * iz1 + b2 * iz2)) as f32;
+            fragment(u, v, z);
         }
     }
 }

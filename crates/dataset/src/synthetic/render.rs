@@ -3,7 +3,8 @@
 //! the surface normal and the viewing ray (for the sensor's grazing-angle
 //! dropout).
 //!
-//! It generalises [`cloud::partial_view::render_depth`] to labelled scenes with
+//! It generalises [`cloud::partial_view::render_depth`] to labelled scenes, on the
+//! same rasteriser ([`cloud::partial_view::rasterize_triangle`]), with
 //! the same conventions: OpenCV camera frame, depth = camera-frame z (metres),
 //! pixel centres at integer `(u, v)`, both faces drawn, triangles clipped at
 //! [`cloud::partial_view::NEAR_PLANE_M`], f64 edge functions so shared edges
@@ -11,7 +12,7 @@
 
 use cloud::TriangleMesh;
 use cloud::camera::PinholeCamera;
-use cloud::partial_view::NEAR_PLANE_M;
+use cloud::partial_view::rasterize_triangle;
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::error::{DatasetError, Result};
@@ -91,10 +92,9 @@ pub fn render_labeled(
             let Some(normal) = normal.try_normalize(1e-20) else {
                 continue;
             };
-            let (clipped, k) = clip_near(&corners);
-            for j in 1..k.saturating_sub(1) {
-                target.rasterise([clipped[0], clipped[j], clipped[j + 1]], &normal, m.label);
-            }
+            rasterize_triangle(camera, &corners, |u, v, z| {
+                target.shade(u, v, z, &normal, m.label)
+            });
         }
     }
     let depth_m = target
@@ -111,26 +111,6 @@ pub fn render_labeled(
     })
 }
 
-/// Sutherland–Hodgman against z ≥ near: a triangle becomes at most a quad.
-fn clip_near(tri: &[Point3<f32>; 3]) -> ([Point3<f32>; 4], usize) {
-    let mut out = [Point3::origin(); 4];
-    let mut n = 0;
-    for i in 0..3 {
-        let (p, q) = (tri[i], tri[(i + 1) % 3]);
-        let (p_in, q_in) = (p.z >= NEAR_PLANE_M, q.z >= NEAR_PLANE_M);
-        if p_in {
-            out[n] = p;
-            n += 1;
-        }
-        if p_in != q_in {
-            let s = (NEAR_PLANE_M - p.z) / (q.z - p.z);
-            out[n] = p + (q - p) * s;
-            n += 1;
-        }
-    }
-    (out, n)
-}
-
 struct Target<'a> {
     camera: &'a PinholeCamera,
     depth: Vec<f32>,
@@ -139,55 +119,21 @@ struct Target<'a> {
 }
 
 impl Target<'_> {
-    fn rasterise(&mut self, tri: [Point3<f32>; 3], normal: &Vector3<f32>, label: u8) {
+    /// Depth test for one fragment; the nearest surface also sets the label and
+    /// the incidence cosine the sensor model needs for grazing-angle dropout.
+    fn shade(&mut self, u: usize, v: usize, z: f32, normal: &Vector3<f32>, label: u8) {
         let cam = self.camera;
-        let screen = tri.map(|p| {
-            let iz = 1.0 / p.z as f64;
-            (
-                cam.fx as f64 * p.x as f64 * iz + cam.cx as f64,
-                cam.fy as f64 * p.y as f64 * iz + cam.cy as f64,
-                iz,
+        let slot = v * cam.width as usize + u;
+        if z < self.depth[slot] {
+            self.depth[slot] = z;
+            self.label[slot] = label;
+            let ray = Vector3::new(
+                (u as f32 - cam.cx) / cam.fx,
+                (v as f32 - cam.cy) / cam.fy,
+                1.0,
             )
-        });
-        let [(x0, y0, iz0), (x1, y1, iz1), (x2, y2, iz2)] = screen;
-        let area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
-        if !area.is_finite() || area.abs() < 1e-12 {
-            return;
-        }
-        let (w, h) = (cam.width as f64, cam.height as f64);
-        let lo_u = x0.min(x1).min(x2).ceil().max(0.0);
-        let hi_u = x0.max(x1).max(x2).floor().min(w - 1.0);
-        let lo_v = y0.min(y1).min(y2).ceil().max(0.0);
-        let hi_v = y0.max(y1).max(y2).floor().min(h - 1.0);
-        if lo_u > hi_u || lo_v > hi_v {
-            return;
-        }
-        const EDGE_SLACK: f64 = -1e-9;
-        let inv_area = 1.0 / area;
-        for v in lo_v as usize..=hi_v as usize {
-            let py = v as f64;
-            for u in lo_u as usize..=hi_u as usize {
-                let px = u as f64;
-                let b0 = ((x1 - px) * (y2 - py) - (y1 - py) * (x2 - px)) * inv_area;
-                let b1 = ((x2 - px) * (y0 - py) - (y2 - py) * (x0 - px)) * inv_area;
-                let b2 = 1.0 - b0 - b1;
-                if b0 < EDGE_SLACK || b1 < EDGE_SLACK || b2 < EDGE_SLACK {
-                    continue;
-                }
-                let z = (1.0 / (b0 * iz0 + b1 * iz1 + b2 * iz2)) as f32;
-                let slot = v * cam.width as usize + u;
-                if z < self.depth[slot] {
-                    self.depth[slot] = z;
-                    self.label[slot] = label;
-                    let ray = Vector3::new(
-                        (px as f32 - cam.cx) / cam.fx,
-                        (py as f32 - cam.cy) / cam.fy,
-                        1.0,
-                    )
-                    .normalize();
-                    self.cos[slot] = normal.dot(&ray).abs().min(1.0);
-                }
-            }
+            .normalize();
+            self.cos[slot] = normal.dot(&ray).abs().min(1.0);
         }
     }
 }
