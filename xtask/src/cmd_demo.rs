@@ -67,12 +67,6 @@ struct Scores {
     fscore_001: f64,
 }
 
-/// Radius-outlier parameters for the simulated scan (paper: "a certain radius is
-/// used to remove partial outliers"): a point needs this many neighbours within
-/// this radius to stay.
-const OUTLIER_NB_POINTS: usize = 4;
-const OUTLIER_RADIUS_M: f32 = 0.01;
-
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
     let objects = if args.objects.is_empty() {
         ProceduralObject::ALL.to_vec()
@@ -145,8 +139,11 @@ fn run_object(
     let mut view = cloud::partial_view::random_view_around(aabb, (0.5, 0.9), seed)?;
     view.depth_noise_std_m = args.depth_noise;
     let raw = cloud::partial_view::simulate_partial_view(&mesh, &view)?;
+    // The same radius outlier removal the dataset builder applies to every scan
+    // (the paper: "a certain radius is used to remove partial outliers").
+    let pair = dataset::pairs::PairConfig::default();
     let (filtered, _) =
-        cloud::filters::remove_radius_outlier(&raw, OUTLIER_NB_POINTS, OUTLIER_RADIUS_M)?;
+        cloud::filters::remove_radius_outlier(&raw, pair.outlier_nb_points, pair.outlier_radius_m)?;
     anyhow::ensure!(
         !filtered.is_empty(),
         "the simulated view saw no point of the object"
