@@ -241,3 +241,41 @@ fn read_into(
     }
     Ok((extras, header.metadata().clone()))
 }
+
+/// The header metadata of a safetensors file, reading only the header: enough to decide what
+/// network to build before loading its tensors.
+pub(crate) fn read_metadata(path: &Path) -> Result<HashMap<String, String>> {
+    use std::io::Read;
+    let mut file = std::fs::File::open(path).map_err(|e| io_err(path, e))?;
+    let mut len = [0u8; 8];
+    file.read_exact(&mut len)
+        .map_err(|e| checkpoint_err(path, format!("no safetensors header length: {e}")))?;
+    let len = u64::from_le_bytes(len);
+    // safetensors itself refuses headers over 100 MB; a checkpoint's is a few kB.
+    if len > 100_000_000 {
+        return Err(checkpoint_err(
+            path,
+            format!("header length {len} bytes is not plausible"),
+        ));
+    }
+    let mut bytes = Vec::with_capacity(len as usize + 8);
+    bytes.extend_from_slice(&len.to_le_bytes());
+    file.take(len)
+        .read_to_end(&mut bytes)
+        .map_err(|e| io_err(path, e))?;
+    if bytes.len() as u64 != len + 8 {
+        return Err(checkpoint_err(
+            path,
+            format!("truncated: header declares {len} bytes, file ends sooner"),
+        ));
+    }
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..])
+        .map_err(|e| checkpoint_err(path, format!("header is not JSON: {e}")))?;
+    let Some(meta) = header.get("__metadata__").and_then(|m| m.as_object()) else {
+        return Ok(HashMap::new());
+    };
+    Ok(meta
+        .iter()
+        .filter_map(|(k, v)| v.as_str().map(|s| (k.clone(), s.to_string())))
+        .collect())
+}

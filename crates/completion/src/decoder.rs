@@ -27,8 +27,10 @@ use nn::{BatchNorm1d, BroadcastConcatLinear, Mode, Par, ParamStore};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
-/// How each surface's seed points are drawn.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// How each surface's seed points are drawn. Names (CLI, configs, checkpoints): `flat`,
+/// `spatial`, `gauss`, `zero`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum SeedKind {
     /// U(0, 1)², AtlasNet's unit square (the paper's flat sampler `f`).
     Flat,
@@ -41,6 +43,24 @@ pub enum SeedKind {
 }
 
 impl SeedKind {
+    /// Every kind, in the paper's seed-table order.
+    pub const ALL: [SeedKind; 4] = [
+        SeedKind::Flat,
+        SeedKind::Spatial,
+        SeedKind::Gauss,
+        SeedKind::Zero,
+    ];
+
+    /// The kind's name: `flat`, `spatial`, `gauss`, `zero`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SeedKind::Flat => "flat",
+            SeedKind::Spatial => "spatial",
+            SeedKind::Gauss => "gauss",
+            SeedKind::Zero => "zero",
+        }
+    }
+
     /// Seed dimension: 2 or 3.
     pub fn dim(self) -> usize {
         match self {
@@ -69,7 +89,8 @@ impl SeedKind {
 }
 
 /// Decoder sizes.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DecoderConfig {
     /// Number of surfaces (the paper: 16; the issue also asks for 4, 8, 32).
     pub surfaces: usize,
@@ -113,6 +134,25 @@ impl DecoderConfig {
             ));
         }
         Ok(self.output_points / self.surfaces)
+    }
+}
+
+impl std::str::FromStr for SeedKind {
+    type Err = CompletionError;
+
+    fn from_str(s: &str) -> Result<Self> {
+        SeedKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                crate::error::invalid(
+                    "seeds",
+                    format!(
+                        "unknown seed kind {s:?}; expected one of {}",
+                        SeedKind::ALL.map(|k| k.name()).join(", ")
+                    ),
+                )
+            })
     }
 }
 

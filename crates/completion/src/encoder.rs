@@ -26,7 +26,8 @@ use nn::{Mode, Par, ParamStore};
 use rand::Rng;
 
 /// Widths of an encoder.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EncoderWidths {
     /// Point-wise layers before the latent layer (the paper: `[64, 128]`). For TMLP the last
     /// one is the attention width.
@@ -296,13 +297,48 @@ impl TmlpEncoder {
     }
 }
 
-/// Which encoder a model uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which encoder a model uses. Names (CLI, configs, checkpoints) are the and the
+/// paper's: `mlp` (PointNet), `tmlp`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum EncoderKind {
     /// [`PointNetEncoder`].
+    #[serde(rename = "mlp")]
     PointNet,
     /// [`TmlpEncoder`].
+    #[serde(rename = "tmlp")]
     Tmlp,
+}
+
+impl EncoderKind {
+    /// Every kind, in the paper's table order.
+    pub const ALL: [EncoderKind; 2] = [EncoderKind::PointNet, EncoderKind::Tmlp];
+
+    /// The kind's name: `mlp`, `tmlp`.
+    pub fn name(self) -> &'static str {
+        match self {
+            EncoderKind::PointNet => "mlp",
+            EncoderKind::Tmlp => "tmlp",
+        }
+    }
+}
+
+impl std::str::FromStr for EncoderKind {
+    type Err = CompletionError;
+
+    fn from_str(s: &str) -> Result<Self> {
+        EncoderKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                crate::error::invalid(
+                    "encoder",
+                    format!(
+                        "unknown encoder {s:?}; expected one of {}",
+                        EncoderKind::ALL.map(|k| k.name()).join(", ")
+                    ),
+                )
+            })
+    }
 }
 
 /// Either encoder.

@@ -26,6 +26,7 @@ mod error;
 mod loss;
 mod mhsa_block;
 mod model;
+mod net;
 mod pointwise;
 
 pub use checkpoint::{
@@ -36,3 +37,7 @@ pub use encoder::{Encoder, EncoderKind, EncoderWidths, PointNetEncoder, TmlpEnco
 pub use error::{CompletionError, Result};
 pub use loss::Loss;
 pub use model::{ModelConfig, TransSc};
+pub use net::{
+    Architecture, CHECKPOINT_FORMAT, CONFIG_KEY, CompletionNet, FORMAT_KEY, NetConfig, StepLosses,
+    read_config,
+};

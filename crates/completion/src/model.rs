@@ -9,7 +9,8 @@ use nn::{Adam, Mode, Par, ParamStore};
 use rand::Rng;
 
 /// Everything that fixes a model's architecture.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ModelConfig {
     /// Encoder kind.
     pub encoder: EncoderKind,
