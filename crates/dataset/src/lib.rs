@@ -7,7 +7,8 @@
 //! What it is for: reading and writing the YCB-Video frame layout ([`ycb`]),
 //! turning a frame plus object models into training pairs ([`pairs`]), and
 //! synthetic table-top scenes rendered with a depth-sensor model into that
-//! same layout ([`synthetic`]), and building a sharded, resumable dataset
+//! same layout ([`synthetic`]), reading and writing the BOP layout ([`bop`]),
+//! and building a sharded, resumable dataset
 //! directory with a `manifest.json` from them ([`build`]).
 //!
 //! What it is not for: geometry primitives (filters, FPS, normalisation, camera
@@ -17,6 +18,7 @@
 //! Poses are named `a_from_b`: applied to a point in frame `b` they give it in
 //! frame `a`; YCB-Video's `poses` are `camera_from_object`.
 
+pub mod bop;
 pub mod build;
 pub mod error;
 pub mod pairs;
