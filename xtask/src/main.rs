@@ -6,6 +6,7 @@
 //! diagnostics to stderr.
 
 mod cmd_build_dataset;
+mod cmd_dataset_stats;
 mod cmd_demo;
 mod cmd_metrics;
 mod output;
@@ -29,6 +30,8 @@ struct Cli {
 enum Command {
     /// Build a dataset of partial/complete pairs from procedural scenes.
     BuildDataset(cmd_build_dataset::BuildDatasetArgs),
+    /// Summarise a built dataset (counts, occlusion, point quantiles) and draw PNG previews.
+    DatasetStats(cmd_dataset_stats::DatasetStatsArgs),
     /// Run the main job end to end on procedural objects and print what it measured.
     Demo(cmd_demo::DemoArgs),
     /// Compare two point-cloud files: Chamfer (L2 and L1), EMD and F-score.
@@ -39,6 +42,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::BuildDataset(args) => cmd_build_dataset::run(args),
+        Command::DatasetStats(args) => cmd_dataset_stats::run(args),
         Command::Demo(args) => cmd_demo::run(args),
         Command::Metrics(args) => cmd_metrics::run(args),
     };

@@ -22,6 +22,7 @@ pub mod bop;
 pub mod build;
 pub mod error;
 pub mod pairs;
+pub mod preview;
 pub mod shards;
 pub mod synthetic;
 pub mod ycb;
