@@ -8,7 +8,7 @@
 //! against the records and to read the preview rows (by seeking, not loading).
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::fmt;
+use std::fmt::{self, Write as _};
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -543,6 +543,7 @@ pub fn run(args: DatasetStatsArgs) -> anyhow::Result<()> {
     };
     stats.kept_points.sort_unstable();
     let cols = stats.split_columns();
+    let mut text = String::new();
     let quantiles: Vec<(&str, Option<usize>)> = QUANTILES
         .iter()
         .map(|&(name, q)| (name, quantile(&stats.kept_points, q)))
@@ -577,24 +578,26 @@ pub fn run(args: DatasetStatsArgs) -> anyhow::Result<()> {
                 .map(|p| json!({"file": args.dir.join("previews").join(&p.file).display().to_string(), "caption": p.caption}))
                 .collect::<Vec<_>>(),
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
-        return Ok(());
+        return emit(&(serde_json::to_string_pretty(&out)? + "\n"));
     }
-    println!(
+    writeln!(
+        text,
         "# {}\n\n{} samples in {} shards (source: {})\n",
         manifest.display(),
         stats.samples,
         stats.shard_rows.len(),
         stats.source.as_deref().unwrap_or("unknown")
-    );
-    println!(
+    )?;
+    writeln!(
+        text,
         "## Samples per object\n\n{}",
         count_table("object", &stats.per_object, &cols)
-    );
-    println!(
+    )?;
+    writeln!(
+        text,
         "## Samples per frame variant\n\n{}",
         count_table("frame variant", &stats.per_variant, &cols)
-    );
+    )?;
     let mut hist = MarkdownTable::new(["visible fraction", "samples", "share"]);
     let share = |n: usize| {
         if stats.samples == 0 {
@@ -611,27 +614,43 @@ pub fn run(args: DatasetStatsArgs) -> anyhow::Result<()> {
         stats.visible_unknown.to_string(),
         share(stats.visible_unknown),
     ]);
-    println!(
+    writeln!(
+        text,
         "## Occlusion (visible fraction; bins [a, b), the last closed)\n\n{}",
         hist.render()
-    );
+    )?;
     let mut kept = MarkdownTable::new(quantiles.iter().map(|(n, _)| n.to_string()));
     kept.push(
         quantiles
             .iter()
             .map(|(_, v)| v.map_or("–".into(), |v| v.to_string())),
     );
-    println!(
+    writeln!(
+        text,
         "## Points kept after outlier removal (nearest-rank quantiles)\n\n{}",
         kept.render()
-    );
+    )?;
     if !previews.is_empty() {
-        println!("## Previews ({})\n", args.dir.join("previews").display());
+        writeln!(
+            text,
+            "## Previews ({})\n",
+            args.dir.join("previews").display()
+        )?;
         for p in &previews {
-            println!("- `{}`: {}", p.file, p.caption);
+            writeln!(text, "- `{}`: {}", p.file, p.caption)?;
         }
     }
-    Ok(())
+    emit(&text)
+}
+
+/// Writes the report to stdout; a closed pipe (`| head`) is not an error.
+fn emit(text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e).context("writing to stdout"),
+        _ => Ok(()),
+    }
 }
 
 #[cfg(test)]
