@@ -283,6 +283,7 @@ fn millimetres_become_metres() {
     assert_eq!([m[0][3], m[1][3], m[2][3]], [0.1, -0.05, 0.75]);
     assert_eq!(m[1][..3], [0.0, 0.0, -1.0]);
     assert_eq!(frame.instances[0].obj_id, 5);
+    assert_eq!(frame.camera(), camera());
     // Back-projection through the YCB-Video form: the plane z = 0.75 m, and
     // x = (u − cx)·z/fx over the 40 masked columns.
     let labelled = frame.to_ycb_frame().unwrap();
@@ -439,6 +440,25 @@ fn bad_scenes_give_errors_naming_file_and_field() {
         e => panic!("{e}"),
     }
 
+    // A missing mask, when the scene has masks.
+    std::fs::remove_file(&mask).unwrap();
+    match error_of(dir.path()) {
+        DatasetError::Io { path, .. } => assert_eq!(path, mask),
+        e => panic!("{e}"),
+    }
+
+    // scene_gt_info.json listing another number of instances than scene_gt.json.
+    let dir = tempfile::tempdir().unwrap();
+    hand_written_scene(dir.path());
+    write(&dir.path().join("scene_gt_info.json"), r#"{"3": []}"#);
+    match error_of(dir.path()) {
+        DatasetError::BadField { path, field, .. } => {
+            assert!(path.ends_with("scene_gt_info.json"));
+            assert_eq!(field, "\"3\"");
+        }
+        e => panic!("{e}"),
+    }
+
     // Malformed JSON: the syntax error's line and column.
     let dir = tempfile::tempdir().unwrap();
     hand_written_scene(dir.path());
@@ -533,4 +553,21 @@ fn overlapping_masks_go_to_the_first_instance() {
             .collect::<Vec<_>>(),
         vec![(0, 5), (1, 5)]
     );
+}
+
+#[test]
+fn split_directories_list_their_scenes_in_order() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["000048", "000002"] {
+        hand_written_scene(&dir.path().join(name));
+    }
+    std::fs::create_dir_all(dir.path().join("not_a_scene")).unwrap();
+    std::fs::write(dir.path().join("README"), "x").unwrap();
+    let scenes = dataset::bop::list_scenes(dir.path()).unwrap();
+    let names: Vec<_> = scenes
+        .iter()
+        .map(|p| p.file_name().unwrap().to_owned())
+        .collect();
+    assert_eq!(names, ["000002", "000048"]);
+    assert!(dataset::bop::list_scenes(&dir.path().join("missing")).is_err());
 }

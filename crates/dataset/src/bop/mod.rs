@@ -35,6 +35,7 @@ mod write;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use cloud::camera::PinholeCamera;
 use serde_json::Value;
 
 use crate::error::{DatasetError, Result};
@@ -122,6 +123,19 @@ pub struct BopFrame {
 }
 
 impl BopFrame {
+    /// The camera: intrinsics from `cam_K`, size from the depth image.
+    pub fn camera(&self) -> PinholeCamera {
+        let k = &self.camera.cam_k;
+        PinholeCamera {
+            fx: k[0][0] as f32,
+            fy: k[1][1] as f32,
+            cx: k[0][2] as f32,
+            cy: k[1][2] as f32,
+            width: self.depth.width,
+            height: self.depth.height,
+        }
+    }
+
     /// Depth at pixel `(u, v)` in metres, `None` outside the image or where
     /// the sensor returned nothing (value 0).
     pub fn depth_m(&self, u: u32, v: u32) -> Option<f64> {
