@@ -5,10 +5,16 @@
 //! end the process with a non-zero status; results go to stdout, progress and
 //! diagnostics to stderr.
 
+mod cmd_ablation;
 mod cmd_build_dataset;
+mod cmd_complete;
 mod cmd_demo;
+mod cmd_eval_completion;
 mod cmd_metrics;
+mod cmd_train;
 mod output;
+mod plot;
+mod train_config;
 
 use clap::{Parser, Subcommand};
 
@@ -33,6 +39,14 @@ enum Command {
     Demo(cmd_demo::DemoArgs),
     /// Compare two point-cloud files: Chamfer (L2 and L1), EMD and F-score.
     Metrics(cmd_metrics::MetricsArgs),
+    /// Train a completion network on a dataset directory (resumable).
+    Train(cmd_train::TrainArgs),
+    /// Per-object EMD and CD of checkpoints on the test split, beside the Oracle.
+    EvalCompletion(cmd_eval_completion::EvalArgs),
+    /// Complete a partial cloud file (metres) with a trained checkpoint.
+    Complete(cmd_complete::CompleteArgs),
+    /// Train and evaluate the paper's encoder, seed or surface ablation.
+    Ablation(cmd_ablation::AblationArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -41,6 +55,10 @@ fn main() -> std::process::ExitCode {
         Command::BuildDataset(args) => cmd_build_dataset::run(args),
         Command::Demo(args) => cmd_demo::run(args),
         Command::Metrics(args) => cmd_metrics::run(args),
+        Command::Train(args) => cmd_train::run(args),
+        Command::EvalCompletion(args) => cmd_eval_completion::run(args),
+        Command::Complete(args) => cmd_complete::run(args),
+        Command::Ablation(args) => cmd_ablation::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

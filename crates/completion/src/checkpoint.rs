@@ -122,6 +122,7 @@ fn write_tensors(
         .collect::<Result<Vec<_>>>()?;
     let bytes = safetensors::serialize(views, metadata)
         .map_err(|e| checkpoint_err(path, format!("serialising: {e}")))?;
+    let bytes = with_sorted_header(bytes, path)?;
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -140,6 +141,30 @@ fn write_tensors(
         let _ = std::fs::remove_file(&tmp);
         io_err(path, e)
     })
+}
+
+/// `bytes` with the JSON header's keys (and the metadata's) in sorted order. safetensors
+/// writes the metadata `HashMap` in its per-process random iteration order, so without this
+/// the same network saved twice gives different bytes; readers locate tensors by their
+/// offsets, never by header order.
+fn with_sorted_header(bytes: Vec<u8>, path: &Path) -> Result<Vec<u8>> {
+    let bad = || checkpoint_err(path, "serialiser produced a malformed header");
+    let n = bytes
+        .get(..8)
+        .and_then(|b| <[u8; 8]>::try_from(b).ok())
+        .map(u64::from_le_bytes)
+        .and_then(|n| usize::try_from(n).ok())
+        .ok_or_else(bad)?;
+    let header = bytes.get(8..8 + n).ok_or_else(bad)?;
+    // serde_json's map is a BTreeMap (no `preserve_order`): re-serialising sorts every level.
+    let value: serde_json::Value = serde_json::from_slice(header).map_err(|_| bad())?;
+    let mut sorted = serde_json::to_vec(&value).map_err(|_| bad())?;
+    sorted.resize(sorted.len().next_multiple_of(8), b' ');
+    let mut out = Vec::with_capacity(8 + sorted.len() + bytes.len() - 8 - n);
+    out.extend((sorted.len() as u64).to_le_bytes());
+    out.extend(sorted);
+    out.extend(&bytes[8 + n..]);
+    Ok(out)
 }
 
 /// Reads a checkpoint written by [`save_checkpoint`] into `store`, which must have exactly the

@@ -23,6 +23,7 @@ mod checkpoint;
 mod decoder;
 pub mod encoder;
 mod error;
+mod inference;
 mod loss;
 mod mhsa_block;
 mod model;
@@ -35,6 +36,9 @@ pub use checkpoint::{
 pub use decoder::{DecoderConfig, ManifoldDecoder, SeedKind};
 pub use encoder::{Encoder, EncoderKind, EncoderWidths, PointNetEncoder, TmlpEncoder};
 pub use error::{CompletionError, Result};
+pub use inference::{
+    CENTER_OFFSET_KEY, INPUT_POINTS_KEY, InferenceSettings, SCALE_RATIO_KEY, complete_cloud,
+};
 pub use loss::Loss;
 pub use model::{ModelConfig, TransSc};
 pub use net::{

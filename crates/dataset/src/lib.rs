@@ -20,6 +20,7 @@
 pub mod build;
 pub mod error;
 pub mod pairs;
+pub mod reader;
 pub mod shards;
 pub mod synthetic;
 pub mod ycb;

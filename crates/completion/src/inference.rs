@@ -1,0 +1,163 @@
+//! Completing one partial cloud given in metres: normalise, resample to the network's input
+//! size, run, map back to metres.
+//!
+//! Normalisation: in training pairs the unit-sphere normalisation is fitted on the *complete*
+//! cloud (`dataset::build`), which inference does not have. Fitting on the partial alone would
+//! blow a half-seen object up to the whole unit sphere, outside the training distribution. So
+//! training measures, over its training pairs, how the complete cloud's normalisation relates
+//! to the partial's: the mean scale ratio `scale_complete / scale_partial` and the mean offset
+//! `(center_complete − center_partial) / scale_partial`. Both are stored in the checkpoint's
+//! metadata ([`InferenceSettings::to_metadata`]) and inference estimates the complete
+//! normalisation from the partial's with them ([`InferenceSettings::estimate`]). The offset is
+//! meaningful for camera-frame data (the unseen side lies away from the camera); for
+//! canonical-frame data it averages out near zero. A checkpoint without these keys uses the
+//! identity (fit on the partial).
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use cloud::PointCloud;
+use cloud::fps::resample_to_count;
+use cloud::normalize::UnitSphereNormalization;
+use nalgebra::{Point3, Vector3};
+use nn::Mode;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{CompletionError, Result, invalid};
+use crate::net::CompletionNet;
+
+/// Metadata key: points fed to the network.
+pub const INPUT_POINTS_KEY: &str = "completion.input_points";
+/// Metadata key: mean `scale_complete / scale_partial` over the training pairs.
+pub const SCALE_RATIO_KEY: &str = "completion.scale_ratio";
+/// Metadata key: mean `(center_complete − center_partial) / scale_partial`, JSON `[x, y, z]`.
+pub const CENTER_OFFSET_KEY: &str = "completion.center_offset";
+
+/// How a partial cloud is prepared for the network.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InferenceSettings {
+    /// Points the partial is resampled to (FPS down, seeded replication up).
+    pub input_points: usize,
+    /// Estimated `scale_complete / scale_partial`.
+    pub scale_ratio: f32,
+    /// Estimated `(center_complete − center_partial) / scale_partial`.
+    pub center_offset: Vector3<f32>,
+}
+
+impl InferenceSettings {
+    /// Fit on the partial alone.
+    pub fn identity(input_points: usize) -> Self {
+        InferenceSettings {
+            input_points,
+            scale_ratio: 1.0,
+            center_offset: Vector3::zeros(),
+        }
+    }
+
+    /// The settings as checkpoint metadata.
+    pub fn to_metadata(&self) -> HashMap<String, String> {
+        let o = self.center_offset;
+        HashMap::from([
+            (INPUT_POINTS_KEY.to_string(), self.input_points.to_string()),
+            (
+                SCALE_RATIO_KEY.to_string(),
+                format!("{:?}", self.scale_ratio),
+            ),
+            (
+                CENTER_OFFSET_KEY.to_string(),
+                format!("[{:?},{:?},{:?}]", o.x, o.y, o.z),
+            ),
+        ])
+    }
+
+    /// Reads the settings from a checkpoint's metadata; `path` names the file in errors.
+    /// `input_points` is required; a missing ratio/offset means the identity.
+    pub fn from_metadata(metadata: &HashMap<String, String>, path: &Path) -> Result<Self> {
+        let bad = |key: &str, message: String| CompletionError::Checkpoint {
+            path: path.to_path_buf(),
+            message: format!("metadata `{key}`: {message}"),
+        };
+        let input_points = metadata
+            .get(INPUT_POINTS_KEY)
+            .ok_or_else(|| {
+                bad(
+                    INPUT_POINTS_KEY,
+                    "missing (not a trained checkpoint?)".into(),
+                )
+            })?
+            .parse::<usize>()
+            .ok()
+            .filter(|&n| n > 0)
+            .ok_or_else(|| bad(INPUT_POINTS_KEY, "expected a positive integer".into()))?;
+        let scale_ratio = match metadata.get(SCALE_RATIO_KEY) {
+            None => 1.0,
+            Some(s) => s
+                .parse::<f32>()
+                .ok()
+                .filter(|r| r.is_finite() && *r > 0.0)
+                .ok_or_else(|| {
+                    bad(
+                        SCALE_RATIO_KEY,
+                        format!("expected a positive number, found {s:?}"),
+                    )
+                })?,
+        };
+        let center_offset = match metadata.get(CENTER_OFFSET_KEY) {
+            None => Vector3::zeros(),
+            Some(s) => {
+                let v: Vec<f32> = serde_json::from_str(s)
+                    .map_err(|e| bad(CENTER_OFFSET_KEY, format!("expected [x, y, z]: {e}")))?;
+                match v.as_slice() {
+                    &[x, y, z] if v.iter().all(|c| c.is_finite()) => Vector3::new(x, y, z),
+                    _ => {
+                        return Err(bad(
+                            CENTER_OFFSET_KEY,
+                            format!("expected three finite numbers, found {s:?}"),
+                        ));
+                    }
+                }
+            }
+        };
+        Ok(InferenceSettings {
+            input_points,
+            scale_ratio,
+            center_offset,
+        })
+    }
+
+    /// The estimated complete-cloud normalisation of `partial` (metres).
+    pub fn estimate(&self, partial: &[Point3<f32>]) -> Result<UnitSphereNormalization> {
+        let fit = UnitSphereNormalization::fit(partial)?;
+        Ok(UnitSphereNormalization {
+            center: fit.center + self.center_offset * fit.scale,
+            scale: fit.scale * self.scale_ratio,
+        })
+    }
+}
+
+/// Completes `partial` (metres, any number of finite points with some extent) with `net`,
+/// returning the completion in metres (the network's `output_points` points). `seed` fixes
+/// the input resampling and the decoder's seed points.
+pub fn complete_cloud(
+    net: &mut CompletionNet,
+    settings: &InferenceSettings,
+    partial: &PointCloud,
+    seed: u64,
+) -> Result<PointCloud> {
+    if partial.is_empty() {
+        return Err(invalid("partial", "the cloud has no points"));
+    }
+    let normalization = settings.estimate(partial.points())?;
+    let positions = PointCloud::new(partial.points().to_vec());
+    let resampled = resample_to_count(&positions, settings.input_points, seed)?;
+    let input: Vec<f32> = resampled
+        .points()
+        .iter()
+        .flat_map(|p| normalization.apply_point(p).coords.data.0[0])
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let output = net.forward(&input, 1, settings.input_points, Mode::Eval, &mut rng)?;
+    let completed = PointCloud::from_flat(output)?;
+    Ok(normalization.undo(&completed))
+}

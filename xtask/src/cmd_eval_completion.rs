@@ -1,0 +1,360 @@
+//! `cargo xtask eval-completion`: the paper's Tables I and II (per-object EMD and CD on the test
+//! split) for several checkpoints side by side, plus the Oracle row.
+//!
+//! Conventions, as the paper's (its Eqs. 6 and 7) and the README's metrics table:
+//! - EMD: mean *unsquared* distance under the bijection found by `metrics::AuctionEmd`.
+//! - CD: CD-L2, the *sum* of the two mean *squared* nearest-neighbour distances.
+//! - Units: the dataset's normalised coordinates (each sample's complete cloud in the unit
+//!   ball), as the paper evaluates. Metres: EMD × the sample's `scale`, CD × `scale`². The
+//!   table prints EMD ×10² and CD ×10³ (the scale that makes our Oracle row and the paper's
+//!   comparable); `--json` prints unscaled values.
+//! - A network is compared with the ground truth FPS-sampled to its own output size (the
+//!   paper's 2048 for `configs/paper.toml`).
+//! - Oracle: the ground truth against a second sampling of the same surface. The dataset
+//!   stores one 2048-point sampling only, so the second is a seeded random half of it brought
+//!   back to full size by `cloud::fps::resample_to_count` (seeded replication): a floor set by
+//!   the sampling density, not by any network.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use clap::Args;
+use cloud::PointCloud;
+use cloud::fps::resample_to_count;
+use completion::{CompletionNet, InferenceSettings};
+use dataset::reader::{DatasetReader, Half};
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::Point3;
+use nn::{Mode, Par};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::output::MarkdownTable;
+
+/// EMD table scale (the paper's tables).
+pub const EMD_SCALE: f64 = 1e2;
+/// CD table scale.
+pub const CD_SCALE: f64 = 1e3;
+
+#[derive(Args)]
+#[command(
+    after_help = "Example:\n  cargo xtask eval-completion --data datasets/proc --checkpoint runs/a/checkpoint.safetensors runs/b/checkpoint.safetensors\n\n\
+EMD: mean unsquared matched distance (auction); CD: CD-L2 (sum of both mean squared\n\
+nearest distances). Normalised units (each complete object in the unit ball): metres =\n\
+EMD × scale, m² = CD × scale². The table shows EMD ×10² and CD ×10³; --json is unscaled:\n\
+{\"models\": {NAME: {OBJECT: {\"emd\", \"cd\", \"n\"}}}}."
+)]
+pub struct EvalArgs {
+    /// Dataset directory; its `test` split is evaluated.
+    #[arg(long)]
+    data: PathBuf,
+    /// Checkpoints to compare.
+    #[arg(long, num_args = 1.., required = true)]
+    checkpoint: Vec<PathBuf>,
+    /// Model names, one per checkpoint (default: the checkpoint's parent directory name, or its
+    /// file stem).
+    #[arg(long, num_args = 1..)]
+    name: Vec<String>,
+    /// Print one JSON object instead of tables.
+    #[arg(long)]
+    json: bool,
+    /// EMD auction accuracy, normalised units.
+    #[arg(long, default_value_t = 1e-3)]
+    epsilon: f32,
+    /// Evaluate only the first N test samples (0: all).
+    #[arg(long, default_value_t = 0)]
+    max_samples: usize,
+    /// Write PNG renders (input | output | ground truth) of the first --render-count samples
+    /// of each model here.
+    #[arg(long)]
+    renders: Option<PathBuf>,
+    #[arg(long, default_value_t = 4)]
+    render_count: usize,
+    /// Worker threads.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+}
+
+/// Per-object mean scores, normalised units.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Score {
+    pub emd: f64,
+    pub cd: f64,
+    pub n: usize,
+}
+
+pub type ObjectScores = BTreeMap<String, Score>;
+
+#[derive(Default)]
+struct Sums(BTreeMap<String, (f64, f64, usize)>);
+
+impl Sums {
+    fn add(&mut self, object: &str, emd: f64, cd: f64) {
+        let e = self.0.entry(object.to_string()).or_default();
+        e.0 += emd;
+        e.1 += cd;
+        e.2 += 1;
+    }
+
+    fn means(self) -> ObjectScores {
+        self.0
+            .into_iter()
+            .map(|(k, (e, c, n))| {
+                let n_f = n.max(1) as f64;
+                (
+                    k,
+                    Score {
+                        emd: e / n_f,
+                        cd: c / n_f,
+                        n,
+                    },
+                )
+            })
+            .collect()
+    }
+}
+
+/// Mean of the per-object means (the paper's "average" column).
+pub fn average(scores: &ObjectScores) -> (f64, f64) {
+    let n = scores.len().max(1) as f64;
+    (
+        scores.values().map(|s| s.emd).sum::<f64>() / n,
+        scores.values().map(|s| s.cd).sum::<f64>() / n,
+    )
+}
+
+fn score_pair(
+    auction: &metrics::AuctionEmd,
+    pred: &[Point3<f32>],
+    gt: &[Point3<f32>],
+) -> anyhow::Result<(f64, f64)> {
+    Ok((
+        auction.solve(pred, gt)?.cost,
+        metrics::chamfer::chamfer_distance(pred, gt)?.l2(),
+    ))
+}
+
+fn progress(len: usize, what: &str, show: bool) -> ProgressBar {
+    let bar = if show {
+        ProgressBar::new(len as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(&format!("{what} {{bar:30}} {{pos}}/{{len}} [{{eta}}]"))
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+/// Scores the checkpoint at `path` on `samples`; with `renders`, writes
+/// `DIR/<name>-<k>.png` for the first `count` samples.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_checkpoint(
+    path: &Path,
+    reader: &mut DatasetReader,
+    samples: &[usize],
+    epsilon: f32,
+    threads: usize,
+    renders: Option<(&Path, &str, usize)>,
+    show_progress: bool,
+) -> anyhow::Result<ObjectScores> {
+    let (mut net, meta) = CompletionNet::load(path, Par::rayon(threads))
+        .with_context(|| format!("loading checkpoint {}", path.display()))?;
+    let settings = InferenceSettings::from_metadata(&meta, path)?;
+    let (inp, outp) = (settings.input_points, net.output_points());
+    let auction = metrics::AuctionEmd::new(epsilon)?;
+    let mut sums = Sums::default();
+    let bar = progress(samples.len(), &path.display().to_string(), show_progress);
+    let batch = 8;
+    let mut rendered = 0;
+    for chunk in samples.chunks(batch) {
+        let (input, target) = crate::cmd_train::load_batch(reader, chunk, inp, outp)?;
+        // One generator per chunk start: scores do not depend on what was evaluated before.
+        let mut rng = ChaCha8Rng::seed_from_u64(chunk[0] as u64);
+        let pred = net.forward(&input, chunk.len(), inp, Mode::Eval, &mut rng)?;
+        for (b, &i) in chunk.iter().enumerate() {
+            let p = PointCloud::from_flat(&pred[b * outp * 3..(b + 1) * outp * 3])?;
+            let t = PointCloud::from_flat(&target[b * outp * 3..(b + 1) * outp * 3])?;
+            let (emd, cd) = score_pair(&auction, p.points(), t.points())?;
+            sums.add(&reader.samples()[i].object, emd, cd);
+            if let Some((dir, name, count)) = renders
+                && rendered < count
+            {
+                let x = PointCloud::from_flat(&input[b * inp * 3..(b + 1) * inp * 3])?;
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("creating {}", dir.display()))?;
+                crate::plot::render_clouds(
+                    &dir.join(format!("{name}-{rendered}.png")),
+                    &[x.points(), p.points(), t.points()],
+                    256,
+                )?;
+                rendered += 1;
+            }
+        }
+        bar.inc(chunk.len() as u64);
+    }
+    bar.finish_and_clear();
+    Ok(sums.means())
+}
+
+/// The Oracle row: each ground truth against a second sampling of itself (see the module doc).
+pub fn evaluate_oracle(
+    reader: &mut DatasetReader,
+    samples: &[usize],
+    epsilon: f32,
+) -> anyhow::Result<ObjectScores> {
+    let auction = metrics::AuctionEmd::new(epsilon)?;
+    let mut sums = Sums::default();
+    for &i in samples {
+        let gt = PointCloud::from_flat(&reader.read_cloud(i, Half::Complete)?)?;
+        let mut idx: Vec<usize> = (0..gt.len()).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(0x0AC1E ^ i as u64);
+        idx.shuffle(&mut rng);
+        idx.truncate(gt.len().div_ceil(2));
+        let second = resample_to_count(&gt.select(&idx), gt.len(), i as u64 + 1)?;
+        let (emd, cd) = score_pair(&auction, second.points(), gt.points())?;
+        sums.add(&reader.samples()[i].object, emd, cd);
+    }
+    Ok(sums.means())
+}
+
+/// A model's display name: `RUN` for `RUN/checkpoint.safetensors`, else the file stem.
+pub fn model_name(path: &Path) -> String {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.display().to_string());
+    if stem == "checkpoint"
+        && let Some(parent) = path.parent().and_then(|p| p.file_name())
+    {
+        return parent.to_string_lossy().into_owned();
+    }
+    stem
+}
+
+/// The two tables (EMD ×10², CD ×10³), rows = models, columns = objects + average.
+pub fn render_tables(models: &[(String, ObjectScores)], mean_scale_m: f64) -> String {
+    let mut objects: Vec<&String> = models.iter().flat_map(|(_, s)| s.keys()).collect();
+    objects.sort();
+    objects.dedup();
+    let mut out = String::new();
+    for (title, scale, pick) in [
+        (
+            "EMD ×10² (mean unsquared matched distance)",
+            EMD_SCALE,
+            (|s: &Score| s.emd) as fn(&Score) -> f64,
+        ),
+        (
+            "CD ×10³ (CD-L2: sum of the two mean squared nearest distances)",
+            CD_SCALE,
+            |s: &Score| s.cd,
+        ),
+    ] {
+        out.push_str(&format!(
+            "{title}, normalised units (complete object in the unit ball; mean scale {mean_scale_m:.4} m: metres = EMD·scale, m² = CD·scale²)\n\n"
+        ));
+        let mut header = vec!["model".to_string()];
+        header.extend(objects.iter().map(|o| o.to_string()));
+        header.push("average".into());
+        let mut table = MarkdownTable::new(header);
+        for (name, scores) in models {
+            let mut row = vec![name.clone()];
+            for o in &objects {
+                row.push(
+                    scores
+                        .get(*o)
+                        .map(|s| format!("{:.2}", pick(s) * scale))
+                        .unwrap_or_else(|| "–".into()),
+                );
+            }
+            let n = scores.len().max(1) as f64;
+            row.push(format!(
+                "{:.2}",
+                scores.values().map(pick).sum::<f64>() / n * scale
+            ));
+            table.push(row);
+        }
+        out.push_str(&table.render());
+        out.push('\n');
+    }
+    out
+}
+
+pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+    if !args.name.is_empty() && args.name.len() != args.checkpoint.len() {
+        bail!(
+            "--name gives {} names for {} checkpoints",
+            args.name.len(),
+            args.checkpoint.len()
+        );
+    }
+    if args.threads == 0 {
+        bail!("--threads must be at least 1");
+    }
+    let mut reader = DatasetReader::open(&args.data)
+        .with_context(|| format!("opening dataset {}", args.data.display()))?;
+    let mut test = reader.split("test");
+    if args.max_samples > 0 {
+        test.truncate(args.max_samples);
+    }
+    if test.is_empty() {
+        bail!("dataset {} has no `test` samples", args.data.display());
+    }
+    // Refuse a bad checkpoint before spending time on any other.
+    for path in &args.checkpoint {
+        completion::read_config(path).with_context(|| format!("checkpoint {}", path.display()))?;
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build()
+        .context("starting the worker threads")?;
+    let models = pool.install(|| -> anyhow::Result<Vec<(String, ObjectScores)>> {
+        let mut models = vec![(
+            "Oracle".to_string(),
+            evaluate_oracle(&mut reader, &test, args.epsilon)?,
+        )];
+        for (k, path) in args.checkpoint.iter().enumerate() {
+            let name = args
+                .name
+                .get(k)
+                .cloned()
+                .unwrap_or_else(|| model_name(path));
+            if models.iter().any(|(n, _)| *n == name) {
+                bail!("two models are named {name:?}; give --name for each checkpoint");
+            }
+            let renders = args
+                .renders
+                .as_deref()
+                .map(|d| (d, name.as_str(), args.render_count));
+            let scores = evaluate_checkpoint(
+                path,
+                &mut reader,
+                &test,
+                args.epsilon,
+                args.threads,
+                renders,
+                !args.json,
+            )?;
+            models.push((name, scores));
+        }
+        Ok(models)
+    })?;
+    if args.json {
+        let map: BTreeMap<&str, &ObjectScores> =
+            models.iter().map(|(n, s)| (n.as_str(), s)).collect();
+        println!("{}", serde_json::json!({ "models": map }));
+    } else {
+        let mean_scale = test
+            .iter()
+            .map(|&i| reader.samples()[i].scale as f64)
+            .sum::<f64>()
+            / test.len() as f64;
+        println!("{} test samples of {}\n", test.len(), args.data.display());
+        print!("{}", render_tables(&models, mean_scale));
+    }
+    Ok(())
+}

@@ -1,0 +1,455 @@
+//! `cargo xtask train`: trains a completion network on a dataset directory.
+//!
+//! Determinism and resuming: step `s` (0-based) draws its decoder seeds and dropout masks from
+//! a generator seeded by `(seed, s)` only, and its samples are positions `s·batch ..` of the
+//! epoch order [`dataset::reader::epoch_order`]`(train, seed, epoch)`, so a step is a pure
+//! function of the run seed, the step number and the state before it. A checkpoint therefore
+//! needs only the weights, Adam's moments and the step; `--resume` continues bit-identically
+//! to a run that was never stopped (the checkpoint bytes match). Validation runs in evaluation
+//! mode and touches no training state.
+//!
+//! Files in `RUN`: `config.toml` (the resolved configuration), `checkpoint.safetensors`
+//! (weights, optimiser, metadata; written atomically), `log.jsonl` (one line per step
+//! `{step, loss, terms…, samples_per_s, lr, epoch}`, one per validation `{step, val_emd,
+//! val_cd}`), `loss.png` with `loss.md` (the curve and its axis ranges).
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use clap::Args;
+use cloud::PointCloud;
+use cloud::fps::resample_to_count;
+use cloud::normalize::UnitSphereNormalization;
+use completion::{CompletionNet, InferenceSettings};
+use dataset::reader::{DatasetReader, Half, epoch_order};
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::Vector3;
+use nn::{Adam, Mode, Par};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+use crate::output::write_text_atomically;
+use crate::train_config::{Overrides, TrainConfig};
+
+/// Metadata keys of the training state.
+pub const STEP_KEY: &str = "train.step";
+const EPOCH_KEY: &str = "train.epoch";
+const POSITION_KEY: &str = "train.position";
+const CONFIG_KEY: &str = "train.config";
+const SAMPLES_KEY: &str = "train.train_samples";
+/// Training pairs used to estimate the partial → complete normalisation.
+const NORMALISATION_SAMPLES: usize = 512;
+
+#[derive(Args)]
+#[command(
+    after_help = "Example:\n  cargo xtask train --data datasets/proc --config configs/cpu.toml --out runs/cpu\n\n\
+Flags override the config file. A killed run continues with the same command plus --resume\n\
+(bit-identical to an uninterrupted run); --resume refuses a RUN whose configuration differs\n\
+in anything but --max-steps/epochs. Coordinates are the dataset's unit-sphere-normalised ones."
+)]
+pub struct TrainArgs {
+    /// Dataset directory (manifest.json + shards/), from `cargo xtask build-dataset`.
+    #[arg(long)]
+    data: PathBuf,
+    /// Training configuration (TOML), e.g. configs/paper.toml.
+    #[arg(long)]
+    config: PathBuf,
+    /// Architecture: transsc (and any baseline this build knows).
+    #[arg(long)]
+    model: Option<String>,
+    /// Encoder: mlp, tmlp (and any other this build knows).
+    #[arg(long)]
+    encoder: Option<String>,
+    /// Decoder seed sampler: flat, spatial, gauss, zero.
+    #[arg(long)]
+    seeds: Option<String>,
+    /// Decoder surfaces.
+    #[arg(long)]
+    surfaces: Option<usize>,
+    /// Stop after this many steps in total.
+    #[arg(long)]
+    max_steps: Option<u64>,
+    /// Run directory (created).
+    #[arg(long)]
+    out: PathBuf,
+    /// Continue the run in --out from its checkpoint.
+    #[arg(long)]
+    resume: bool,
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let overrides = Overrides {
+        model: args.model,
+        encoder: args.encoder,
+        seeds: args.seeds,
+        surfaces: args.surfaces,
+        max_steps: args.max_steps,
+    };
+    let config = TrainConfig::load(&args.config, &overrides)?;
+    let outcome = train(&config, &args.data, &args.out, args.resume, true)?;
+    println!(
+        "trained {} steps ({} epochs); checkpoint {}",
+        outcome.steps,
+        outcome.epochs_done,
+        outcome.checkpoint.display()
+    );
+    if let Some((emd, cd)) = outcome.last_validation {
+        println!("last validation: EMD {emd:.5}, CD-L2 {cd:.6} (normalised units)");
+    }
+    Ok(())
+}
+
+/// What a training run ended with.
+pub struct TrainOutcome {
+    pub steps: u64,
+    pub epochs_done: u64,
+    pub checkpoint: PathBuf,
+    pub last_validation: Option<(f64, f64)>,
+}
+
+/// The checkpoint of a run directory.
+pub fn checkpoint_path(run: &Path) -> PathBuf {
+    run.join("checkpoint.safetensors")
+}
+
+fn step_seed(seed: u64, step: u64) -> u64 {
+    // SplitMix64 of (seed, step): consecutive steps get unrelated generator streams.
+    let mut z = seed ^ step.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Trains `config` on `data` into `out`.
+pub fn train(
+    config: &TrainConfig,
+    data: &Path,
+    out: &Path,
+    resume: bool,
+    progress: bool,
+) -> anyhow::Result<TrainOutcome> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(config.threads)
+        .build()
+        .context("starting the worker threads")?;
+    pool.install(|| train_in_pool(config, data, out, resume, progress))
+}
+
+fn train_in_pool(
+    config: &TrainConfig,
+    data: &Path,
+    out: &Path,
+    resume: bool,
+    progress: bool,
+) -> anyhow::Result<TrainOutcome> {
+    let par = Par::rayon(config.threads);
+    let mut reader =
+        DatasetReader::open(data).with_context(|| format!("opening dataset {}", data.display()))?;
+    let train_set = reader.split("train");
+    if train_set.is_empty() {
+        bail!("dataset {} has no `train` samples", data.display());
+    }
+    let mut val_set = reader.split("test");
+    if config.validation_samples > 0 {
+        val_set.truncate(config.validation_samples);
+    }
+    let ckpt = checkpoint_path(out);
+    let log_path = out.join("log.jsonl");
+    let adam_config = config.adam()?;
+    let loss = config.loss()?;
+    let (mut net, mut adam, start, settings) = if resume {
+        let (net, adam, meta) = CompletionNet::load_training(&ckpt, par, adam_config)
+            .with_context(|| format!("--resume: loading {}", ckpt.display()))?;
+        let stored: TrainConfig = meta
+            .get(CONFIG_KEY)
+            .and_then(|j| serde_json::from_str(j).ok())
+            .with_context(|| format!("{}: no readable `{CONFIG_KEY}`", ckpt.display()))?;
+        if let Some(field) = stored.first_difference(config) {
+            bail!(
+                "--resume: the configuration differs from the run in {} in field {field}",
+                out.display()
+            );
+        }
+        let samples = meta.get(SAMPLES_KEY).map(String::as_str);
+        if samples != Some(train_set.len().to_string().as_str()) {
+            bail!(
+                "--resume: {} was trained on {} training samples, {} has {}",
+                out.display(),
+                samples.unwrap_or("?"),
+                data.display(),
+                train_set.len()
+            );
+        }
+        let step: u64 = meta
+            .get(STEP_KEY)
+            .and_then(|s| s.parse().ok())
+            .with_context(|| format!("{}: no readable `{STEP_KEY}`", ckpt.display()))?;
+        let settings = InferenceSettings::from_metadata(&meta, &ckpt)?;
+        truncate_log(&log_path, step)?;
+        (net, adam, step, settings)
+    } else {
+        if ckpt.exists() {
+            bail!(
+                "{} already holds a run (checkpoint.safetensors); pass --resume to continue it or choose another --out",
+                out.display()
+            );
+        }
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        let net = CompletionNet::new(config.net_config()?, config.seed, par)?;
+        let adam = Adam::new(adam_config, net.store().values().len())?;
+        let settings = measure_normalisation(&mut reader, &train_set, config.model.input_points)?;
+        std::fs::write(&log_path, b"")
+            .with_context(|| format!("creating {}", log_path.display()))?;
+        (net, adam, 0, settings)
+    };
+    write_text_atomically(&out.join("config.toml"), &config.to_toml())?;
+
+    let batch = config.batch;
+    let steps_per_epoch = (train_set.len() / batch).max(1) as u64;
+    let end = match (config.max_steps, config.epochs) {
+        (0, e) => e * steps_per_epoch,
+        (s, 0) => s,
+        (s, e) => s.min(e * steps_per_epoch),
+    };
+    let mut log = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&log_path)
+        .with_context(|| format!("opening {}", log_path.display()))?;
+    let bar = if progress {
+        ProgressBar::new(end)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} steps  {msg}  [{elapsed_precise} < {eta_precise}]",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_position(start);
+    let (input_points, output_points) = (config.model.input_points, config.model.output_points);
+    let save = |net: &CompletionNet, adam: &Adam, step: u64| -> anyhow::Result<()> {
+        let mut meta = settings.to_metadata();
+        meta.extend(HashMap::from([
+            (STEP_KEY.to_string(), step.to_string()),
+            (EPOCH_KEY.to_string(), (step / steps_per_epoch).to_string()),
+            (
+                POSITION_KEY.to_string(),
+                (step % steps_per_epoch).to_string(),
+            ),
+            (CONFIG_KEY.to_string(), config.to_json()),
+            (SAMPLES_KEY.to_string(), train_set.len().to_string()),
+        ]));
+        net.save_training(adam, &ckpt, Some(meta))
+            .with_context(|| format!("writing {}", ckpt.display()))
+    };
+    let mut last_validation = None;
+    let mut order_epoch = u64::MAX;
+    let mut order = Vec::new();
+    for step in start..end {
+        let epoch = step / steps_per_epoch;
+        if epoch != order_epoch {
+            order = epoch_order(&train_set, config.seed, epoch);
+            order_epoch = epoch;
+        }
+        let first = (step % steps_per_epoch) as usize * batch;
+        let indices: Vec<usize> = (first..first + batch)
+            .map(|k| order[k % order.len()])
+            .collect();
+        let began = Instant::now();
+        let (input, target) = load_batch(&mut reader, &indices, input_points, output_points)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(step_seed(config.seed, step));
+        let losses = net.train_step(
+            &mut adam,
+            &loss,
+            &input,
+            &target,
+            batch,
+            input_points,
+            output_points,
+            &mut rng,
+        );
+        let losses = match losses {
+            Ok(l) => l,
+            Err(e) => {
+                let layer = net.first_non_finite();
+                bar.abandon();
+                return Err(anyhow::Error::new(e).context(format!(
+                    "step {} failed{}; the last checkpoint {} is intact",
+                    step + 1,
+                    layer
+                        .map(|l| format!(" (non-finite parameter {l})"))
+                        .unwrap_or_default(),
+                    ckpt.display()
+                )));
+            }
+        };
+        let broken = net.first_non_finite();
+        if !losses.loss.is_finite() || broken.is_some() {
+            bar.abandon();
+            writeln!(
+                log,
+                "{}",
+                json!({"step": step + 1, "loss": losses.loss, "error": "non-finite"})
+            )
+            .ok();
+            bail!(
+                "non-finite training at step {}: loss {}, first non-finite parameter {}; stopped without saving, the last checkpoint {} is intact",
+                step + 1,
+                losses.loss,
+                broken.unwrap_or_else(|| "none (the loss itself)".into()),
+                ckpt.display()
+            );
+        }
+        let samples_per_s = batch as f64 / began.elapsed().as_secs_f64().max(1e-9);
+        let mut line = json!({
+            "step": step + 1,
+            "loss": losses.loss,
+            "samples_per_s": samples_per_s,
+            // Through the shortest decimal of the f32, so the log shows 0.0001, not 0.0001000000047.
+            "lr": adam.config.lr.to_string().parse::<f64>().unwrap_or(f64::NAN),
+            "epoch": epoch,
+        });
+        for (name, value) in &losses.terms {
+            line[*name] = json!(value);
+        }
+        writeln!(log, "{line}").with_context(|| format!("writing {}", log_path.display()))?;
+        bar.set_message(format!(
+            "loss {:.5}  {samples_per_s:.1} samples/s",
+            losses.loss
+        ));
+        bar.inc(1);
+        let done = step + 1;
+        let epoch_end = done % steps_per_epoch == 0;
+        let interval = config.validation_interval > 0 && done % config.validation_interval == 0;
+        if (epoch_end || interval) && !val_set.is_empty() {
+            let (emd, cd) = validate(&mut net, &mut reader, &val_set, config)?;
+            writeln!(
+                log,
+                "{}",
+                json!({"step": done, "val_emd": emd, "val_cd": cd})
+            )
+            .with_context(|| format!("writing {}", log_path.display()))?;
+            bar.println(format!(
+                "step {done}: validation EMD {emd:.5}, CD-L2 {cd:.6}"
+            ));
+            last_validation = Some((emd, cd));
+        }
+        if done % config.checkpoint_interval == 0 || done == end {
+            save(&net, &adam, done)?;
+        }
+    }
+    if start >= end && !ckpt.exists() {
+        save(&net, &adam, start)?;
+    }
+    bar.finish();
+    drop(log);
+    crate::plot::write_loss_curve(&log_path, &out.join("loss.png"), &out.join("loss.md"))?;
+    Ok(TrainOutcome {
+        steps: end.max(start),
+        epochs_done: end.max(start) / steps_per_epoch,
+        checkpoint: ckpt,
+        last_validation,
+    })
+}
+
+/// Resamples each cloud of `indices` to the network's sizes: partial → `input_points`,
+/// complete → `output_points` (FPS; the identity at the dataset's own size).
+pub fn load_batch(
+    reader: &mut DatasetReader,
+    indices: &[usize],
+    input_points: usize,
+    output_points: usize,
+) -> anyhow::Result<(Vec<f32>, Vec<f32>)> {
+    let mut input = Vec::with_capacity(indices.len() * input_points * 3);
+    let mut target = Vec::with_capacity(indices.len() * output_points * 3);
+    for &i in indices {
+        for (half, n, buf) in [
+            (Half::Partial, input_points, &mut input),
+            (Half::Complete, output_points, &mut target),
+        ] {
+            let flat = reader.read_cloud(i, half)?;
+            let cloud = PointCloud::from_flat(&flat)?;
+            let cloud = resample_to_count(&cloud, n, i as u64)
+                .with_context(|| format!("resampling sample {i}"))?;
+            buf.extend(cloud.points().iter().flat_map(|p| p.coords.data.0[0]));
+        }
+    }
+    Ok((input, target))
+}
+
+/// Mean EMD (unsquared, the paper's) and CD-L2 of the network on `samples`, normalised units.
+fn validate(
+    net: &mut CompletionNet,
+    reader: &mut DatasetReader,
+    samples: &[usize],
+    config: &TrainConfig,
+) -> anyhow::Result<(f64, f64)> {
+    let auction = metrics::AuctionEmd::new(config.loss.epsilon)?;
+    let (inp, outp) = (config.model.input_points, config.model.output_points);
+    let mut rng = ChaCha8Rng::seed_from_u64(step_seed(config.seed, u64::MAX));
+    let (mut emd, mut cd) = (0.0, 0.0);
+    for chunk in samples.chunks(config.batch) {
+        let (input, target) = load_batch(reader, chunk, inp, outp)?;
+        let pred = net.forward(&input, chunk.len(), inp, Mode::Eval, &mut rng)?;
+        for b in 0..chunk.len() {
+            let p = PointCloud::from_flat(&pred[b * outp * 3..(b + 1) * outp * 3])?;
+            let t = PointCloud::from_flat(&target[b * outp * 3..(b + 1) * outp * 3])?;
+            emd += auction.solve(p.points(), t.points())?.cost;
+            cd += metrics::chamfer::chamfer_distance(p.points(), t.points())?.l2();
+        }
+    }
+    let n = samples.len() as f64;
+    Ok((emd / n, cd / n))
+}
+
+/// Measures, over up to [`NORMALISATION_SAMPLES`] training pairs spread over the split, the
+/// mean ratio and offset of the complete cloud's normalisation to the partial's (see
+/// `completion::InferenceSettings`).
+fn measure_normalisation(
+    reader: &mut DatasetReader,
+    train_set: &[usize],
+    input_points: usize,
+) -> anyhow::Result<InferenceSettings> {
+    let take = train_set.len().min(NORMALISATION_SAMPLES);
+    let (mut ratio, mut offset) = (0.0f64, Vector3::<f64>::zeros());
+    for k in 0..take {
+        let i = train_set[k * train_set.len() / take];
+        let record = reader.samples()[i].clone();
+        // Stored partial = (metres − center_c) / scale_c, so in units of the complete scale
+        // the partial's own normalisation has scale s_p / scale_c and centre (c_p − c_c) / scale_c.
+        let flat = reader.read_cloud(i, Half::Partial)?;
+        let partial = PointCloud::from_flat(&flat)?;
+        let fit = UnitSphereNormalization::fit(partial.points())
+            .with_context(|| format!("sample {i} ({}): partial cloud", record.object))?;
+        ratio += 1.0 / fit.scale as f64;
+        offset -= fit.center.coords.cast::<f64>() / fit.scale as f64;
+    }
+    let n = take as f64;
+    Ok(InferenceSettings {
+        input_points,
+        scale_ratio: (ratio / n) as f32,
+        center_offset: (offset / n).cast::<f32>(),
+    })
+}
+
+/// Keeps the log lines of steps `≤ step` (a resumed run replays the rest) and drops a torn
+/// last line.
+fn truncate_log(path: &Path, step: u64) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let kept: String = text
+        .lines()
+        .filter(|l| {
+            serde_json::from_str::<serde_json::Value>(l)
+                .ok()
+                .and_then(|v| v["step"].as_u64())
+                .is_some_and(|s| s <= step)
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    write_text_atomically(path, &kept)
+}

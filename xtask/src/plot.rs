@@ -1,0 +1,204 @@
+//! PNG figures drawn without a font stack: the training loss curve (axes and ticks only; the
+//! numbers go into a markdown sidecar) and point-cloud renders (input / output / ground truth
+//! side by side). A raster canvas plus the `png` encoder keeps the dependency tree free of
+//! system font libraries.
+
+use std::path::Path;
+
+use anyhow::Context;
+use nalgebra::Point3;
+
+/// An RGB raster.
+pub struct Canvas {
+    width: usize,
+    height: usize,
+    pixels: Vec<[u8; 3]>,
+}
+
+impl Canvas {
+    pub fn new(width: usize, height: usize) -> Self {
+        Canvas {
+            width,
+            height,
+            pixels: vec![[255; 3]; width * height],
+        }
+    }
+
+    fn put(&mut self, x: i64, y: i64, color: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
+            self.pixels[y as usize * self.width + x as usize] = color;
+        }
+    }
+
+    fn dot(&mut self, x: i64, y: i64, radius: i64, color: [u8; 3]) {
+        for dy in -radius..=radius {
+            for dx in -radius..=radius {
+                if dx * dx + dy * dy <= radius * radius {
+                    self.put(x + dx, y + dy, color);
+                }
+            }
+        }
+    }
+
+    /// A straight line (Bresenham) from `a` to `b` in pixels.
+    fn line(&mut self, a: (i64, i64), b: (i64, i64), color: [u8; 3]) {
+        let (mut x, mut y) = a;
+        let (dx, dy) = ((b.0 - a.0).abs(), -(b.1 - a.1).abs());
+        let (sx, sy) = ((b.0 - a.0).signum(), (b.1 - a.1).signum());
+        let mut err = dx + dy;
+        loop {
+            self.put(x, y, color);
+            if (x, y) == b {
+                break;
+            }
+            let e2 = 2 * err;
+            if e2 >= dy {
+                err += dy;
+                x += sx;
+            }
+            if e2 <= dx {
+                err += dx;
+                y += sy;
+            }
+        }
+    }
+
+    /// Writes the canvas as an 8-bit RGB PNG, atomically.
+    pub fn write_png(&self, path: &Path) -> anyhow::Result<()> {
+        let mut encoded = Vec::new();
+        {
+            let mut encoder =
+                png::Encoder::new(&mut encoded, self.width as u32, self.height as u32);
+            encoder.set_color(png::ColorType::Rgb);
+            encoder.set_depth(png::BitDepth::Eight);
+            let mut writer = encoder.write_header().context("PNG header")?;
+            let raw: Vec<u8> = self.pixels.iter().flatten().copied().collect();
+            writer.write_image_data(&raw).context("PNG data")?;
+            writer.finish().context("PNG end")?;
+        }
+        cloud::io::write_file_atomically(path, |out| out.write_all(&encoded))
+            .with_context(|| format!("writing {}", path.display()))
+    }
+}
+
+const LOSS_COLOR: [u8; 3] = [31, 119, 180];
+const VAL_COLOR: [u8; 3] = [214, 39, 40];
+const AXIS_COLOR: [u8; 3] = [0, 0, 0];
+
+/// Draws `log.jsonl`'s per-step `loss` (blue) and validation `val_emd` (red dots) against the
+/// step, log-scaled loss axis, into `png`; writes the axis ranges and tick values to `md`.
+pub fn write_loss_curve(log: &Path, png: &Path, md: &Path) -> anyhow::Result<()> {
+    let text =
+        std::fs::read_to_string(log).with_context(|| format!("reading {}", log.display()))?;
+    let (mut train, mut val) = (Vec::new(), Vec::new());
+    for line in text.lines() {
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
+        let Some(step) = v["step"].as_f64() else {
+            continue;
+        };
+        if let Some(l) = v["loss"].as_f64().filter(|l| l.is_finite() && *l > 0.0) {
+            train.push((step, l));
+        }
+        if let Some(l) = v["val_emd"].as_f64().filter(|l| l.is_finite() && *l > 0.0) {
+            val.push((step, l));
+        }
+    }
+    let (w, h, margin) = (800usize, 500usize, 40i64);
+    let mut canvas = Canvas::new(w, h);
+    let all = train.iter().chain(&val);
+    let x_max = all.clone().map(|p| p.0).fold(1.0, f64::max);
+    let (y_lo, y_hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+        (lo.min(p.1.log10()), hi.max(p.1.log10()))
+    });
+    let (y_lo, y_hi) = if y_lo.is_finite() {
+        (y_lo.floor(), y_hi.ceil().max(y_lo.floor() + 1.0))
+    } else {
+        (-3.0, 0.0)
+    };
+    let (px_w, px_h) = (w as i64 - 2 * margin, h as i64 - 2 * margin);
+    let to_px = |step: f64, value: f64| {
+        let x = margin + (step / x_max * px_w as f64).round() as i64;
+        let y =
+            margin + px_h - ((value.log10() - y_lo) / (y_hi - y_lo) * px_h as f64).round() as i64;
+        (x, y)
+    };
+    let origin = (margin, margin + px_h);
+    canvas.line(origin, (margin + px_w, margin + px_h), AXIS_COLOR);
+    canvas.line(origin, (margin, margin), AXIS_COLOR);
+    // Ticks: 10 along the step axis, one per decade on the loss axis.
+    for k in 0..=10 {
+        let x = margin + px_w * k / 10;
+        canvas.line((x, margin + px_h), (x, margin + px_h + 6), AXIS_COLOR);
+    }
+    let decades = (y_hi - y_lo) as i64;
+    for k in 0..=decades {
+        let y = margin + px_h - px_h * k / decades.max(1);
+        canvas.line((margin - 6, y), (margin, y), AXIS_COLOR);
+    }
+    for pair in train.windows(2) {
+        canvas.line(
+            to_px(pair[0].0, pair[0].1),
+            to_px(pair[1].0, pair[1].1),
+            LOSS_COLOR,
+        );
+    }
+    if let [only] = train.as_slice() {
+        let (x, y) = to_px(only.0, only.1);
+        canvas.dot(x, y, 2, LOSS_COLOR);
+    }
+    for &(s, v) in &val {
+        let (x, y) = to_px(s, v);
+        canvas.dot(x, y, 3, VAL_COLOR);
+    }
+    canvas.write_png(png)?;
+    let mut sidecar = format!(
+        "# Loss curve ({})\n\n\
+         - x axis: step, 0 to {x_max}; ticks every {}\n\
+         - y axis: log10 scale, 10^{y_lo} to 10^{y_hi}; one tick per decade\n\
+         - blue line: training loss per step (normalised units); red dots: validation EMD\n\n",
+        png.file_name()
+            .map(|f| f.to_string_lossy())
+            .unwrap_or_default(),
+        x_max / 10.0
+    );
+    if let (Some(first), Some(last)) = (train.first(), train.last()) {
+        sidecar.push_str(&format!(
+            "First step {}: loss {:.6}. Last step {}: loss {:.6}.\n",
+            first.0, first.1, last.0, last.1
+        ));
+    }
+    if let Some(v) = val.last() {
+        sidecar.push_str(&format!(
+            "Last validation (step {}): EMD {:.6}.\n",
+            v.0, v.1
+        ));
+    }
+    crate::output::write_text_atomically(md, &sidecar)
+}
+
+/// Renders clouds side by side (normalised coordinates, looking along −y with z up), each
+/// panel `size` pixels square, one colour per panel.
+pub fn render_clouds(path: &Path, clouds: &[&[Point3<f32>]], size: usize) -> anyhow::Result<()> {
+    const COLORS: [[u8; 3]; 3] = [[90, 90, 90], [31, 119, 180], [44, 160, 44]];
+    let mut canvas = Canvas::new(size * clouds.len().max(1), size);
+    let half = size as f32 / 2.0;
+    for (k, cloud) in clouds.iter().enumerate() {
+        let color = COLORS[k % COLORS.len()];
+        let x0 = (k * size) as f32;
+        for p in cloud.iter() {
+            // Unit ball → panel, 10 % margin.
+            let x = x0 + half + p.x * half * 0.9;
+            let y = half - p.z * half * 0.9;
+            if x.is_finite() && y.is_finite() {
+                canvas.dot(x as i64, y as i64, 1, color);
+            }
+        }
+        if k > 0 {
+            let x = (k * size) as i64;
+            canvas.line((x, 0), (x, size as i64 - 1), AXIS_COLOR);
+        }
+    }
+    canvas.write_png(path)
+}

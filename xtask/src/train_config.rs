@@ -1,0 +1,261 @@
+//! The training configuration file (`configs/*.toml`) and the flags that override it.
+//!
+//! Every field is required (no hidden defaults), so a config file documents its whole run. The
+//! resolved configuration (file plus flags) is written to `RUN/config.toml` and into each
+//! checkpoint, and `--resume` refuses a run whose resolved configuration differs in any field
+//! but the run length (`max_steps`, `epochs`), naming the field.
+
+use std::path::Path;
+
+use anyhow::{Context, bail};
+use completion::{
+    Architecture, DecoderConfig, EncoderKind, EncoderWidths, Loss, ModelConfig, NetConfig, SeedKind,
+};
+use serde::{Deserialize, Serialize};
+
+/// A whole training run's settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Seeds parameter initialisation, data order, decoder seeds and dropout.
+    pub seed: u64,
+    /// Worker threads (results do not depend on it).
+    pub threads: usize,
+    /// Clouds per step (the paper: 16).
+    pub batch: usize,
+    /// Stop after this many steps (0: no step limit).
+    pub max_steps: u64,
+    /// Stop after this many epochs (0: no epoch limit); at least one limit must be set.
+    pub epochs: u64,
+    /// Validate every this many steps, and at the end of every epoch (0: epochs only).
+    pub validation_interval: u64,
+    /// Test samples a validation uses, the first ones in manifest order (0: all).
+    pub validation_samples: usize,
+    /// Write the training checkpoint every this many steps (and at the end).
+    pub checkpoint_interval: u64,
+    pub model: ModelSection,
+    pub optimizer: OptimizerSection,
+    pub loss: LossSection,
+}
+
+/// The network.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSection {
+    /// `transsc` (and the baselines the build knows).
+    pub architecture: String,
+    /// `mlp`, `tmlp` (and the encoders the build knows).
+    pub encoder: String,
+    /// `flat`, `spatial`, `gauss`, `zero`.
+    pub seeds: String,
+    /// Decoder surfaces (the paper: 16).
+    pub surfaces: usize,
+    /// Points of the partial cloud fed to the network (FPS from the dataset's clouds).
+    pub input_points: usize,
+    /// Points of the completion; the ground truth is FPS-sampled to this count for the loss.
+    pub output_points: usize,
+    /// Point-wise encoder widths before the latent layer (the paper: [64, 128]).
+    pub encoder_widths: Vec<usize>,
+    /// Latent width (the paper: 1024).
+    pub latent: usize,
+    /// TMLP attention heads (the paper: 8).
+    pub heads: usize,
+    /// TMLP feed-forward width.
+    pub feed_forward: usize,
+    /// TMLP dropout.
+    pub dropout: f32,
+    /// Hidden widths of each surface MLP (the paper: [1026, 513, 256]).
+    pub decoder_widths: [usize; 3],
+}
+
+/// Adam.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimizerSection {
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    pub weight_decay: f32,
+}
+
+/// The minimised loss.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossSection {
+    /// `emd` (the paper's: mean unsquared matched distance), `emd_squared`, `chamfer` (CD-L2).
+    pub kind: String,
+    /// Auction accuracy in normalised units (EMD kinds).
+    pub epsilon: f32,
+}
+
+/// Flags that override the file.
+#[derive(Clone, Debug, Default)]
+pub struct Overrides {
+    pub model: Option<String>,
+    pub encoder: Option<String>,
+    pub seeds: Option<String>,
+    pub surfaces: Option<usize>,
+    pub max_steps: Option<u64>,
+}
+
+impl TrainConfig {
+    /// Reads and checks `path`, then applies `overrides`.
+    pub fn load(path: &Path, overrides: &Overrides) -> anyhow::Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let mut config: TrainConfig =
+            toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+        if let Some(m) = &overrides.model {
+            config.model.architecture = m.clone();
+        }
+        if let Some(e) = &overrides.encoder {
+            config.model.encoder = e.clone();
+        }
+        if let Some(s) = &overrides.seeds {
+            config.model.seeds = s.clone();
+        }
+        if let Some(n) = overrides.surfaces {
+            config.model.surfaces = n;
+        }
+        if let Some(n) = overrides.max_steps {
+            config.max_steps = n;
+        }
+        config
+            .validate()
+            .with_context(|| format!("config {} (after flags)", path.display()))?;
+        Ok(config)
+    }
+
+    fn validate(&self) -> anyhow::Result<()> {
+        if self.batch == 0 {
+            bail!("`batch` must be at least 1");
+        }
+        if self.threads == 0 {
+            bail!("`threads` must be at least 1");
+        }
+        if self.max_steps == 0 && self.epochs == 0 {
+            bail!("set `max_steps` or `epochs` (both are 0: the run would never end)");
+        }
+        if self.checkpoint_interval == 0 {
+            bail!("`checkpoint_interval` must be at least 1");
+        }
+        self.net_config()?;
+        self.loss()?;
+        self.adam()?;
+        Ok(())
+    }
+
+    /// The network the `[model]` section describes.
+    pub fn net_config(&self) -> anyhow::Result<NetConfig> {
+        let m = &self.model;
+        let architecture: Architecture = m.architecture.parse().context("`model.architecture`")?;
+        let encoder: EncoderKind = m.encoder.parse().context("`model.encoder`")?;
+        let seed: SeedKind = m.seeds.parse().context("`model.seeds`")?;
+        if m.input_points == 0 {
+            bail!("`model.input_points` must be at least 1");
+        }
+        let decoder = DecoderConfig {
+            surfaces: m.surfaces,
+            seed,
+            widths: m.decoder_widths,
+            output_points: m.output_points,
+        };
+        decoder.points_per_surface().context("`model`")?;
+        Ok(NetConfig {
+            architecture,
+            model: ModelConfig {
+                encoder,
+                encoder_widths: EncoderWidths {
+                    point: m.encoder_widths.clone(),
+                    latent: m.latent,
+                    heads: m.heads,
+                    feed_forward: m.feed_forward,
+                    dropout: m.dropout,
+                },
+                decoder,
+            },
+        })
+    }
+
+    /// The `[loss]` section as a loss.
+    pub fn loss(&self) -> anyhow::Result<Loss> {
+        let auction =
+            || metrics::AuctionEmd::new(self.loss.epsilon).context("`loss.epsilon` must be > 0");
+        Ok(match self.loss.kind.as_str() {
+            "emd" => Loss::Emd(auction()?),
+            "emd_squared" => Loss::EmdSquared(auction()?),
+            "chamfer" => Loss::ChamferL2,
+            other => bail!("`loss.kind` is {other:?}; expected one of emd, emd_squared, chamfer"),
+        })
+    }
+
+    /// The `[optimizer]` section as Adam's settings.
+    pub fn adam(&self) -> anyhow::Result<nn::AdamConfig> {
+        let o = &self.optimizer;
+        let ok = o.lr.is_finite()
+            && o.lr > 0.0
+            && (0.0..1.0).contains(&o.beta1)
+            && (0.0..1.0).contains(&o.beta2)
+            && o.eps.is_finite()
+            && o.eps >= 0.0
+            && o.weight_decay.is_finite()
+            && o.weight_decay >= 0.0;
+        if !ok {
+            bail!("`optimizer`: need lr > 0, betas in [0, 1), eps ≥ 0, weight_decay ≥ 0");
+        }
+        Ok(nn::AdamConfig {
+            lr: o.lr,
+            beta1: o.beta1,
+            beta2: o.beta2,
+            eps: o.eps,
+            weight_decay: o.weight_decay,
+        })
+    }
+
+    /// As TOML, for `RUN/config.toml`.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// As JSON, for checkpoint metadata.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// The first field (dotted path) where `self` and `other` differ, ignoring the run length
+    /// (`max_steps`, `epochs`): what `--resume` checks.
+    pub fn first_difference(&self, other: &TrainConfig) -> Option<String> {
+        let mut a = serde_json::to_value(self).ok()?;
+        let mut b = serde_json::to_value(other).ok()?;
+        for v in [&mut a, &mut b] {
+            if let Some(o) = v.as_object_mut() {
+                o.remove("max_steps");
+                o.remove("epochs");
+            }
+        }
+        first_diff("", &a, &b)
+    }
+}
+
+fn first_diff(prefix: &str, a: &serde_json::Value, b: &serde_json::Value) -> Option<String> {
+    match (a.as_object(), b.as_object()) {
+        (Some(x), Some(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            keys.into_iter().find_map(|k| {
+                let path = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                match (x.get(k), y.get(k)) {
+                    (Some(u), Some(v)) => first_diff(&path, u, v),
+                    (u, v) => Some(format!("{path} ({u:?} vs {v:?})")),
+                }
+            })
+        }
+        _ => (a != b).then(|| format!("{prefix} ({a} vs {b})")),
+    }
+}
