@@ -279,12 +279,12 @@ fn train_in_pool(
                 let layer = net.first_non_finite();
                 bar.abandon();
                 return Err(anyhow::Error::new(e).context(format!(
-                    "step {} failed{}; the last checkpoint {} is intact",
+                    "step {} failed{}; stopped ({})",
                     step + 1,
                     layer
                         .map(|l| format!(" (non-finite parameter {l})"))
                         .unwrap_or_default(),
-                    ckpt.display()
+                    last_checkpoint(&ckpt)
                 )));
             }
         };
@@ -298,11 +298,11 @@ fn train_in_pool(
             )
             .ok();
             bail!(
-                "non-finite training at step {}: loss {}, first non-finite parameter {}; stopped without saving, the last checkpoint {} is intact",
+                "non-finite training at step {}: loss {}, first non-finite parameter {}; stopped without saving ({})",
                 step + 1,
                 losses.loss,
                 broken.unwrap_or_else(|| "none (the loss itself)".into()),
-                ckpt.display()
+                last_checkpoint(&ckpt)
             );
         }
         let samples_per_s = batch as f64 / began.elapsed().as_secs_f64().max(1e-9);
@@ -355,6 +355,14 @@ fn train_in_pool(
         checkpoint: ckpt,
         last_validation,
     })
+}
+
+fn last_checkpoint(ckpt: &Path) -> String {
+    if ckpt.exists() {
+        format!("the last checkpoint {} is intact", ckpt.display())
+    } else {
+        "no checkpoint had been written yet".into()
+    }
 }
 
 /// Resamples each cloud of `indices` to the network's sizes: partial → `input_points`,

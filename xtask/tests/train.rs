@@ -1,0 +1,465 @@
+//! `cargo xtask train`, `eval-completion` and `complete` as a user runs them, on a tiny
+//! procedural dataset built once per test binary and `configs/tiny.toml`: the log and
+//! checkpoint, bit-identical resumption, the JSON shape, the metres round trip, and clear
+//! errors for bad checkpoints and clouds.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+fn xtask() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+}
+
+fn tiny_config() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/tiny.toml")
+}
+
+/// Three procedural scenes of one frame: two train scenes, one test scene.
+fn dataset() -> &'static Path {
+    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let out = xtask()
+            .args([
+                "build-dataset",
+                "--procedural",
+                "--scenes",
+                "3",
+                "--frames",
+                "1",
+            ])
+            .args(["--frame", "camera", "--jobs", "2", "--out"])
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        dir
+    })
+    .path()
+}
+
+fn manifest() -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dataset().join("manifest.json")).unwrap()).unwrap()
+}
+
+fn train(out: &Path, extra: &[&str]) -> Output {
+    xtask()
+        .arg("train")
+        .arg("--data")
+        .arg(dataset())
+        .arg("--config")
+        .arg(tiny_config())
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn ok(out: &Output) -> String {
+    assert!(
+        out.status.success(),
+        "stdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn failed(out: &Output) -> String {
+    assert!(!out.status.success(), "expected failure, got success");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn step_lines(run: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(run.join("log.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v.get("loss").is_some())
+        .collect()
+}
+
+#[test]
+fn train_logs_every_step_and_writes_a_checkpoint_and_curve() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    ok(&train(&run, &["--max-steps", "5"]));
+    let steps = step_lines(&run);
+    assert_eq!(steps.len(), 5);
+    for (k, line) in steps.iter().enumerate() {
+        assert_eq!(line["step"].as_u64(), Some(k as u64 + 1));
+        assert!(
+            line["loss"]
+                .as_f64()
+                .is_some_and(|l| l.is_finite() && l > 0.0)
+        );
+        assert!(line["samples_per_s"].as_f64().is_some());
+        assert_eq!(line["lr"].as_f64(), Some(1e-3));
+    }
+    // tiny.toml validates every 2 steps and at each epoch end (batch 2, so every
+    // floor(train / 2) steps).
+    let train_samples = manifest()["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["split"] == "train")
+        .count() as u64;
+    let per_epoch = (train_samples / 2).max(1);
+    let want: Vec<u64> = (1..=5)
+        .filter(|s| s % 2 == 0 || s % per_epoch == 0)
+        .collect();
+    let log = std::fs::read_to_string(run.join("log.jsonl")).unwrap();
+    let vals: Vec<u64> = log
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v.get("val_emd").is_some())
+        .map(|v| v["step"].as_u64().unwrap())
+        .collect();
+    assert_eq!(vals, want);
+    assert!(run.join("checkpoint.safetensors").is_file());
+    let png = std::fs::read(run.join("loss.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    assert!(
+        std::fs::read_to_string(run.join("loss.md"))
+            .unwrap()
+            .contains("Last step 5")
+    );
+    // A second plain run into the same directory is refused rather than overwriting it.
+    assert!(failed(&train(&run, &[])).contains("--resume"));
+}
+
+#[test]
+fn resume_continues_bit_identically_and_refuses_a_changed_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, split) = (dir.path().join("whole"), dir.path().join("split"));
+    ok(&train(&whole, &["--max-steps", "6"]));
+    ok(&train(&split, &["--max-steps", "3"]));
+    ok(&train(&split, &["--max-steps", "6", "--resume"]));
+    let a = std::fs::read(whole.join("checkpoint.safetensors")).unwrap();
+    let b = std::fs::read(split.join("checkpoint.safetensors")).unwrap();
+    assert!(
+        a == b,
+        "resumed checkpoint differs from the uninterrupted one"
+    );
+    let losses = |run: &Path| -> Vec<f64> {
+        step_lines(run)
+            .iter()
+            .map(|v| v["loss"].as_f64().unwrap())
+            .collect()
+    };
+    assert_eq!(losses(&whole), losses(&split));
+
+    let err = failed(&train(
+        &split,
+        &["--max-steps", "8", "--resume", "--surfaces", "4"],
+    ));
+    assert!(err.contains("model.surfaces"), "{err}");
+}
+
+#[test]
+fn eval_json_has_every_model_and_object_with_counts_summing_to_the_test_split() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("tiny");
+    ok(&train(&run, &["--max-steps", "2"]));
+    let out = ok(&xtask()
+        .args(["eval-completion", "--json", "--data"])
+        .arg(dataset())
+        .arg("--checkpoint")
+        .arg(run.join("checkpoint.safetensors"))
+        .output()
+        .unwrap());
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    let models = v["models"].as_object().unwrap();
+    let names: Vec<&String> = models.keys().collect();
+    assert_eq!(names, vec!["Oracle", "tiny"]);
+    let m = manifest();
+    let test: Vec<&serde_json::Value> = m["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["split"] == "test")
+        .collect();
+    assert!(!test.is_empty());
+    for (name, objects) in models {
+        let mut total = 0;
+        for (object, s) in objects.as_object().unwrap() {
+            let n = s["n"].as_u64().unwrap() as usize;
+            let want = test
+                .iter()
+                .filter(|t| t["object"] == object.as_str())
+                .count();
+            assert_eq!(n, want, "{name}/{object}");
+            total += n;
+            for key in ["emd", "cd"] {
+                assert!(s[key].as_f64().is_some_and(|x| x.is_finite() && x >= 0.0));
+            }
+        }
+        assert_eq!(total, test.len(), "{name}");
+    }
+    // The Oracle (a resampling of the truth) beats a network trained for two steps.
+    let mean = |name: &str| {
+        let o = models[name].as_object().unwrap();
+        o.values().map(|s| s["emd"].as_f64().unwrap()).sum::<f64>() / o.len() as f64
+    };
+    assert!(mean("Oracle") < mean("tiny"));
+}
+
+/// A test partial cloud of the dataset in metres (stored · scale + center).
+fn partial_in_metres() -> (Vec<[f32; 3]>, [f32; 3], f32) {
+    let m = manifest();
+    let s = m["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["split"] == "test")
+        .unwrap()
+        .clone();
+    let path = dataset().join(format!(
+        "shards/{}-partial.npy",
+        s["shard"].as_str().unwrap()
+    ));
+    let bytes = std::fs::read(path).unwrap();
+    let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let points = m["points"].as_u64().unwrap() as usize;
+    let row = s["index"].as_u64().unwrap() as usize;
+    let start = 10 + header_len + row * points * 12;
+    let scale = s["scale"].as_f64().unwrap() as f32;
+    let c: Vec<f32> = (0..3)
+        .map(|k| s["center"][k].as_f64().unwrap() as f32)
+        .collect();
+    let pts = bytes[start..start + points * 12]
+        .chunks_exact(12)
+        .map(|b| {
+            let f = |k: usize| f32::from_le_bytes(b[k * 4..k * 4 + 4].try_into().unwrap());
+            [
+                f(0) * scale + c[0],
+                f(1) * scale + c[1],
+                f(2) * scale + c[2],
+            ]
+        })
+        .collect();
+    (pts, [c[0], c[1], c[2]], scale)
+}
+
+fn write_ascii_ply(path: &Path, points: &[[f32; 3]], nan_at: Option<usize>) {
+    let mut text = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+        points.len()
+    );
+    for (i, p) in points.iter().enumerate() {
+        if nan_at == Some(i) {
+            text.push_str("nan 0 0\n");
+        } else {
+            text.push_str(&format!("{} {} {}\n", p[0], p[1], p[2]));
+        }
+    }
+    std::fs::write(path, text).unwrap();
+}
+
+#[test]
+fn complete_maps_a_metres_cloud_to_a_metres_completion_like_the_library_call() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    ok(&train(&run, &["--max-steps", "2"]));
+    let ckpt = run.join("checkpoint.safetensors");
+    let (points, center, scale) = partial_in_metres();
+    let input = dir.path().join("partial.ply");
+    write_ascii_ply(&input, &points, None);
+    let output = dir.path().join("full.ply");
+    ok(&xtask()
+        .arg("complete")
+        .arg("--checkpoint")
+        .arg(&ckpt)
+        .arg("--input")
+        .arg(&input)
+        .arg("--output")
+        .arg(&output)
+        .output()
+        .unwrap());
+    let full = cloud::io::read_point_cloud(&output).unwrap();
+    assert_eq!(full.len(), 32, "tiny.toml's output_points");
+    // Metres: every point within a few object radii of the object's centre (a tanh bounds the
+    // normalised output to the unit cube, and the estimated scale is near the true one).
+    for p in full.points() {
+        let d = ((p.x - center[0]).powi(2) + (p.y - center[1]).powi(2) + (p.z - center[2]).powi(2))
+            .sqrt();
+        assert!(
+            d < 4.0 * scale,
+            "{p:?} is {d} m from the centre (scale {scale} m)"
+        );
+    }
+    // The library call gives the same cloud.
+    let (mut net, meta) = completion::CompletionNet::load(&ckpt, nn::Par::Seq).unwrap();
+    let settings = completion::InferenceSettings::from_metadata(&meta, &ckpt).unwrap();
+    let partial = cloud::io::read_point_cloud(&input).unwrap();
+    let lib = completion::complete_cloud(&mut net, &settings, &partial, 0).unwrap();
+    for (a, b) in lib.points().iter().zip(full.points()) {
+        assert!((a - b).norm() <= 1e-6 * scale.max(1.0), "{a:?} vs {b:?}");
+    }
+}
+
+/// The safetensors `bytes` with the header's `transsc.config` replaced by `config`.
+fn with_config(bytes: &[u8], config: &str) -> Vec<u8> {
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    header["__metadata__"]["transsc.config"] = config.into();
+    let mut new_header = serde_json::to_vec(&header).unwrap();
+    new_header.resize(new_header.len().next_multiple_of(8), b' ');
+    let mut out = (new_header.len() as u64).to_le_bytes().to_vec();
+    out.extend(&new_header);
+    out.extend(&bytes[8 + n..]);
+    out
+}
+
+#[test]
+fn bad_checkpoints_and_clouds_fail_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    ok(&train(&run, &["--max-steps", "1"]));
+    let ckpt = run.join("checkpoint.safetensors");
+    let bytes = std::fs::read(&ckpt).unwrap();
+    let (points, _, _) = partial_in_metres();
+    let input = dir.path().join("partial.ply");
+    write_ascii_ply(&input, &points, None);
+    let complete = |ckpt: &Path, input: &Path| {
+        xtask()
+            .arg("complete")
+            .arg("--checkpoint")
+            .arg(ckpt)
+            .arg("--input")
+            .arg(input)
+            .arg("--output")
+            .arg(dir.path().join("out.ply"))
+            .output()
+            .unwrap()
+    };
+
+    // Truncated.
+    let truncated = dir.path().join("truncated.safetensors");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    let err = failed(&complete(&truncated, &input));
+    assert!(err.contains("truncated.safetensors"), "{err}");
+
+    // Another architecture: the header's configuration rewritten.
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let config = header["__metadata__"]["transsc.config"].as_str().unwrap();
+    let other = with_config(
+        &bytes,
+        &config.replace("\"transsc\"", "\"no-such-architecture\""),
+    );
+    let foreign = dir.path().join("foreign.safetensors");
+    std::fs::write(&foreign, other).unwrap();
+    let err = failed(&complete(&foreign, &input));
+    assert!(
+        err.contains("foreign.safetensors") && err.contains("no-such-architecture"),
+        "{err}"
+    );
+    let err = failed(
+        &xtask()
+            .args(["eval-completion", "--data"])
+            .arg(dataset())
+            .arg("--checkpoint")
+            .arg(&foreign)
+            .output()
+            .unwrap(),
+    );
+    assert!(err.contains("foreign.safetensors"), "{err}");
+
+    // Another version of the network: a header describing 4 surfaces over 2-surface tensors.
+    let other_run = dir.path().join("other");
+    ok(&train(&other_run, &["--max-steps", "1", "--surfaces", "4"]));
+    let other_bytes = std::fs::read(other_run.join("checkpoint.safetensors")).unwrap();
+    let m = u64::from_le_bytes(other_bytes[..8].try_into().unwrap()) as usize;
+    let other_header: serde_json::Value = serde_json::from_slice(&other_bytes[8..8 + m]).unwrap();
+    let four = other_header["__metadata__"]["transsc.config"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let mismatched = dir.path().join("mismatched.safetensors");
+    std::fs::write(&mismatched, with_config(&bytes, &four)).unwrap();
+    let err = failed(&complete(&mismatched, &input));
+    assert!(
+        err.contains("mismatched.safetensors") && err.contains("tensors"),
+        "{err}"
+    );
+
+    // Non-finite input cloud.
+    let nan = dir.path().join("nan.ply");
+    write_ascii_ply(&nan, &points, Some(3));
+    let err = failed(&complete(&ckpt, &nan));
+    assert!(err.contains("nan.ply"), "{err}");
+
+    // A cloud with no extent.
+    let flat = dir.path().join("point.ply");
+    write_ascii_ply(&flat, &[[0.1, 0.2, 0.3]; 4], None);
+    let err = failed(&complete(&ckpt, &flat));
+    assert!(err.contains("point.ply"), "{err}");
+}
+
+#[test]
+fn a_diverging_run_names_the_step_and_parameter_and_stops() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = std::fs::read_to_string(tiny_config())
+        .unwrap()
+        .replace("lr = 1e-3", "lr = 1e38");
+    let config_path = dir.path().join("diverge.toml");
+    std::fs::write(&config_path, config).unwrap();
+    let run = dir.path().join("run");
+    let out = xtask()
+        .arg("train")
+        .arg("--data")
+        .arg(dataset())
+        .arg("--config")
+        .arg(&config_path)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    let err = failed(&out);
+    assert!(
+        err.contains("step 1") && err.contains("non-finite parameter"),
+        "{err}"
+    );
+    assert!(
+        !run.join("checkpoint.safetensors").exists(),
+        "a broken network was saved"
+    );
+}
+
+#[test]
+fn config_errors_name_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let err = failed(&train(&run, &["--encoder", "no-such-encoder"]));
+    assert!(err.contains("model.encoder"), "{err}");
+    let err = failed(&train(&run, &["--surfaces", "5"]));
+    assert!(
+        err.contains("surfaces") || err.contains("output_points"),
+        "{err}"
+    );
+    let text = std::fs::read_to_string(tiny_config()).unwrap() + "\nunknown_key = 1\n";
+    let path = dir.path().join("bad.toml");
+    std::fs::write(&path, text).unwrap();
+    let out = xtask()
+        .arg("train")
+        .arg("--data")
+        .arg(dataset())
+        .arg("--config")
+        .arg(&path)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    let err = failed(&out);
+    assert!(
+        err.contains("bad.toml") && err.contains("unknown_key"),
+        "{err}"
+    );
+}
