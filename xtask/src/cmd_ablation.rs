@@ -81,10 +81,10 @@ const PAPER_SEEDS: [(&str, PaperCell); 4] = [
     ("zero", ("zero", 9.88, 6.17)),
 ];
 
-fn find<'a>(
-    scores: &'a ObjectScores,
+fn find(
+    scores: &ObjectScores,
     pred: impl Fn(&str) -> bool,
-) -> Option<&'a crate::cmd_eval_completion::Score> {
+) -> Option<&crate::cmd_eval_completion::Score> {
     scores
         .iter()
         .find(|(k, _)| pred(&k.to_lowercase()))

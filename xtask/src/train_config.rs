@@ -259,3 +259,75 @@ fn first_diff(prefix: &str, a: &serde_json::Value, b: &serde_json::Value) -> Opt
         _ => (a != b).then(|| format!("{prefix} ({a} vs {b})")),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny() -> TrainConfig {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/tiny.toml");
+        TrainConfig::load(&path, &Overrides::default()).unwrap()
+    }
+
+    #[test]
+    fn every_shipped_config_parses_and_builds_its_network() {
+        for name in ["paper", "cpu", "tiny"] {
+            let path =
+                Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../configs/{name}.toml"));
+            let c = TrainConfig::load(&path, &Overrides::default()).unwrap();
+            c.net_config().unwrap();
+        }
+    }
+
+    #[test]
+    fn paper_config_is_the_papers_setup() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/paper.toml");
+        let c = TrainConfig::load(&path, &Overrides::default()).unwrap();
+        assert_eq!(
+            (c.batch, c.optimizer.lr, c.loss.kind.as_str()),
+            (16, 1e-4, "emd")
+        );
+        let net = c.net_config().unwrap();
+        assert_eq!(
+            net.model,
+            ModelConfig::paper(EncoderKind::Tmlp, SeedKind::Flat),
+            "paper.toml must build ModelConfig::paper"
+        );
+    }
+
+    #[test]
+    fn first_difference_names_the_field_and_ignores_the_run_length() {
+        let a = tiny();
+        let mut b = a.clone();
+        b.max_steps += 10;
+        b.epochs += 1;
+        assert_eq!(a.first_difference(&b), None);
+        b.model.surfaces = 4;
+        assert_eq!(a.first_difference(&b).unwrap(), "model.surfaces (2 vs 4)");
+        let mut c = a.clone();
+        c.optimizer.beta2 = 0.5;
+        assert!(
+            a.first_difference(&c)
+                .unwrap()
+                .starts_with("optimizer.beta2")
+        );
+    }
+
+    #[test]
+    fn overrides_replace_the_file_values() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/tiny.toml");
+        let o = Overrides {
+            seeds: Some("spatial".into()),
+            surfaces: Some(4),
+            max_steps: Some(9),
+            ..Overrides::default()
+        };
+        let c = TrainConfig::load(&path, &o).unwrap();
+        assert_eq!(
+            (c.model.seeds.as_str(), c.model.surfaces, c.max_steps),
+            ("spatial", 4, 9)
+        );
+        let net = c.net_config().unwrap();
+        assert_eq!(net.model.decoder.seed, SeedKind::Spatial);
+    }
+}

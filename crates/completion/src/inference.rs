@@ -161,3 +161,57 @@ pub fn complete_cloud(
     let completed = PointCloud::from_flat(output)?;
     Ok(normalization.undo(&completed))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_round_trip_through_metadata_bit_for_bit() {
+        let s = InferenceSettings {
+            input_points: 512,
+            scale_ratio: 1.234_567_9,
+            center_offset: Vector3::new(-0.1, 0.333_333_34, 1e-7),
+        };
+        let back = InferenceSettings::from_metadata(&s.to_metadata(), Path::new("x")).unwrap();
+        assert_eq!(back, s);
+        let only_points = HashMap::from([(INPUT_POINTS_KEY.to_string(), "64".to_string())]);
+        let identity = InferenceSettings::from_metadata(&only_points, Path::new("x")).unwrap();
+        assert_eq!(identity, InferenceSettings::identity(64));
+    }
+
+    #[test]
+    fn metadata_errors_name_the_file_and_key() {
+        let path = Path::new("runs/a/checkpoint.safetensors");
+        let e = InferenceSettings::from_metadata(&HashMap::new(), path).unwrap_err();
+        assert!(e.to_string().contains("checkpoint.safetensors"));
+        assert!(e.to_string().contains(INPUT_POINTS_KEY));
+        let mut m = InferenceSettings::identity(8).to_metadata();
+        m.insert(SCALE_RATIO_KEY.into(), "-1".into());
+        let e = InferenceSettings::from_metadata(&m, path)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(SCALE_RATIO_KEY), "{e}");
+        let mut m = InferenceSettings::identity(8).to_metadata();
+        m.insert(CENTER_OFFSET_KEY.into(), "[1, NaN]".into());
+        let e = InferenceSettings::from_metadata(&m, path)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(CENTER_OFFSET_KEY), "{e}");
+    }
+
+    #[test]
+    fn estimate_scales_and_shifts_the_partial_fit() {
+        // Box [0, 2] × [0, 0] × [0, 0]: centre (1, 0, 0), scale 1.
+        let partial = [Point3::new(0.0f32, 0.0, 0.0), Point3::new(2.0, 0.0, 0.0)];
+        let s = InferenceSettings {
+            input_points: 2,
+            scale_ratio: 2.0,
+            center_offset: Vector3::new(0.0, 0.0, 0.5),
+        };
+        let n = s.estimate(&partial).unwrap();
+        assert!((n.center - Point3::new(1.0, 0.0, 0.5)).norm() < 1e-6);
+        assert!((n.scale - 2.0).abs() < 1e-5);
+        assert!(s.estimate(&[Point3::new(1.0, 1.0, 1.0); 3]).is_err());
+    }
+}
