@@ -463,3 +463,37 @@ fn config_errors_name_the_field() {
         "{err}"
     );
 }
+
+#[test]
+fn ablation_trains_every_variant_and_prints_the_papers_numbers_beside_ours() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = ok(&xtask()
+        .args(["ablation", "seeds", "--max-steps", "1", "--data"])
+        .arg(dataset())
+        .arg("--config")
+        .arg(tiny_config())
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap());
+    for (seed, paper_emd) in [
+        ("flat", "5.94"),
+        ("spatial", "6.50"),
+        ("gauss", "6.15"),
+        ("zero", "9.88"),
+    ] {
+        let row = out
+            .lines()
+            .find(|l| l.starts_with(&format!("| {seed} ")))
+            .unwrap_or_else(|| panic!("no {seed} row in\n{out}"));
+        assert!(row.contains(paper_emd), "{row}");
+        // Our average EMD: a number, not "skipped".
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        assert!(cells[4].parse::<f64>().is_ok(), "{row}");
+        assert!(
+            dir.path()
+                .join(format!("seeds-{seed}/checkpoint.safetensors"))
+                .is_file()
+        );
+    }
+}
