@@ -167,13 +167,21 @@ fn eval_json_has_every_model_and_object_with_counts_summing_to_the_test_split() 
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("tiny");
     ok(&train(&run, &["--max-steps", "2"]));
+    let renders = dir.path().join("renders");
     let out = ok(&xtask()
-        .args(["eval-completion", "--json", "--data"])
+        .args(["eval-completion", "--json", "--render-count", "2", "--data"])
         .arg(dataset())
         .arg("--checkpoint")
         .arg(run.join("checkpoint.safetensors"))
+        .arg("--renders")
+        .arg(&renders)
         .output()
         .unwrap());
+    for k in 0..2 {
+        let png = std::fs::read(renders.join(format!("tiny-{k}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    }
+    assert!(!renders.join("tiny-2.png").exists());
     let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     let models = v["models"].as_object().unwrap();
     let names: Vec<&String> = models.keys().collect();
