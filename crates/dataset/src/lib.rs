@@ -23,6 +23,7 @@ pub mod build;
 pub mod error;
 pub mod pairs;
 pub mod preview;
+pub mod reader;
 pub mod shards;
 pub mod synthetic;
 pub mod ycb;
