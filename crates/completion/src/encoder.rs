@@ -15,10 +15,15 @@
 //!   (`Linear + BatchNorm1d + ReLU`) and a max-pool, "without an extra skip connection
 //!   structure and a maxpooling operation from different layers".
 //!
+//! - [`ConcatPoolEncoder`]: PF-Net's CMLP (Fig. 1(c)) and the paper's MSF (Fig. 1(b)), whose
+//!   latents concatenate max-pools of several layers (1920 and 1408 wide); see [`crate::cmlp`]
+//!   for the layer widths and our reading of MSF.
+//!
 //! Widths are configuration ([`EncoderWidths`]); the paper's are 64, 128 and a 1024-d latent.
 //! Parameter names follow PyTorch modules: `encoder.conv{i}`, `encoder.bn{i}`,
 //! `encoder.mhsa.{self_attn, norm1, linear1, linear2, norm2}`.
 
+pub use crate::cmlp::ConcatPoolEncoder;
 use crate::error::{CompletionError, Result, check_shape};
 use crate::mhsa_block::MhsaBlock;
 use crate::pointwise::{Activation, PointwiseStack, StackSpec};
@@ -41,6 +46,23 @@ pub struct EncoderWidths {
     /// TMLP: dropout probability on the two residual branches (not given in the paper; 0.1,
     /// `torch.nn.Transformer`'s default).
     pub dropout: f32,
+    /// CMLP: point-wise widths; the last four are max-pooled and concatenated into the latent
+    /// (PF-Net: `[64, 128, 256, 512, 1024]`, latent 1920). `latent` is not used by CMLP.
+    #[serde(default = "paper_cmlp")]
+    pub cmlp: Vec<usize>,
+    /// MSF: point-wise widths; the last three are max-pooled and concatenated into the latent
+    /// (our reading of the paper: `[64, 128, 256, 1024]`, latent 1408). `latent` is not used
+    /// by MSF.
+    #[serde(default = "paper_msf")]
+    pub msf: Vec<usize>,
+}
+
+fn paper_cmlp() -> Vec<usize> {
+    vec![64, 128, 256, 512, 1024]
+}
+
+fn paper_msf() -> Vec<usize> {
+    vec![64, 128, 256, 1024]
 }
 
 impl EncoderWidths {
@@ -52,11 +74,13 @@ impl EncoderWidths {
             heads: 8,
             feed_forward: 256,
             dropout: 0.1,
+            cmlp: paper_cmlp(),
+            msf: paper_msf(),
         }
     }
 }
 
-fn check_input(input: &[f32], batch: usize, points: usize) -> Result<()> {
+pub(crate) fn check_input(input: &[f32], batch: usize, points: usize) -> Result<()> {
     if batch == 0 || points == 0 {
         return Err(crate::error::invalid(
             "input",
@@ -298,12 +322,18 @@ impl TmlpEncoder {
 }
 
 /// Which encoder a model uses. Names (CLI, configs, checkpoints) are the issue's and the
-/// paper's: `mlp` (PointNet), `tmlp`.
+/// paper's: `mlp` (PointNet), `cmlp`, `msf`, `tmlp`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum EncoderKind {
     /// [`PointNetEncoder`].
     #[serde(rename = "mlp")]
     PointNet,
+    /// PF-Net's CMLP ([`ConcatPoolEncoder::cmlp`]).
+    #[serde(rename = "cmlp")]
+    Cmlp,
+    /// The paper's multi-scale fusion ([`ConcatPoolEncoder::msf`]).
+    #[serde(rename = "msf")]
+    Msf,
     /// [`TmlpEncoder`].
     #[serde(rename = "tmlp")]
     Tmlp,
@@ -311,12 +341,19 @@ pub enum EncoderKind {
 
 impl EncoderKind {
     /// Every kind, in the paper's table order.
-    pub const ALL: [EncoderKind; 2] = [EncoderKind::PointNet, EncoderKind::Tmlp];
+    pub const ALL: [EncoderKind; 4] = [
+        EncoderKind::PointNet,
+        EncoderKind::Cmlp,
+        EncoderKind::Msf,
+        EncoderKind::Tmlp,
+    ];
 
-    /// The kind's name: `mlp`, `tmlp`.
+    /// The kind's name: `mlp`, `cmlp`, `msf`, `tmlp`.
     pub fn name(self) -> &'static str {
         match self {
             EncoderKind::PointNet => "mlp",
+            EncoderKind::Cmlp => "cmlp",
+            EncoderKind::Msf => "msf",
             EncoderKind::Tmlp => "tmlp",
         }
     }
@@ -341,11 +378,13 @@ impl std::str::FromStr for EncoderKind {
     }
 }
 
-/// Either encoder.
+/// Any of the paper's encoders.
 #[derive(Clone, Debug)]
 pub enum Encoder {
     /// The paper's "MLP".
     PointNet(PointNetEncoder),
+    /// CMLP or MSF.
+    ConcatPool(Box<ConcatPoolEncoder>),
     /// The paper's TMLP (boxed: it holds the attention block's many buffers).
     Tmlp(Box<TmlpEncoder>),
 }
@@ -355,6 +394,12 @@ impl Encoder {
     pub fn new(store: &mut ParamStore, kind: EncoderKind, widths: &EncoderWidths) -> Result<Self> {
         Ok(match kind {
             EncoderKind::PointNet => Encoder::PointNet(PointNetEncoder::new(store, widths)?),
+            EncoderKind::Cmlp => {
+                Encoder::ConcatPool(Box::new(ConcatPoolEncoder::cmlp(store, widths)?))
+            }
+            EncoderKind::Msf => {
+                Encoder::ConcatPool(Box::new(ConcatPoolEncoder::msf(store, widths)?))
+            }
             EncoderKind::Tmlp => Encoder::Tmlp(Box::new(TmlpEncoder::new(store, widths)?)),
         })
     }
@@ -363,11 +408,12 @@ impl Encoder {
     pub fn latent(&self) -> usize {
         match self {
             Encoder::PointNet(e) => e.latent(),
+            Encoder::ConcatPool(e) => e.latent(),
             Encoder::Tmlp(e) => e.latent(),
         }
     }
 
-    /// See [`TmlpEncoder::forward`]; PointNet draws nothing from `rng`.
+    /// See [`TmlpEncoder::forward`]; only TMLP draws from `rng` (dropout).
     #[allow(clippy::too_many_arguments)]
     pub fn forward<R: Rng>(
         &mut self,
@@ -381,6 +427,7 @@ impl Encoder {
     ) -> Result<&[f32]> {
         match self {
             Encoder::PointNet(e) => e.forward(store, input, batch, points, mode, par),
+            Encoder::ConcatPool(e) => e.forward(store, input, batch, points, mode, par),
             Encoder::Tmlp(e) => e.forward(store, input, batch, points, mode, rng, par),
         }
     }
@@ -389,6 +436,7 @@ impl Encoder {
     pub fn backward(&mut self, store: &mut ParamStore, d_latent: &[f32], par: Par) -> Result<()> {
         match self {
             Encoder::PointNet(e) => e.backward(store, d_latent, par),
+            Encoder::ConcatPool(e) => e.backward(store, d_latent, par),
             Encoder::Tmlp(e) => e.backward(store, d_latent, par),
         }
     }

@@ -19,25 +19,40 @@
 //! and parameters initialise from a seed, so the same seeds and thread count give the same
 //! bytes. Backward passes *add* into the store's gradients, as in `nn`.
 
+pub mod atlasnet;
 mod checkpoint;
+pub mod cmlp;
 mod decoder;
 pub mod encoder;
 mod error;
+pub mod expansion;
 mod loss;
+pub mod mds;
 mod mhsa_block;
 mod model;
+pub mod msn;
 mod net;
+mod oracle;
 mod pointwise;
+pub mod residual;
 
+pub use atlasnet::{AtlasNet, AtlasNetEncoder};
 pub use checkpoint::{
     load_checkpoint, load_training_checkpoint, save_checkpoint, save_training_checkpoint,
 };
 pub use decoder::{DecoderConfig, ManifoldDecoder, SeedKind};
-pub use encoder::{Encoder, EncoderKind, EncoderWidths, PointNetEncoder, TmlpEncoder};
+pub use encoder::{
+    ConcatPoolEncoder, Encoder, EncoderKind, EncoderWidths, PointNetEncoder, TmlpEncoder,
+};
 pub use error::{CompletionError, Result};
+pub use expansion::{ExpansionPenalty, expansion_penalty};
 pub use loss::Loss;
+pub use mds::minimum_density_sampling;
 pub use model::{ModelConfig, TransSc};
+pub use msn::{Msn, MsnConfig};
 pub use net::{
     Architecture, CHECKPOINT_FORMAT, CONFIG_KEY, CompletionNet, FORMAT_KEY, NetConfig, StepLosses,
     read_config,
 };
+pub use oracle::{oracle_from_mesh, oracle_from_points};
+pub use residual::{ResidualNet, ResidualWidths};

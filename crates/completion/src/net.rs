@@ -14,12 +14,16 @@
 use std::collections::HashMap;
 use std::path::Path;
 
+use crate::atlasnet::AtlasNet;
 use crate::checkpoint::{
     load_checkpoint, load_training_checkpoint, save_checkpoint, save_training_checkpoint,
 };
+use crate::decoder::SeedKind;
+use crate::encoder::EncoderKind;
 use crate::error::{CompletionError, Result};
 use crate::loss::Loss;
 use crate::model::{ModelConfig, TransSc};
+use crate::msn::{Msn, MsnConfig};
 use nn::{Adam, AdamConfig, Mode, Par, ParamStore};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -33,22 +37,52 @@ pub const CONFIG_KEY: &str = "transsc.config";
 
 /// The network families of the paper's comparison. Names (CLI `--model`, configs,
 /// checkpoints): `transsc`, `atlasnet`, `msn`, `msn-fusion`.
+///
+/// Training losses: the harness passes one [`Loss`]. The papers train TransSC and both MSNs
+/// with EMD ([`Loss::Emd`]; MSN adds its expansion penalty itself) and AtlasNet with Chamfer
+/// ([`Loss::ChamferL2`]); [`Architecture::trains_with_chamfer`] says which.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Architecture {
-    /// An encoder (MLP, TMLP, ...) and the manifold decoder: TransSC and its encoder ablations.
+    /// An encoder (MLP, CMLP, MSF, TMLP) and the manifold decoder: TransSC and its encoder
+    /// ablations ([`TransSc`]).
     #[serde(rename = "transsc")]
     TransSc,
+    /// AtlasNet's PointNet encoder and the manifold decoder over 2-D grids ([`AtlasNet`]).
+    #[serde(rename = "atlasnet")]
+    AtlasNet,
+    /// MSN's morphing stage with its expansion penalty; the coarse cloud is the output
+    /// ([`Msn`]).
+    #[serde(rename = "msn")]
+    Msn,
+    /// MSN with minimum-density sampling of input ∪ coarse and residual refinement; the fine
+    /// cloud is the output ([`Msn`]).
+    #[serde(rename = "msn-fusion")]
+    MsnFusion,
 }
 
 impl Architecture {
     /// Every architecture.
-    pub const ALL: [Architecture; 1] = [Architecture::TransSc];
+    pub const ALL: [Architecture; 4] = [
+        Architecture::TransSc,
+        Architecture::AtlasNet,
+        Architecture::Msn,
+        Architecture::MsnFusion,
+    ];
 
     /// The architecture's name.
     pub fn name(self) -> &'static str {
         match self {
             Architecture::TransSc => "transsc",
+            Architecture::AtlasNet => "atlasnet",
+            Architecture::Msn => "msn",
+            Architecture::MsnFusion => "msn-fusion",
         }
+    }
+
+    /// Whether the architecture's paper trains it with Chamfer distance (AtlasNet) rather
+    /// than EMD (TransSC, MSN).
+    pub fn trains_with_chamfer(self) -> bool {
+        self == Architecture::AtlasNet
     }
 }
 
@@ -77,17 +111,40 @@ impl std::str::FromStr for Architecture {
 pub struct NetConfig {
     /// Which family.
     pub architecture: Architecture,
-    /// Encoder and decoder sizes.
+    /// Encoder and decoder sizes. AtlasNet and MSN use AtlasNet's PointNet encoder, so their
+    /// `encoder` must be `mlp`; its `point` and `latent` widths apply.
     pub model: ModelConfig,
+    /// MSN's expansion-penalty, sampling and refinement settings (ignored by the other
+    /// architectures; MSN's values when absent).
+    #[serde(default)]
+    pub msn: MsnConfig,
 }
 
 impl NetConfig {
+    /// A network of the given family and sizes, with MSN's own settings.
+    pub fn new(architecture: Architecture, model: ModelConfig) -> Self {
+        NetConfig {
+            architecture,
+            model,
+            msn: MsnConfig::default(),
+        }
+    }
+
     /// A TransSC-family network with the given sizes.
     pub fn transsc(model: ModelConfig) -> Self {
-        NetConfig {
-            architecture: Architecture::TransSc,
-            model,
-        }
+        Self::new(Architecture::TransSc, model)
+    }
+
+    /// A baseline with its paper's sizes: AtlasNet's/MSN's PointNet encoder (64-128-1024 and a
+    /// 1024 bottleneck), 16 surfaces of 2-D U(0, 1) grids with widths 1026-513-256, 2048
+    /// points, and for MSN λ = 0.1, α = 1.5 and the 64-128-1024 / 512-256-128 refinement.
+    /// For `transsc` this is TMLP with flat seeds.
+    pub fn paper(architecture: Architecture) -> Self {
+        let encoder = match architecture {
+            Architecture::TransSc => EncoderKind::Tmlp,
+            _ => EncoderKind::PointNet,
+        };
+        Self::new(architecture, ModelConfig::paper(encoder, SeedKind::Flat))
     }
 
     /// The configuration as the JSON stored in checkpoints.
@@ -119,6 +176,8 @@ pub struct StepLosses {
 #[derive(Clone, Debug)]
 enum Inner {
     TransSc(Box<TransSc>),
+    AtlasNet(Box<AtlasNet>),
+    Msn(Box<Msn>),
 }
 
 /// A completion network of any [`Architecture`].
@@ -135,6 +194,16 @@ impl CompletionNet {
             Architecture::TransSc => {
                 Inner::TransSc(Box::new(TransSc::new(config.model.clone(), seed, par)?))
             }
+            Architecture::AtlasNet => {
+                Inner::AtlasNet(Box::new(AtlasNet::new(config.model.clone(), seed, par)?))
+            }
+            Architecture::Msn | Architecture::MsnFusion => Inner::Msn(Box::new(Msn::new(
+                config.model.clone(),
+                config.msn.clone(),
+                config.architecture == Architecture::MsnFusion,
+                seed,
+                par,
+            )?)),
         };
         Ok(CompletionNet { config, inner })
     }
@@ -148,6 +217,8 @@ impl CompletionNet {
     pub fn store(&self) -> &ParamStore {
         match &self.inner {
             Inner::TransSc(m) => &m.store,
+            Inner::AtlasNet(m) => &m.store,
+            Inner::Msn(m) => &m.store,
         }
     }
 
@@ -155,6 +226,8 @@ impl CompletionNet {
     pub fn store_mut(&mut self) -> &mut ParamStore {
         match &mut self.inner {
             Inner::TransSc(m) => &mut m.store,
+            Inner::AtlasNet(m) => &mut m.store,
+            Inner::Msn(m) => &mut m.store,
         }
     }
 
@@ -162,6 +235,8 @@ impl CompletionNet {
     pub fn set_par(&mut self, par: Par) {
         match &mut self.inner {
             Inner::TransSc(m) => m.par = par,
+            Inner::AtlasNet(m) => m.par = par,
+            Inner::Msn(m) => m.par = par,
         }
     }
 
@@ -169,11 +244,14 @@ impl CompletionNet {
     pub fn output_points(&self) -> usize {
         match &self.inner {
             Inner::TransSc(m) => m.output_points(),
+            Inner::AtlasNet(m) => m.output_points(),
+            Inner::Msn(m) => m.output_points(),
         }
     }
 
     /// Completes `input [batch, points, 3]` (normalised coordinates) into
-    /// `[batch, output_points, 3]`; `rng` supplies seed points and dropout masks.
+    /// `[batch, output_points, 3]`: the network's final cloud (MSN fusion's fine cloud, the
+    /// others' decoder output); `rng` supplies seed points and dropout masks.
     pub fn forward<R: Rng>(
         &mut self,
         input: &[f32],
@@ -184,6 +262,29 @@ impl CompletionNet {
     ) -> Result<&[f32]> {
         match &mut self.inner {
             Inner::TransSc(m) => m.forward(input, batch, points, mode, rng),
+            Inner::AtlasNet(m) => m.forward(input, batch, points, mode, rng),
+            Inner::Msn(m) => m.forward(input, batch, points, mode, rng),
+        }
+    }
+
+    /// Adds every parameter's gradient for `d_output`, the gradient of the last
+    /// [`forward`](Self::forward)'s output, into the store (call [`ParamStore::zero_grad`]
+    /// first). Architecture-specific terms (MSN's coarse loss and expansion penalty) are not
+    /// included; [`train_step`](Self::train_step) adds them.
+    pub fn backward(&mut self, d_output: &[f32]) -> Result<()> {
+        match &mut self.inner {
+            Inner::TransSc(m) => m.backward(d_output),
+            Inner::AtlasNet(m) => m.backward(d_output),
+            Inner::Msn(m) if m.is_fusion() => m.backward(None, Some(d_output)),
+            Inner::Msn(m) => m.backward(Some(d_output), None),
+        }
+    }
+
+    /// The MSN network inside, for its coarse cloud and expansion penalty.
+    pub fn as_msn(&self) -> Option<&Msn> {
+        match &self.inner {
+            Inner::Msn(m) => Some(m),
+            _ => None,
         }
     }
 
@@ -209,6 +310,19 @@ impl CompletionNet {
                     loss: value,
                     terms: Vec::new(),
                 })
+            }
+            Inner::AtlasNet(m) => {
+                let value =
+                    m.train_step(adam, loss, input, target, batch, points, target_points, rng)?;
+                Ok(StepLosses {
+                    loss: value,
+                    terms: Vec::new(),
+                })
+            }
+            Inner::Msn(m) => {
+                let (loss, terms) =
+                    m.train_step(adam, loss, input, target, batch, points, target_points, rng)?;
+                Ok(StepLosses { loss, terms })
             }
         }
     }

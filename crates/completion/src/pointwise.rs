@@ -5,7 +5,7 @@
 //! A stack keeps every intermediate buffer for its backward pass and reuses them (and its
 //! gradient scratch) between calls, so a training loop allocates only on the first step.
 
-use crate::error::{CompletionError, Result};
+use crate::error::{CompletionError, Result, check_shape};
 use nn::{BatchNorm1d, BatchNormCache, Linear, Mode, Par, ParamStore};
 
 /// The function applied after a layer's (optional) batch norm.
@@ -13,6 +13,9 @@ use nn::{BatchNorm1d, BatchNormCache, Linear, Mode, Par, ParamStore};
 pub(crate) enum Activation {
     Relu,
     Tanh,
+    /// No activation: PointNet's last layer (`bn3(conv3(x))` before the max-pool in AtlasNet
+    /// and MSN).
+    Identity,
 }
 
 /// Normalisation and activation after a linear map: the part shared with the decoder's first
@@ -71,6 +74,7 @@ impl NormAct {
         match self.act {
             Activation::Relu => nn::relu_forward(&mut self.out, act_in, par)?,
             Activation::Tanh => nn::tanh_forward(&mut self.out, act_in, par)?,
+            Activation::Identity => self.out.copy_from_slice(act_in),
         }
         Ok(())
     }
@@ -98,6 +102,12 @@ impl NormAct {
         match self.act {
             Activation::Relu => nn::relu_backward(d_act_in, d_out, &self.out, par)?,
             Activation::Tanh => nn::tanh_backward(d_act_in, d_out, &self.out, par)?,
+            Activation::Identity => {
+                check_shape("d_out", d_out.len(), d_act_in.len(), || {
+                    format!("[rows={rows}, c]")
+                })?;
+                d_act_in.iter_mut().zip(d_out).for_each(|(d, g)| *d += g);
+            }
         }
         if let Some(bn) = &self.bn {
             bn.backward(
