@@ -114,7 +114,7 @@ fn gradient_check(encoder: EncoderKind, mode: Mode, floor: f64) {
     let r: Vec<f32> = (0..BATCH * 16 * 3)
         .map(|_| data.random_range(-1.0f32..1.0))
         .collect();
-    let mut objective = |m: &mut TransSc| {
+    let objective = |m: &mut TransSc| {
         let mut rng = ChaCha8Rng::seed_from_u64(77);
         let out = m.forward(&input, BATCH, POINTS, mode, &mut rng).unwrap();
         out.iter()
