@@ -1,19 +1,32 @@
-//! TransSC's point-cloud completion networks, on the CPU, built from the `nn` crate's layers:
-//! encoders (the paper's MLP baseline and its Transformer-based TMLP), the manifold-based
-//! decoder with flat/spatial/gaussian/zero seeds, the whole [`TransSc`] model with an explicit
-//! forward and backward pass, and EMD / Chamfer training losses.
+//! TransSC's point-cloud completion networks and the baselines the paper compares them with,
+//! on the CPU, built from the `nn` crate's layers, each with an explicit forward and backward
+//! pass:
+//!
+//! - encoders ([`encoder`]): the paper's MLP (PointNet), CMLP (PF-Net, 1920-d latent), MSF
+//!   (multi-scale fusion, 1408-d; see [`cmlp`] for our reading of the paper) and TMLP;
+//! - the manifold-based decoder ([`ManifoldDecoder`]) with flat/spatial/gaussian/zero seeds
+//!   and any number of surfaces (the paper: 4, 8, 16, 32);
+//! - [`TransSc`] (an encoder and the decoder), [`AtlasNet`] ([`atlasnet`]), MSN vanilla and
+//!   with fusion ([`Msn`], [`msn`]: MSN's [expansion penalty](expansion),
+//!   [minimum-density sampling](mds) and [residual refinement](residual));
+//! - [`CompletionNet`], the one handle the training and evaluation tools use, whose
+//!   checkpoints carry their [`NetConfig`];
+//! - EMD / Chamfer training losses ([`Loss`]);
+//! - the paper's Oracle row ([`oracle_from_mesh`], and [`oracle_from_points`] when only the
+//!   ground-truth points exist), which is not a network.
 //!
 //! What it is for: training a completion network on pairs of (partial, complete) clouds that
 //! have already been normalised into the unit sphere (`cloud::normalize::UnitSphereNormalization`
 //! fitted on the complete cloud), and running it to complete partial views. Inputs are
 //! `[batch, points, 3]` row-major `f32` buffers; outputs are `[batch, output_points, 3]` with
-//! every coordinate in [-1, 1] (a tanh ends the decoder). Coordinates are the normalised,
-//! dimensionless ones; `UnitSphereNormalization::undo` maps a completion back to metres.
+//! every coordinate in [-1, 1] (a tanh ends the decoder; MSN's fine cloud adds a tanh offset
+//! to a picked point, so it lies in [-2, 2]). Coordinates are the normalised, dimensionless
+//! ones; `UnitSphereNormalization::undo` maps a completion back to metres.
 //!
 //! What it is not for: data loading, mesh rendering and normalisation (`transsc-cloud`),
 //! evaluation metrics beyond the losses (`transsc-metrics`), the layers and the optimiser
-//! (`transsc-nn`), and command-line training (`xtask`). Not yet here: the CMLP and MSF
-//! encoders, the AtlasNet and MSN baselines.
+//! (`transsc-nn`), and command-line training (`xtask`). Not here: MSN's STN (its released
+//! model declares one but never uses it) and GPU kernels; MSN's EMD is our auction EMD.
 //!
 //! Every random step (decoder seeds, dropout masks) draws from a generator the caller passes,
 //! and parameters initialise from a seed, so the same seeds and thread count give the same
