@@ -5,7 +5,8 @@
 //! Both share the morphing stage: AtlasNet's encoder ([`AtlasNetEncoder`], PointNet
 //! `3 → 64 → 128 → 1024` and a `1024 → 1024` bottleneck) and `surfaces` morphing primitives,
 //! each AtlasNet's `PointGenCon` over a 2-D U(0, 1) grid (our [`ManifoldDecoder`] with `flat`
-//! seeds; MSN uses 16 primitives, and `output_points / surfaces` points each), giving the
+//! seeds; MSN uses 16 primitives; each gets `output_points / surfaces` points — MSN's released
+//! model makes 8192 points, 512 per primitive, the paper's comparison 2048), giving the
 //! *coarse* cloud. Its [expansion penalty](crate::expansion) keeps each primitive compact.
 //!
 //! - **Vanilla** (`msn`): the coarse cloud is the output. Loss: `L(coarse, gt) +
