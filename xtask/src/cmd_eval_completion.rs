@@ -10,10 +10,11 @@
 //!   comparable); `--json` prints unscaled values.
 //! - A network is compared with the ground truth FPS-sampled to its own output size (the
 //!   paper's 2048 for `configs/paper.toml`).
-//! - Oracle: the ground truth against a second sampling of the same surface. The dataset
-//!   stores one 2048-point sampling only, so the second is a seeded random half of it brought
-//!   back to full size by `cloud::fps::resample_to_count` (seeded replication): a floor set by
-//!   the sampling density, not by any network.
+//! - Oracle: the ground truth against a second sampling of it. The paper resamples the object's
+//!   mesh surface; a dataset stores one 2048-point sampling only, so the row uses
+//!   `completion::oracle_from_points` (a seeded draw with replacement from the ground truth), a
+//!   floor set by the sampling density, not by any network. It is labelled "Oracle (resampled
+//!   GT)" to say so.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -21,14 +22,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use clap::Args;
 use cloud::PointCloud;
-use cloud::fps::resample_to_count;
 use completion::{CompletionNet, InferenceSettings};
 use dataset::reader::{DatasetReader, Half};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Point3;
 use nn::{Mode, Par};
 use rand::SeedableRng;
-use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
@@ -211,12 +210,8 @@ pub fn evaluate_oracle(
     let mut sums = Sums::default();
     for &i in samples {
         let gt = PointCloud::from_flat(&reader.read_cloud(i, Half::Complete)?)?;
-        let mut idx: Vec<usize> = (0..gt.len()).collect();
-        let mut rng = ChaCha8Rng::seed_from_u64(0x0AC1E ^ i as u64);
-        idx.shuffle(&mut rng);
-        idx.truncate(gt.len().div_ceil(2));
-        let second = resample_to_count(&gt.select(&idx), gt.len(), i as u64 + 1)?;
-        let (emd, cd) = score_pair(&auction, second.points(), gt.points())?;
+        let second = completion::oracle_from_points(gt.points(), gt.len(), 0x0AC1E ^ i as u64)?;
+        let (emd, cd) = score_pair(&auction, &second, gt.points())?;
         sums.add(&reader.samples()[i].object, emd, cd);
     }
     Ok(sums.means())
@@ -314,7 +309,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         .context("starting the worker threads")?;
     let models = pool.install(|| -> anyhow::Result<Vec<(String, ObjectScores)>> {
         let mut models = vec![(
-            "Oracle".to_string(),
+            "Oracle (resampled GT)".to_string(),
             evaluate_oracle(&mut reader, &test, args.epsilon)?,
         )];
         for (k, path) in args.checkpoint.iter().enumerate() {

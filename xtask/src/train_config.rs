@@ -66,6 +66,13 @@ pub struct ModelSection {
     pub dropout: f32,
     /// Hidden widths of each surface MLP (the paper: [1026, 513, 256]).
     pub decoder_widths: [usize; 3],
+    /// CMLP point-wise widths (default: PF-Net's 64-128-256-512-1024; the last four are
+    /// max-pooled and concatenated into the latent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cmlp_widths: Option<Vec<usize>>,
+    /// MSF point-wise widths (default: 64-128-256-1024; the last three fused into 1408).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub msf_widths: Option<Vec<usize>>,
 }
 
 /// Adam.
@@ -108,6 +115,14 @@ impl TrainConfig {
             toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
         if let Some(m) = &overrides.model {
             config.model.architecture = m.clone();
+            // The baselines come with their own PointNet encoder: `--model msn` on a TMLP
+            // config means "MSN", not an error, unless an encoder is also asked for.
+            if overrides.encoder.is_none()
+                && m.parse::<Architecture>()
+                    .is_ok_and(|a| a != Architecture::TransSc)
+            {
+                config.model.encoder = EncoderKind::PointNet.name().to_string();
+            }
         }
         if let Some(e) = &overrides.encoder {
             config.model.encoder = e.clone();
@@ -162,9 +177,10 @@ impl TrainConfig {
             output_points: m.output_points,
         };
         decoder.points_per_surface().context("`model`")?;
-        Ok(NetConfig {
+        let paper = EncoderWidths::paper();
+        Ok(NetConfig::new(
             architecture,
-            model: ModelConfig {
+            ModelConfig {
                 encoder,
                 encoder_widths: EncoderWidths {
                     point: m.encoder_widths.clone(),
@@ -172,10 +188,12 @@ impl TrainConfig {
                     heads: m.heads,
                     feed_forward: m.feed_forward,
                     dropout: m.dropout,
+                    cmlp: m.cmlp_widths.clone().unwrap_or(paper.cmlp),
+                    msf: m.msf_widths.clone().unwrap_or(paper.msf),
                 },
                 decoder,
             },
-        })
+        ))
     }
 
     /// The `[loss]` section as a loss.

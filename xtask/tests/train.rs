@@ -185,7 +185,7 @@ fn eval_json_has_every_model_and_object_with_counts_summing_to_the_test_split() 
     let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     let models = v["models"].as_object().unwrap();
     let names: Vec<&String> = models.keys().collect();
-    assert_eq!(names, vec!["Oracle", "tiny"]);
+    assert_eq!(names, vec!["Oracle (resampled GT)", "tiny"]);
     let m = manifest();
     let test: Vec<&serde_json::Value> = m["samples"]
         .as_array()
@@ -215,7 +215,7 @@ fn eval_json_has_every_model_and_object_with_counts_summing_to_the_test_split() 
         let o = models[name].as_object().unwrap();
         o.values().map(|s| s["emd"].as_f64().unwrap()).sum::<f64>() / o.len() as f64
     };
-    assert!(mean("Oracle") < mean("tiny"));
+    assert!(mean("Oracle (resampled GT)") < mean("tiny"));
 }
 
 /// A test partial cloud of the dataset in metres (stored · scale + center).
