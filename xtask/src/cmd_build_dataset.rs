@@ -1,14 +1,17 @@
 //! `cargo xtask build-dataset`: a shape-completion dataset of partial/complete
 //! pairs from procedural table-top scenes or real YCB-Video scenes, in the layout of
-//! `dataset::build` (shards + `manifest.json`), resumable.
+//! `dataset::build` (shards + `manifest.json`), resumable, optionally one piece of a
+//! build split across machines; and `cargo xtask merge-dataset`, which joins the pieces.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, ValueEnum};
-use dataset::build::{BuildConfig, Source, build_dataset};
+use dataset::build::{BuildConfig, BuildOptions, Piece, Source, build_dataset_with};
+use dataset::merge::merge_pieces;
 use dataset::pairs::{PairConfig, PairFrame};
+use dataset::skips::{RejectedCounts, SkipPolicy, SkipRecord, count_by_kind};
 use dataset::synthetic::{SceneConfig, SensorModel};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -26,7 +29,13 @@ Each scene: 3–6 procedural objects on a table, a camera arc of --frames frames
 with a structured-light sensor model (YCB-Video intrinsics, 640×480); every --every-th\n\
 frame is written in the YCB-Video layout under DIR/frames and cut into 2048-point pairs.\n\
 With --ycb-video ROOT instead, real frames 1, 1+K, ... of ROOT/data/NNNN are cut.\n\
-Killed builds resume: run the same command again (same flags) and completed shards are kept."
+Killed builds resume: run the same command again (same flags) and completed shards are kept.\n\n\
+Bad input (a missing or corrupt frame file, a MAT file without an expected field, a label\n\
+image of another size than the depth image, a model that fails to load) is skipped, listed\n\
+in manifest.json's \"skipped\" and summarised at the end; --strict makes it an error.\n\n\
+On a cluster, job I of a K-job array runs with --shard-index I --num-shards K: it builds\n\
+scenes s with s % K == I and writes DIR/manifest.piece-I-of-K.json; then\n\
+`cargo xtask merge-dataset --out DIR [PIECE_DIR...]` writes the manifest.json of the whole build."
 )]
 pub struct BuildDatasetArgs {
     /// Output directory (created if needed).
@@ -60,6 +69,15 @@ pub struct BuildDatasetArgs {
     /// Scenes built in parallel (the output does not depend on it).
     #[arg(long, default_value_t = std::thread::available_parallelism().map_or(1, |n| n.get()))]
     jobs: usize,
+    /// Stop at the first bad input (exit non-zero) instead of skipping it.
+    #[arg(long)]
+    strict: bool,
+    /// Build only piece I of --num-shards K: scenes s with s % K == I.
+    #[arg(long, value_name = "I", requires = "num_shards")]
+    shard_index: Option<usize>,
+    /// Number of pieces the build is split into (cluster jobs).
+    #[arg(long, value_name = "K", requires = "shard_index")]
+    num_shards: Option<usize>,
 }
 
 pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
@@ -86,23 +104,121 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
         sensor: SensorModel::default(),
         jobs: args.jobs,
     };
-    let bar = ProgressBar::new(args.scenes as u64).with_style(
+    let piece = match (args.shard_index, args.num_shards) {
+        (Some(i), Some(k)) => Some(Piece::new(i, k)?),
+        _ => None,
+    };
+    let options = BuildOptions {
+        skip_policy: if args.strict {
+            SkipPolicy::Strict
+        } else {
+            SkipPolicy::Skip
+        },
+        piece,
+    };
+    let scenes_here = (0..args.scenes)
+        .filter(|&s| piece.is_none_or(|p| p.contains(s)))
+        .count();
+    let bar = ProgressBar::new(scenes_here as u64).with_style(
         ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} scenes {elapsed_precise}")
             .expect("static progress template is valid"),
     );
     bar.set_prefix("build-dataset");
     let start = Instant::now();
-    let report = build_dataset(&config, &|| bar.inc(1))
+    let report = build_dataset_with(&config, &options, &|| bar.inc(1))
         .with_context(|| format!("building the dataset in {}", args.out.display()))?;
     bar.finish_and_clear();
     let secs = start.elapsed().as_secs_f64();
     eprintln!(
-        "{} samples in {} shards ({} built, {} already complete) in {secs:.1} s",
+        "{} samples in {} shards ({} built, {} already complete) in {secs:.1} s; \
+         {:.1} pairs/s built{}",
         report.samples,
         report.shards_built + report.shards_skipped,
         report.shards_built,
-        report.shards_skipped
+        report.shards_skipped,
+        report.samples_built as f64 / secs.max(1e-9),
+        peak_rss_text(),
     );
-    println!("{}", args.out.join("manifest.json").display());
+    print_skips(&report.skipped, &report.rejected);
+    println!("{}", report.manifest.display());
     Ok(())
+}
+
+#[derive(Args)]
+#[command(after_help = "Examples:\n  \
+  cargo xtask merge-dataset --out data/synth             # jobs shared one --out\n  \
+  cargo xtask merge-dataset --out data/synth job0 job1 job2  # one --out per job\n\n\
+Checks that the pieces are all K pieces of one build (same parameters, each scene once),\n\
+copies their shards and frames into --out, and writes the manifest.json that one\n\
+uninterrupted build would have written, byte for byte.")]
+pub struct MergeDatasetArgs {
+    /// Dataset directory to write manifest.json (and copied shards) into.
+    #[arg(long)]
+    out: PathBuf,
+    /// Directories holding manifest.piece-I-of-K.json files; default: --out itself.
+    #[arg(value_name = "PIECE_DIR")]
+    pieces: Vec<PathBuf>,
+}
+
+pub fn run_merge(args: MergeDatasetArgs) -> anyhow::Result<()> {
+    let start = Instant::now();
+    let report = merge_pieces(&args.out, &args.pieces)
+        .with_context(|| format!("merging dataset pieces into {}", args.out.display()))?;
+    eprintln!(
+        "{} pieces merged: {} samples in {} shards, {} files copied in {:.1} s",
+        report.pieces,
+        report.samples,
+        report.shards,
+        report.files_copied,
+        start.elapsed().as_secs_f64()
+    );
+    let manifest = dataset::manifest::Manifest::read(&report.manifest)?;
+    print_skips(&manifest.skipped, &manifest.rejected);
+    println!("{}", report.manifest.display());
+    Ok(())
+}
+
+/// How many first skips are printed in full.
+const SKIPS_SHOWN: usize = 5;
+
+fn print_skips(skipped: &[SkipRecord], rejected: &RejectedCounts) {
+    if !skipped.is_empty() {
+        let kinds: Vec<String> = count_by_kind(skipped)
+            .into_iter()
+            .map(|(kind, n)| format!("{} {n}", kind.name()))
+            .collect();
+        eprintln!(
+            "skipped {} bad inputs ({}); listed in the manifest's \"skipped\":",
+            skipped.len(),
+            kinds.join(", ")
+        );
+        for s in skipped.iter().take(SKIPS_SHOWN) {
+            eprintln!("  {}", s.describe());
+        }
+        if skipped.len() > SKIPS_SHOWN {
+            eprintln!("  ... and {} more", skipped.len() - SKIPS_SHOWN);
+        }
+    }
+    if rejected.total() > 0 {
+        eprintln!(
+            "rejected {} objects with usable input (too few points {}, no model {}); not errors",
+            rejected.total(),
+            rejected.too_few_points,
+            rejected.no_model
+        );
+    }
+}
+
+/// `; peak RSS N MiB` from the kernel's high-water mark (Linux), else nothing.
+fn peak_rss_text() -> String {
+    let Ok(status) = std::fs::read_to_string("/proc/self/status") else {
+        return String::new();
+    };
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        .map_or(String::new(), |kib| {
+            format!("; peak RSS {:.1} MiB", kib as f64 / 1024.0)
+        })
 }

@@ -27,8 +27,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Build a dataset of partial/complete pairs from procedural scenes.
+    /// Build a dataset of partial/complete pairs from procedural or YCB-Video scenes.
     BuildDataset(cmd_build_dataset::BuildDatasetArgs),
+    /// Merge the pieces of a build split with --shard-index/--num-shards into one manifest.
+    MergeDataset(cmd_build_dataset::MergeDatasetArgs),
     /// Run the main job end to end on procedural objects and print what it measured.
     Demo(cmd_demo::DemoArgs),
     /// Compare two point-cloud files: Chamfer (L2 and L1), EMD and F-score.
@@ -39,6 +41,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::BuildDataset(args) => cmd_build_dataset::run(args),
+        Command::MergeDataset(args) => cmd_build_dataset::run_merge(args),
         Command::Demo(args) => cmd_demo::run(args),
         Command::Metrics(args) => cmd_metrics::run(args),
     };

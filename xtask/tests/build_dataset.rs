@@ -91,3 +91,172 @@ fn build_dataset_refuses_bad_flags() {
     assert!(!run.status.success());
     assert!(String::from_utf8_lossy(&run.stderr).contains("data"));
 }
+
+fn run_ok(cmd: &mut Command) -> std::process::Output {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+#[test]
+fn pieces_built_apart_merge_into_the_one_shot_manifest() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "build-dataset",
+        "--procedural",
+        "--scenes",
+        "3",
+        "--frames",
+        "1",
+        "--frame",
+        "camera",
+        "--jobs",
+        "1",
+    ];
+    let whole = dir.path().join("whole");
+    let run = run_ok(xtask().args(args).arg("--out").arg(&whole));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("pairs/s"), "{stderr}");
+    assert!(stderr.contains("peak RSS"), "{stderr}");
+    let mut pieces = Vec::new();
+    for i in 0..2 {
+        let out = dir.path().join(format!("job{i}"));
+        let run = run_ok(
+            xtask()
+                .args(args)
+                .args(["--shard-index", &i.to_string(), "--num-shards", "2"])
+                .arg("--out")
+                .arg(&out),
+        );
+        let piece = out.join(format!("manifest.piece-{i}-of-2.json"));
+        assert_eq!(String::from_utf8_lossy(&run.stdout).trim(), piece.display().to_string());
+        assert!(!out.join("manifest.json").exists());
+        pieces.push(out);
+    }
+    let merged = dir.path().join("merged");
+    run_ok(
+        xtask()
+            .args(["merge-dataset", "--out"])
+            .arg(&merged)
+            .args(&pieces),
+    );
+    assert_eq!(
+        std::fs::read(merged.join("manifest.json")).unwrap(),
+        std::fs::read(whole.join("manifest.json")).unwrap()
+    );
+    for s in ["0000", "0001", "0002"] {
+        for f in [format!("{s}-partial.npy"), format!("{s}.json")] {
+            assert_eq!(
+                std::fs::read(merged.join("shards").join(&f)).unwrap(),
+                std::fs::read(whole.join("shards").join(&f)).unwrap(),
+                "{f}"
+            );
+        }
+    }
+    // A missing piece is named; an index past the count is refused.
+    let run = xtask()
+        .args(["merge-dataset", "--out"])
+        .arg(dir.path().join("m2"))
+        .arg(&pieces[0])
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("manifest.piece-1-of-2.json"));
+    let run = xtask()
+        .args(args)
+        .args(["--shard-index", "2", "--num-shards", "2", "--out"])
+        .arg(dir.path().join("bad"))
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("shard-index"));
+}
+
+/// A YCB-Video root with one class model (a 3000-point sphere of 5 cm) and
+/// scene 0000 frames 1 (a 20×20-pixel patch of the object at 1 m) and 2 (the
+/// same, its depth PNG cut short).
+fn ycb_root(root: &std::path::Path) {
+    use dataset::ycb::{FrameMeta, GrayImage, YCB_VIDEO_CLASSES, YcbFrame};
+    let model = root.join("models").join(YCB_VIDEO_CLASSES[0]);
+    std::fs::create_dir_all(&model).unwrap();
+    let mut xyz = String::new();
+    for i in 0..3000 {
+        // Fibonacci sphere.
+        let y = 1.0 - 2.0 * (i as f64 + 0.5) / 3000.0;
+        let r = (1.0 - y * y).sqrt();
+        let t = i as f64 * 2.399_963_229_728_653;
+        xyz += &format!("{} {} {}\n", 0.05 * r * t.cos(), 0.05 * y, 0.05 * r * t.sin());
+    }
+    std::fs::write(model.join("points.xyz"), xyz).unwrap();
+    let scene = root.join("data/0000");
+    std::fs::create_dir_all(&scene).unwrap();
+    let (w, h) = (64u32, 48u32);
+    let label: Vec<u8> = (0..w * h)
+        .map(|i| u8::from((20..40).contains(&(i % w)) && (14..34).contains(&(i / w))))
+        .collect();
+    let frame = YcbFrame {
+        depth: GrayImage {
+            width: w,
+            height: h,
+            data: label.iter().map(|&l| if l == 1 { 10000 } else { 0 }).collect(),
+        },
+        label: GrayImage {
+            width: w,
+            height: h,
+            data: label,
+        },
+        meta: FrameMeta {
+            cls_indexes: vec![1],
+            poses: vec![[[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0]]],
+            intrinsic_matrix: [[1066.778, 0.0, 32.0], [0.0, 1067.487, 24.0], [0.0, 0.0, 1.0]],
+            factor_depth: 10000.0,
+        },
+    };
+    for n in [1, 2] {
+        frame.write(&scene, n).unwrap();
+    }
+    let depth = scene.join("000002-depth.png");
+    let bytes = std::fs::read(&depth).unwrap();
+    std::fs::write(&depth, &bytes[..bytes.len() / 2]).unwrap();
+}
+
+#[test]
+fn bad_frames_are_summarised_or_fatal_with_strict() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("root");
+    ycb_root(&root);
+    let args = |out: &str| {
+        let mut c = xtask();
+        c.args(["build-dataset", "--ycb-video"])
+            .arg(&root)
+            .args(["--scenes", "1", "--every", "1", "--frame", "camera", "--jobs", "1"])
+            .arg("--out")
+            .arg(dir.path().join(out));
+        c
+    };
+    let run = run_ok(&mut args("lenient"));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("skipped 1 bad inputs (corrupt_image 1)")
+            && stderr.contains("scene 0000 frame 000002")
+            && stderr.contains("000002-depth.png"),
+        "{stderr}"
+    );
+    let manifest: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.path().join("lenient/manifest.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(manifest["samples"].as_array().unwrap().len(), 1);
+    assert_eq!(manifest["skipped"][0]["kind"], "corrupt_image");
+    assert_eq!(manifest["skipped"][0]["frame"], 2);
+
+    let run = args("strict").arg("--strict").output().unwrap();
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("000002-depth.png"), "{stderr}");
+    assert!(!dir.path().join("strict/manifest.json").exists());
+}

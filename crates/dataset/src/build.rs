@@ -11,9 +11,29 @@
 //!   `[S, points, 3]`, one shard per scene, normalised coordinates.
 //! - `shards/NNNN.json`: the shard's sample records; written last, so its
 //!   presence marks the shard complete (the progress record for resuming).
-//! - `manifest.json`: build parameters, splits and every sample's record
-//!   (`object`, `split`, `scene`, `frame`, `shard`, `index`, ...), written
+//! - `manifest.json`: build parameters, splits, every sample's record
+//!   (`object`, `split`, `scene`, `frame`, `shard`, `index`, ...), the
+//!   skipped inputs and the rejection counts ([`crate::manifest`]), written
 //!   atomically after all shards.
+//!
+//! Bad input ([`crate::skips`]): a YCB-Video frame with a missing or corrupt
+//! file, a MAT file without an expected field, or mismatched image sizes is
+//! skipped, as is a model that fails to load, each recorded with its file and
+//! field; [`SkipPolicy::Strict`] makes the first one the build's error
+//! instead. Shards already written stay. Procedural frames are written by the
+//! build itself, so an error reading one back is always an error.
+//!
+//! Splitting a build across machines ([`Piece`], `--shard-index I
+//! --num-shards K`): piece `I` builds the scenes `s` with `s % K == I`
+//! (interleaved, so pieces get similar work when scene size drifts with the
+//! index) and writes `manifest.piece-I-of-K.json` instead of `manifest.json`;
+//! splits are still computed over all scenes. [`crate::merge`] joins the
+//! pieces (in one shared directory or in one directory each) into the
+//! `manifest.json` an uninterrupted build would have written, byte for byte.
+//!
+//! Memory: each scene's pairs are streamed into its shard files as they are
+//! cut ([`CloudBatchWriter`]); only sample records (a few hundred bytes each)
+//! are kept until the manifest is written.
 //!
 //! Each scene's output depends only on the build parameters and the scene
 //! index (every seed is derived from them), so a build interrupted at any
@@ -26,18 +46,19 @@
 
 use std::path::{Path, PathBuf};
 
-use cloud::io::write_file_atomically;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use crate::error::{DatasetError, Result};
+pub use crate::manifest::SampleRecord;
+use crate::manifest::{MANIFEST_FILE, Manifest, PieceInfo, ShardRecord, piece_manifest_name};
 use crate::pairs::{
     ModelLibrary, PairConfig, PairFrame, PairSample, SCHEMA_VERSION, extract_pairs, sample_seed,
 };
-use crate::shards::write_cloud_batch_npy;
+use crate::shards::CloudBatchWriter;
+use crate::skips::{RejectedCounts, SkipPolicy, SkipRecord, skip_bad_input};
 use crate::synthetic::scene::frame_seed;
 use crate::synthetic::{LabeledMesh, SceneConfig, SensorModel, generate_scene, render_labeled};
 use crate::ycb::YcbFrame;
@@ -72,69 +93,57 @@ pub struct BuildConfig {
     pub jobs: usize,
 }
 
-/// One sample's record in a shard's JSON and the manifest.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SampleRecord {
-    pub object: String,
-    pub class_index: u32,
-    pub split: String,
-    pub scene: String,
-    /// YCB-Video frame number (file `XXXXXX`).
-    pub frame: u32,
-    /// `canonical` or `camera`.
-    pub frame_variant: String,
-    /// Shard name: files `shards/<shard>-{partial,complete}.npy`.
-    pub shard: String,
-    /// Row in the shard arrays.
+/// How a run executes; unlike [`BuildConfig`] it never changes the bytes
+/// of a shard or of the merged manifest.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct BuildOptions {
+    /// Skip bad input (default) or stop at the first.
+    pub skip_policy: SkipPolicy,
+    /// Build only one piece of the scenes; `None`: all of them.
+    pub piece: Option<Piece>,
+}
+
+/// Piece `index` of `count` of a build split across machines: the scenes
+/// `s` with `s % count == index`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Piece {
     pub index: usize,
-    /// Normalisation: metres = stored · scale + center.
-    pub center: [f32; 3],
-    pub scale: f32,
-    /// `camera_from_object`, row-major 3×4.
-    pub camera_from_object: [[f64; 4]; 3],
-    /// Labelled pixels / pixels the object covers with nothing in front;
-    /// known for rendered scenes only (`null` for real frames).
-    pub visible_fraction: Option<f64>,
-    pub mask_pixels: usize,
-    pub depth_points: usize,
-    pub kept_points: usize,
-    pub seed: u64,
-    pub schema_version: u32,
+    pub count: usize,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct ShardRecord {
-    shard: String,
-    samples: Vec<SampleRecord>,
-}
+impl Piece {
+    /// Errors unless `index < count`.
+    pub fn new(index: usize, count: usize) -> Result<Piece> {
+        if index >= count {
+            return Err(DatasetError::invalid(
+                "shard-index",
+                format!("piece {index} of {count}: the index must be below the count"),
+            ));
+        }
+        Ok(Piece { index, count })
+    }
 
-#[derive(Debug, Serialize)]
-struct Manifest<'a> {
-    schema_version: u32,
-    generator: String,
-    source: &'static str,
-    seed: u64,
-    scenes: usize,
-    /// Trajectory length of procedural scenes; `null` for real data.
-    frames_per_scene: Option<u32>,
-    every: u32,
-    variants: Vec<&'static str>,
-    points: usize,
-    outlier_nb_points: usize,
-    outlier_radius_m: f32,
-    min_visible_points: usize,
-    train_scenes: Vec<String>,
-    test_scenes: Vec<String>,
-    shards: Vec<&'a str>,
-    samples: Vec<&'a SampleRecord>,
+    pub fn contains(&self, scene: usize) -> bool {
+        scene % self.count == self.index
+    }
 }
 
 /// What a build did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct BuildReport {
+    /// Samples in the written manifest.
     pub samples: usize,
+    /// Of those, samples cut by this run (not read back from complete shards).
+    pub samples_built: usize,
     pub shards_built: usize,
+    /// Shards found complete and kept (resumption), not bad input.
     pub shards_skipped: usize,
+    /// Objects without a pair although their input was fine.
+    pub rejected: RejectedCounts,
+    /// Bad inputs skipped (empty under [`SkipPolicy::Strict`]).
+    pub skipped: Vec<SkipRecord>,
+    /// The manifest written: `manifest.json` or the piece's manifest.
+    pub manifest: PathBuf,
 }
 
 fn scene_name(i: usize) -> String {
@@ -156,20 +165,42 @@ pub fn split_scenes(scenes: usize, seed: u64) -> Vec<&'static str> {
 }
 
 /// Builds (or resumes) the dataset; `on_shard` is called after each scene.
+/// Bad input is skipped and recorded; see [`build_dataset_with`].
 pub fn build_dataset(config: &BuildConfig, on_shard: &(dyn Fn() + Sync)) -> Result<BuildReport> {
+    build_dataset_with(config, &BuildOptions::default(), on_shard)
+}
+
+/// Builds (or resumes) the dataset, or one piece of it, with `options`;
+/// `on_shard` is called after each scene built or found complete.
+pub fn build_dataset_with(
+    config: &BuildConfig,
+    options: &BuildOptions,
+    on_shard: &(dyn Fn() + Sync),
+) -> Result<BuildReport> {
     if config.scenes == 0 || config.every == 0 || config.variants.is_empty() || config.jobs == 0 {
         return Err(DatasetError::invalid(
             "config",
             "scenes, every and jobs must be ≥ 1 and at least one frame variant given",
         ));
     }
+    let piece = match options.piece {
+        Some(p) => Some(Piece::new(p.index, p.count)?).filter(|p| p.count > 1),
+        None => None,
+    };
+    let policy = options.skip_policy;
     let shards_dir = config.out.join("shards");
     std::fs::create_dir_all(&shards_dir).map_err(|e| DatasetError::io(&shards_dir, e))?;
+    let mut model_skips = Vec::new();
     let (names, library) = match &config.source {
         Source::Procedural => ((0..config.scenes).map(scene_name).collect(), None),
         Source::YcbVideo { root } => {
             let names = list_scenes(&root.join("data"), config.scenes)?;
-            let library = ModelLibrary::load_ycb_video(&root.join("models"), config.pair.points)?;
+            let library = ModelLibrary::load_ycb_video_skipping(
+                &root.join("models"),
+                config.pair.points,
+                policy,
+                &mut model_skips,
+            )?;
             (names, Some(library))
         }
     };
@@ -178,12 +209,15 @@ pub fn build_dataset(config: &BuildConfig, on_shard: &(dyn Fn() + Sync)) -> Resu
         .num_threads(config.jobs)
         .build()
         .map_err(|e| DatasetError::invalid("jobs", e.to_string()))?;
+    let mine: Vec<usize> = (0..config.scenes)
+        .filter(|&s| piece.is_none_or(|p| p.contains(s)))
+        .collect();
     let results: Vec<Result<(ShardRecord, bool)>> = pool.install(|| {
-        (0..config.scenes)
-            .into_par_iter()
-            .map(|s| {
+        mine.par_iter()
+            .map(|&s| {
                 let r = build_scene(
                     config,
+                    policy,
                     s,
                     &names[s],
                     split[s],
@@ -196,30 +230,31 @@ pub fn build_dataset(config: &BuildConfig, on_shard: &(dyn Fn() + Sync)) -> Resu
             .collect()
     });
     let mut shards = Vec::with_capacity(results.len());
-    let (mut built, mut skipped) = (0, 0);
+    let (mut built, mut skipped, mut samples_built) = (0, 0, 0);
     for r in results {
         let (shard, fresh) = r?;
         if fresh {
             built += 1;
+            samples_built += shard.samples.len();
         } else {
             skipped += 1;
         }
         shards.push(shard);
     }
-    let samples: Vec<&SampleRecord> = shards.iter().flat_map(|s| &s.samples).collect();
     let scenes_in = |name: &str| -> Vec<String> {
         (0..config.scenes)
             .filter(|&s| split[s] == name)
             .map(|s| names[s].clone())
             .collect()
     };
-    let manifest = Manifest {
+    let mut manifest = Manifest {
         schema_version: SCHEMA_VERSION,
         generator: format!("transsc-dataset {}", env!("CARGO_PKG_VERSION")),
         source: match config.source {
             Source::Procedural => "procedural",
             Source::YcbVideo { .. } => "ycb_video",
-        },
+        }
+        .to_string(),
         seed: config.seed,
         scenes: config.scenes,
         frames_per_scene: match config.source {
@@ -227,25 +262,37 @@ pub fn build_dataset(config: &BuildConfig, on_shard: &(dyn Fn() + Sync)) -> Resu
             Source::YcbVideo { .. } => None,
         },
         every: config.every,
-        variants: config.variants.iter().map(|v| v.name()).collect(),
+        variants: config.variants.iter().map(|v| v.name().to_string()).collect(),
         points: config.pair.points,
         outlier_nb_points: config.pair.outlier_nb_points,
         outlier_radius_m: config.pair.outlier_radius_m,
         min_visible_points: config.pair.min_visible_points,
         train_scenes: scenes_in("train"),
         test_scenes: scenes_in("test"),
-        shards: shards.iter().map(|s| s.shard.as_str()).collect(),
-        samples,
+        piece: piece.map(|p| PieceInfo {
+            index: p.index,
+            count: p.count,
+            all_scenes: names.clone(),
+        }),
+        shards: Vec::new(),
+        rejected: RejectedCounts::default(),
+        skipped: Vec::new(),
+        samples: Vec::new(),
     };
-    let json = serde_json::to_vec_pretty(&manifest)
-        .map_err(|e| DatasetError::invalid("manifest", e.to_string()))?;
-    write_file_atomically(&config.out.join("manifest.json"), |out| {
-        out.write_all(&json)
-    })?;
+    manifest.set_contents(model_skips, shards);
+    let path = config.out.join(match piece {
+        Some(p) => piece_manifest_name(p.index, p.count),
+        None => MANIFEST_FILE.to_string(),
+    });
+    manifest.write(&path)?;
     Ok(BuildReport {
         samples: manifest.samples.len(),
+        samples_built,
         shards_built: built,
         shards_skipped: skipped,
+        rejected: manifest.rejected,
+        skipped: manifest.skipped,
+        manifest: path,
     })
 }
 
@@ -274,31 +321,82 @@ fn list_scenes(data_dir: &Path, count: usize) -> Result<Vec<String>> {
     Ok(names)
 }
 
-/// Frame numbers of a YCB-Video scene directory (files `XXXXXX-meta.mat`),
-/// ascending.
+/// Frame numbers of a YCB-Video scene directory (any of the files
+/// `XXXXXX-{depth,label}.png`, `XXXXXX-meta.mat`), ascending; a frame with
+/// one of its files missing is listed, so that reading it reports the file.
 fn list_frames(scene_dir: &Path) -> Result<Vec<u32>> {
     let mut frames = Vec::new();
     for entry in std::fs::read_dir(scene_dir).map_err(|e| DatasetError::io(scene_dir, e))? {
         let entry = entry.map_err(|e| DatasetError::io(scene_dir, e))?;
-        if let Some(n) = entry
-            .file_name()
-            .to_str()
-            .and_then(|f| f.strip_suffix("-meta.mat"))
-            .and_then(|n| n.parse::<u32>().ok())
-        {
+        if let Some(n) = entry.file_name().to_str().and_then(|f| {
+            ["-meta.mat", "-depth.png", "-label.png"]
+                .iter()
+                .find_map(|suffix| f.strip_suffix(suffix))
+                .and_then(|n| n.parse::<u32>().ok())
+        }) {
             frames.push(n);
         }
     }
     frames.sort_unstable();
+    frames.dedup();
+    if frames.is_empty() {
+        return Err(DatasetError::MissingField {
+            path: scene_dir.to_path_buf(),
+            field: "frames (XXXXXX-meta.mat, -depth.png, -label.png)".into(),
+        });
+    }
     Ok(frames)
 }
 
-/// A sample with the frame it came from and its visible fraction.
-type Cut = (PairSample, u32, Option<f64>);
+/// One scene's shard being written: its arrays stream to disk, its records
+/// stay in memory.
+struct ShardSink<'a> {
+    name: &'a str,
+    split: &'a str,
+    partial: CloudBatchWriter,
+    complete: CloudBatchWriter,
+    samples: Vec<SampleRecord>,
+    rejected: RejectedCounts,
+    skipped: Vec<SkipRecord>,
+}
+
+impl ShardSink<'_> {
+    fn push(
+        &mut self,
+        sample: PairSample,
+        frame_number: u32,
+        visible_fraction: Option<f64>,
+    ) -> Result<()> {
+        self.partial.push(&sample.partial)?;
+        self.complete.push(&sample.complete)?;
+        let n = sample.normalization;
+        self.samples.push(SampleRecord {
+            object: sample.object,
+            class_index: sample.class_index,
+            split: self.split.to_string(),
+            scene: self.name.to_string(),
+            frame: frame_number,
+            frame_variant: sample.frame.name().to_string(),
+            shard: self.name.to_string(),
+            index: self.samples.len(),
+            center: [n.center.x, n.center.y, n.center.z],
+            scale: n.scale,
+            camera_from_object: sample.camera_from_object,
+            visible_fraction,
+            mask_pixels: sample.mask_pixels,
+            depth_points: sample.depth_points,
+            kept_points: sample.kept_points,
+            seed: sample.seed,
+            schema_version: SCHEMA_VERSION,
+        });
+        Ok(())
+    }
+}
 
 /// Pairs of procedural scene `s`: frames rendered, written under
 /// `out/frames/data/<name>` and read back through the YCB-Video reader.
-fn procedural_cuts(config: &BuildConfig, s: usize, name: &str) -> Result<Vec<Cut>> {
+fn procedural_cuts(config: &BuildConfig, s: usize, sink: &mut ShardSink) -> Result<()> {
+    let name = sink.name;
     let scene_seed = sample_seed(config.seed, "scene", s as u32, 0);
     let scene = generate_scene(&config.scene, scene_seed)?;
     let mut library = ModelLibrary::new();
@@ -313,7 +411,6 @@ fn procedural_cuts(config: &BuildConfig, s: usize, name: &str) -> Result<Vec<Cut
     }
     let frames_dir = config.out.join("frames").join("data").join(name);
     std::fs::create_dir_all(&frames_dir).map_err(|e| DatasetError::io(&frames_dir, e))?;
-    let mut cuts = Vec::new();
     for i in (0..scene.trajectory.len()).step_by(config.every as usize) {
         let frame_number = i as u32 + 1;
         let frame = scene.frame(i, &config.sensor, frame_seed(scene_seed, i))?;
@@ -329,6 +426,9 @@ fn procedural_cuts(config: &BuildConfig, s: usize, name: &str) -> Result<Vec<Cut
             frame_number,
             config.seed,
         )?;
+        for (_, reason) in &ex.skipped {
+            sink.rejected.count(reason);
+        }
         for sample in ex.samples {
             let object = scene
                 .objects
@@ -350,103 +450,116 @@ fn procedural_cuts(config: &BuildConfig, s: usize, name: &str) -> Result<Vec<Cut
             } else {
                 sample.mask_pixels as f64 / alone as f64
             };
-            cuts.push((sample, frame_number, Some(visible)));
+            sink.push(sample, frame_number, Some(visible))?;
         }
     }
-    Ok(cuts)
+    Ok(())
 }
 
-/// Pairs of real YCB-Video scene `name`: frames 1, 1 + every, ... present.
+/// Pairs of real YCB-Video scene `name`: frames 1, 1 + every, ... present;
+/// bad frames (and an unreadable scene) are handled by `policy`.
 fn ycb_video_cuts(
     config: &BuildConfig,
+    policy: SkipPolicy,
     root: &Path,
-    name: &str,
     library: &ModelLibrary,
-) -> Result<Vec<Cut>> {
+    sink: &mut ShardSink,
+) -> Result<()> {
+    let name = sink.name;
     let scene_dir = root.join("data").join(name);
-    let mut cuts = Vec::new();
-    for frame_number in list_frames(&scene_dir)? {
+    let Some(frames) = skip_bad_input(
+        list_frames(&scene_dir),
+        policy,
+        Some(name),
+        None,
+        &mut sink.skipped,
+    )?
+    else {
+        return Ok(());
+    };
+    for frame_number in frames {
         if (frame_number.saturating_sub(1)) % config.every != 0 {
             continue;
         }
-        let frame = YcbFrame::read(&scene_dir, frame_number)?;
-        let ex = extract_pairs(
-            &frame,
-            library,
-            &config.pair,
-            &config.variants,
-            name,
-            frame_number,
-            config.seed,
-        )?;
-        cuts.extend(ex.samples.into_iter().map(|s| (s, frame_number, None)));
+        let extraction = YcbFrame::read(&scene_dir, frame_number).and_then(|frame| {
+            extract_pairs(
+                &frame,
+                library,
+                &config.pair,
+                &config.variants,
+                name,
+                frame_number,
+                config.seed,
+            )
+        });
+        let Some(ex) = skip_bad_input(
+            extraction,
+            policy,
+            Some(name),
+            Some(frame_number),
+            &mut sink.skipped,
+        )?
+        else {
+            continue;
+        };
+        for (_, reason) in &ex.skipped {
+            sink.rejected.count(reason);
+        }
+        for sample in ex.samples {
+            sink.push(sample, frame_number, None)?;
+        }
     }
-    Ok(cuts)
+    Ok(())
 }
 
 /// Builds one scene's shard, or reads it back when its record exists (`false`).
+/// Under [`SkipPolicy::Strict`] a complete shard that recorded skips is built
+/// again, so that the skipped input is reported as the error.
 fn build_scene(
     config: &BuildConfig,
+    policy: SkipPolicy,
     s: usize,
     name: &str,
     split: &str,
     shards_dir: &Path,
     library: Option<&ModelLibrary>,
 ) -> Result<(ShardRecord, bool)> {
-    let record_path = shards_dir.join(format!("{name}.json"));
+    let record_path = ShardRecord::path(shards_dir, name);
     if record_path.exists() {
-        let bytes = std::fs::read(&record_path).map_err(|e| DatasetError::io(&record_path, e))?;
-        let record: ShardRecord = serde_json::from_slice(&bytes).map_err(|e| {
-            DatasetError::bad_field(
-                &record_path,
-                "shard record",
-                "the JSON this builder writes",
-                e.to_string(),
-            )
-        })?;
-        return Ok((record, false));
+        let record = ShardRecord::read(&record_path)?;
+        if policy != SkipPolicy::Strict || record.skipped.is_empty() {
+            return Ok((record, false));
+        }
     }
-    let cuts = match (&config.source, library) {
-        (Source::YcbVideo { root }, Some(library)) => ycb_video_cuts(config, root, name, library)?,
-        _ => procedural_cuts(config, s, name)?,
+    let mut sink = ShardSink {
+        name,
+        split,
+        partial: CloudBatchWriter::create(
+            &shards_dir.join(format!("{name}-partial.npy")),
+            config.pair.points,
+        )?,
+        complete: CloudBatchWriter::create(
+            &shards_dir.join(format!("{name}-complete.npy")),
+            config.pair.points,
+        )?,
+        samples: Vec::new(),
+        rejected: RejectedCounts::default(),
+        skipped: Vec::new(),
     };
-    let mut samples = Vec::new();
-    let mut partials = Vec::new();
-    let mut completes = Vec::new();
-    for (sample, frame_number, visible_fraction) in cuts {
-        let n = sample.normalization;
-        samples.push(SampleRecord {
-            object: sample.object,
-            class_index: sample.class_index,
-            split: split.to_string(),
-            scene: name.to_string(),
-            frame: frame_number,
-            frame_variant: sample.frame.name().to_string(),
-            shard: name.to_string(),
-            index: samples.len(),
-            center: [n.center.x, n.center.y, n.center.z],
-            scale: n.scale,
-            camera_from_object: sample.camera_from_object,
-            visible_fraction,
-            mask_pixels: sample.mask_pixels,
-            depth_points: sample.depth_points,
-            kept_points: sample.kept_points,
-            seed: sample.seed,
-            schema_version: SCHEMA_VERSION,
-        });
-        partials.push(sample.partial);
-        completes.push(sample.complete);
+    match (&config.source, library) {
+        (Source::YcbVideo { root }, Some(library)) => {
+            ycb_video_cuts(config, policy, root, library, &mut sink)?
+        }
+        _ => procedural_cuts(config, s, &mut sink)?,
     }
-    let p: Vec<&[_]> = partials.iter().map(|c| c.as_slice()).collect();
-    let c: Vec<&[_]> = completes.iter().map(|c| c.as_slice()).collect();
-    write_cloud_batch_npy(&shards_dir.join(format!("{name}-partial.npy")), &p)?;
-    write_cloud_batch_npy(&shards_dir.join(format!("{name}-complete.npy")), &c)?;
+    sink.partial.finish()?;
+    sink.complete.finish()?;
     let record = ShardRecord {
         shard: name.to_string(),
-        samples,
+        samples: sink.samples,
+        rejected: sink.rejected,
+        skipped: sink.skipped,
     };
-    let json = serde_json::to_vec_pretty(&record)
-        .map_err(|e| DatasetError::invalid("shard record", e.to_string()))?;
-    write_file_atomically(&record_path, |out| out.write_all(&json))?;
+    record.write(&record_path)?;
     Ok((record, true))
 }

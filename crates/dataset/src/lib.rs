@@ -19,8 +19,11 @@
 
 pub mod build;
 pub mod error;
+pub mod manifest;
+pub mod merge;
 pub mod pairs;
 pub mod shards;
+pub mod skips;
 pub mod synthetic;
 pub mod ycb;
 

@@ -44,6 +44,7 @@ use cloud::sampling::sample_points_uniformly;
 use nalgebra::Point3;
 
 use crate::error::{DatasetError, Result};
+use crate::skips::{SkipPolicy, SkipRecord};
 use crate::ycb::{PoseMatrix, YCB_VIDEO_CLASSES, YcbFrame};
 
 /// Version of the sample schema (fields of [`PairSample`] and the manifest).
@@ -162,18 +163,42 @@ impl ModelLibrary {
 
     /// Loads the YCB-Video models present under `models_dir`
     /// (`<class name>/points.xyz`, object frame, metres), skipping classes
-    /// whose directory is absent. Errors when none is found.
+    /// whose directory is absent. Errors when none is found, or when one
+    /// fails to load.
     pub fn load_ycb_video(models_dir: &Path, points: usize) -> Result<Self> {
+        Self::load_ycb_video_skipping(models_dir, points, SkipPolicy::Strict, &mut Vec::new())
+    }
+
+    /// As [`ModelLibrary::load_ycb_video`], but under [`SkipPolicy::Skip`] a
+    /// model file that fails to load (unreadable, malformed, fewer points
+    /// than the ground truth needs) is left out and recorded in `skips`
+    /// (kind [`crate::skips::SkipKind::Model`]), in class order. Errors when
+    /// no class has a model file at all.
+    pub fn load_ycb_video_skipping(
+        models_dir: &Path,
+        points: usize,
+        policy: SkipPolicy,
+        skips: &mut Vec<SkipRecord>,
+    ) -> Result<Self> {
         let mut library = ModelLibrary::new();
+        let mut found = false;
         for (i, name) in YCB_VIDEO_CLASSES.iter().enumerate() {
             let path = models_dir.join(name).join("points.xyz");
             if !path.exists() {
                 continue;
             }
-            let cloud = cloud::io::read_point_cloud(&path)?;
-            library.insert_points(i as u32 + 1, name, cloud.points(), points)?;
+            found = true;
+            let loaded = cloud::io::read_point_cloud(&path)
+                .map_err(DatasetError::from)
+                .and_then(|cloud| library.insert_points(i as u32 + 1, name, cloud.points(), points));
+            if let Err(e) = loaded {
+                if policy == SkipPolicy::Strict {
+                    return Err(e);
+                }
+                skips.push(SkipRecord::of_model_error(&e, &path));
+            }
         }
-        if library.models.is_empty() {
+        if !found {
             return Err(DatasetError::MissingField {
                 path: models_dir.to_path_buf(),
                 field: "<class name>/points.xyz for any YCB-Video class".into(),

@@ -1,10 +1,16 @@
 //! Shard files: `.npy` arrays of float32 `[S, N, 3]` (little-endian, C order,
 //! NumPy format 1.0), readable with `numpy.load`. Written atomically and
 //! byte-deterministically (fixed header layout).
+//!
+//! [`CloudBatchWriter`] streams clouds to a temporary file beside the target
+//! and fills in the header (whose shape needs `S`) at the end, so a shard of
+//! any size costs one cloud of memory. The header is padded to the length the
+//! largest possible `S` would need (128 bytes for any realistic `N`), which
+//! leaves room for the real `S` without moving the data.
 
-use std::path::Path;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
 
-use cloud::io::write_file_atomically;
 use nalgebra::Point3;
 
 use crate::error::{DatasetError, Result};
@@ -13,38 +19,139 @@ use crate::error::{DatasetError, Result};
 /// Errors when the clouds differ in length.
 pub fn write_cloud_batch_npy(path: &Path, clouds: &[&[Point3<f32>]]) -> Result<()> {
     let n = clouds.first().map_or(0, |c| c.len());
-    if let Some(bad) = clouds.iter().position(|c| c.len() != n) {
-        return Err(DatasetError::invalid(
-            "clouds",
-            format!(
-                "cloud {bad} has {} points, cloud 0 has {n}",
-                clouds[bad].len()
-            ),
-        ));
+    let mut writer = CloudBatchWriter::create(path, n)?;
+    for cloud in clouds {
+        writer.push(cloud)?;
     }
-    let mut header = format!(
-        "{{'descr': '<f4', 'fortran_order': False, 'shape': ({}, {n}, 3), }}",
-        clouds.len()
-    );
-    // Magic (6) + version (2) + header length (2) + header + '\n' is a
-    // multiple of 64, as NumPy writes it.
+    writer.finish()
+}
+
+/// `.npy` magic, version, header length and header for `[count, points, 3]`,
+/// padded with spaces to `padded_len` bytes in all (a multiple of 64).
+fn npy_prefix(count: u64, points: usize, padded_len: usize) -> Vec<u8> {
+    let mut header =
+        format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({count}, {points}, 3), }}");
+    // Magic (6) + version (2) + header length (2) + header + '\n'.
     let unpadded = 10 + header.len() + 1;
-    header.push_str(&" ".repeat(unpadded.next_multiple_of(64) - unpadded));
+    header.push_str(&" ".repeat(padded_len.saturating_sub(unpadded)));
     header.push('\n');
-    let header_len = u16::try_from(header.len())
-        .map_err(|_| DatasetError::invalid("clouds", "npy header too long"))?;
-    write_file_atomically(path, |out| {
-        out.write_all(b"\x93NUMPY\x01\x00")?;
-        out.write_all(&header_len.to_le_bytes())?;
-        out.write_all(header.as_bytes())?;
-        for cloud in clouds {
-            for p in cloud.iter() {
-                for c in p.coords.iter() {
-                    out.write_all(&c.to_le_bytes())?;
-                }
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    out.extend_from_slice(header.as_bytes());
+    out
+}
+
+/// Streams `[S, points, 3]` float32 clouds into `path`; nothing appears at
+/// `path` until [`CloudBatchWriter::finish`] renames the complete file there
+/// (dropping the writer unfinished removes the temporary file).
+pub struct CloudBatchWriter {
+    path: PathBuf,
+    points: usize,
+    count: u64,
+    prefix_len: usize,
+    out: BufWriter<tempfile::NamedTempFile>,
+}
+
+impl CloudBatchWriter {
+    /// Starts a shard of clouds of `points` points each.
+    pub fn create(path: &Path, points: usize) -> Result<Self> {
+        let dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
+        let temp = tempfile::NamedTempFile::new_in(dir).map_err(|e| DatasetError::io(path, e))?;
+        // The longest header any count could need, rounded up to 64 as NumPy
+        // pads; the real one is padded to the same length.
+        let longest = npy_prefix(u64::MAX, points, 0).len();
+        let prefix_len = longest.next_multiple_of(64);
+        if prefix_len > 10 + u16::MAX as usize {
+            return Err(DatasetError::invalid("points", "npy header too long"));
+        }
+        let mut out = BufWriter::new(temp);
+        out.write_all(&vec![b' '; prefix_len])
+            .map_err(|e| DatasetError::io(path, e))?;
+        Ok(CloudBatchWriter {
+            path: path.to_path_buf(),
+            points,
+            count: 0,
+            prefix_len,
+            out,
+        })
+    }
+
+    /// Appends one cloud; errors when it has a different number of points.
+    pub fn push(&mut self, cloud: &[Point3<f32>]) -> Result<()> {
+        if cloud.len() != self.points {
+            return Err(DatasetError::invalid(
+                "clouds",
+                format!(
+                    "cloud {} has {} points, the shard holds clouds of {}",
+                    self.count,
+                    cloud.len(),
+                    self.points
+                ),
+            ));
+        }
+        let mut bytes = Vec::with_capacity(cloud.len() * 12);
+        for p in cloud {
+            for c in p.coords.iter() {
+                bytes.extend_from_slice(&c.to_le_bytes());
             }
         }
+        self.out
+            .write_all(&bytes)
+            .map_err(|e| DatasetError::io(&self.path, e))?;
+        self.count += 1;
         Ok(())
-    })?;
-    Ok(())
+    }
+
+    /// Clouds pushed so far.
+    pub fn len(&self) -> u64 {
+        self.count
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// Writes the header, syncs, and renames the file into place.
+    pub fn finish(self) -> Result<()> {
+        let path = self.path;
+        let io = |e: std::io::Error| DatasetError::io(&path, e);
+        let mut temp = self.out.into_inner().map_err(|e| io(e.into_error()))?;
+        let prefix = npy_prefix(self.count, self.points, self.prefix_len);
+        temp.seek(SeekFrom::Start(0)).map_err(io)?;
+        temp.write_all(&prefix).map_err(io)?;
+        temp.as_file().sync_all().map_err(io)?;
+        temp.persist(&path).map_err(|e| io(e.error))?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn streamed_header_has_numpy_padding() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.npy");
+        let cloud = [Point3::new(1.0f32, -2.0, 0.5), Point3::new(0.0, 0.25, 3.0)];
+        write_cloud_batch_npy(&path, &[&cloud, &cloud, &cloud]).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        // The minimal NumPy padding for this header is 128 bytes too.
+        let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+        assert_eq!(10 + header_len, 128);
+        let header = std::str::from_utf8(&bytes[10..128]).unwrap();
+        assert!(header.starts_with("{'descr': '<f4', 'fortran_order': False, 'shape': (3, 2, 3), }"));
+        assert!(header.ends_with(" \n"));
+        assert_eq!(bytes.len(), 128 + 3 * 2 * 3 * 4);
+        assert_eq!(&bytes[128..132], &1.0f32.to_le_bytes());
+        assert_eq!(&bytes[132..136], &(-2.0f32).to_le_bytes());
+        // Mismatched clouds are refused and leave no file.
+        let bad = dir.path().join("b.npy");
+        assert!(write_cloud_batch_npy(&bad, &[&cloud, &cloud[..1]]).is_err());
+        assert!(!bad.exists());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
 }

@@ -230,3 +230,313 @@ fn build_from_real_ycb_video_frames() {
     let err = build_dataset(&c, &|| {}).unwrap_err();
     assert!(err.to_string().contains("scene directories"), "{err}");
 }
+
+/// A YCB-Video root rendered from procedural scenes: `data/0000` and
+/// `data/0001` with frames 1..=4 each, and a `points.xyz` model per class
+/// (surface samples of the procedural meshes, named as YCB-Video classes).
+fn ycb_video_root(root: &Path) {
+    use dataset::synthetic::generate_scene;
+    use dataset::ycb::YCB_VIDEO_CLASSES;
+    let scene_config = SceneConfig {
+        frames: 4,
+        objects: (3, 3),
+        ..SceneConfig::default()
+    };
+    for (s, name) in ["0000", "0001"].into_iter().enumerate() {
+        let scene = generate_scene(&scene_config, 100 + s as u64).unwrap();
+        let dir = root.join("data").join(name);
+        std::fs::create_dir_all(&dir).unwrap();
+        for i in 0..4 {
+            let frame = scene.frame(i, &SensorModel::default(), 7 + i as u64).unwrap();
+            frame.write(&dir, i as u32 + 1).unwrap();
+        }
+        for o in &scene.objects {
+            let model = root
+                .join("models")
+                .join(YCB_VIDEO_CLASSES[o.class_index as usize - 1]);
+            std::fs::create_dir_all(&model).unwrap();
+            let points = cloud::sampling::sample_points_uniformly(&o.mesh, 3000, 1).unwrap();
+            cloud::io::write_point_cloud(&model.join("points.xyz"), &points).unwrap();
+        }
+    }
+}
+
+fn ycb_config(root: &Path, out: &Path) -> BuildConfig {
+    BuildConfig {
+        source: Source::YcbVideo {
+            root: root.to_path_buf(),
+        },
+        scenes: 2,
+        every: 1,
+        variants: vec![PairFrame::Camera],
+        ..config(out, 1)
+    }
+}
+
+fn manifest_of(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn bad_frames_are_skipped_and_counted_or_fatal_with_strict() {
+    use dataset::build::{BuildOptions, build_dataset_with};
+    use dataset::skips::{SkipKind, SkipPolicy, count_by_kind};
+    use dataset::ycb::{FramePaths, GrayImage, write_u8_png};
+
+    let root = tempfile::tempdir().unwrap();
+    ycb_video_root(root.path());
+    let good = tempfile::tempdir().unwrap();
+    let clean = build_dataset(&ycb_config(root.path(), good.path()), &|| {}).unwrap();
+    assert!(clean.skipped.is_empty());
+    let clean_manifest = manifest_of(good.path());
+
+    // Scene 0001: frame 2's depth PNG is cut short, frame 3's meta lacks
+    // `poses`, frame 4's label image is 10×10.
+    let scene = root.path().join("data/0001");
+    let depth = FramePaths::new(&scene, 2).depth;
+    let bytes = std::fs::read(&depth).unwrap();
+    std::fs::write(&depth, &bytes[..bytes.len() / 2]).unwrap();
+    let meta_path = FramePaths::new(&scene, 3).meta;
+    let meta = dataset::ycb::read_meta(&meta_path).unwrap();
+    let mut mat = matrw::MatFile::new();
+    let k = &meta.intrinsic_matrix;
+    for (name, dims, values) in [
+        (
+            "cls_indexes",
+            vec![meta.cls_indexes.len(), 1],
+            meta.cls_indexes.iter().map(|&c| c as f64).collect::<Vec<_>>(),
+        ),
+        (
+            "intrinsic_matrix",
+            vec![3, 3],
+            (0..9).map(|i| k[i % 3][i / 3]).collect(),
+        ),
+        ("factor_depth", vec![1, 1], vec![meta.factor_depth]),
+    ] {
+        let array =
+            matrw::NumericArray::new(dims, matrw::MatlabType::F64(values), None).unwrap();
+        mat.insert(name, matrw::MatVariable::NumericArray(array));
+    }
+    matrw::save_matfile_v7(meta_path.to_str().unwrap(), mat, true).unwrap();
+    let label = FramePaths::new(&scene, 4).label;
+    write_u8_png(
+        &label,
+        &GrayImage {
+            width: 10,
+            height: 10,
+            data: vec![0; 100],
+        },
+    )
+    .unwrap();
+
+    // Default: the build succeeds without those three frames.
+    let out = tempfile::tempdir().unwrap();
+    let report = build_dataset(&ycb_config(root.path(), out.path()), &|| {}).unwrap();
+    let counts = count_by_kind(&report.skipped);
+    assert_eq!(
+        counts.into_iter().collect::<Vec<_>>(),
+        vec![
+            (SkipKind::CorruptImage, 1),
+            (SkipKind::MissingField, 1),
+            (SkipKind::BadField, 1)
+        ]
+    );
+    let manifest = manifest_of(out.path());
+    let skipped = manifest["skipped"].as_array().unwrap();
+    let got: Vec<(u64, &str, &str)> = skipped
+        .iter()
+        .map(|s| {
+            assert_eq!(s["scene"], "0001");
+            (
+                s["frame"].as_u64().unwrap(),
+                s["kind"].as_str().unwrap(),
+                s["field"].as_str().unwrap_or(""),
+            )
+        })
+        .collect();
+    assert_eq!(
+        got,
+        vec![
+            (2, "corrupt_image", ""),
+            (3, "missing_field", "poses"),
+            (4, "bad_field", "image size")
+        ]
+    );
+    assert!(skipped[0]["file"].as_str().unwrap().ends_with("000002-depth.png"));
+    assert!(skipped[1]["file"].as_str().unwrap().ends_with("000003-meta.mat"));
+    assert!(skipped[2]["file"].as_str().unwrap().ends_with("000004-label.png"));
+    // Exactly the clean build's samples of the intact frames remain.
+    let keep = |m: &serde_json::Value| -> Vec<serde_json::Value> {
+        m["samples"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|s| s["scene"] == "0000" || s["frame"] == 1)
+            .map(|s| {
+                let mut s = s.clone();
+                s["index"] = serde_json::Value::Null;
+                s
+            })
+            .collect()
+    };
+    let samples = manifest["samples"].as_array().unwrap();
+    assert_eq!(keep(&manifest).len(), samples.len());
+    assert_eq!(keep(&manifest), keep(&clean_manifest));
+    assert_eq!(
+        std::fs::read(out.path().join("shards/0000-partial.npy")).unwrap(),
+        std::fs::read(good.path().join("shards/0000-partial.npy")).unwrap()
+    );
+
+    // --strict: the first bad file is the error; the finished directory
+    // is left exactly as it was, and a fresh directory keeps scene 0000.
+    let before = snapshot(out.path());
+    let strict = BuildOptions {
+        skip_policy: SkipPolicy::Strict,
+        piece: None,
+    };
+    let err = build_dataset_with(&ycb_config(root.path(), out.path()), &strict, &|| {})
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("000002-depth.png"), "{err}");
+    assert_same(&snapshot(out.path()), &before);
+    let fresh = tempfile::tempdir().unwrap();
+    assert!(build_dataset_with(&ycb_config(root.path(), fresh.path()), &strict, &|| {}).is_err());
+    assert!(!fresh.path().join("manifest.json").exists());
+    for f in ["0000.json", "0000-partial.npy", "0000-complete.npy"] {
+        assert_eq!(
+            std::fs::read(fresh.path().join("shards").join(f)).unwrap(),
+            before[&format!("shards/{f}")],
+            "{f}"
+        );
+    }
+    assert!(!fresh.path().join("shards/0001.json").exists());
+
+    // Thresholds reject objects without an error: with an unreachable
+    // minimum every annotated object of the 5 intact frames is counted.
+    let mut c = ycb_config(root.path(), tempfile::tempdir().unwrap().path());
+    let rejected_dir = tempfile::tempdir().unwrap();
+    c.out = rejected_dir.path().to_path_buf();
+    c.pair = PairConfig {
+        min_visible_points: usize::MAX,
+        ..PairConfig::default()
+    };
+    let report = build_dataset(&c, &|| {}).unwrap();
+    assert_eq!(report.samples, 0);
+    assert_eq!(report.skipped.len(), 3);
+    let annotated = 4 * 3 + 3;
+    assert_eq!(report.rejected.too_few_points, annotated);
+    assert_eq!(manifest_of(rejected_dir.path())["rejected"]["too_few_points"], annotated);
+
+    // A model that fails to load is skipped (its objects have no model) or,
+    // with --strict, names its file.
+    let first_class = clean_manifest["samples"][0]["object"].as_str().unwrap().to_string();
+    let model = root.path().join("models").join(&first_class).join("points.xyz");
+    std::fs::write(&model, "1 2 three\n").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let report = build_dataset(&ycb_config(root.path(), dir.path()), &|| {}).unwrap();
+    assert_eq!(report.skipped[0].kind, SkipKind::Model);
+    assert!(report.skipped[0].scene.is_none());
+    assert!(report.skipped[0].file.ends_with("points.xyz"));
+    assert!(report.rejected.no_model >= 1);
+    let err = build_dataset_with(&ycb_config(root.path(), dir.path()), &strict, &|| {})
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains(&first_class) && err.contains("points.xyz"), "{err}");
+}
+
+/// Copies every file of `from` into `to` (directories created as needed).
+fn copy_tree(from: &Path, to: &Path) {
+    for (rel, bytes) in snapshot(from) {
+        let dest = to.join(rel);
+        std::fs::create_dir_all(dest.parent().unwrap()).unwrap();
+        std::fs::write(dest, bytes).unwrap();
+    }
+}
+
+#[test]
+fn pieces_of_a_split_build_merge_into_the_one_shot_dataset() {
+    use dataset::build::{BuildOptions, Piece, build_dataset_with};
+    use dataset::merge::merge_pieces;
+
+    let small = |out: &Path| BuildConfig {
+        scenes: 4,
+        ..config(out, 2)
+    };
+    let whole = tempfile::tempdir().unwrap();
+    build_dataset(&small(whole.path()), &|| {}).unwrap();
+    let whole_files = snapshot(whole.path());
+
+    // Three pieces, each in its own directory, as node-local cluster jobs.
+    let pieces: Vec<tempfile::TempDir> = (0..3).map(|_| tempfile::tempdir().unwrap()).collect();
+    for (i, dir) in pieces.iter().enumerate() {
+        let options = BuildOptions {
+            piece: Some(Piece::new(i, 3).unwrap()),
+            ..BuildOptions::default()
+        };
+        let report = build_dataset_with(&small(dir.path()), &options, &|| {}).unwrap();
+        assert_eq!(report.shards_built, [2, 1, 1][i]);
+        assert!(!dir.path().join("manifest.json").exists());
+        assert!(
+            report
+                .manifest
+                .ends_with(format!("manifest.piece-{i}-of-3.json"))
+        );
+    }
+    let dirs: Vec<std::path::PathBuf> = pieces.iter().map(|d| d.path().to_path_buf()).collect();
+    let merged = tempfile::tempdir().unwrap();
+    let report = merge_pieces(merged.path(), &dirs).unwrap();
+    assert_eq!((report.pieces, report.shards), (3, 4));
+    let merged_files = snapshot(merged.path());
+    assert_eq!(merged_files["manifest.json"], whole_files["manifest.json"]);
+    // Every shard and rendered frame is in place, byte for byte.
+    assert_same(&merged_files, &whole_files);
+
+    // All jobs writing to one shared directory: merging it copies nothing.
+    let shared = tempfile::tempdir().unwrap();
+    for d in &dirs {
+        copy_tree(d, shared.path());
+    }
+    let report = merge_pieces(shared.path(), &[]).unwrap();
+    assert_eq!(report.files_copied, 0);
+    let mut shared_files = snapshot(shared.path());
+    for i in 0..3 {
+        shared_files
+            .remove(&format!("manifest.piece-{i}-of-3.json"))
+            .unwrap();
+    }
+    assert_same(&shared_files, &whole_files);
+
+    // Pieces that do not form one build are refused before anything is written.
+    let err = |dirs: &[std::path::PathBuf]| {
+        let out = tempfile::tempdir().unwrap();
+        let e = merge_pieces(out.path(), dirs).unwrap_err().to_string();
+        assert!(!out.path().join("manifest.json").exists());
+        e
+    };
+    let e = err(&dirs[..2]);
+    assert!(e.contains("manifest.piece-2-of-3.json"), "{e}");
+    let e = err(&[dirs[0].clone(), dirs[0].clone(), dirs[2].clone()]);
+    assert!(e.contains("piece.index") && e.contains("0 again"), "{e}");
+    let e = err(&[whole.path().to_path_buf()]);
+    assert!(e.contains("manifest.piece-I-of-K.json"), "{e}");
+    let edit = |key: &str, value: serde_json::Value| {
+        let dir = tempfile::tempdir().unwrap();
+        copy_tree(&dirs[1], dir.path());
+        let path = dir.path().join("manifest.piece-1-of-3.json");
+        let mut m: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+        m[key] = value;
+        std::fs::write(&path, serde_json::to_vec(&m).unwrap()).unwrap();
+        let e = err(&[dirs[0].clone(), dir.path().to_path_buf(), dirs[2].clone()]);
+        assert!(e.contains("manifest.piece-1-of-3.json"), "{e}");
+        e
+    };
+    let e = edit("seed", 4.into());
+    assert!(e.contains("field `seed`: expected 3"), "{e}");
+    let e = edit("every", 1.into());
+    assert!(e.contains("field `every`"), "{e}");
+    let e = edit("shards", serde_json::json!(["0001", "0002"]));
+    assert!(e.contains("field `shards`"), "{e}");
+    // A bad piece index is a parameter error.
+    assert!(Piece::new(3, 3).is_err());
+}

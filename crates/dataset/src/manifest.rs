@@ -1,0 +1,163 @@
+//! `manifest.json` and the shard records (`shards/NNNN.json`) of a dataset
+//! directory, as written by [`crate::build`] and [`crate::merge`].
+//!
+//! The manifest holds the build parameters, the splits, every sample's
+//! [`SampleRecord`], the skipped inputs ([`SkipRecord`]) and the counts of
+//! objects rejected by the pair thresholds. A piece of a split build
+//! (`--shard-index I --num-shards K`) writes the same document, limited to
+//! its scenes and with a `piece` entry, as `manifest.piece-I-of-K.json`.
+
+use std::path::{Path, PathBuf};
+
+use cloud::io::write_file_atomically;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DatasetError, Result};
+use crate::skips::{RejectedCounts, SkipRecord};
+
+/// One sample's record in a shard's JSON and the manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleRecord {
+    pub object: String,
+    pub class_index: u32,
+    pub split: String,
+    pub scene: String,
+    /// YCB-Video frame number (file `XXXXXX`).
+    pub frame: u32,
+    /// `canonical` or `camera`.
+    pub frame_variant: String,
+    /// Shard name: files `shards/<shard>-{partial,complete}.npy`.
+    pub shard: String,
+    /// Row in the shard arrays.
+    pub index: usize,
+    /// Normalisation: metres = stored · scale + center.
+    pub center: [f32; 3],
+    pub scale: f32,
+    /// `camera_from_object`, row-major 3×4.
+    pub camera_from_object: [[f64; 4]; 3],
+    /// Labelled pixels / pixels the object covers with nothing in front;
+    /// known for rendered scenes only (`null` for real frames).
+    pub visible_fraction: Option<f64>,
+    pub mask_pixels: usize,
+    pub depth_points: usize,
+    pub kept_points: usize,
+    pub seed: u64,
+    pub schema_version: u32,
+}
+
+/// `shards/<shard>.json`: one scene's samples, skips and rejections. Written
+/// after the shard's arrays, so its presence marks the shard complete.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShardRecord {
+    pub shard: String,
+    pub samples: Vec<SampleRecord>,
+    #[serde(default)]
+    pub rejected: RejectedCounts,
+    #[serde(default)]
+    pub skipped: Vec<SkipRecord>,
+}
+
+impl ShardRecord {
+    pub fn path(shards_dir: &Path, shard: &str) -> PathBuf {
+        shards_dir.join(format!("{shard}.json"))
+    }
+
+    pub fn read(path: &Path) -> Result<ShardRecord> {
+        read_json(path, "shard record")
+    }
+
+    pub fn write(&self, path: &Path) -> Result<()> {
+        write_json(path, self, "shard record")
+    }
+}
+
+/// Which piece of a split build a manifest describes.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PieceInfo {
+    /// `I` of `--shard-index I`: the piece builds scenes `s` with `s % count == index`.
+    pub index: usize,
+    /// `K` of `--num-shards K`.
+    pub count: usize,
+    /// Names of all scenes of the whole build, in scene-index order.
+    pub all_scenes: Vec<String>,
+}
+
+/// The contents of `manifest.json` (or of a piece manifest).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub schema_version: u32,
+    pub generator: String,
+    pub source: String,
+    pub seed: u64,
+    pub scenes: usize,
+    /// Trajectory length of procedural scenes; `null` for real data.
+    pub frames_per_scene: Option<u32>,
+    pub every: u32,
+    pub variants: Vec<String>,
+    pub points: usize,
+    pub outlier_nb_points: usize,
+    pub outlier_radius_m: f32,
+    pub min_visible_points: usize,
+    pub train_scenes: Vec<String>,
+    pub test_scenes: Vec<String>,
+    /// Present in piece manifests only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub piece: Option<PieceInfo>,
+    pub shards: Vec<String>,
+    /// Objects without a pair although their input was fine, summed over shards.
+    pub rejected: RejectedCounts,
+    /// Bad inputs skipped: models (`scene: null`) first, then by scene and frame.
+    pub skipped: Vec<SkipRecord>,
+    pub samples: Vec<SampleRecord>,
+}
+
+/// File name of the one-shot (or merged) manifest.
+pub const MANIFEST_FILE: &str = "manifest.json";
+
+/// File name of piece `index` of `count`.
+pub fn piece_manifest_name(index: usize, count: usize) -> String {
+    format!("manifest.piece-{index}-of-{count}.json")
+}
+
+impl Manifest {
+    pub fn read(path: &Path) -> Result<Manifest> {
+        read_json(path, "manifest")
+    }
+
+    pub fn write(&self, path: &Path) -> Result<()> {
+        write_json(path, self, "manifest")
+    }
+
+    /// Fills `shards`, `samples`, `skipped` and `rejected` from the shard
+    /// records (in scene order) after `model_skips`.
+    pub fn set_contents(&mut self, model_skips: Vec<SkipRecord>, records: Vec<ShardRecord>) {
+        self.shards = records.iter().map(|r| r.shard.clone()).collect();
+        self.rejected = RejectedCounts::default();
+        self.skipped = model_skips;
+        self.samples = Vec::with_capacity(records.iter().map(|r| r.samples.len()).sum());
+        for r in records {
+            self.rejected.add(&r.rejected);
+            self.skipped.extend(r.skipped);
+            self.samples.extend(r.samples);
+        }
+    }
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -> Result<T> {
+    let bytes = std::fs::read(path).map_err(|e| DatasetError::io(path, e))?;
+    serde_json::from_slice(&bytes).map_err(|e| {
+        DatasetError::bad_field(
+            path,
+            what,
+            "the JSON this builder writes",
+            e.to_string(),
+        )
+    })
+}
+
+fn write_json<T: Serialize>(path: &Path, value: &T, what: &'static str) -> Result<()> {
+    let json =
+        serde_json::to_vec_pretty(value).map_err(|e| DatasetError::invalid(what, e.to_string()))?;
+    write_file_atomically(path, |out| out.write_all(&json))?;
+    Ok(())
+}
