@@ -133,7 +133,10 @@ fn pieces_built_apart_merge_into_the_one_shot_manifest() {
                 .arg(&out),
         );
         let piece = out.join(format!("manifest.piece-{i}-of-2.json"));
-        assert_eq!(String::from_utf8_lossy(&run.stdout).trim(), piece.display().to_string());
+        assert_eq!(
+            String::from_utf8_lossy(&run.stdout).trim(),
+            piece.display().to_string()
+        );
         assert!(!out.join("manifest.json").exists());
         pieces.push(out);
     }
@@ -189,7 +192,12 @@ fn ycb_root(root: &std::path::Path) {
         let y = 1.0 - 2.0 * (i as f64 + 0.5) / 3000.0;
         let r = (1.0 - y * y).sqrt();
         let t = i as f64 * 2.399_963_229_728_653;
-        xyz += &format!("{} {} {}\n", 0.05 * r * t.cos(), 0.05 * y, 0.05 * r * t.sin());
+        xyz += &format!(
+            "{} {} {}\n",
+            0.05 * r * t.cos(),
+            0.05 * y,
+            0.05 * r * t.sin()
+        );
     }
     std::fs::write(model.join("points.xyz"), xyz).unwrap();
     let scene = root.join("data/0000");
@@ -202,7 +210,10 @@ fn ycb_root(root: &std::path::Path) {
         depth: GrayImage {
             width: w,
             height: h,
-            data: label.iter().map(|&l| if l == 1 { 10000 } else { 0 }).collect(),
+            data: label
+                .iter()
+                .map(|&l| if l == 1 { 10000 } else { 0 })
+                .collect(),
         },
         label: GrayImage {
             width: w,
@@ -211,8 +222,16 @@ fn ycb_root(root: &std::path::Path) {
         },
         meta: FrameMeta {
             cls_indexes: vec![1],
-            poses: vec![[[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0]]],
-            intrinsic_matrix: [[1066.778, 0.0, 32.0], [0.0, 1067.487, 24.0], [0.0, 0.0, 1.0]],
+            poses: vec![[
+                [1.0, 0.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0, 1.0],
+            ]],
+            intrinsic_matrix: [
+                [1066.778, 0.0, 32.0],
+                [0.0, 1067.487, 24.0],
+                [0.0, 0.0, 1.0],
+            ],
             factor_depth: 10000.0,
         },
     };
@@ -233,7 +252,9 @@ fn bad_frames_are_summarised_or_fatal_with_strict() {
         let mut c = xtask();
         c.args(["build-dataset", "--ycb-video"])
             .arg(&root)
-            .args(["--scenes", "1", "--every", "1", "--frame", "camera", "--jobs", "1"])
+            .args([
+                "--scenes", "1", "--every", "1", "--frame", "camera", "--jobs", "1",
+            ])
             .arg("--out")
             .arg(dir.path().join(out));
         c
@@ -246,10 +267,9 @@ fn bad_frames_are_summarised_or_fatal_with_strict() {
             && stderr.contains("000002-depth.png"),
         "{stderr}"
     );
-    let manifest: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(dir.path().join("lenient/manifest.json")).unwrap(),
-    )
-    .unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("lenient/manifest.json")).unwrap())
+            .unwrap();
     assert_eq!(manifest["samples"].as_array().unwrap().len(), 1);
     assert_eq!(manifest["skipped"][0]["kind"], "corrupt_image");
     assert_eq!(manifest["skipped"][0]["frame"], 2);

@@ -9,8 +9,9 @@
 //!   Absent for [`Source::YcbVideo`], whose frames are read in place.
 //! - `shards/NNNN-partial.npy`, `shards/NNNN-complete.npy`: float32
 //!   `[S, points, 3]`, one shard per scene, normalised coordinates.
-//! - `shards/NNNN.json`: the shard's sample records; written last, so its
-//!   presence marks the shard complete (the progress record for resuming).
+//! - `shards/NNNN.json`: the shard's sample records, skipped inputs and
+//!   rejection counts ([`ShardRecord`]); written last, so its presence marks
+//!   the shard complete (the progress record for resuming).
 //! - `manifest.json`: build parameters, splits, every sample's record
 //!   (`object`, `split`, `scene`, `frame`, `shard`, `index`, ...), the
 //!   skipped inputs and the rejection counts ([`crate::manifest`]), written
@@ -262,7 +263,11 @@ pub fn build_dataset_with(
             Source::YcbVideo { .. } => None,
         },
         every: config.every,
-        variants: config.variants.iter().map(|v| v.name().to_string()).collect(),
+        variants: config
+            .variants
+            .iter()
+            .map(|v| v.name().to_string())
+            .collect(),
         points: config.pair.points,
         outlier_nb_points: config.pair.outlier_nb_points,
         outlier_radius_m: config.pair.outlier_radius_m,

@@ -146,12 +146,7 @@ impl Manifest {
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -> Result<T> {
     let bytes = std::fs::read(path).map_err(|e| DatasetError::io(path, e))?;
     serde_json::from_slice(&bytes).map_err(|e| {
-        DatasetError::bad_field(
-            path,
-            what,
-            "the JSON this builder writes",
-            e.to_string(),
-        )
+        DatasetError::bad_field(path, what, "the JSON this builder writes", e.to_string())
     })
 }
 

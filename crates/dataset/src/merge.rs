@@ -142,16 +142,19 @@ fn find_pieces(dir: &Path, found: &mut Vec<FoundPiece>) -> Result<()> {
     paths.sort();
     for path in paths {
         let manifest = Manifest::read(&path)?;
-        let info = manifest.piece.clone().ok_or_else(|| DatasetError::MissingField {
-            path: path.clone(),
-            field: "piece".into(),
-        })?;
+        let info = manifest
+            .piece
+            .clone()
+            .ok_or_else(|| DatasetError::MissingField {
+                path: path.clone(),
+                field: "piece".into(),
+            })?;
         let expected_name = piece_manifest_name(info.index, info.count);
         if path.file_name().and_then(|n| n.to_str()) != Some(expected_name.as_str()) {
             return Err(DatasetError::bad_field(
                 &path,
                 "piece",
-                format!("the piece its file name says"),
+                "the piece the file name names",
                 format!("piece {} of {} ({expected_name})", info.index, info.count),
             ));
         }
@@ -168,7 +171,8 @@ fn find_pieces(dir: &Path, found: &mut Vec<FoundPiece>) -> Result<()> {
 /// The build parameters of a manifest as JSON fields: everything but its
 /// contents and which piece it is.
 fn parameters(m: &Manifest) -> Result<BTreeMap<String, serde_json::Value>> {
-    let mut value = serde_json::to_value(m).map_err(|e| DatasetError::invalid("manifest", e.to_string()))?;
+    let mut value =
+        serde_json::to_value(m).map_err(|e| DatasetError::invalid("manifest", e.to_string()))?;
     let mut fields: BTreeMap<String, serde_json::Value> = match value.as_object_mut() {
         Some(map) => std::mem::take(map).into_iter().collect(),
         None => BTreeMap::new(),
@@ -176,7 +180,10 @@ fn parameters(m: &Manifest) -> Result<BTreeMap<String, serde_json::Value>> {
     for key in ["piece", "shards", "samples", "skipped", "rejected"] {
         fields.remove(key);
     }
-    fields.insert("piece.count".into(), m.piece.as_ref().map(|p| p.count).into());
+    fields.insert(
+        "piece.count".into(),
+        m.piece.as_ref().map(|p| p.count).into(),
+    );
     fields.insert(
         "piece.all_scenes".into(),
         serde_json::to_value(m.piece.as_ref().map(|p| &p.all_scenes))
@@ -185,7 +192,8 @@ fn parameters(m: &Manifest) -> Result<BTreeMap<String, serde_json::Value>> {
     let models: Vec<&SkipRecord> = m.skipped.iter().filter(|s| s.scene.is_none()).collect();
     fields.insert(
         "skipped (models)".into(),
-        serde_json::to_value(models).map_err(|e| DatasetError::invalid("manifest", e.to_string()))?,
+        serde_json::to_value(models)
+            .map_err(|e| DatasetError::invalid("manifest", e.to_string()))?,
     );
     Ok(fields)
 }
@@ -233,7 +241,10 @@ fn check_pieces(found: Vec<FoundPiece>) -> Result<Vec<FoundPiece>> {
             return Err(DatasetError::bad_field(
                 &piece.path,
                 "shards",
-                format!("{expected:?} (scenes s with s % {} == {})", info.count, info.index),
+                format!(
+                    "{expected:?} (scenes s with s % {} == {})",
+                    info.count, info.index
+                ),
                 format!("{shards:?}"),
             ));
         }
@@ -274,7 +285,10 @@ fn copy_shard(from: &Path, out: &Path, name: &str) -> Result<usize> {
         format!("{name}-complete.npy"),
         format!("{name}.json"),
     ] {
-        copy_file(&from.join("shards").join(&file), &out.join("shards").join(&file))?;
+        copy_file(
+            &from.join("shards").join(&file),
+            &out.join("shards").join(&file),
+        )?;
         copied += 1;
     }
     let frames = from.join("frames").join("data").join(name);

@@ -190,7 +190,9 @@ impl ModelLibrary {
             found = true;
             let loaded = cloud::io::read_point_cloud(&path)
                 .map_err(DatasetError::from)
-                .and_then(|cloud| library.insert_points(i as u32 + 1, name, cloud.points(), points));
+                .and_then(|cloud| {
+                    library.insert_points(i as u32 + 1, name, cloud.points(), points)
+                });
             if let Err(e) = loaded {
                 if policy == SkipPolicy::Strict {
                     return Err(e);

@@ -143,7 +143,9 @@ mod tests {
         let header_len = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
         assert_eq!(10 + header_len, 128);
         let header = std::str::from_utf8(&bytes[10..128]).unwrap();
-        assert!(header.starts_with("{'descr': '<f4', 'fortran_order': False, 'shape': (3, 2, 3), }"));
+        assert!(
+            header.starts_with("{'descr': '<f4', 'fortran_order': False, 'shape': (3, 2, 3), }")
+        );
         assert!(header.ends_with(" \n"));
         assert_eq!(bytes.len(), 128 + 3 * 2 * 3 * 4);
         assert_eq!(&bytes[128..132], &1.0f32.to_le_bytes());

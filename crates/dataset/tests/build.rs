@@ -231,6 +231,20 @@ fn build_from_real_ycb_video_frames() {
     assert!(err.to_string().contains("scene directories"), "{err}");
 }
 
+/// YCB-Video's camera at a quarter of its resolution: the same views with
+/// 16× fewer pixels, which keeps the bad-input and piece tests fast.
+fn quarter_camera() -> cloud::camera::PinholeCamera {
+    let c = cloud::camera::PinholeCamera::ycb_video();
+    cloud::camera::PinholeCamera {
+        fx: c.fx / 4.0,
+        fy: c.fy / 4.0,
+        cx: c.cx / 4.0,
+        cy: c.cy / 4.0,
+        width: c.width / 4,
+        height: c.height / 4,
+    }
+}
+
 /// A YCB-Video root rendered from procedural scenes: `data/0000` and
 /// `data/0001` with frames 1..=4 each, and a `points.xyz` model per class
 /// (surface samples of the procedural meshes, named as YCB-Video classes).
@@ -240,6 +254,7 @@ fn ycb_video_root(root: &Path) {
     let scene_config = SceneConfig {
         frames: 4,
         objects: (3, 3),
+        camera: quarter_camera(),
         ..SceneConfig::default()
     };
     for (s, name) in ["0000", "0001"].into_iter().enumerate() {
@@ -247,7 +262,9 @@ fn ycb_video_root(root: &Path) {
         let dir = root.join("data").join(name);
         std::fs::create_dir_all(&dir).unwrap();
         for i in 0..4 {
-            let frame = scene.frame(i, &SensorModel::default(), 7 + i as u64).unwrap();
+            let frame = scene
+                .frame(i, &SensorModel::default(), 7 + i as u64)
+                .unwrap();
             frame.write(&dir, i as u32 + 1).unwrap();
         }
         for o in &scene.objects {
@@ -304,7 +321,10 @@ fn bad_frames_are_skipped_and_counted_or_fatal_with_strict() {
         (
             "cls_indexes",
             vec![meta.cls_indexes.len(), 1],
-            meta.cls_indexes.iter().map(|&c| c as f64).collect::<Vec<_>>(),
+            meta.cls_indexes
+                .iter()
+                .map(|&c| c as f64)
+                .collect::<Vec<_>>(),
         ),
         (
             "intrinsic_matrix",
@@ -313,8 +333,7 @@ fn bad_frames_are_skipped_and_counted_or_fatal_with_strict() {
         ),
         ("factor_depth", vec![1, 1], vec![meta.factor_depth]),
     ] {
-        let array =
-            matrw::NumericArray::new(dims, matrw::MatlabType::F64(values), None).unwrap();
+        let array = matrw::NumericArray::new(dims, matrw::MatlabType::F64(values), None).unwrap();
         mat.insert(name, matrw::MatVariable::NumericArray(array));
     }
     matrw::save_matfile_v7(meta_path.to_str().unwrap(), mat, true).unwrap();
@@ -362,9 +381,24 @@ fn bad_frames_are_skipped_and_counted_or_fatal_with_strict() {
             (4, "bad_field", "image size")
         ]
     );
-    assert!(skipped[0]["file"].as_str().unwrap().ends_with("000002-depth.png"));
-    assert!(skipped[1]["file"].as_str().unwrap().ends_with("000003-meta.mat"));
-    assert!(skipped[2]["file"].as_str().unwrap().ends_with("000004-label.png"));
+    assert!(
+        skipped[0]["file"]
+            .as_str()
+            .unwrap()
+            .ends_with("000002-depth.png")
+    );
+    assert!(
+        skipped[1]["file"]
+            .as_str()
+            .unwrap()
+            .ends_with("000003-meta.mat")
+    );
+    assert!(
+        skipped[2]["file"]
+            .as_str()
+            .unwrap()
+            .ends_with("000004-label.png")
+    );
     // Exactly the clean build's samples of the intact frames remain.
     let keep = |m: &serde_json::Value| -> Vec<serde_json::Value> {
         m["samples"]
@@ -425,12 +459,22 @@ fn bad_frames_are_skipped_and_counted_or_fatal_with_strict() {
     assert_eq!(report.skipped.len(), 3);
     let annotated = 4 * 3 + 3;
     assert_eq!(report.rejected.too_few_points, annotated);
-    assert_eq!(manifest_of(rejected_dir.path())["rejected"]["too_few_points"], annotated);
+    assert_eq!(
+        manifest_of(rejected_dir.path())["rejected"]["too_few_points"],
+        annotated
+    );
 
     // A model that fails to load is skipped (its objects have no model) or,
     // with --strict, names its file.
-    let first_class = clean_manifest["samples"][0]["object"].as_str().unwrap().to_string();
-    let model = root.path().join("models").join(&first_class).join("points.xyz");
+    let first_class = clean_manifest["samples"][0]["object"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let model = root
+        .path()
+        .join("models")
+        .join(&first_class)
+        .join("points.xyz");
     std::fs::write(&model, "1 2 three\n").unwrap();
     let dir = tempfile::tempdir().unwrap();
     let report = build_dataset(&ycb_config(root.path(), dir.path()), &|| {}).unwrap();
@@ -441,7 +485,10 @@ fn bad_frames_are_skipped_and_counted_or_fatal_with_strict() {
     let err = build_dataset_with(&ycb_config(root.path(), dir.path()), &strict, &|| {})
         .unwrap_err()
         .to_string();
-    assert!(err.contains(&first_class) && err.contains("points.xyz"), "{err}");
+    assert!(
+        err.contains(&first_class) && err.contains("points.xyz"),
+        "{err}"
+    );
 }
 
 /// Copies every file of `from` into `to` (directories created as needed).
@@ -458,9 +505,11 @@ fn pieces_of_a_split_build_merge_into_the_one_shot_dataset() {
     use dataset::build::{BuildOptions, Piece, build_dataset_with};
     use dataset::merge::merge_pieces;
 
-    let small = |out: &Path| BuildConfig {
-        scenes: 4,
-        ..config(out, 2)
+    let small = |out: &Path| {
+        let mut c = config(out, 2);
+        c.scenes = 4;
+        c.scene.camera = quarter_camera();
+        c
     };
     let whole = tempfile::tempdir().unwrap();
     build_dataset(&small(whole.path()), &|| {}).unwrap();
