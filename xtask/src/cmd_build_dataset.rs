@@ -201,7 +201,8 @@ fn print_skips(skipped: &[SkipRecord], rejected: &RejectedCounts) {
     }
     if rejected.total() > 0 {
         eprintln!(
-            "rejected {} objects with usable input (too few points {}, no model {}); not errors",
+            "rejected {} objects by the pair thresholds (too few points {}, no model {}); \
+             not errors, counted in the manifest's \"rejected\"",
             rejected.total(),
             rejected.too_few_points,
             rejected.no_model

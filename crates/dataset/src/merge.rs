@@ -268,10 +268,12 @@ fn check_pieces(found: Vec<FoundPiece>) -> Result<Vec<FoundPiece>> {
         .map(|(i, _)| piece_manifest_name(i, count))
         .collect();
     if !missing.is_empty() {
-        return Err(DatasetError::MissingField {
-            path: reference_path,
-            field: format!("pieces of the same build: {}", missing.join(", ")),
-        });
+        return Err(DatasetError::bad_field(
+            &reference_path,
+            "piece.count",
+            format!("all {count} pieces of the build"),
+            format!("{} missing: {}", missing.len(), missing.join(", ")),
+        ));
     }
     Ok(by_index.into_iter().flatten().collect())
 }
