@@ -21,10 +21,13 @@
 pub mod bop;
 pub mod build;
 pub mod error;
+pub mod manifest;
+pub mod merge;
 pub mod pairs;
 pub mod preview;
 pub mod reader;
 pub mod shards;
+pub mod skips;
 pub mod synthetic;
 pub mod ycb;
 
