@@ -26,7 +26,7 @@ fn dataset(c: &mut Criterion) {
     let mut library = ModelLibrary::new();
     for o in &scene.objects {
         library
-            .insert_mesh(o.class_index, o.family.name(), &o.mesh, 2048, 1)
+            .insert_mesh(o.class_index, &o.name, &o.mesh, 2048, 1)
             .unwrap();
     }
     let pairs = extract_pairs(

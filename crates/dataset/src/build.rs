@@ -305,7 +305,7 @@ fn procedural_cuts(config: &BuildConfig, s: usize, name: &str) -> Result<Vec<Cut
     for o in &scene.objects {
         library.insert_mesh(
             o.class_index,
-            o.family.name(),
+            &o.name,
             &o.mesh,
             config.pair.points,
             o.shape_seed,

@@ -203,7 +203,7 @@ fn scene_frames_round_trip_and_give_aligned_pairs() {
     let mut library = ModelLibrary::new();
     for o in &scene.objects {
         library
-            .insert_mesh(o.class_index, o.family.name(), &o.mesh, 2048, 1)
+            .insert_mesh(o.class_index, &o.name, &o.mesh, 2048, 1)
             .unwrap();
     }
     let mut pairs = 0;

@@ -1,14 +1,21 @@
-//! Procedural table-top scenes and camera trajectories, written as YCB-Video
+//! Synthetic table-top scenes and camera trajectories, written as YCB-Video
 //! frames so synthetic and real data go through the same reader.
 //!
 //! World frame: metres, z up, the table top is the plane z = 0 centred on the
-//! origin. Objects are [`ProceduralObject`]s resting on the table (their frame
-//! has the base at z = 0), each family at most once per scene so the label
-//! value (family index + 1) identifies the instance, as YCB-Video's class
-//! labels do. Placement is seeded rejection sampling of non-overlapping
-//! bounding circles; objects stand upright with a random yaw. There is no
-//! physics yet: objects never lean on or stack over each other (settling with
-//! a rigid-body engine is a later step).
+//! origin. A scene draws 3–6 objects ([`SceneConfig::objects`]) from an
+//! [`ObjectCatalog`] (the procedural families, or mesh models such as YCB's),
+//! each entry at most once so the label value (the entry's class index)
+//! identifies the instance, as YCB-Video's class labels do.
+//!
+//! Placement is physical: each object is released from a seeded random pose
+//! (uniform random orientation; its bounding sphere's centre uniform over the
+//! table, or with probability [`STACK_PROBABILITY`] over an object released
+//! before it; at a height where its bounding sphere clears the spheres of
+//! earlier objects it overlaps in plan by [`DROP_CLEARANCE_M`]) and rapier
+//! settles all of them together ([`crate::synthetic::physics`]), so objects
+//! lie on their sides, lean on and stack over each other. Objects that fall
+//! off the table are left out of the scene. The settled poses are the
+//! objects' `world_from_object`.
 //!
 //! The camera moves on a circular arc around the table centre at a seeded
 //! radius and height, always looking at the table centre with image up
@@ -16,29 +23,38 @@
 
 use std::f32::consts::TAU;
 use std::path::Path;
+use std::sync::Arc;
 
 use cloud::TriangleMesh;
 use cloud::camera::{PinholeCamera, look_at};
 use cloud::procedural::ProceduralObject;
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use parry3d::shape::SharedShape;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{DatasetError, Result};
+use crate::synthetic::models::{ObjectCatalog, ObjectSource, convex_hull_collider};
+use crate::synthetic::physics::{
+    DropObject, PhysicsConfig, bounding_sphere, settle_on_table, uniform_rotation,
+};
 use crate::synthetic::render::{LabeledMesh, RenderedView, render_labeled};
 use crate::synthetic::sensor::SensorModel;
 use crate::ycb::{FrameMeta, GrayImage, YcbFrame, isometry_to_pose};
 
-/// Gap kept between the bounding circles of neighbouring objects, metres.
-pub const PLACEMENT_GAP_M: f32 = 0.01;
-/// Placement attempts per object before the scene keeps fewer objects.
-pub const PLACEMENT_ATTEMPTS: usize = 500;
+/// Chance that an object is released over an earlier one rather than
+/// anywhere over the table.
+pub const STACK_PROBABILITY: f32 = 0.35;
+/// Vertical gap between the bounding spheres of objects released one above
+/// the other, metres.
+pub const DROP_CLEARANCE_M: f32 = 0.01;
 
 /// Parameters of scene generation; [`Default`] gives the documented values.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SceneConfig {
-    /// Objects per scene, drawn uniformly in this range (at most 8 families).
+    /// Objects per scene, drawn uniformly in this range (at most as many as
+    /// the catalogue has; fewer remain if some fall off the table).
     pub objects: (usize, usize),
     /// Table top extent along x and y, metres.
     pub table_size_m: (f32, f32),
@@ -53,6 +69,8 @@ pub struct SceneConfig {
     /// Azimuth swept by the trajectory, radians.
     pub sweep_rad: f32,
     pub camera: PinholeCamera,
+    /// Rigid-body settling of the dropped objects.
+    pub physics: PhysicsConfig,
 }
 
 impl Default for SceneConfig {
@@ -66,6 +84,7 @@ impl Default for SceneConfig {
             camera_height_m: (0.35, 0.6),
             sweep_rad: 1.5,
             camera: PinholeCamera::ycb_video(),
+            physics: PhysicsConfig::default(),
         }
     }
 }
@@ -73,13 +92,21 @@ impl Default for SceneConfig {
 /// One object of a scene.
 #[derive(Debug, Clone)]
 pub struct SceneObject {
-    pub family: ProceduralObject,
-    /// Seed of the object's shape parameters.
+    /// The catalogue entry's name (procedural family or model directory).
+    pub name: String,
+    /// The procedural family, `None` for a mesh model.
+    pub family: Option<ProceduralObject>,
+    /// Seed of a procedural object's shape parameters (0 for mesh models,
+    /// whose shape is fixed).
     pub shape_seed: u64,
-    /// Label value and meta `cls_indexes` entry: family index + 1.
+    /// Label value and meta `cls_indexes` entry: the catalogue's class index.
     pub class_index: u32,
+    /// The settled pose.
     pub world_from_object: Isometry3<f32>,
-    pub mesh: TriangleMesh,
+    /// Render mesh, object frame (shared with the catalogue for mesh models).
+    pub mesh: Arc<TriangleMesh>,
+    /// Collision shape used for settling, object frame.
+    pub collider: SharedShape,
 }
 
 /// A generated scene: table, objects and camera trajectory.
@@ -90,6 +117,10 @@ pub struct Scene {
     /// `world_from_camera` of each frame.
     pub trajectory: Vec<Isometry3<f32>>,
     pub camera: PinholeCamera,
+    /// Steps the settling simulation ran, and whether it ended at rest (the
+    /// alternative being the step cap).
+    pub settle_steps: u32,
+    pub at_rest: bool,
 }
 
 /// The class index procedural family `family` gets (its index in
@@ -133,15 +164,27 @@ fn uniform(rng: &mut ChaCha8Rng, (lo, hi): (f32, f32)) -> f32 {
     lo + (hi - lo) * rng.random::<f32>()
 }
 
-/// Generates scene `seed`: the same seed and config give the same scene.
+/// Generates procedural scene `seed` (objects from
+/// [`ObjectCatalog::procedural`]): the same seed and config give the same
+/// scene.
 pub fn generate_scene(config: &SceneConfig, seed: u64) -> Result<Scene> {
+    generate_scene_from(&ObjectCatalog::procedural(), config, seed)
+}
+
+/// Generates scene `seed` with objects from `catalog`: the same catalogue,
+/// seed and config give the same scene, bit for bit.
+pub fn generate_scene_from(
+    catalog: &ObjectCatalog,
+    config: &SceneConfig,
+    seed: u64,
+) -> Result<Scene> {
     let (lo, hi) = config.objects;
-    if lo == 0 || lo > hi || hi > ProceduralObject::ALL.len() {
+    if lo == 0 || lo > hi || lo > catalog.len() {
         return Err(DatasetError::invalid(
             "objects",
             format!(
-                "({lo}, {hi}) is not a range within 1..={}",
-                ProceduralObject::ALL.len()
+                "({lo}, {hi}) is not a range starting within 1..={} (catalogue size)",
+                catalog.len()
             ),
         ));
     }
@@ -162,60 +205,78 @@ pub fn generate_scene(config: &SceneConfig, seed: u64) -> Result<Scene> {
     }
     config.camera.validate()?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let count = rng.random_range(lo..=hi);
-    let mut families = ProceduralObject::ALL.to_vec();
-    families.shuffle(&mut rng);
+    let count = rng.random_range(lo..=hi).min(catalog.len());
+    let mut entries: Vec<_> = catalog.entries().iter().collect();
+    entries.shuffle(&mut rng);
     let (half_x, half_y) = (config.table_size_m.0 / 2.0, config.table_size_m.1 / 2.0);
 
-    let mut objects: Vec<(SceneObject, f32)> = Vec::new();
-    for &family in families.iter().take(count) {
+    let mut objects = Vec::with_capacity(count);
+    let mut drops = Vec::with_capacity(count);
+    // Released bounding spheres: centre (world) and radius.
+    let mut spheres: Vec<(Vector3<f32>, f32)> = Vec::with_capacity(count);
+    for entry in entries.into_iter().take(count) {
         let shape_seed: u64 = rng.random();
-        let mesh = family.generate(shape_seed);
-        let radius = mesh
-            .vertices()
-            .iter()
-            .map(|p| p.x.hypot(p.y))
-            .fold(0.0f32, f32::max);
-        let yaw = TAU * rng.random::<f32>();
-        let mut placed = None;
-        for _ in 0..PLACEMENT_ATTEMPTS {
-            let (mx, my) = (half_x - radius, half_y - radius);
-            if mx <= 0.0 || my <= 0.0 {
-                break;
+        let (family, shape_seed, mesh, collider) = match &entry.source {
+            ObjectSource::Procedural(f) => {
+                let mesh = f.generate(shape_seed);
+                let collider = convex_hull_collider(&mesh, Path::new(f.name()))?;
+                (Some(*f), shape_seed, Arc::new(mesh), collider)
             }
-            let x = uniform(&mut rng, (-mx, mx));
-            let y = uniform(&mut rng, (-my, my));
-            let free = objects.iter().all(|(o, r)| {
-                let t = o.world_from_object.translation.vector;
-                (t.x - x).hypot(t.y - y) > r + radius + PLACEMENT_GAP_M
-            });
-            if free {
-                placed = Some((x, y));
-                break;
+            ObjectSource::Mesh(m) => (None, 0, m.mesh.clone(), m.collider.clone()),
+        };
+        // Every draw happens whatever the branch, so the stream stays aligned.
+        let rotation = uniform_rotation([rng.random(), rng.random(), rng.random()]);
+        let (u, v): (f32, f32) = (rng.random(), rng.random());
+        let stack: f32 = rng.random();
+        let over: usize = rng.random_range(0..spheres.len().max(1));
+        let (ox, oy): (f32, f32) = (rng.random(), rng.random());
+        let (centre, radius) = bounding_sphere(&collider);
+        let (mx, my) = ((half_x - radius).max(0.0), (half_y - radius).max(0.0));
+        let mut at = Vector3::new(mx * (2.0 * u - 1.0), my * (2.0 * v - 1.0), 0.0);
+        if let Some((below, r_below)) = spheres.get(over).filter(|_| stack < STACK_PROBABILITY) {
+            let reach = 0.5 * r_below;
+            at.x = (below.x + reach * (2.0 * ox - 1.0)).clamp(-mx, mx);
+            at.y = (below.y + reach * (2.0 * oy - 1.0)).clamp(-my, my);
+        }
+        at.z = radius + DROP_CLEARANCE_M;
+        for (c, r) in &spheres {
+            if (c.xy() - at.xy()).norm() < r + radius {
+                at.z = at.z.max(c.z + r + radius + DROP_CLEARANCE_M);
             }
         }
-        let Some((x, y)) = placed else {
-            continue;
-        };
-        let world_from_object = Isometry3::from_parts(
-            Translation3::new(x, y, 0.0),
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
-        );
-        objects.push((
-            SceneObject {
-                family,
-                shape_seed,
-                class_index: procedural_class_index(family),
-                world_from_object,
-                mesh,
-            },
-            radius,
-        ));
+        spheres.push((at, radius));
+        let world_from_object =
+            Isometry3::from_parts(Translation3::from(at - rotation * centre), rotation);
+        drops.push(DropObject {
+            collider: collider.clone(),
+            world_from_object,
+        });
+        objects.push(SceneObject {
+            name: entry.name.clone(),
+            family,
+            shape_seed,
+            class_index: entry.class_index,
+            world_from_object,
+            mesh,
+            collider,
+        });
     }
+    let settled = settle_on_table(config.table_size_m, &drops, &config.physics)?;
+    let (settle_steps, at_rest) = (settled.steps, settled.at_rest);
+    let objects: Vec<SceneObject> = objects
+        .into_iter()
+        .zip(settled.poses)
+        .filter_map(|(o, pose)| {
+            pose.map(|world_from_object| SceneObject {
+                world_from_object,
+                ..o
+            })
+        })
+        .collect();
     if objects.is_empty() {
         return Err(DatasetError::invalid(
             "table_size_m",
-            "no object fits on the table",
+            "every object fell off the table",
         ));
     }
 
@@ -242,9 +303,11 @@ pub fn generate_scene(config: &SceneConfig, seed: u64) -> Result<Scene> {
             config.table_size_m.1,
             config.table_thickness_m,
         )?,
-        objects: objects.into_iter().map(|(o, _)| o).collect(),
+        objects,
         trajectory,
         camera: config.camera,
+        settle_steps,
+        at_rest,
     })
 }
 

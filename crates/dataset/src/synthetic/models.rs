@@ -1,0 +1,377 @@
+//! The catalogue of objects a synthetic scene draws from: the procedural
+//! families ([`ObjectCatalog::procedural`]) or mesh models read from a
+//! directory ([`ObjectCatalog::load_dir`]).
+//!
+//! A models directory holds one subdirectory per object, named after it
+//! (e.g. YCB's `002_master_chef_can/`). Its render mesh is
+//! `textured.obj` when present, else the first `*.obj`, `*.ply` or `*.stl`
+//! in name order (read by [`cloud::io::read_triangle_mesh`]; metres, any
+//! origin: YCB's Google 16k scans have theirs near the base, not at the
+//! centre). Its collision shape for settling is the convex decomposition in
+//! `textured_vhacd.stl` when present (one convex hull per connected
+//! component of that mesh, as V-HACD writes its pieces), else the convex
+//! hull of the render mesh. Rapier computes mass and centre of mass from that
+//! shape, so the object's own frame may be anywhere.
+//!
+//! Class index = 1 + the subdirectory's position among all subdirectories of
+//! the models directory sorted by name (YCB-Video's `classes.txt` is in name
+//! order too, so for a directory holding all 21 YCB-Video objects the indices
+//! agree with YCB-Video's). Indices are assigned before any subdirectory is
+//! skipped or filtered out, so they stay the same for every subset.
+//! Procedural family `f` has index `1 + position in ProceduralObject::ALL`.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use cloud::TriangleMesh;
+use cloud::parry_interop::point_to_parry;
+use cloud::procedural::ProceduralObject;
+use parry3d::math::{Pose, Vector};
+use parry3d::shape::SharedShape;
+
+use crate::error::{DatasetError, Result};
+use crate::pairs::{ModelLibrary, sample_seed};
+
+/// Render mesh file preferred in an object directory.
+pub const PREFERRED_MESH: &str = "textured.obj";
+/// Convex decomposition used for collision when present.
+pub const COLLISION_MESH: &str = "textured_vhacd.stl";
+
+/// A mesh model: render mesh and collision shape, both in the object frame.
+#[derive(Debug, Clone)]
+pub struct MeshModel {
+    /// The render mesh's file.
+    pub mesh_path: PathBuf,
+    pub mesh: Arc<TriangleMesh>,
+    /// Convex hull(s) for rigid-body settling.
+    pub collider: SharedShape,
+}
+
+/// Where a catalogue entry's geometry comes from.
+#[derive(Debug, Clone)]
+pub enum ObjectSource {
+    /// A procedural family; each scene draws a new shape seed.
+    Procedural(ProceduralObject),
+    /// A fixed mesh model.
+    Mesh(Arc<MeshModel>),
+}
+
+/// One object that scenes may contain.
+#[derive(Debug, Clone)]
+pub struct CatalogEntry {
+    pub name: String,
+    /// Label value and meta `cls_indexes` entry (≥ 1, at most 255).
+    pub class_index: u32,
+    pub source: ObjectSource,
+}
+
+/// The objects scenes draw from, each at most once per scene.
+#[derive(Debug, Clone)]
+pub struct ObjectCatalog {
+    entries: Vec<CatalogEntry>,
+}
+
+/// The collision shape of `mesh`: its convex hull.
+pub fn convex_hull_collider(mesh: &TriangleMesh, path: &Path) -> Result<SharedShape> {
+    let points: Vec<_> = mesh.vertices().iter().map(point_to_parry).collect();
+    clean_convex_hull(&points).ok_or_else(|| {
+        DatasetError::bad_field(
+            path,
+            "vertices",
+            "a mesh with volume (its convex hull is used for collision)",
+            format!("{} vertices with a degenerate hull", points.len()),
+        )
+    })
+}
+
+/// Normals closer than this (1 − cos) count as one plane, as parry merges
+/// coplanar hull triangles into one polygonal face.
+const COPLANAR_EPS: f32 = 3.4e-4;
+
+/// The convex hull of `points` without the hull vertices that lie inside a
+/// flat face (e.g. the centre of a lathed object's base disc). parry merges
+/// the triangles around such a vertex into one polygon that then has a
+/// vertex in its interior, and contacts on that face make rapier's solver
+/// jitter for ever instead of resting.
+fn clean_convex_hull(points: &[Vector]) -> Option<SharedShape> {
+    let (vertices, triangles) = parry3d::transformation::try_convex_hull(points).ok()?;
+    let normals: Vec<Option<Vector>> = triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| vertices[i as usize]);
+            (b - a).cross(c - a).try_normalize()
+        })
+        .collect();
+    let mut first: Vec<Option<Vector>> = vec![None; vertices.len()];
+    let mut flat = vec![true; vertices.len()];
+    for (t, n) in triangles.iter().zip(&normals) {
+        for &i in t {
+            let i = i as usize;
+            match (n, first[i]) {
+                (None, _) => flat[i] = false,
+                (Some(n), None) => first[i] = Some(*n),
+                (Some(n), Some(f)) => {
+                    if n.dot(f) < 1.0 - COPLANAR_EPS {
+                        flat[i] = false;
+                    }
+                }
+            }
+        }
+    }
+    let kept: Vec<Vector> = vertices
+        .iter()
+        .zip(&flat)
+        .zip(&first)
+        .filter(|((_, f), n)| !**f || n.is_none())
+        .map(|((v, _), _)| *v)
+        .collect();
+    SharedShape::convex_hull(&kept)
+}
+
+/// One convex hull per connected component of `mesh` (vertices shared by
+/// index; the STL reader merges identical vertices), as a compound.
+fn decomposition_collider(mesh: &TriangleMesh, path: &Path) -> Result<SharedShape> {
+    let n = mesh.vertices().len();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for t in mesh.triangles() {
+        let a = root(&mut parent, t[0] as usize);
+        for &v in &t[1..] {
+            let b = root(&mut parent, v as usize);
+            parent[b] = a;
+        }
+    }
+    let mut groups: std::collections::BTreeMap<usize, Vec<_>> = Default::default();
+    for (i, p) in mesh.vertices().iter().enumerate() {
+        let r = root(&mut parent, i);
+        groups.entry(r).or_default().push(point_to_parry(p));
+    }
+    let mut parts: Vec<(Pose, SharedShape)> = groups
+        .values()
+        .filter_map(|pts| clean_convex_hull(pts))
+        .map(|s| (Pose::IDENTITY, s))
+        .collect();
+    if parts.len() > 1 {
+        return Ok(SharedShape::compound(parts));
+    }
+    parts.pop().map(|(_, s)| s).ok_or_else(|| {
+        DatasetError::bad_field(
+            path,
+            "convex pieces",
+            "at least one piece with volume",
+            "none",
+        )
+    })
+}
+
+fn is_mesh_file(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "obj" | "ply" | "stl"))
+}
+
+fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut paths = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(|e| DatasetError::io(dir, e))? {
+        paths.push(entry.map_err(|e| DatasetError::io(dir, e))?.path());
+    }
+    paths.sort();
+    Ok(paths)
+}
+
+impl MeshModel {
+    /// Loads the object in `object_dir` (see the module doc for which files).
+    /// Errors name the file that is missing, unreadable or degenerate.
+    pub fn load(object_dir: &Path) -> Result<MeshModel> {
+        let preferred = object_dir.join(PREFERRED_MESH);
+        let mesh_path = if preferred.is_file() {
+            preferred
+        } else {
+            sorted_entries(object_dir)?
+                .into_iter()
+                .filter(|p| p.is_file() && is_mesh_file(p))
+                .find(|p| p.file_name().and_then(|n| n.to_str()) != Some(COLLISION_MESH))
+                .ok_or_else(|| DatasetError::MissingField {
+                    path: object_dir.to_path_buf(),
+                    field: format!("{PREFERRED_MESH} or a *.obj/*.ply/*.stl mesh"),
+                })?
+        };
+        let mesh = cloud::io::read_triangle_mesh(&mesh_path)?;
+        if mesh.triangles().is_empty() {
+            return Err(DatasetError::bad_field(
+                &mesh_path,
+                "faces",
+                "at least one triangle",
+                "none",
+            ));
+        }
+        let collision_path = object_dir.join(COLLISION_MESH);
+        let collider = if collision_path.is_file() {
+            let pieces = cloud::io::read_triangle_mesh(&collision_path)?;
+            decomposition_collider(&pieces, &collision_path)?
+        } else {
+            convex_hull_collider(&mesh, &mesh_path)?
+        };
+        Ok(MeshModel {
+            mesh_path,
+            mesh: Arc::new(mesh),
+            collider,
+        })
+    }
+}
+
+impl ObjectCatalog {
+    /// The eight procedural families.
+    pub fn procedural() -> Self {
+        ObjectCatalog {
+            entries: ProceduralObject::ALL
+                .iter()
+                .enumerate()
+                .map(|(i, &f)| CatalogEntry {
+                    name: f.name().to_string(),
+                    class_index: i as u32 + 1,
+                    source: ObjectSource::Procedural(f),
+                })
+                .collect(),
+        }
+    }
+
+    /// Loads every object subdirectory of `dir`; the first mesh that fails
+    /// to load is the error (it names the file).
+    pub fn load_dir(dir: &Path) -> Result<Self> {
+        let (catalog, failures) = Self::load_dir_with(dir, true)?;
+        match failures.into_iter().next() {
+            Some(e) => Err(e),
+            None => Ok(catalog),
+        }
+    }
+
+    /// Loads the object subdirectories of `dir` that load, and returns the
+    /// errors of those that do not (for a caller that skips and reports
+    /// them). Errors when `dir` cannot be read or no object loads.
+    pub fn load_dir_skipping_failures(dir: &Path) -> Result<(Self, Vec<DatasetError>)> {
+        let (catalog, failures) = Self::load_dir_with(dir, false)?;
+        if catalog.entries.is_empty() {
+            return Err(failures
+                .into_iter()
+                .next()
+                .unwrap_or_else(|| no_objects(dir)));
+        }
+        Ok((catalog, failures))
+    }
+
+    fn load_dir_with(dir: &Path, stop_at_failure: bool) -> Result<(Self, Vec<DatasetError>)> {
+        let subdirs: Vec<PathBuf> = sorted_entries(dir)?
+            .into_iter()
+            .filter(|p| p.is_dir())
+            .collect();
+        if subdirs.len() > u8::MAX as usize {
+            return Err(DatasetError::bad_field(
+                dir,
+                "object directories",
+                "at most 255 (labels are 8-bit)",
+                subdirs.len().to_string(),
+            ));
+        }
+        let mut entries = Vec::new();
+        let mut failures = Vec::new();
+        for (i, sub) in subdirs.iter().enumerate() {
+            let name = sub
+                .file_name()
+                .and_then(|n| n.to_str())
+                .ok_or_else(|| {
+                    DatasetError::bad_field(sub, "directory name", "UTF-8", "other bytes")
+                })?
+                .to_string();
+            match MeshModel::load(sub) {
+                Ok(model) => entries.push(CatalogEntry {
+                    name,
+                    class_index: i as u32 + 1,
+                    source: ObjectSource::Mesh(Arc::new(model)),
+                }),
+                Err(e) => {
+                    failures.push(e);
+                    if stop_at_failure {
+                        break;
+                    }
+                }
+            }
+        }
+        if entries.is_empty() && failures.is_empty() {
+            return Err(no_objects(dir));
+        }
+        Ok((ObjectCatalog { entries }, failures))
+    }
+
+    /// The entries named in `names` (in catalogue order); an unknown name is
+    /// an error listing the known ones.
+    pub fn select(&self, names: &[String]) -> Result<Self> {
+        for n in names {
+            if !self.entries.iter().any(|e| &e.name == n) {
+                let known: Vec<&str> = self.entries.iter().map(|e| e.name.as_str()).collect();
+                return Err(DatasetError::invalid(
+                    "objects",
+                    format!("{n:?} is not one of {}", known.join(", ")),
+                ));
+            }
+        }
+        Ok(ObjectCatalog {
+            entries: self
+                .entries
+                .iter()
+                .filter(|e| names.contains(&e.name))
+                .cloned()
+                .collect(),
+        })
+    }
+
+    pub fn entries(&self) -> &[CatalogEntry] {
+        &self.entries
+    }
+
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// Ground truth of every mesh entry, computed once for all scenes
+    /// ([`ModelLibrary::insert_mesh`] with a seed derived from `seed` and the
+    /// class index). Procedural entries are absent: their shape changes per
+    /// scene.
+    pub fn model_library(&self, points: usize, seed: u64) -> Result<ModelLibrary> {
+        let mut library = ModelLibrary::new();
+        for e in &self.entries {
+            if let ObjectSource::Mesh(model) = &e.source {
+                library.insert_mesh(
+                    e.class_index,
+                    &e.name,
+                    &model.mesh,
+                    points,
+                    model_seed(seed, e.class_index),
+                )?;
+            }
+        }
+        Ok(library)
+    }
+}
+
+/// Seed of mesh model `class_index`'s ground-truth surface sampling.
+pub fn model_seed(seed: u64, class_index: u32) -> u64 {
+    sample_seed(seed, "model", 0, class_index)
+}
+
+fn no_objects(dir: &Path) -> DatasetError {
+    DatasetError::MissingField {
+        path: dir.to_path_buf(),
+        field: "object subdirectories with a mesh".into(),
+    }
+}
