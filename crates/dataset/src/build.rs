@@ -39,7 +39,9 @@ use crate::pairs::{
 };
 use crate::shards::write_cloud_batch_npy;
 use crate::synthetic::scene::frame_seed;
-use crate::synthetic::{LabeledMesh, SceneConfig, SensorModel, generate_scene, render_labeled};
+use crate::synthetic::{
+    LabeledMesh, ObjectCatalog, SceneConfig, SensorModel, generate_scene_from, render_labeled,
+};
 use crate::ycb::YcbFrame;
 
 /// Share of scenes in the training split.
@@ -53,6 +55,9 @@ pub enum Source {
     /// A YCB-Video directory: scenes `root/data/NNNN/` (the first `scenes` in
     /// name order) and models `root/models/<class name>/points.xyz`.
     YcbVideo { root: PathBuf },
+    /// Scenes of mesh models, one subdirectory of `dir` per object
+    /// ([`ObjectCatalog::load_dir`]), rendered like [`Source::Procedural`].
+    Models { dir: PathBuf },
 }
 
 /// What to build.
@@ -165,8 +170,16 @@ pub fn build_dataset(config: &BuildConfig, on_shard: &(dyn Fn() + Sync)) -> Resu
     }
     let shards_dir = config.out.join("shards");
     std::fs::create_dir_all(&shards_dir).map_err(|e| DatasetError::io(&shards_dir, e))?;
+    let catalog = match &config.source {
+        Source::Models { dir } => ObjectCatalog::load_dir(dir)?,
+        _ => ObjectCatalog::procedural(),
+    };
     let (names, library) = match &config.source {
         Source::Procedural => ((0..config.scenes).map(scene_name).collect(), None),
+        Source::Models { .. } => {
+            let library = catalog.model_library(config.pair.points, config.seed)?;
+            ((0..config.scenes).map(scene_name).collect(), Some(library))
+        }
         Source::YcbVideo { root } => {
             let names = list_scenes(&root.join("data"), config.scenes)?;
             let library = ModelLibrary::load_ycb_video(&root.join("models"), config.pair.points)?;
@@ -189,6 +202,7 @@ pub fn build_dataset(config: &BuildConfig, on_shard: &(dyn Fn() + Sync)) -> Resu
                     split[s],
                     &shards_dir,
                     library.as_ref(),
+                    &catalog,
                 );
                 on_shard();
                 r
@@ -219,11 +233,12 @@ pub fn build_dataset(config: &BuildConfig, on_shard: &(dyn Fn() + Sync)) -> Resu
         source: match config.source {
             Source::Procedural => "procedural",
             Source::YcbVideo { .. } => "ycb_video",
+            Source::Models { .. } => "models",
         },
         seed: config.seed,
         scenes: config.scenes,
         frames_per_scene: match config.source {
-            Source::Procedural => Some(config.scene.frames),
+            Source::Procedural | Source::Models { .. } => Some(config.scene.frames),
             Source::YcbVideo { .. } => None,
         },
         every: config.every,
@@ -298,11 +313,19 @@ type Cut = (PairSample, u32, Option<f64>);
 
 /// Pairs of procedural scene `s`: frames rendered, written under
 /// `out/frames/data/<name>` and read back through the YCB-Video reader.
-fn procedural_cuts(config: &BuildConfig, s: usize, name: &str) -> Result<Vec<Cut>> {
+/// Mesh models' ground truth comes from `models` (computed once per build);
+/// procedural objects' from their per-scene shapes.
+fn procedural_cuts(
+    config: &BuildConfig,
+    s: usize,
+    name: &str,
+    catalog: &ObjectCatalog,
+    models: Option<&ModelLibrary>,
+) -> Result<Vec<Cut>> {
     let scene_seed = sample_seed(config.seed, "scene", s as u32, 0);
-    let scene = generate_scene(&config.scene, scene_seed)?;
-    let mut library = ModelLibrary::new();
-    for o in &scene.objects {
+    let scene = generate_scene_from(catalog, &config.scene, scene_seed)?;
+    let mut library = models.cloned().unwrap_or_default();
+    for o in scene.objects.iter().filter(|o| o.family.is_some()) {
         library.insert_mesh(
             o.class_index,
             &o.name,
@@ -392,6 +415,7 @@ fn build_scene(
     split: &str,
     shards_dir: &Path,
     library: Option<&ModelLibrary>,
+    catalog: &ObjectCatalog,
 ) -> Result<(ShardRecord, bool)> {
     let record_path = shards_dir.join(format!("{name}.json"));
     if record_path.exists() {
@@ -408,7 +432,7 @@ fn build_scene(
     }
     let cuts = match (&config.source, library) {
         (Source::YcbVideo { root }, Some(library)) => ycb_video_cuts(config, root, name, library)?,
-        _ => procedural_cuts(config, s, name)?,
+        _ => procedural_cuts(config, s, name, catalog, library)?,
     };
     let mut samples = Vec::new();
     let mut partials = Vec::new();

@@ -9,7 +9,10 @@ use std::path::Path;
 use cloud::TriangleMesh;
 use dataset::synthetic::models::convex_hull_collider;
 use dataset::synthetic::physics::{DropObject, PhysicsConfig, settle_on_table};
-use dataset::synthetic::{ObjectCatalog, Scene, SceneConfig, generate_scene, generate_scene_from};
+use dataset::synthetic::{
+    ObjectCatalog, ObjectSource, Scene, SceneConfig, SensorModel, generate_scene,
+    generate_scene_from,
+};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 /// Axis-aligned box `[-a, a]³` shifted by `offset` (so its frame is not at
@@ -158,4 +161,171 @@ fn procedural_scenes_settle_supported_and_at_rest() {
             .count();
     }
     assert!(lying > 0, "every object stands upright: no physics?");
+}
+
+fn pose_bits(scene: &Scene) -> Vec<u32> {
+    scene
+        .objects
+        .iter()
+        .flat_map(|o| {
+            o.world_from_object
+                .to_homogeneous()
+                .iter()
+                .map(|x| x.to_bits())
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+#[test]
+fn the_same_seed_gives_the_same_scene_bit_for_bit() {
+    let config = SceneConfig {
+        frames: 1,
+        ..SceneConfig::default()
+    };
+    let a = generate_scene(&config, 7).unwrap();
+    let b = generate_scene(&config, 7).unwrap();
+    assert_eq!(pose_bits(&a), pose_bits(&b));
+    let sensor = SensorModel::default();
+    assert_eq!(
+        a.frame(0, &sensor, 1).unwrap(),
+        b.frame(0, &sensor, 1).unwrap()
+    );
+    let c = generate_scene(&config, 8).unwrap();
+    assert_ne!(pose_bits(&a), pose_bits(&c));
+}
+
+/// A models directory: a cube OBJ (not named textured.obj), a slab PLY and
+/// an ignored text file; optionally a broken OBJ.
+fn models_dir(broken: bool) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    std::fs::create_dir(root.join("a_cube")).unwrap();
+    cloud::io::write_triangle_mesh(
+        &root.join("a_cube/cube.obj"),
+        &cube(0.04, Vector3::new(0.0, 0.0, 0.04)),
+    )
+    .unwrap();
+    std::fs::write(root.join("a_cube/notes.txt"), "not a mesh").unwrap();
+    std::fs::create_dir(root.join("b_slab")).unwrap();
+    let mut slab = cube(0.05, Vector3::zeros());
+    let (v, t) = slab.clone().into_parts();
+    slab = TriangleMesh::new(
+        v.iter()
+            .map(|p| Point3::new(p.x * 1.2, p.y * 0.6, p.z * 0.3))
+            .collect(),
+        t,
+    )
+    .unwrap();
+    cloud::io::write_triangle_mesh(&root.join("b_slab/slab.ply"), &slab).unwrap();
+    if broken {
+        std::fs::create_dir(root.join("c_broken")).unwrap();
+        std::fs::write(root.join("c_broken/textured.obj"), "v 1 2\nf 1 2 9\n").unwrap();
+    }
+    dir
+}
+
+#[test]
+fn a_broken_mesh_is_an_error_naming_its_file() {
+    let dir = models_dir(true);
+    let err = ObjectCatalog::load_dir(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("c_broken/textured.obj"), "{err}");
+    let (catalog, failures) = ObjectCatalog::load_dir_skipping_failures(dir.path()).unwrap();
+    assert_eq!(catalog.len(), 2);
+    assert_eq!(failures.len(), 1);
+    assert!(failures[0].to_string().contains("c_broken/textured.obj"));
+    // A directory without any mesh.
+    let empty = tempfile::tempdir().unwrap();
+    std::fs::create_dir(empty.path().join("x")).unwrap();
+    let err = ObjectCatalog::load_dir(empty.path())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("x"), "{err}");
+}
+
+#[test]
+fn a_models_directory_gives_labelled_settled_scenes_and_ground_truth() {
+    let dir = models_dir(false);
+    let catalog = ObjectCatalog::load_dir(dir.path()).unwrap();
+    let names: Vec<(&str, u32)> = catalog
+        .entries()
+        .iter()
+        .map(|e| (e.name.as_str(), e.class_index))
+        .collect();
+    assert_eq!(names, [("a_cube", 1), ("b_slab", 2)]);
+    let ObjectSource::Mesh(m) = &catalog.entries()[0].source else {
+        panic!("mesh entry expected")
+    };
+    assert!(m.mesh_path.ends_with("a_cube/cube.obj"));
+    let config = SceneConfig {
+        objects: (2, 2),
+        frames: 1,
+        ..SceneConfig::default()
+    };
+    let scene = generate_scene_from(&catalog, &config, 3).unwrap();
+    assert_eq!(scene.objects.len(), 2);
+    assert!(scene.at_rest);
+    assert_supported(&scene, 3e-3);
+    let again = generate_scene_from(&catalog, &config, 3).unwrap();
+    assert_eq!(pose_bits(&scene), pose_bits(&again));
+    let view = scene.render(0).unwrap();
+    for o in &scene.objects {
+        assert!(
+            view.label_count(o.class_index as u8) > 100,
+            "{} not seen",
+            o.name
+        );
+    }
+    // Ground truth from the same mesh: every point on the cube's surface.
+    let library = catalog.model_library(2048, 5).unwrap();
+    let (name, gt) = library.get(1).unwrap();
+    assert_eq!((name, gt.len()), ("a_cube", 2048));
+    for p in gt {
+        let q = p - Vector3::new(0.0, 0.0, 0.04);
+        let linf = q.x.abs().max(q.y.abs()).max(q.z.abs());
+        assert!((linf - 0.04).abs() < 1e-5, "{p:?} is off the cube surface");
+    }
+    // Selection by name.
+    let only = catalog.select(&["b_slab".to_string()]).unwrap();
+    assert_eq!(only.entries()[0].class_index, 2);
+    assert!(catalog.select(&["nope".to_string()]).is_err());
+}
+
+#[test]
+fn ycb_scans_load_settle_and_render_with_labels() {
+    let Some(ycb) = common::shared_data("ycb") else {
+        return;
+    };
+    let names: Vec<String> = ["004_sugar_box", "005_tomato_soup_can", "006_mustard_bottle"]
+        .map(String::from)
+        .to_vec();
+    // Load only the three directories (the others' indices are unaffected:
+    // indices come from the sorted directory listing).
+    let all = ObjectCatalog::load_dir(&ycb).unwrap();
+    let catalog = all.select(&names).unwrap();
+    assert_eq!(catalog.len(), 3);
+    let config = SceneConfig {
+        objects: (3, 3),
+        frames: 1,
+        ..SceneConfig::default()
+    };
+    let scene = generate_scene_from(&catalog, &config, 1).unwrap();
+    eprintln!(
+        "{} objects kept, {} steps",
+        scene.objects.len(),
+        scene.settle_steps
+    );
+    assert_eq!(scene.objects.len(), 3);
+    for o in &scene.objects {
+        let low = lowest_z(&o.mesh, &o.world_from_object);
+        assert!(low > -5e-3, "{} sinks {low} m into the table", o.name);
+    }
+    let view = scene.render(0).unwrap();
+    for o in &scene.objects {
+        assert!(
+            view.label_count(o.class_index as u8) > 100,
+            "{} not seen",
+            o.name
+        );
+    }
 }

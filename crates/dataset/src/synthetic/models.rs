@@ -89,10 +89,9 @@ pub fn convex_hull_collider(mesh: &TriangleMesh, path: &Path) -> Result<SharedSh
 const COPLANAR_EPS: f32 = 3.4e-4;
 
 /// The convex hull of `points` without the hull vertices that lie inside a
-/// flat face (e.g. the centre of a lathed object's base disc). parry merges
-/// the triangles around such a vertex into one polygon that then has a
-/// vertex in its interior, and contacts on that face make rapier's solver
-/// jitter for ever instead of resting.
+/// flat face (e.g. the centre of a lathed object's base disc): they add
+/// nothing to the shape, and parry would keep them inside the merged
+/// polygonal face. Returns `None` for a degenerate (flat) hull.
 fn clean_convex_hull(points: &[Vector]) -> Option<SharedShape> {
     let (vertices, triangles) = parry3d::transformation::try_convex_hull(points).ok()?;
     let normals: Vec<Option<Vector>> = triangles
