@@ -329,3 +329,44 @@ fn ycb_scans_load_settle_and_render_with_labels() {
         );
     }
 }
+
+#[test]
+fn a_dataset_builds_from_a_models_directory() {
+    use dataset::build::{BuildConfig, Source, build_dataset};
+    use dataset::pairs::{PairConfig, PairFrame};
+    let models = models_dir(false);
+    let out = tempfile::tempdir().unwrap();
+    let config = BuildConfig {
+        out: out.path().to_path_buf(),
+        source: Source::Models {
+            dir: models.path().to_path_buf(),
+        },
+        scenes: 2,
+        every: 1,
+        variants: vec![PairFrame::Canonical],
+        seed: 4,
+        pair: PairConfig::default(),
+        scene: SceneConfig {
+            objects: (2, 2),
+            frames: 1,
+            ..SceneConfig::default()
+        },
+        sensor: SensorModel::default(),
+        jobs: 1,
+    };
+    let report = build_dataset(&config, &|| {}).unwrap();
+    assert!(report.samples >= 2, "{report:?}");
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.path().join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["source"], "models");
+    for s in manifest["samples"].as_array().unwrap() {
+        let (name, class) = (
+            s["object"].as_str().unwrap(),
+            s["class_index"].as_u64().unwrap(),
+        );
+        assert!(
+            (name, class) == ("a_cube", 1) || (name, class) == ("b_slab", 2),
+            "{name} {class}"
+        );
+    }
+}
