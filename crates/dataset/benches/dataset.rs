@@ -1,6 +1,7 @@
 //! Criterion benchmarks of dataset construction on a seeded procedural scene:
-//! the labelled render, the sensor model, and pair extraction of one frame
-//! (both variants), whose time per frame gives pairs per second.
+//! scene generation (rapier settling included), the labelled render, the
+//! sensor model, and pair extraction of one frame (both variants), whose
+//! time per frame gives pairs per second.
 
 use std::hint::black_box;
 
@@ -13,6 +14,12 @@ fn dataset(c: &mut Criterion) {
         frames: 1,
         ..SceneConfig::default()
     };
+    let mut group = c.benchmark_group("scene");
+    group.sample_size(10);
+    group.bench_function("generate_scene_settled", |b| {
+        b.iter(|| generate_scene(&config, black_box(11)).unwrap())
+    });
+    group.finish();
     let scene = generate_scene(&config, 11).unwrap();
     let sensor = SensorModel::default();
     c.bench_function("render_labeled_640x480_scene", |b| {
