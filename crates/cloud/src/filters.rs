@@ -54,11 +54,19 @@ pub fn remove_radius_outlier(
     }
     check_finite_points(cloud.points())?;
     let tree = KdTree::build(cloud.points());
+    let r2 = radius_m * radius_m;
+    // More than `nb_points` points (self included) lie strictly within the
+    // radius iff the (nb_points + 1)-th nearest does: the same rule without
+    // collecting the thousands of neighbours a close depth view has per point.
     let keep: Vec<usize> = cloud
         .points()
         .par_iter()
         .enumerate()
-        .filter(|(_, p)| tree.within_radius_unsorted(p, radius_m).len() > nb_points)
+        .filter(|(_, p)| {
+            tree.knn(p, nb_points + 1)
+                .get(nb_points)
+                .is_some_and(|&(_, d)| d < r2)
+        })
         .map(|(i, _)| i)
         .collect();
     Ok((cloud.select(&keep), keep))
