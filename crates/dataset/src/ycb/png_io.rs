@@ -109,6 +109,10 @@ fn write_gray(path: &Path, width: u32, height: u32, bits: png::BitDepth, raw: &[
         let mut encoder = png::Encoder::new(&mut encoded, width, height);
         encoder.set_color(png::ColorType::Grayscale);
         encoder.set_depth(bits);
+        // fdeflate's PNG-tuned mode: several times faster than the default
+        // level on depth images, for files a little larger; dataset builds
+        // write every rendered frame.
+        encoder.set_compression(png::Compression::Fast);
         let mut writer = encoder.write_header().map_err(|e| png_err(path, e))?;
         writer.write_image_data(raw).map_err(|e| png_err(path, e))?;
         writer.finish().map_err(|e| png_err(path, e))?;
