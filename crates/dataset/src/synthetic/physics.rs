@@ -31,7 +31,9 @@
 //! instantaneous velocity: rapier keeps a body standing on a large polygonal
 //! face (the 48-gon base of a lathed can or bowl) jittering at some 0.5 rad/s
 //! and ±1° for ever, so instantaneous speeds never fall below any useful
-//! threshold, while the pose no longer changes. The scene is at rest after
+//! threshold, while the pose only jitters by that degree and drifts by a
+//! few mm/s (a re-run from settled poses moves a rim vertex by under
+//! 1.5 cm, which the tests check). The scene is at rest after
 //! the first window in which every body on the table moved its centre of
 //! mass by less than `mean linear speed × window` and turned by less than
 //! `mean angular speed × window`, or when rapier has put every body to sleep.
