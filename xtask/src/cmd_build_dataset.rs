@@ -24,8 +24,10 @@ enum FrameArg {
 
 #[derive(Args)]
 #[command(
+    group(clap::ArgGroup::new("source").required(true).multiple(false)),
     after_help = "Example:\n  cargo xtask build-dataset --out data/synth --procedural --scenes 20 --frames 50\n\n\
-Each scene: 3–6 procedural objects on a table, a camera arc of --frames frames rendered\n\
+Each scene: 3–6 objects (procedural, or --models meshes) dropped with rapier onto a table\n\
+until they settle, a camera arc of --frames frames rendered\n\
 with a structured-light sensor model (YCB-Video intrinsics, 640×480); every --every-th\n\
 frame is written in the YCB-Video layout under DIR/frames and cut into 2048-point pairs.\n\
 With --ycb-video ROOT instead, real frames 1, 1+K, ... of ROOT/data/NNNN are cut.\n\
@@ -42,15 +44,16 @@ pub struct BuildDatasetArgs {
     #[arg(long)]
     out: PathBuf,
     /// Source: procedural table-top scenes rendered with the sensor model.
-    #[arg(
-        long,
-        required_unless_present = "ycb_video",
-        conflicts_with = "ycb_video"
-    )]
+    #[arg(long, group = "source")]
     procedural: bool,
+    /// Source: synthetic scenes of the meshes in DIR (one subdirectory per object holding
+    /// `textured.obj` or another OBJ/PLY/STL, metres; `textured_vhacd.stl` if present is the
+    /// collision shape), e.g. ../shared/data/ycb. Class index = 1 + position in name order.
+    #[arg(long, value_name = "DIR", group = "source")]
+    models: Option<PathBuf>,
     /// Source: a YCB-Video root (ROOT/data/NNNN/ frames, ROOT/models/<class>/points.xyz);
     /// the first --scenes scene directories in name order are used.
-    #[arg(long, value_name = "ROOT")]
+    #[arg(long, value_name = "ROOT", group = "source")]
     ycb_video: Option<PathBuf>,
     /// Number of scenes (one shard each).
     #[arg(long)]
@@ -69,6 +72,10 @@ pub struct BuildDatasetArgs {
     /// Scenes built in parallel (the output does not depend on it).
     #[arg(long, default_value_t = std::thread::available_parallelism().map_or(1, |n| n.get()))]
     jobs: usize,
+    /// Only these objects (comma-separated names: procedural families, model subdirectory
+    /// names, or YCB-Video class names).
+    #[arg(long, value_delimiter = ',', value_name = "NAMES")]
+    objects: Vec<String>,
     /// Stop at the first bad input (exit non-zero) instead of skipping it.
     #[arg(long)]
     strict: bool,
@@ -88,9 +95,10 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
     };
     let config = BuildConfig {
         out: args.out.clone(),
-        source: match &args.ycb_video {
-            Some(root) => Source::YcbVideo { root: root.clone() },
-            None => Source::Procedural,
+        source: match (&args.ycb_video, &args.models) {
+            (Some(root), _) => Source::YcbVideo { root: root.clone() },
+            (None, Some(dir)) => Source::Models { dir: dir.clone() },
+            (None, None) => Source::Procedural,
         },
         scenes: args.scenes,
         every: args.every,
@@ -102,6 +110,7 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
             ..SceneConfig::default()
         },
         sensor: SensorModel::default(),
+        objects: args.objects.clone(),
         jobs: args.jobs,
     };
     let piece = match (args.shard_index, args.num_shards) {

@@ -280,3 +280,79 @@ fn bad_frames_are_summarised_or_fatal_with_strict() {
     assert!(stderr.contains("000002-depth.png"), "{stderr}");
     assert!(!dir.path().join("strict/manifest.json").exists());
 }
+
+/// `$TRANSSC_SHARED_DATA/ycb`, or `None` (with a note) outside CI when it is absent.
+fn shared_ycb_models() -> Option<std::path::PathBuf> {
+    let root = std::env::var_os("TRANSSC_SHARED_DATA")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
+        });
+    let dir = root.join("ycb");
+    if dir.is_dir() {
+        Some(dir)
+    } else if std::env::var_os("CI").is_some() {
+        panic!("CI is set but {} does not exist", dir.display());
+    } else {
+        eprintln!("skipping: {} not found", dir.display());
+        None
+    }
+}
+
+#[test]
+fn real_ycb_meshes_build_a_dataset_restricted_with_objects() {
+    let Some(models) = shared_ycb_models() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ds");
+    let chosen = ["004_sugar_box", "005_tomato_soup_can", "006_mustard_bottle"];
+    run_ok(
+        xtask()
+            .args(["build-dataset", "--models"])
+            .arg(&models)
+            .args(["--objects", &chosen.join(",")])
+            .args([
+                "--scenes", "1", "--frames", "5", "--every", "5", "--jobs", "1",
+            ])
+            .args(["--frame", "canonical", "--out"])
+            .arg(&out),
+    );
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["source"], "models");
+    let samples = manifest["samples"].as_array().unwrap();
+    assert!(
+        !samples.is_empty(),
+        "no pair from three settled YCB objects"
+    );
+    for s in samples {
+        let object = s["object"].as_str().unwrap();
+        assert!(chosen.contains(&object), "{object} was not asked for");
+        // Class index = 1 + position among the sorted model directories.
+        let mut names: Vec<String> = std::fs::read_dir(&models)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().is_dir())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        let expected = names.iter().position(|n| n == object).unwrap() + 1;
+        assert_eq!(s["class_index"], expected as u64);
+    }
+
+    // An unknown name is refused with the choices listed.
+    let run = xtask()
+        .args(["build-dataset", "--models"])
+        .arg(&models)
+        .args(["--objects", "teapot", "--scenes", "1", "--out"])
+        .arg(dir.path().join("bad"))
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        err.contains("teapot") && err.contains("004_sugar_box"),
+        "{err}"
+    );
+}

@@ -61,7 +61,9 @@ use crate::pairs::{
 use crate::shards::CloudBatchWriter;
 use crate::skips::{RejectedCounts, SkipPolicy, SkipRecord, skip_bad_input};
 use crate::synthetic::scene::frame_seed;
-use crate::synthetic::{LabeledMesh, SceneConfig, SensorModel, generate_scene, render_labeled};
+use crate::synthetic::{
+    LabeledMesh, ObjectCatalog, SceneConfig, SensorModel, generate_scene_from, render_labeled,
+};
 use crate::ycb::YcbFrame;
 
 /// Share of scenes in the training split.
@@ -75,6 +77,9 @@ pub enum Source {
     /// A YCB-Video directory: scenes `root/data/NNNN/` (the first `scenes` in
     /// name order) and models `root/models/<class name>/points.xyz`.
     YcbVideo { root: PathBuf },
+    /// Scenes of mesh models, one subdirectory of `dir` per object
+    /// ([`ObjectCatalog::load_dir`]), rendered like [`Source::Procedural`].
+    Models { dir: PathBuf },
 }
 
 /// What to build.
@@ -90,6 +95,9 @@ pub struct BuildConfig {
     pub pair: PairConfig,
     pub scene: SceneConfig,
     pub sensor: SensorModel,
+    /// Object names to build pairs of (`--objects`; empty: every object). Synthetic scenes
+    /// draw only these; real frames keep only their pairs.
+    pub objects: Vec<String>,
     /// Worker threads (scenes built in parallel); output does not depend on it.
     pub jobs: usize,
 }
@@ -192,8 +200,28 @@ pub fn build_dataset_with(
     let shards_dir = config.out.join("shards");
     std::fs::create_dir_all(&shards_dir).map_err(|e| DatasetError::io(&shards_dir, e))?;
     let mut model_skips = Vec::new();
+    let catalog = match &config.source {
+        Source::Models { dir } if policy == SkipPolicy::Strict => ObjectCatalog::load_dir(dir)?,
+        Source::Models { dir } => {
+            let (catalog, failures) = ObjectCatalog::load_dir_skipping_failures(dir)?;
+            for e in &failures {
+                model_skips.push(SkipRecord::of_model_error(e, dir));
+            }
+            catalog
+        }
+        _ => ObjectCatalog::procedural(),
+    };
+    let catalog = if config.objects.is_empty() || matches!(config.source, Source::YcbVideo { .. }) {
+        catalog
+    } else {
+        catalog.select(&config.objects)?
+    };
     let (names, library) = match &config.source {
         Source::Procedural => ((0..config.scenes).map(scene_name).collect(), None),
+        Source::Models { .. } => {
+            let library = catalog.model_library(config.pair.points, config.seed)?;
+            ((0..config.scenes).map(scene_name).collect(), Some(library))
+        }
         Source::YcbVideo { root } => {
             let names = list_scenes(&root.join("data"), config.scenes)?;
             let library = ModelLibrary::load_ycb_video_skipping(
@@ -224,6 +252,7 @@ pub fn build_dataset_with(
                     split[s],
                     &shards_dir,
                     library.as_ref(),
+                    &catalog,
                 );
                 on_shard();
                 r
@@ -254,12 +283,14 @@ pub fn build_dataset_with(
         source: match config.source {
             Source::Procedural => "procedural",
             Source::YcbVideo { .. } => "ycb_video",
+            Source::Models { .. } => "models",
         }
         .to_string(),
+        objects: config.objects.clone(),
         seed: config.seed,
         scenes: config.scenes,
         frames_per_scene: match config.source {
-            Source::Procedural => Some(config.scene.frames),
+            Source::Procedural | Source::Models { .. } => Some(config.scene.frames),
             Source::YcbVideo { .. } => None,
         },
         every: config.every,
@@ -400,15 +431,23 @@ impl ShardSink<'_> {
 
 /// Pairs of procedural scene `s`: frames rendered, written under
 /// `out/frames/data/<name>` and read back through the YCB-Video reader.
-fn procedural_cuts(config: &BuildConfig, s: usize, sink: &mut ShardSink) -> Result<()> {
+/// Mesh models' ground truth comes from `models` (computed once per build);
+/// procedural objects' from their per-scene shapes.
+fn procedural_cuts(
+    config: &BuildConfig,
+    s: usize,
+    catalog: &ObjectCatalog,
+    models: Option<&ModelLibrary>,
+    sink: &mut ShardSink,
+) -> Result<()> {
     let name = sink.name;
     let scene_seed = sample_seed(config.seed, "scene", s as u32, 0);
-    let scene = generate_scene(&config.scene, scene_seed)?;
-    let mut library = ModelLibrary::new();
-    for o in &scene.objects {
+    let scene = generate_scene_from(catalog, &config.scene, scene_seed)?;
+    let mut library = models.cloned().unwrap_or_default();
+    for o in scene.objects.iter().filter(|o| o.family.is_some()) {
         library.insert_mesh(
             o.class_index,
-            o.family.name(),
+            &o.name,
             &o.mesh,
             config.pair.points,
             o.shape_seed,
@@ -510,8 +549,11 @@ fn ycb_video_cuts(
         for (_, reason) in &ex.skipped {
             sink.rejected.count(reason);
         }
+        // Real frames hold every annotated object; `--objects` keeps the chosen ones.
         for sample in ex.samples {
-            sink.push(sample, frame_number, None)?;
+            if config.objects.is_empty() || config.objects.contains(&sample.object) {
+                sink.push(sample, frame_number, None)?;
+            }
         }
     }
     Ok(())
@@ -528,6 +570,7 @@ fn build_scene(
     split: &str,
     shards_dir: &Path,
     library: Option<&ModelLibrary>,
+    catalog: &ObjectCatalog,
 ) -> Result<(ShardRecord, bool)> {
     let record_path = ShardRecord::path(shards_dir, name);
     if record_path.exists() {
@@ -555,7 +598,7 @@ fn build_scene(
         (Source::YcbVideo { root }, Some(library)) => {
             ycb_video_cuts(config, policy, root, library, &mut sink)?
         }
-        _ => procedural_cuts(config, s, &mut sink)?,
+        _ => procedural_cuts(config, s, catalog, library, &mut sink)?,
     }
     sink.partial.finish()?;
     sink.complete.finish()?;

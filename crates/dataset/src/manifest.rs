@@ -88,6 +88,9 @@ pub struct Manifest {
     pub schema_version: u32,
     pub generator: String,
     pub source: String,
+    /// Object names the build was restricted to (`--objects`); empty: all.
+    #[serde(default)]
+    pub objects: Vec<String>,
     pub seed: u64,
     pub scenes: usize,
     /// Trajectory length of procedural scenes; `null` for real data.

@@ -25,6 +25,7 @@ fn config(out: &Path, jobs: usize) -> BuildConfig {
             ..SceneConfig::default()
         },
         sensor: SensorModel::default(),
+        objects: Vec::new(),
         jobs,
     }
 }
