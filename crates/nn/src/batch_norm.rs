@@ -201,9 +201,12 @@ pub fn batch_norm_backward(
         let (sd, sdx) = acc.split_at_mut(c);
         let x = &inp[r * c..(r + 1) * c];
         let dy = &dout[r * c..(r + 1) * c];
-        for ch in 0..c {
-            sd[ch] += dy[ch];
-            sdx[ch] += dy[ch] * (x[ch] - mean[ch]) * rstd[ch];
+        // Zipped rather than indexed, so that the loops vectorise.
+        for (a, &g) in sd.iter_mut().zip(dy) {
+            *a += g;
+        }
+        for ((((a, &g), &xv), &m), &s) in sdx.iter_mut().zip(dy).zip(x).zip(mean).zip(rstd) {
+            *a += g * (xv - m) * s;
         }
     });
     for ch in 0..c {
@@ -229,9 +232,17 @@ pub fn batch_norm_backward(
         for (r, drow) in dc.chunks_exact_mut(c).enumerate() {
             let x = &inp[base + r * c..base + (r + 1) * c];
             let dy = &dout[base + r * c..base + (r + 1) * c];
-            for ch in 0..c {
-                let xhat = (x[ch] - mean[ch]) * rstd[ch];
-                drow[ch] += scale[ch] * (dy[ch] - mean_dy[ch] - xhat * mean_dyx[ch]);
+            let per_channel = mean
+                .iter()
+                .zip(rstd)
+                .zip(&scale)
+                .zip(&mean_dy)
+                .zip(&mean_dyx);
+            for (((d, &xv), &g), ((((&m, &s), &sc), &md), &mdx)) in
+                drow.iter_mut().zip(x).zip(dy).zip(per_channel)
+            {
+                let xhat = (xv - m) * s;
+                *d += sc * (g - md - xhat * mdx);
             }
         }
     });

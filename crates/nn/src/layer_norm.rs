@@ -134,9 +134,13 @@ pub fn layer_norm_backward(
         let (sb, sg) = acc.split_at_mut(c);
         let x = &inp[r * c..(r + 1) * c];
         let dy = &dout[r * c..(r + 1) * c];
-        for ch in 0..c {
-            sb[ch] += dy[ch];
-            sg[ch] += dy[ch] * (x[ch] - mean[r]) * rstd[r];
+        let (m, s) = (mean[r], rstd[r]);
+        // Zipped rather than indexed, so that the loops vectorise.
+        for (a, &g) in sb.iter_mut().zip(dy) {
+            *a += g;
+        }
+        for ((a, &g), &xv) in sg.iter_mut().zip(dy).zip(x) {
+            *a += g * (xv - m) * s;
         }
     });
     for ch in 0..c {
@@ -162,9 +166,9 @@ pub fn layer_norm_backward(
             }
             g_mean /= c as f32;
             gx_mean /= c as f32;
-            for ch in 0..c {
-                let xhat = (x[ch] - m) * s;
-                drow[ch] += s * (gamma[ch] * dy[ch] - g_mean - xhat * gx_mean);
+            for (((d, &xv), &g), &ga) in drow.iter_mut().zip(x).zip(dy).zip(gamma) {
+                let xhat = (xv - m) * s;
+                *d += s * (ga * g - g_mean - xhat * gx_mean);
             }
         }
     });
