@@ -38,6 +38,25 @@ pub fn relu_backward(dinp: &mut [f32], dout: &[f32], out: &[f32], par: Par) -> R
     Ok(())
 }
 
+/// ReLU in place: `x ← max(x, 0)`, the same values as [`relu_forward`] (NaN becomes 0), for
+/// callers that need not keep the activation's input (it saves a buffer of the input's size).
+pub fn relu_in_place(x: &mut [f32], par: Par) {
+    chunks_mut(par, x, CHUNK, |_, c| {
+        for v in c.iter_mut() {
+            *v = if *v > 0.0 { *v } else { 0.0 };
+        }
+    });
+}
+
+/// tanh in place, the same values as [`tanh_forward`].
+pub fn tanh_in_place(x: &mut [f32], par: Par) {
+    chunks_mut(par, x, CHUNK, |_, c| {
+        for v in c.iter_mut() {
+            *v = v.tanh();
+        }
+    });
+}
+
 /// `out = tanh(inp)`.
 pub fn tanh_forward(out: &mut [f32], inp: &[f32], par: Par) -> Result<()> {
     same_len("tanh_forward", ["inp", "out"], inp.len(), out.len())?;

@@ -53,8 +53,8 @@ mod params;
 mod simd;
 
 pub use activation::{
-    apply_mask, dropout_backward, dropout_forward, relu_backward, relu_forward, tanh_backward,
-    tanh_forward,
+    apply_mask, dropout_backward, dropout_forward, relu_backward, relu_forward, relu_in_place,
+    tanh_backward, tanh_forward, tanh_in_place,
 };
 pub use adam::{Adam, AdamConfig};
 pub use attention::{AttentionShape, AttentionStats, attention_backward, attention_forward};

@@ -365,3 +365,28 @@ fn concat_and_broadcast_layouts() {
     assert_eq!(&y[..6], &[1.0, 2.0, 0.1, 1.0, 2.0, 0.2]);
     assert_eq!(&y[15..], &[3.0, 4.0, 0.6]);
 }
+
+#[test]
+fn in_place_activations_match_the_out_of_place_ones_bit_for_bit() {
+    // Long enough to span several parallel chunks; NaN and ±0 included.
+    let mut x: Vec<f32> = (0..100_000)
+        .map(|i| ((i * 7919) % 2001) as f32 * 0.01 - 10.0)
+        .collect();
+    x[3] = f32::NAN;
+    x[4] = -0.0;
+    for par in [Par::Seq, Par::rayon(2)] {
+        let mut want = vec![0.0; x.len()];
+        relu_forward(&mut want, &x, par).unwrap();
+        let mut got = x.clone();
+        relu_in_place(&mut got, par);
+        let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&got), bits(&want), "relu");
+        assert_eq!(got[3], 0.0, "NaN becomes 0 as in relu_forward");
+        tanh_forward(&mut want, &x, par).unwrap();
+        let mut got = x.clone();
+        tanh_in_place(&mut got, par);
+        assert_eq!(bits(&got[..3]), bits(&want[..3]), "tanh");
+        assert!(got[3].is_nan());
+        assert_eq!(bits(&got[4..]), bits(&want[4..]), "tanh");
+    }
+}
