@@ -5,6 +5,7 @@
 //! end the process with a non-zero status; results go to stdout, progress and
 //! diagnostics to stderr.
 
+mod cmd_bench_completion;
 mod cmd_build_dataset;
 mod cmd_demo;
 mod cmd_metrics;
@@ -27,6 +28,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Time a TransSC training step and inference and measure peak memory (paper sizes).
+    BenchCompletion(cmd_bench_completion::BenchCompletionArgs),
     /// Build a dataset of partial/complete pairs from procedural scenes.
     BuildDataset(cmd_build_dataset::BuildDatasetArgs),
     /// Run the main job end to end on procedural objects and print what it measured.
@@ -38,6 +41,7 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::BenchCompletion(args) => cmd_bench_completion::run(args),
         Command::BuildDataset(args) => cmd_build_dataset::run(args),
         Command::Demo(args) => cmd_demo::run(args),
         Command::Metrics(args) => cmd_metrics::run(args),
