@@ -386,3 +386,44 @@ fn run_phase(args: &BenchCompletionArgs, phase: Phase) -> anyhow::Result<PhaseRe
         peak_rss_mb: vm_hwm_mb()?,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_of_odd_and_even_counts() {
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(vec![4.0, 1.0, 3.0, 2.0]), 2.5);
+    }
+
+    #[test]
+    fn peak_rss_sees_a_touched_allocation() {
+        let before = vm_hwm_mb().unwrap();
+        let mut v = vec![0u8; 96 << 20];
+        // Touch every page so it becomes resident.
+        for i in (0..v.len()).step_by(4096) {
+            v[i] = 1;
+        }
+        std::hint::black_box(&v);
+        let after = vm_hwm_mb().unwrap();
+        assert!(after >= before + 64.0, "VmHWM {before} → {after} MiB");
+    }
+
+    #[test]
+    fn cpu_seconds_counts_busy_work() {
+        let start = cpu_seconds().unwrap();
+        let t = Instant::now();
+        let mut x = 0u64;
+        // Spin until the counter moves by 5 ticks (a loaded machine may take a while).
+        while cpu_seconds().unwrap() - start < 0.05 {
+            assert!(
+                t.elapsed().as_secs() < 30,
+                "30 s of spinning used no CPU time"
+            );
+            for _ in 0..100_000 {
+                x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+            }
+        }
+    }
+}

@@ -172,7 +172,11 @@ impl Report {
 
     fn assert_within(mut self, what: &str) {
         self.rows.sort_by(|a, b| b.1.total_cmp(&a.1));
-        let bad: Vec<_> = self.rows.iter().filter(|r| !(r.1 <= TOLERANCE)).collect();
+        let bad: Vec<_> = self
+            .rows
+            .iter()
+            .filter(|r| r.1.is_nan() || r.1 > TOLERANCE)
+            .collect();
         let worst: Vec<String> = self
             .rows
             .iter()
