@@ -6,6 +6,7 @@
 //! diagnostics to stderr.
 
 mod cmd_ablation;
+mod cmd_bench_completion;
 mod cmd_build_dataset;
 mod cmd_complete;
 mod cmd_dataset_stats;
@@ -34,7 +35,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Build a dataset of partial/complete pairs from procedural or YCB-Video scenes.
+    /// Time a TransSC training step and inference and measure peak memory (paper sizes).
+    BenchCompletion(cmd_bench_completion::BenchCompletionArgs),
+    /// Build a dataset of partial/complete pairs from procedural, mesh-model or YCB-Video scenes.
     BuildDataset(cmd_build_dataset::BuildDatasetArgs),
     /// Summarise a built dataset (counts, occlusion, point quantiles) and draw PNG previews.
     DatasetStats(cmd_dataset_stats::DatasetStatsArgs),
@@ -57,6 +60,7 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::BenchCompletion(args) => cmd_bench_completion::run(args),
         Command::BuildDataset(args) => cmd_build_dataset::run(args),
         Command::DatasetStats(args) => cmd_dataset_stats::run(args),
         Command::MergeDataset(args) => cmd_build_dataset::run_merge(args),
