@@ -25,8 +25,6 @@ pub(crate) struct NormAct {
     pub(crate) bn: Option<BatchNorm1d>,
     pub(crate) act: Activation,
     bn_cache: BatchNormCache,
-    /// Batch-norm output (the activation's input); empty without batch norm.
-    normed: Vec<f32>,
     /// Activation output.
     pub(crate) out: Vec<f32>,
     /// Gradient scratch.
@@ -39,7 +37,6 @@ impl NormAct {
             bn,
             act,
             bn_cache: BatchNormCache::default(),
-            normed: Vec::new(),
             out: Vec::new(),
             d_act_in: Vec::new(),
         }
@@ -55,26 +52,25 @@ impl NormAct {
         par: Par,
     ) -> Result<()> {
         self.out.resize(z.len(), 0.0);
-        let act_in: &[f32] = match &self.bn {
-            Some(bn) => {
-                self.normed.resize(z.len(), 0.0);
-                bn.forward(
-                    store,
-                    z,
-                    &mut self.normed,
-                    &mut self.bn_cache,
-                    rows,
-                    mode,
-                    par,
-                )?;
-                &self.normed
-            }
-            None => z,
-        };
+        // The batch norm writes straight into `out` and the activation runs in place: the
+        // backward pass reads only the activation's output (and `z`), so the normalised
+        // values need no buffer of their own (a third of each layer's cache).
+        match &self.bn {
+            Some(bn) => bn.forward(
+                store,
+                z,
+                &mut self.out,
+                &mut self.bn_cache,
+                rows,
+                mode,
+                par,
+            )?,
+            None => self.out.copy_from_slice(z),
+        }
         match self.act {
-            Activation::Relu => nn::relu_forward(&mut self.out, act_in, par)?,
-            Activation::Tanh => nn::tanh_forward(&mut self.out, act_in, par)?,
-            Activation::Identity => self.out.copy_from_slice(act_in),
+            Activation::Relu => nn::relu_in_place(&mut self.out, par),
+            Activation::Tanh => nn::tanh_in_place(&mut self.out, par),
+            Activation::Identity => {}
         }
         Ok(())
     }
