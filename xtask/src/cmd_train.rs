@@ -58,10 +58,10 @@ pub struct TrainArgs {
     /// Training configuration (TOML), e.g. configs/paper.toml.
     #[arg(long)]
     config: PathBuf,
-    /// Architecture: transsc (and any baseline this build knows).
+    /// Architecture: transsc, atlasnet, msn, msn-fusion (the baselines use their own PointNet encoder unless --encoder is given).
     #[arg(long)]
     model: Option<String>,
-    /// Encoder: mlp, tmlp (and any other this build knows).
+    /// Encoder: mlp, cmlp, msf, tmlp.
     #[arg(long)]
     encoder: Option<String>,
     /// Decoder seed sampler: flat, spatial, gauss, zero.

@@ -56,15 +56,7 @@ impl NormAct {
         // backward pass reads only the activation's output (and `z`), so the normalised
         // values need no buffer of their own (a third of each layer's cache).
         match &self.bn {
-            Some(bn) => bn.forward(
-                store,
-                z,
-                &mut self.out,
-                &mut self.bn_cache,
-                rows,
-                mode,
-                par,
-            )?,
+            Some(bn) => bn.forward(store, z, &mut self.out, &mut self.bn_cache, rows, mode, par)?,
             None => self.out.copy_from_slice(z),
         }
         match self.act {

@@ -35,6 +35,8 @@ fn config(encoder: EncoderKind) -> ModelConfig {
             heads: 8,
             feed_forward: 24,
             dropout: 0.1,
+            // Unused by the MLP and TMLP encoders the fixture covers.
+            ..EncoderWidths::paper()
         },
         decoder: DecoderConfig {
             surfaces: 2,
