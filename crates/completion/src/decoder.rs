@@ -263,7 +263,9 @@ impl ManifoldDecoder {
             s.first
                 .forward(store, &self.latent, &s.seeds, &mut s.z1, batch, pps, par)?;
             s.first_post.forward(store, &s.z1, rows, mode, par)?;
-            s.rest.forward(store, &s.first_post.out, rows, mode, par)?;
+            // The surface keeps the first layer's output anyway; the stack need not copy it.
+            s.rest
+                .forward_borrowed(store, &s.first_post.out, rows, mode, par)?;
             let y = s.rest.output();
             for b in 0..batch {
                 let dst = (b * n + k * pps) * 3;
@@ -307,7 +309,8 @@ impl ManifoldDecoder {
                     .copy_from_slice(&d_output[src..src + pps * 3]);
             }
             let mut d_a1 = vec![0.0f32; s.first_post.out.len()];
-            s.rest.backward(store, &d_surface, Some(&mut d_a1), par)?;
+            s.rest
+                .backward_borrowed(store, &s.first_post.out, &d_surface, Some(&mut d_a1), par)?;
             s.first_post
                 .backward(store, &s.z1, &d_a1, &mut d_z1, rows, par)?;
             s.first.backward(

@@ -292,7 +292,8 @@ impl TmlpEncoder {
         self.front.forward(store, input, rows, mode, par)?;
         self.block
             .forward(store, self.front.output(), batch, points, mode, rng, par)?;
-        self.head.forward(store, &self.block.out, rows, mode, par)?;
+        self.head
+            .forward_borrowed(store, &self.block.out, rows, mode, par)?;
         let c = self.latent();
         self.pool
             .forward(self.head.output(), batch, points, c, par)?;
@@ -312,8 +313,14 @@ impl TmlpEncoder {
         let d_head_out = self.pool.backward(d_latent, batch, points, c)?;
         let d = self.front.c_out();
         let mut d_block_out = vec![0.0; batch * points * d];
-        self.head
-            .backward(store, &d_head_out, Some(&mut d_block_out), par)?;
+        self.head.backward_borrowed(
+            store,
+            &self.block.out,
+            &d_head_out,
+            Some(&mut d_block_out),
+            par,
+        )?;
+        drop(d_head_out);
         let mut d_front_out = vec![0.0; batch * points * d];
         self.block
             .backward(store, &d_block_out, &mut d_front_out, par)?;

@@ -27,8 +27,6 @@ pub(crate) struct NormAct {
     bn_cache: BatchNormCache,
     /// Activation output.
     pub(crate) out: Vec<f32>,
-    /// Gradient scratch.
-    d_act_in: Vec<f32>,
 }
 
 impl NormAct {
@@ -38,7 +36,6 @@ impl NormAct {
             act,
             bn_cache: BatchNormCache::default(),
             out: Vec::new(),
-            d_act_in: Vec::new(),
         }
     }
 
@@ -56,15 +53,7 @@ impl NormAct {
         // backward pass reads only the activation's output (and `z`), so the normalised
         // values need no buffer of their own (a third of each layer's cache).
         match &self.bn {
-            Some(bn) => bn.forward(
-                store,
-                z,
-                &mut self.out,
-                &mut self.bn_cache,
-                rows,
-                mode,
-                par,
-            )?,
+            Some(bn) => bn.forward(store, z, &mut self.out, &mut self.bn_cache, rows, mode, par)?,
             None => self.out.copy_from_slice(z),
         }
         match self.act {
@@ -87,11 +76,13 @@ impl NormAct {
     ) -> Result<()> {
         d_z.clear();
         d_z.resize(z.len(), 0.0);
+        // The activation's input gradient lives only for this call: kept between steps, one
+        // per layer, these buffers were a third of a training step's peak memory.
+        let mut bn_scratch = Vec::new();
         let d_act_in = match &self.bn {
             Some(_) => {
-                self.d_act_in.clear();
-                self.d_act_in.resize(z.len(), 0.0);
-                &mut self.d_act_in
+                bn_scratch.resize(z.len(), 0.0);
+                &mut bn_scratch
             }
             None => &mut *d_z,
         };
@@ -106,15 +97,7 @@ impl NormAct {
             }
         }
         if let Some(bn) = &self.bn {
-            bn.backward(
-                store,
-                z,
-                &self.d_act_in,
-                Some(d_z),
-                &self.bn_cache,
-                rows,
-                par,
-            )?;
+            bn.backward(store, z, &bn_scratch, Some(d_z), &self.bn_cache, rows, par)?;
         }
         Ok(())
     }
@@ -133,7 +116,10 @@ struct Layer {
 #[derive(Clone, Debug)]
 pub(crate) struct PointwiseStack {
     layers: Vec<Layer>,
+    /// A copy of the input, unless the caller keeps it ([`forward_borrowed`]).
     input: Vec<f32>,
+    /// Whether the last forward pass copied its input.
+    owns_input: bool,
     rows: Option<usize>,
     d_z: Vec<f32>,
     d_a: Vec<f32>,
@@ -199,6 +185,7 @@ impl PointwiseStack {
         Ok(PointwiseStack {
             layers,
             input: Vec::new(),
+            owns_input: false,
             rows: None,
             d_z: Vec::new(),
             d_a: Vec::new(),
@@ -218,15 +205,44 @@ impl PointwiseStack {
         mode: Mode,
         par: Par,
     ) -> Result<()> {
-        self.rows = None;
         self.input.clear();
         self.input.extend_from_slice(input);
+        self.forward_inner(store, None, rows, mode, par)?;
+        self.owns_input = true;
+        Ok(())
+    }
+
+    /// [`forward`](Self::forward) without copying `input`: the caller keeps it unchanged and
+    /// hands it to [`backward_borrowed`](Self::backward_borrowed).
+    pub(crate) fn forward_borrowed(
+        &mut self,
+        store: &mut ParamStore,
+        input: &[f32],
+        rows: usize,
+        mode: Mode,
+        par: Par,
+    ) -> Result<()> {
+        self.input = Vec::new();
+        self.forward_inner(store, Some(input), rows, mode, par)
+    }
+
+    fn forward_inner(
+        &mut self,
+        store: &mut ParamStore,
+        borrowed: Option<&[f32]>,
+        rows: usize,
+        mode: Mode,
+        par: Par,
+    ) -> Result<()> {
+        self.rows = None;
+        self.owns_input = false;
         for i in 0..self.layers.len() {
             let (before, rest) = self.layers.split_at_mut(i);
             let layer = &mut rest[0];
-            let x: &[f32] = match before.last() {
-                Some(prev) => &prev.post.out,
-                None => &self.input,
+            let x: &[f32] = match (before.last(), borrowed) {
+                (Some(prev), _) => &prev.post.out,
+                (None, Some(input)) => input,
+                (None, None) => &self.input,
             };
             layer.z.resize(rows * layer.linear.c_out, 0.0);
             layer.linear.forward(store, x, &mut layer.z, rows, par)?;
@@ -240,7 +256,8 @@ impl PointwiseStack {
         self.layers.last().map_or(&[], |l| &l.post.out)
     }
 
-    /// Adds parameter gradients and, if given, the input's gradient into `d_input`.
+    /// Adds parameter gradients and, if given, the input's gradient into `d_input`, after a
+    /// [`forward`](Self::forward).
     pub(crate) fn backward(
         &mut self,
         store: &mut ParamStore,
@@ -248,21 +265,65 @@ impl PointwiseStack {
         d_input: Option<&mut [f32]>,
         par: Par,
     ) -> Result<()> {
+        if !self.owns_input {
+            return Err(CompletionError::NoForward {
+                what: "PointwiseStack",
+            });
+        }
+        self.backward_inner(store, None, d_output, d_input, par)
+    }
+
+    /// [`backward`](Self::backward) after a [`forward_borrowed`](Self::forward_borrowed) over
+    /// the same `input`.
+    pub(crate) fn backward_borrowed(
+        &mut self,
+        store: &mut ParamStore,
+        input: &[f32],
+        d_output: &[f32],
+        d_input: Option<&mut [f32]>,
+        par: Par,
+    ) -> Result<()> {
+        if self.owns_input {
+            return Err(crate::error::invalid(
+                "input",
+                "PointwiseStack::backward_borrowed after a forward that copied its input",
+            ));
+        }
+        self.backward_inner(store, Some(input), d_output, d_input, par)
+    }
+
+    fn backward_inner(
+        &mut self,
+        store: &mut ParamStore,
+        borrowed: Option<&[f32]>,
+        d_output: &[f32],
+        d_input: Option<&mut [f32]>,
+        par: Par,
+    ) -> Result<()> {
         let rows = self.rows.ok_or(CompletionError::NoForward {
             what: "PointwiseStack",
         })?;
-        self.d_a.clear();
-        self.d_a.extend_from_slice(d_output);
+        if let Some(input) = borrowed {
+            let c_in = self.layers.first().map_or(0, |l| l.linear.c_in);
+            check_shape("input", input.len(), rows * c_in, || {
+                format!("[rows={rows}, c_in={c_in}]")
+            })?;
+        }
         let mut d_input = d_input;
+        let top = self.layers.len().saturating_sub(1);
         for i in (0..self.layers.len()).rev() {
             let (before, rest) = self.layers.split_at_mut(i);
             let layer = &mut rest[0];
+            // The top layer reads `d_output` in place: copying it cost a buffer as wide as
+            // the stack's output (the encoder's 1024-d head over every point).
+            let d_out: &[f32] = if i == top { d_output } else { &self.d_a };
             layer
                 .post
-                .backward(store, &layer.z, &self.d_a, &mut self.d_z, rows, par)?;
-            let x: &[f32] = match before.last() {
-                Some(prev) => &prev.post.out,
-                None => &self.input,
+                .backward(store, &layer.z, d_out, &mut self.d_z, rows, par)?;
+            let x: &[f32] = match (before.last(), borrowed) {
+                (Some(prev), _) => &prev.post.out,
+                (None, Some(input)) => input,
+                (None, None) => &self.input,
             };
             if i > 0 {
                 self.d_a.clear();
@@ -276,6 +337,10 @@ impl PointwiseStack {
                     .backward(store, x, &self.d_z, d_input.take(), rows, par)?;
             }
         }
+        // Gradient scratch is not kept between steps: the forward caches of every layer are
+        // live again by the next backward, and these would only add to that peak.
+        self.d_z = Vec::new();
+        self.d_a = Vec::new();
         Ok(())
     }
 }

@@ -311,12 +311,13 @@ impl BatchNorm1d {
         mode: Mode,
         par: Par,
     ) -> Result<()> {
-        let parts = store.parts_mut();
+        // Not `parts_mut`: that would allocate the gradients an inference never needs.
+        let (values, buffers) = store.values_and_buffers_mut();
         let [running_mean, running_var] =
-            Buffer::disjoint_mut(parts.buffers, [self.running_mean, self.running_var])?;
+            Buffer::disjoint_mut(buffers, [self.running_mean, self.running_var])?;
         let t = BatchNormTensors {
-            gamma: self.gamma.of(parts.values)?,
-            beta: self.beta.of(parts.values)?,
+            gamma: self.gamma.of(values)?,
+            beta: self.beta.of(values)?,
             running_mean,
             running_var,
         };

@@ -270,6 +270,9 @@ impl MultiHeadAttention {
                 par,
             );
         }
+        // The head-major gradients are dead once merged: freed here rather than kept, so a
+        // training step's peak holds them only while the attention backward runs.
+        cache.grad_heads = Vec::new();
         linear_backward(
             dinp,
             dw_in,

@@ -1,6 +1,10 @@
 //! The parameter store: every trainable value in one `Vec<f32>`, every gradient in a second of
 //! the same layout, and non-trainable state (BatchNorm running statistics) in a third.
 //!
+//! The gradient array is allocated on first use (a backward pass, an optimiser step, or a
+//! read through [`ParamStore::grads`]), all zeros: a network that only runs inference never
+//! pays for a second copy of its weights.
+//!
 //! One contiguous layout is what lets the optimiser be a single loop and a checkpoint be three
 //! flat arrays plus a table of names. Layers hold [`Param`]/[`Buffer`] handles (offset and
 //! length) instead of references, so a model can borrow the store's halves separately: read
@@ -15,6 +19,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::collections::HashMap;
 use std::ops::Range;
+use std::sync::OnceLock;
 
 /// A trainable tensor's place in a [`ParamStore`]'s value and gradient buffers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -134,7 +139,8 @@ pub struct StoreParts<'a> {
 pub struct ParamStore {
     seed: u64,
     values: Vec<f32>,
-    grads: Vec<f32>,
+    /// Unset until something needs gradients; then `values.len()` long.
+    grads: OnceLock<Vec<f32>>,
     buffers: Vec<f32>,
     params: Vec<Entry>,
     buffer_entries: Vec<Entry>,
@@ -154,7 +160,7 @@ impl ParamStore {
         ParamStore {
             seed,
             values: Vec::new(),
-            grads: Vec::new(),
+            grads: OnceLock::new(),
             buffers: Vec::new(),
             params: Vec::new(),
             buffer_entries: Vec::new(),
@@ -187,7 +193,10 @@ impl ParamStore {
             len: v.len(),
         };
         self.values.extend_from_slice(&v);
-        self.grads.resize(self.values.len(), 0.0);
+        let n = self.values.len();
+        if let Some(g) = self.grads.get_mut() {
+            g.resize(n, 0.0);
+        }
         self.names
             .insert(name.into(), Slot::Param(self.params.len()));
         self.params.push(Entry {
@@ -269,13 +278,13 @@ impl ParamStore {
     pub fn value_mut(&mut self, p: Param) -> Result<&mut [f32]> {
         p.of_mut(&mut self.values)
     }
-    /// A parameter's gradient.
+    /// A parameter's gradient (zeros if no backward pass has run).
     pub fn grad(&self, p: Param) -> Result<&[f32]> {
-        p.of(&self.grads)
+        p.of(self.grads())
     }
     /// A parameter's gradient, mutably.
     pub fn grad_mut(&mut self, p: Param) -> Result<&mut [f32]> {
-        p.of_mut(&mut self.grads)
+        p.of_mut(self.grads_mut())
     }
     /// A buffer's values.
     pub fn buffer_values(&self, b: Buffer) -> Result<&[f32]> {
@@ -294,13 +303,30 @@ impl ParamStore {
     pub fn values_mut(&mut self) -> &mut [f32] {
         &mut self.values
     }
-    /// All gradients, in the layout of [`values`](Self::values).
+    /// All gradients, in the layout of [`values`](Self::values); allocates them (zeros) if
+    /// nothing has yet.
     pub fn grads(&self) -> &[f32] {
-        &self.grads
+        self.grads.get_or_init(|| vec![0.0; self.values.len()])
     }
-    /// All gradients, mutably.
+    /// All gradients, mutably; allocates them (zeros) if nothing has yet.
     pub fn grads_mut(&mut self) -> &mut [f32] {
-        &mut self.grads
+        if self.grads.get().is_none() {
+            self.grads = OnceLock::from(vec![0.0; self.values.len()]);
+        }
+        // Set just above, so `get_mut` finds it.
+        self.grads
+            .get_mut()
+            .map(Vec::as_mut_slice)
+            .unwrap_or_default()
+    }
+    /// Whether the gradient array exists yet (it is allocated on first use).
+    pub fn has_grads(&self) -> bool {
+        self.grads.get().is_some()
+    }
+    /// Frees the gradient array (an inference-only network after loading a training
+    /// checkpoint); the next use allocates it again, all zeros.
+    pub fn release_grads(&mut self) {
+        self.grads = OnceLock::new();
     }
     /// All buffers.
     pub fn buffers(&self) -> &[f32] {
@@ -312,20 +338,40 @@ impl ParamStore {
     }
     /// Values and gradients at once: read weights while accumulating their gradients.
     pub fn values_and_grads_mut(&mut self) -> (&[f32], &mut [f32]) {
-        (&self.values, &mut self.grads)
+        self.grads_mut();
+        let grads = self
+            .grads
+            .get_mut()
+            .map(Vec::as_mut_slice)
+            .unwrap_or_default();
+        (&self.values, grads)
+    }
+    /// Values and buffers at once, without touching (or allocating) the gradients: what a
+    /// forward pass that updates running statistics needs.
+    pub fn values_and_buffers_mut(&mut self) -> (&[f32], &mut [f32]) {
+        (&self.values, &mut self.buffers)
     }
     /// All three arrays at once.
     pub fn parts_mut(&mut self) -> StoreParts<'_> {
+        self.grads_mut();
+        let grads = self
+            .grads
+            .get_mut()
+            .map(Vec::as_mut_slice)
+            .unwrap_or_default();
         StoreParts {
             values: &mut self.values,
-            grads: &mut self.grads,
+            grads,
             buffers: &mut self.buffers,
         }
     }
 
     /// Sets every gradient to zero; backward passes add into gradients, so call this before each.
+    /// Gradients not yet allocated already read as zeros and stay unallocated.
     pub fn zero_grad(&mut self) {
-        self.grads.fill(0.0);
+        if let Some(g) = self.grads.get_mut() {
+            g.fill(0.0);
+        }
     }
 }
 
@@ -365,6 +411,31 @@ mod tests {
         assert!(s.grads().iter().all(|&g| g == 0.0));
         let other = ParamStore::new(3);
         assert!(matches!(other.value(w), Err(NnError::ForeignHandle { .. })));
+    }
+
+    #[test]
+    fn gradients_are_allocated_on_first_use_and_read_as_zeros() {
+        let mut s = ParamStore::new(5);
+        let w = s.add_param("w", &[3, 2], Init::TorchDefault).unwrap();
+        s.add_buffer("b", &[2], Init::Zeros).unwrap();
+        s.zero_grad();
+        s.values_and_buffers_mut().1[0] = 4.0;
+        assert!(
+            !s.has_grads(),
+            "zero_grad and buffer updates allocate no gradients"
+        );
+        assert_eq!(s.grad(w).unwrap(), &[0.0; 6]);
+        assert!(s.has_grads());
+        s.release_grads();
+        s.values_and_grads_mut().1[1] = 2.0;
+        // A parameter registered after the gradients exist gets its own zeros.
+        let v = s.add_param("v", &[4], Init::Ones).unwrap();
+        assert_eq!(s.grads().len(), 10);
+        assert_eq!(s.grad(w).unwrap()[1], 2.0);
+        assert_eq!(s.grad(v).unwrap(), &[0.0; 4]);
+        s.release_grads();
+        assert!(!s.has_grads());
+        assert_eq!(s.parts_mut().grads.len(), 10);
     }
 
     #[test]
