@@ -35,6 +35,8 @@ fn config(encoder: EncoderKind) -> ModelConfig {
             heads: 8,
             feed_forward: 24,
             dropout: 0.1,
+            // Only CMLP and MSF read these; the fixture is TMLP.
+            ..EncoderWidths::paper()
         },
         decoder: DecoderConfig {
             surfaces: 2,
