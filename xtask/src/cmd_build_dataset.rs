@@ -1,5 +1,5 @@
 //! `cargo xtask build-dataset`: a shape-completion dataset of partial/complete
-//! pairs from procedural table-top scenes or real YCB-Video scenes, in the layout of
+//! pairs from procedural table-top scenes or real YCB-Video or BOP scenes, in the layout of
 //! `dataset::build` (shards + `manifest.json`), resumable, optionally one piece of a
 //! build split across machines; and `cargo xtask merge-dataset`, which joins the pieces.
 
@@ -30,10 +30,14 @@ Each scene: 3–6 objects (procedural, or --models meshes) dropped with rapier o
 until they settle, a camera arc of --frames frames rendered\n\
 with a structured-light sensor model (YCB-Video intrinsics, 640×480); every --every-th\n\
 frame is written in the YCB-Video layout under DIR/frames and cut into 2048-point pairs.\n\
-With --ycb-video ROOT instead, real frames 1, 1+K, ... of ROOT/data/NNNN are cut.\n\
+With --ycb-video ROOT instead, real frames 1, 1+K, ... of ROOT/data/NNNN are cut; with\n\
+--bop SPLIT_DIR (e.g. ycbv/test), every K-th annotated image of its first --scenes scenes,\n\
+one pair per instance, with the models of SPLIT_DIR/../models (or --bop-models DIR).\n\
 Killed builds resume: run the same command again (same flags) and completed shards are kept.\n\n\
 Bad input (a missing or corrupt frame file, a MAT file without an expected field, a label\n\
-image of another size than the depth image, a model that fails to load) is skipped, listed\n\
+image of another size than the depth image, a model that fails to load, a BOP image with a\n\
+missing or corrupt depth or mask PNG, a BOP JSON file that does not parse or lacks a field)\n\
+is skipped, listed\n\
 in manifest.json's \"skipped\" and summarised at the end; --strict makes it an error.\n\n\
 On a cluster, job I of a K-job array runs with --shard-index I --num-shards K: it builds\n\
 scenes s with s % K == I and writes DIR/manifest.piece-I-of-K.json; then\n\
@@ -55,6 +59,16 @@ pub struct BuildDatasetArgs {
     /// the first --scenes scene directories in name order are used.
     #[arg(long, value_name = "ROOT", group = "source")]
     ycb_video: Option<PathBuf>,
+    /// Source: a BOP split directory (e.g. ycbv/test: SPLIT_DIR/NNNNNN/scene_gt.json,
+    /// depth/, mask_visib/); the first --scenes scene directories in name order are used,
+    /// and every --every-th annotated image id of each. Samples are named obj_XXXXXX
+    /// (class index = obj_id) and carry BOP's visib_fract.
+    #[arg(long, value_name = "SPLIT_DIR", group = "source")]
+    bop: Option<PathBuf>,
+    /// BOP models directory (obj_XXXXXX.ply in mm, models_info.json); default
+    /// SPLIT_DIR/../models, where BOP puts it.
+    #[arg(long, value_name = "DIR", requires = "bop")]
+    bop_models: Option<PathBuf>,
     /// Number of scenes (one shard each).
     #[arg(long)]
     scenes: usize,
@@ -73,7 +87,7 @@ pub struct BuildDatasetArgs {
     #[arg(long, default_value_t = std::thread::available_parallelism().map_or(1, |n| n.get()))]
     jobs: usize,
     /// Only these objects (comma-separated names: procedural families, model subdirectory
-    /// names, or YCB-Video class names).
+    /// names, YCB-Video class names, or BOP obj_XXXXXX).
     #[arg(long, value_delimiter = ',', value_name = "NAMES")]
     objects: Vec<String>,
     /// Stop at the first bad input (exit non-zero) instead of skipping it.
@@ -95,10 +109,17 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
     };
     let config = BuildConfig {
         out: args.out.clone(),
-        source: match (&args.ycb_video, &args.models) {
-            (Some(root), _) => Source::YcbVideo { root: root.clone() },
-            (None, Some(dir)) => Source::Models { dir: dir.clone() },
-            (None, None) => Source::Procedural,
+        source: match (&args.ycb_video, &args.models, &args.bop) {
+            (Some(root), _, _) => Source::YcbVideo { root: root.clone() },
+            (None, Some(dir), _) => Source::Models { dir: dir.clone() },
+            (None, None, Some(split_dir)) => Source::Bop {
+                split_dir: split_dir.clone(),
+                models_dir: args
+                    .bop_models
+                    .clone()
+                    .unwrap_or_else(|| split_dir.join("..").join("models")),
+            },
+            (None, None, None) => Source::Procedural,
         },
         scenes: args.scenes,
         every: args.every,

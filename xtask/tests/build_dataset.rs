@@ -356,3 +356,164 @@ fn real_ycb_meshes_build_a_dataset_restricted_with_objects() {
         "{err}"
     );
 }
+
+/// A BOP dataset root: `split/000001` with images 0 and 4 showing one 6 cm
+/// cube (obj_id 3) 0.5 m in front of the camera, and `models/obj_000003.ply`
+/// (BOP's layout, so `--bop root/split` finds `root/models` by default).
+fn bop_root(root: &std::path::Path) -> std::path::PathBuf {
+    use dataset::bop::{BopCamera, BopFrame, BopGtInfo, BopInstance, write_bop_models};
+    use dataset::synthetic::{LabeledMesh, render_labeled};
+    use dataset::ycb::{GrayImage, isometry_to_pose};
+    use nalgebra::{Isometry3, Point3, Vector3};
+    let h = 0.03f32;
+    let vertices = (0..8)
+        .map(|i| {
+            let s = |bit: i32| if i & bit == 0 { -h } else { h };
+            Point3::new(s(1), s(2), s(4))
+        })
+        .collect();
+    let triangles = vec![
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
+    ];
+    let cube = cloud::TriangleMesh::new(vertices, triangles).unwrap();
+    let camera = cloud::camera::PinholeCamera {
+        fx: 200.0,
+        fy: 200.0,
+        cx: 79.5,
+        cy: 59.5,
+        width: 160,
+        height: 120,
+    };
+    let frames: Vec<BopFrame> = [(0u32, 0.3f32), (4, -0.4)]
+        .into_iter()
+        .map(|(image_id, angle)| {
+            let pose = Isometry3::new(Vector3::new(0.0, 0.0, 0.5), Vector3::new(angle, 0.5, 0.1));
+            let view = render_labeled(
+                &[LabeledMesh {
+                    mesh: &cube,
+                    world_from_object: pose,
+                    label: 1,
+                }],
+                &camera,
+                &Isometry3::identity(),
+            )
+            .unwrap();
+            let visible = view.label_count(1) as u64;
+            BopFrame {
+                image_id,
+                camera: BopCamera {
+                    cam_k: [[200.0, 0.0, 79.5], [0.0, 200.0, 59.5], [0.0, 0.0, 1.0]],
+                    depth_scale: 0.1,
+                    camera_from_world: None,
+                },
+                depth: GrayImage {
+                    width: 160,
+                    height: 120,
+                    data: view
+                        .depth_m
+                        .iter()
+                        .map(|&d| (d as f64 * 10_000.0).round() as u16)
+                        .collect(),
+                },
+                instances: vec![BopInstance {
+                    obj_id: 3,
+                    camera_from_object: isometry_to_pose(&pose),
+                    info: Some(BopGtInfo {
+                        bbox_obj: [0, 0, 1, 1],
+                        bbox_visib: [0, 0, 1, 1],
+                        px_count_all: 2 * visible,
+                        px_count_valid: visible,
+                        px_count_visib: visible,
+                        visib_fract: 0.5,
+                    }),
+                    mask_visib: Some(GrayImage {
+                        width: 160,
+                        height: 120,
+                        data: view.label.iter().map(|&l| l * 255).collect(),
+                    }),
+                }],
+            }
+        })
+        .collect();
+    let split = root.join("split");
+    dataset::bop::write_scene(&split.join("000001"), &frames).unwrap();
+    write_bop_models(&root.join("models"), &[(3, &cube)]).unwrap();
+    split
+}
+
+#[test]
+fn build_dataset_reads_a_bop_split() {
+    let dir = tempfile::tempdir().unwrap();
+    let split = bop_root(&dir.path().join("bop"));
+    let args = |out: &str| {
+        let mut c = xtask();
+        c.args(["build-dataset", "--bop"])
+            .arg(&split)
+            .args([
+                "--scenes", "1", "--every", "1", "--frame", "camera", "--jobs", "1",
+            ])
+            .arg("--out")
+            .arg(dir.path().join(out));
+        c
+    };
+    run_ok(&mut args("default"));
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("default/manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(manifest["source"], "bop");
+    let samples = manifest["samples"].as_array().unwrap();
+    let got: Vec<(u64, &str, u64, f64)> = samples
+        .iter()
+        .map(|s| {
+            (
+                s["frame"].as_u64().unwrap(),
+                s["object"].as_str().unwrap(),
+                s["class_index"].as_u64().unwrap(),
+                s["visible_fraction"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        got,
+        vec![(0, "obj_000003", 3, 0.5), (4, "obj_000003", 3, 0.5)]
+    );
+
+    // --bop-models names the models directory; the same models give the same bytes.
+    let moved = dir.path().join("elsewhere");
+    std::fs::rename(dir.path().join("bop/models"), &moved).unwrap();
+    let run = args("missing").output().unwrap();
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("models_info.json"));
+    run_ok(args("explicit").arg("--bop-models").arg(&moved));
+    assert_eq!(
+        std::fs::read(dir.path().join("explicit/manifest.json")).unwrap(),
+        std::fs::read(dir.path().join("default/manifest.json")).unwrap()
+    );
+    // --bop-models needs --bop.
+    let run = xtask()
+        .args([
+            "build-dataset",
+            "--procedural",
+            "--scenes",
+            "1",
+            "--bop-models",
+        ])
+        .arg(&moved)
+        .arg("--out")
+        .arg(dir.path().join("bad"))
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    assert!(String::from_utf8_lossy(&run.stderr).contains("--bop"));
+}

@@ -1,12 +1,14 @@
 //! Building a dataset directory: procedural scenes → YCB-Video frames → pairs
-//! (or real YCB-Video scenes → pairs) → shards + `manifest.json`, resumable.
+//! (or real YCB-Video or BOP scenes → pairs) → shards + `manifest.json`,
+//! resumable.
 //!
 //! Layout of `out`:
 //!
 //! - `frames/data/NNNN/XXXXXX-{depth,label}.png`, `-meta.mat`: the rendered
 //!   frames that pairs were cut from (only every `every`-th frame is
 //!   rendered), read back through [`crate::ycb`] exactly as real data.
-//!   Absent for [`Source::YcbVideo`], whose frames are read in place.
+//!   Absent for [`Source::YcbVideo`] and [`Source::Bop`], whose frames are
+//!   read in place.
 //! - `shards/NNNN-partial.npy`, `shards/NNNN-complete.npy`: float32
 //!   `[S, points, 3]`, one shard per scene, normalised coordinates.
 //! - `shards/NNNN.json`: the shard's sample records, skipped inputs and
@@ -20,7 +22,8 @@
 //! Bad input ([`crate::skips`]): a YCB-Video frame with a missing or corrupt
 //! file, a MAT file without an expected field, or mismatched image sizes is
 //! skipped, as is a model that fails to load, each recorded with its file and
-//! field; [`SkipPolicy::Strict`] makes the first one the build's error
+//! field; so is a BOP image with a missing or corrupt depth or `mask_visib`
+//! PNG and a BOP scene whose JSON files do not parse or lack a field; [`SkipPolicy::Strict`] makes the first one the build's error
 //! instead. Shards already written stay. Procedural frames are written by the
 //! build itself, so an error reading one back is always an error.
 //!
@@ -52,22 +55,23 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+use crate::bop::load_bop_models_skipping;
 use crate::error::{DatasetError, Result};
 pub use crate::manifest::SampleRecord;
 use crate::manifest::{MANIFEST_FILE, Manifest, PieceInfo, ShardRecord, piece_manifest_name};
-use crate::pairs::{
-    ModelLibrary, PairConfig, PairFrame, PairSample, SCHEMA_VERSION, extract_pairs, sample_seed,
-};
+use crate::pairs::{ModelLibrary, PairConfig, PairFrame, PairSample, SCHEMA_VERSION, sample_seed};
 use crate::shards::CloudBatchWriter;
-use crate::skips::{RejectedCounts, SkipPolicy, SkipRecord, skip_bad_input};
-use crate::synthetic::scene::frame_seed;
-use crate::synthetic::{
-    LabeledMesh, ObjectCatalog, SceneConfig, SensorModel, generate_scene_from, render_labeled,
-};
-use crate::ycb::YcbFrame;
+use crate::skips::{RejectedCounts, SkipPolicy, SkipRecord};
+use crate::synthetic::{ObjectCatalog, SceneConfig, SensorModel};
 
 /// Share of scenes in the training split.
 pub const TRAIN_FRACTION: f64 = 0.8;
+
+mod procedural;
+mod real;
+
+use procedural::procedural_cuts;
+use real::{bop_cuts, bop_scene_names, check_bop_objects, list_scenes, ycb_video_cuts};
 
 /// Where the frames come from.
 #[derive(Debug, Clone, PartialEq)]
@@ -80,6 +84,34 @@ pub enum Source {
     /// Scenes of mesh models, one subdirectory of `dir` per object
     /// ([`ObjectCatalog::load_dir`]), rendered like [`Source::Procedural`].
     Models { dir: PathBuf },
+    /// A BOP split directory such as `ycbv/test` ([`crate::bop`]): its first
+    /// `scenes` scene directories in name order, every `every`-th annotated
+    /// image id of each (ids ascending, starting with the first), and the
+    /// models `models_dir/obj_XXXXXX.ply` (BOP's layout: `split_dir/../models`).
+    /// Samples are named `obj_XXXXXX` with class index = `obj_id`, one per
+    /// annotated instance, and carry BOP's `visib_fract` (when the scene has
+    /// a `scene_gt_info.json`) as their `visible_fraction`.
+    Bop {
+        split_dir: PathBuf,
+        models_dir: PathBuf,
+    },
+}
+
+impl Source {
+    /// The manifest's `source`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Source::Procedural => "procedural",
+            Source::YcbVideo { .. } => "ycb_video",
+            Source::Models { .. } => "models",
+            Source::Bop { .. } => "bop",
+        }
+    }
+
+    /// Sources whose frames are read, not rendered.
+    fn is_real(&self) -> bool {
+        matches!(self, Source::YcbVideo { .. } | Source::Bop { .. })
+    }
 }
 
 /// What to build.
@@ -211,7 +243,7 @@ pub fn build_dataset_with(
         }
         _ => ObjectCatalog::procedural(),
     };
-    let catalog = if config.objects.is_empty() || matches!(config.source, Source::YcbVideo { .. }) {
+    let catalog = if config.objects.is_empty() || config.source.is_real() {
         catalog
     } else {
         catalog.select(&config.objects)?
@@ -230,6 +262,21 @@ pub fn build_dataset_with(
                 policy,
                 &mut model_skips,
             )?;
+            (names, Some(library))
+        }
+        Source::Bop {
+            split_dir,
+            models_dir,
+        } => {
+            let names = bop_scene_names(split_dir, config.scenes)?;
+            let (library, info) = load_bop_models_skipping(
+                models_dir,
+                config.pair.points,
+                config.seed,
+                policy,
+                &mut model_skips,
+            )?;
+            check_bop_objects(&config.objects, &info, models_dir)?;
             (names, Some(library))
         }
     };
@@ -280,18 +327,13 @@ pub fn build_dataset_with(
     let mut manifest = Manifest {
         schema_version: SCHEMA_VERSION,
         generator: format!("transsc-dataset {}", env!("CARGO_PKG_VERSION")),
-        source: match config.source {
-            Source::Procedural => "procedural",
-            Source::YcbVideo { .. } => "ycb_video",
-            Source::Models { .. } => "models",
-        }
-        .to_string(),
+        source: config.source.name().to_string(),
         objects: config.objects.clone(),
         seed: config.seed,
         scenes: config.scenes,
         frames_per_scene: match config.source {
             Source::Procedural | Source::Models { .. } => Some(config.scene.frames),
-            Source::YcbVideo { .. } => None,
+            Source::YcbVideo { .. } | Source::Bop { .. } => None,
         },
         every: config.every,
         variants: config
@@ -330,58 +372,6 @@ pub fn build_dataset_with(
         skipped: manifest.skipped,
         manifest: path,
     })
-}
-
-/// The first `count` scene directories of a YCB-Video `data` directory, in
-/// name order.
-fn list_scenes(data_dir: &Path, count: usize) -> Result<Vec<String>> {
-    let mut names = Vec::new();
-    for entry in std::fs::read_dir(data_dir).map_err(|e| DatasetError::io(data_dir, e))? {
-        let entry = entry.map_err(|e| DatasetError::io(data_dir, e))?;
-        if entry.path().is_dir()
-            && let Some(name) = entry.file_name().to_str()
-        {
-            names.push(name.to_string());
-        }
-    }
-    names.sort();
-    if names.len() < count {
-        return Err(DatasetError::bad_field(
-            data_dir,
-            "scene directories",
-            format!("at least {count} (--scenes)"),
-            names.len().to_string(),
-        ));
-    }
-    names.truncate(count);
-    Ok(names)
-}
-
-/// Frame numbers of a YCB-Video scene directory (any of the files
-/// `XXXXXX-{depth,label}.png`, `XXXXXX-meta.mat`), ascending; a frame with
-/// one of its files missing is listed, so that reading it reports the file.
-fn list_frames(scene_dir: &Path) -> Result<Vec<u32>> {
-    let mut frames = Vec::new();
-    for entry in std::fs::read_dir(scene_dir).map_err(|e| DatasetError::io(scene_dir, e))? {
-        let entry = entry.map_err(|e| DatasetError::io(scene_dir, e))?;
-        if let Some(n) = entry.file_name().to_str().and_then(|f| {
-            ["-meta.mat", "-depth.png", "-label.png"]
-                .iter()
-                .find_map(|suffix| f.strip_suffix(suffix))
-                .and_then(|n| n.parse::<u32>().ok())
-        }) {
-            frames.push(n);
-        }
-    }
-    frames.sort_unstable();
-    frames.dedup();
-    if frames.is_empty() {
-        return Err(DatasetError::MissingField {
-            path: scene_dir.to_path_buf(),
-            field: "frames (XXXXXX-meta.mat, -depth.png, -label.png)".into(),
-        });
-    }
-    Ok(frames)
 }
 
 /// One scene's shard being written: its arrays stream to disk, its records
@@ -429,136 +419,6 @@ impl ShardSink<'_> {
     }
 }
 
-/// Pairs of procedural scene `s`: frames rendered, written under
-/// `out/frames/data/<name>` and read back through the YCB-Video reader.
-/// Mesh models' ground truth comes from `models` (computed once per build);
-/// procedural objects' from their per-scene shapes.
-fn procedural_cuts(
-    config: &BuildConfig,
-    s: usize,
-    catalog: &ObjectCatalog,
-    models: Option<&ModelLibrary>,
-    sink: &mut ShardSink,
-) -> Result<()> {
-    let name = sink.name;
-    let scene_seed = sample_seed(config.seed, "scene", s as u32, 0);
-    let scene = generate_scene_from(catalog, &config.scene, scene_seed)?;
-    let mut library = models.cloned().unwrap_or_default();
-    for o in scene.objects.iter().filter(|o| o.family.is_some()) {
-        library.insert_mesh(
-            o.class_index,
-            &o.name,
-            &o.mesh,
-            config.pair.points,
-            o.shape_seed,
-        )?;
-    }
-    let frames_dir = config.out.join("frames").join("data").join(name);
-    std::fs::create_dir_all(&frames_dir).map_err(|e| DatasetError::io(&frames_dir, e))?;
-    for i in (0..scene.trajectory.len()).step_by(config.every as usize) {
-        let frame_number = i as u32 + 1;
-        let frame = scene.frame(i, &config.sensor, frame_seed(scene_seed, i))?;
-        frame.write(&frames_dir, frame_number)?;
-        // Pairs come from the files, as they would for real data.
-        let frame = YcbFrame::read(&frames_dir, frame_number)?;
-        let ex = extract_pairs(
-            &frame,
-            &library,
-            &config.pair,
-            &config.variants,
-            name,
-            frame_number,
-            config.seed,
-        )?;
-        for (_, reason) in &ex.skipped {
-            sink.rejected.count(reason);
-        }
-        for sample in ex.samples {
-            let object = scene
-                .objects
-                .iter()
-                .find(|o| o.class_index == sample.class_index)
-                .ok_or_else(|| DatasetError::invalid("scene", "sample of an unknown object"))?;
-            let alone = render_labeled(
-                &[LabeledMesh {
-                    mesh: &object.mesh,
-                    world_from_object: object.world_from_object,
-                    label: 1,
-                }],
-                &scene.camera,
-                &scene.trajectory[i],
-            )?
-            .label_count(1);
-            let visible = if alone == 0 {
-                0.0
-            } else {
-                sample.mask_pixels as f64 / alone as f64
-            };
-            sink.push(sample, frame_number, Some(visible))?;
-        }
-    }
-    Ok(())
-}
-
-/// Pairs of real YCB-Video scene `name`: frames 1, 1 + every, ... present;
-/// bad frames (and an unreadable scene) are handled by `policy`.
-fn ycb_video_cuts(
-    config: &BuildConfig,
-    policy: SkipPolicy,
-    root: &Path,
-    library: &ModelLibrary,
-    sink: &mut ShardSink,
-) -> Result<()> {
-    let name = sink.name;
-    let scene_dir = root.join("data").join(name);
-    let Some(frames) = skip_bad_input(
-        list_frames(&scene_dir),
-        policy,
-        Some(name),
-        None,
-        &mut sink.skipped,
-    )?
-    else {
-        return Ok(());
-    };
-    for frame_number in frames {
-        if (frame_number.saturating_sub(1)) % config.every != 0 {
-            continue;
-        }
-        let extraction = YcbFrame::read(&scene_dir, frame_number).and_then(|frame| {
-            extract_pairs(
-                &frame,
-                library,
-                &config.pair,
-                &config.variants,
-                name,
-                frame_number,
-                config.seed,
-            )
-        });
-        let Some(ex) = skip_bad_input(
-            extraction,
-            policy,
-            Some(name),
-            Some(frame_number),
-            &mut sink.skipped,
-        )?
-        else {
-            continue;
-        };
-        for (_, reason) in &ex.skipped {
-            sink.rejected.count(reason);
-        }
-        // Real frames hold every annotated object; `--objects` keeps the chosen ones.
-        for sample in ex.samples {
-            if config.objects.is_empty() || config.objects.contains(&sample.object) {
-                sink.push(sample, frame_number, None)?;
-            }
-        }
-    }
-    Ok(())
-}
-
 /// Builds one scene's shard, or reads it back when its record exists (`false`).
 /// Under [`SkipPolicy::Strict`] a complete shard that recorded skips is built
 /// again, so that the skipped input is reported as the error.
@@ -597,6 +457,9 @@ fn build_scene(
     match (&config.source, library) {
         (Source::YcbVideo { root }, Some(library)) => {
             ycb_video_cuts(config, policy, root, library, &mut sink)?
+        }
+        (Source::Bop { split_dir, .. }, Some(library)) => {
+            bop_cuts(config, policy, split_dir, library, &mut sink)?
         }
         _ => procedural_cuts(config, s, catalog, library, &mut sink)?,
     }

@@ -43,7 +43,9 @@ use crate::ycb::{GrayImage, PoseMatrix, pose_to_isometry, read_u8_png, read_u16_
 use json::{Fields, image_map, read_json};
 
 pub use convert::{BopExtraction, BopPairSample, BopSkip, InstanceLabels, extract_bop_pairs};
-pub use models::{BopModelInfo, load_bop_models, read_models_info, write_bop_models};
+pub use models::{
+    BopModelInfo, load_bop_models, load_bop_models_skipping, read_models_info, write_bop_models,
+};
 pub use write::write_scene;
 
 /// Millimetres per metre: BOP stores lengths in mm, this crate in metres.

@@ -14,6 +14,7 @@ use super::MM_PER_M;
 use super::json::{Fields, image_map, read_json};
 use crate::error::{DatasetError, Result};
 use crate::pairs::{ModelLibrary, sample_seed};
+use crate::skips::{SkipPolicy, SkipRecord};
 
 /// A model's `models_info.json` entry, converted to metres.
 #[derive(Debug, Clone, PartialEq)]
@@ -60,23 +61,54 @@ pub fn read_bop_model(models_dir: &Path, obj_id: u32) -> Result<TriangleMesh> {
 
 /// The ground truths of the models listed in `models_info.json` (class index
 /// = `obj_id`, name `obj_XXXXXX`): `points` FPS points of uniform surface
-/// samples of each mesh, seeded from `seed` and the `obj_id`.
+/// samples of each mesh, seeded from `seed` and the `obj_id`. Any model that
+/// fails to load is the error; see [`load_bop_models_skipping`].
 pub fn load_bop_models(
     models_dir: &Path,
     points: usize,
     seed: u64,
 ) -> Result<(ModelLibrary, BTreeMap<u32, BopModelInfo>)> {
+    load_bop_models_skipping(
+        models_dir,
+        points,
+        seed,
+        SkipPolicy::Strict,
+        &mut Vec::new(),
+    )
+}
+
+/// [`load_bop_models`], but under [`SkipPolicy::Skip`] a model whose
+/// `obj_XXXXXX.ply` is missing or fails to load is left out of the library
+/// and recorded in `skips` (its instances then yield no pair). An unreadable
+/// `models_info.json` is always the error: without it no model is known.
+pub fn load_bop_models_skipping(
+    models_dir: &Path,
+    points: usize,
+    seed: u64,
+    policy: SkipPolicy,
+    skips: &mut Vec<SkipRecord>,
+) -> Result<(ModelLibrary, BTreeMap<u32, BopModelInfo>)> {
     let info = read_models_info(models_dir)?;
     let mut library = ModelLibrary::new();
     for &obj_id in info.keys() {
-        let mesh = read_bop_model(models_dir, obj_id)?;
-        library.insert_mesh(
-            obj_id,
-            &format!("obj_{obj_id:06}"),
-            &mesh,
-            points,
-            sample_seed(seed, "bop_model", 0, obj_id),
-        )?;
+        let loaded = read_bop_model(models_dir, obj_id).and_then(|mesh| {
+            library.insert_mesh(
+                obj_id,
+                &format!("obj_{obj_id:06}"),
+                &mesh,
+                points,
+                sample_seed(seed, "bop_model", 0, obj_id),
+            )
+        });
+        if let Err(e) = loaded {
+            if policy == SkipPolicy::Strict {
+                return Err(e);
+            }
+            skips.push(SkipRecord::of_model_error(
+                &e,
+                &model_path(models_dir, obj_id),
+            ));
+        }
     }
     Ok((library, info))
 }
