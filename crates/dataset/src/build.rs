@@ -422,6 +422,9 @@ impl ShardSink<'_> {
 /// Builds one scene's shard, or reads it back when its record exists (`false`).
 /// Under [`SkipPolicy::Strict`] a complete shard that recorded skips is built
 /// again, so that the skipped input is reported as the error.
+// The scene's identity (index, name, split) and the build-wide inputs are all
+// needed; a struct for one private call site would only rename them.
+#[allow(clippy::too_many_arguments)]
 fn build_scene(
     config: &BuildConfig,
     policy: SkipPolicy,
