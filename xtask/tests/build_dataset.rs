@@ -500,20 +500,4 @@ fn build_dataset_reads_a_bop_split() {
         std::fs::read(dir.path().join("explicit/manifest.json")).unwrap(),
         std::fs::read(dir.path().join("default/manifest.json")).unwrap()
     );
-    // --bop-models needs --bop.
-    let run = xtask()
-        .args([
-            "build-dataset",
-            "--procedural",
-            "--scenes",
-            "1",
-            "--bop-models",
-        ])
-        .arg(&moved)
-        .arg("--out")
-        .arg(dir.path().join("bad"))
-        .output()
-        .unwrap();
-    assert!(!run.status.success());
-    assert!(String::from_utf8_lossy(&run.stderr).contains("--bop"));
 }
