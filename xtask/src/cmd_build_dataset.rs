@@ -102,6 +102,12 @@ pub struct BuildDatasetArgs {
 }
 
 pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
+    // clap's `requires` does not see through the `source` group, so check here.
+    if args.bop_models.is_some() && args.bop.is_none() {
+        anyhow::bail!(
+            "--bop-models DIR needs --bop SPLIT_DIR (it names the models of a BOP split)"
+        );
+    }
     let variants = match args.frame {
         FrameArg::Canonical => vec![PairFrame::Canonical],
         FrameArg::Camera => vec![PairFrame::Camera],
