@@ -7,6 +7,7 @@
 //! stay in memory. Shards are opened only to check their `.npy` headers
 //! against the records and to read the preview rows (by seeking, not loading).
 
+use dataset::shards::CloudBatchHeader as ShardHeader;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::{self, Write as _};
 use std::fs::File;
@@ -218,81 +219,25 @@ fn read_manifest(path: &Path, previews: usize) -> anyhow::Result<Stats> {
     Ok(stats)
 }
 
-/// Header of a float32 `[S, N, 3]` `.npy` shard.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct ShardHeader {
-    rows: usize,
-    points: usize,
-    data_offset: u64,
-}
-
-/// Reads and checks a shard's `.npy` header: NumPy format 1–3, `'<f4'`, C
-/// order, shape `(S, N, 3)`, and a file exactly as long as that.
+/// Opens and checks a shard's `.npy` header (format, dtype, order, shape, length) with the
+/// dataset crate's parser, the one the training reader uses.
+/// Stats also refuses trailing bytes after the data, which a reader would ignore.
 fn read_shard_header(path: &Path) -> anyhow::Result<ShardHeader> {
-    let ctx = || format!("reading shard {}", path.display());
-    let mut file = File::open(path).with_context(ctx)?;
-    let mut lead = [0u8; 8];
-    file.read_exact(&mut lead).with_context(ctx)?;
-    if &lead[..6] != b"\x93NUMPY" {
-        bail!("{}: not a .npy file (bad magic)", path.display());
-    }
-    let header_len = match lead[6] {
-        1 => {
-            let mut b = [0u8; 2];
-            file.read_exact(&mut b).with_context(ctx)?;
-            u16::from_le_bytes(b) as u64
-        }
-        2 | 3 => {
-            let mut b = [0u8; 4];
-            file.read_exact(&mut b).with_context(ctx)?;
-            u32::from_le_bytes(b) as u64
-        }
-        v => bail!("{}: unsupported .npy version {v}", path.display()),
-    };
-    let prefix = if lead[6] == 1 { 10 } else { 12 };
-    let mut header = vec![0u8; header_len as usize];
-    file.read_exact(&mut header).with_context(ctx)?;
-    let header = String::from_utf8_lossy(&header);
-    let bad = |what: &str| anyhow::anyhow!("{}: .npy header {what}: {header}", path.display());
-    if !header.contains("'descr': '<f4'") {
-        return Err(bad("is not little-endian float32 ('<f4')"));
-    }
-    if !header.contains("'fortran_order': False") {
-        return Err(bad("is not C order"));
-    }
-    let shape = header
-        .split_once("'shape': (")
-        .and_then(|(_, rest)| rest.split_once(')'))
-        .map(|(dims, _)| {
-            dims.split(',')
-                .map(str::trim)
-                .filter(|d| !d.is_empty())
-                .map(str::parse::<usize>)
-                .collect::<Result<Vec<_>, _>>()
-        })
-        .ok_or_else(|| bad("has no shape"))?
-        .map_err(|_| bad("has a non-integer shape"))?;
-    let [rows, points, 3] = shape[..] else {
-        return Err(bad("shape is not (S, N, 3)"));
-    };
-    let data_offset = prefix + header_len;
-    let expected = rows
-        .checked_mul(points)
-        .and_then(|n| n.checked_mul(12))
-        .map(|n| n as u64 + data_offset);
-    let len = file.metadata().with_context(ctx)?.len();
-    if expected != Some(len) {
+    let (file, h) = dataset::shards::open_cloud_batch_npy(path)?;
+    let len = file
+        .metadata()
+        .with_context(|| format!("reading shard {}", path.display()))?
+        .len();
+    let expected = h.data_start + (h.rows * h.points * 12) as u64;
+    if len != expected {
         bail!(
-            "{}: {len} bytes, but shape ({rows}, {points}, 3) needs {}",
+            "{}: {len} bytes, but shape ({}, {}, 3) needs {expected}",
             path.display(),
-            expected.map_or("more than u64".into(), |e| e.to_string())
+            h.rows,
+            h.points
         );
     }
-    Ok(ShardHeader {
-        rows,
-        points,
-        data_offset,
-    })
+    Ok(h)
 }
 
 /// Row `index` of a shard: one cloud of `header.points` points.
@@ -312,7 +257,7 @@ fn read_shard_row(
     let mut file = File::open(path).with_context(ctx)?;
     let row_bytes = header.points * 12;
     file.seek(SeekFrom::Start(
-        header.data_offset + (index * row_bytes) as u64,
+        header.data_start + (index * row_bytes) as u64,
     ))
     .with_context(ctx)?;
     let mut buf = vec![0u8; row_bytes];

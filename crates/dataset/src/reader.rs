@@ -24,6 +24,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::build::SampleRecord;
 use crate::error::{DatasetError, Result};
+use crate::shards::short;
 
 /// Shard files kept open (header parsed) at once.
 pub const DEFAULT_OPEN_SHARDS: usize = 8;
@@ -319,100 +320,13 @@ fn valid_shard_name(name: &str) -> bool {
         && !name.contains('\0')
 }
 
-fn short(s: &str) -> String {
-    if s.len() <= 60 {
-        s.to_string()
-    } else {
-        let cut = (0..=60).rev().find(|&i| s.is_char_boundary(i)).unwrap_or(0);
-        format!("{}…", &s[..cut])
-    }
-}
-
-/// Parses the NumPy 1.0/2.0 header of a float32 `[S, N, 3]` C-order array.
 fn open_shard(path: &Path) -> Result<OpenShard> {
-    let mut file = File::open(path).map_err(|e| DatasetError::io(path, e))?;
-    let len = file
-        .metadata()
-        .map_err(|e| DatasetError::io(path, e))?
-        .len();
-    let bad = |field: &str, expected: &str, found: String| {
-        DatasetError::bad_field(path, field, expected, found)
-    };
-    let mut pre = [0u8; 12];
-    file.read_exact(&mut pre[..10])
-        .map_err(|_| bad("magic", "an NPY file (\\x93NUMPY)", format!("{len} bytes")))?;
-    if &pre[..6] != b"\x93NUMPY" {
-        return Err(bad(
-            "magic",
-            "\\x93NUMPY",
-            format!("{:?}", String::from_utf8_lossy(&pre[..6])),
-        ));
-    }
-    let (header_len, header_at) = match pre[6] {
-        1 => (u16::from_le_bytes([pre[8], pre[9]]) as u64, 10u64),
-        2 | 3 => {
-            file.read_exact(&mut pre[10..12])
-                .map_err(|e| DatasetError::io(path, e))?;
-            (
-                u32::from_le_bytes([pre[8], pre[9], pre[10], pre[11]]) as u64,
-                12u64,
-            )
-        }
-        v => return Err(bad("version", "NPY format 1, 2 or 3", v.to_string())),
-    };
-    if header_at + header_len > len {
-        return Err(bad(
-            "header",
-            &format!("{header_len} header bytes"),
-            format!("a {len}-byte file"),
-        ));
-    }
-    let mut header = vec![0u8; header_len as usize];
-    file.read_exact(&mut header)
-        .map_err(|e| DatasetError::io(path, e))?;
-    let header = String::from_utf8_lossy(&header).into_owned();
-    let compact: String = header.chars().filter(|c| !c.is_whitespace()).collect();
-    if !(compact.contains("'descr':'<f4'") || compact.contains("\"descr\":\"<f4\"")) {
-        return Err(bad(
-            "descr",
-            "'<f4' (little-endian float32)",
-            short(header.trim()),
-        ));
-    }
-    if !compact.contains("'fortran_order':False") {
-        return Err(bad("fortran_order", "False", short(header.trim())));
-    }
-    let shape = compact
-        .split("'shape':(")
-        .nth(1)
-        .and_then(|s| s.split(')').next())
-        .ok_or_else(|| bad("shape", "a shape tuple", short(header.trim())))?;
-    let dims: Vec<usize> = shape
-        .split(',')
-        .filter(|d| !d.is_empty())
-        .map(str::parse)
-        .collect::<std::result::Result<_, _>>()
-        .map_err(|_| bad("shape", "integers", format!("({shape})")))?;
-    let &[rows, points, 3] = dims.as_slice() else {
-        return Err(bad("shape", "(S, N, 3)", format!("({shape})")));
-    };
-    let data_start = header_at + header_len;
-    let need = rows
-        .checked_mul(points)
-        .and_then(|v| v.checked_mul(12))
-        .map(|v| v as u64);
-    if need.is_none_or(|need| data_start + need > len) {
-        return Err(bad(
-            "data",
-            &format!("{need:?} data bytes for shape ({shape}) after byte {data_start}"),
-            format!("a {len}-byte file (truncated?)"),
-        ));
-    }
+    let (file, header) = crate::shards::open_cloud_batch_npy(path)?;
     Ok(OpenShard {
         path: path.to_path_buf(),
         file,
-        data_start,
-        rows,
-        points,
+        data_start: header.data_start,
+        rows: header.rows,
+        points: header.points,
     })
 }
