@@ -635,7 +635,7 @@ mod tests {
         let bytes = std::fs::read(&path).unwrap();
         std::fs::write(&path, &bytes[..bytes.len() - 4]).unwrap();
         let e = read_shard_header(&path).unwrap_err().to_string();
-        assert!(e.contains("s.npy") && e.contains("needs"), "{e}");
+        assert!(e.contains("s.npy") && e.contains("truncated"), "{e}");
         // So is another dtype.
         let mut f8 = bytes.clone();
         let at = f8.windows(3).position(|w| w == b"<f4").unwrap();

@@ -244,10 +244,17 @@ pub fn open_cloud_batch_npy(path: &Path) -> Result<(File, CloudBatchHeader)> {
         .checked_mul(points)
         .and_then(|v| v.checked_mul(12))
         .map(|v| v as u64);
-    if need.is_none_or(|need| data_start + need > len) {
+    let Some(need) = need else {
+        return Err(bad(
+            "shape",
+            "a shape whose byte size fits in 64 bits",
+            format!("({shape})"),
+        ));
+    };
+    if data_start + need > len {
         return Err(bad(
             "data",
-            &format!("{need:?} data bytes for shape ({shape}) after byte {data_start}"),
+            &format!("{need} data bytes for shape ({shape}) after byte {data_start}"),
             format!("a {len}-byte file (truncated?)"),
         ));
     }
