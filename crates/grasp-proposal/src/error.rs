@@ -21,6 +21,14 @@ pub enum GraspError {
         expected: &'static str,
         found: String,
     },
+    /// A proposer's configuration value is out of its valid range.
+    #[error("{config} field `{field}`: expected {expected}, found {found}")]
+    InvalidConfig {
+        config: &'static str,
+        field: &'static str,
+        expected: &'static str,
+        found: String,
+    },
     /// An input cloud or mesh cannot be worked on (empty, non-finite, ...).
     #[error("{what}: {message}")]
     InvalidInput { what: &'static str, message: String },
