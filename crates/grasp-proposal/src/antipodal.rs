@@ -157,7 +157,11 @@ pub fn propose_antipodal(
     }
     let samples = cloud::sampling::sample_points_uniformly(mesh, config.num_samples, config.seed)?;
     let trimesh = mesh.to_parry_trimesh()?;
-    let outward = if mesh.signed_volume() < 0.0 { -1.0 } else { 1.0 };
+    let outward = if mesh.signed_volume() < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
     let ray_range = mesh
         .aabb()
         .map(|(lo, hi)| 2.0 * (hi - lo).norm() + 1.0)
@@ -196,8 +200,7 @@ pub fn propose_antipodal(
         ray_range,
         cos_cone,
     };
-    let per_seed: Vec<Result<GraspProposals>> =
-        seeds.par_iter().map(|s| ctx.at_seed(s)).collect();
+    let per_seed: Vec<Result<GraspProposals>> = seeds.par_iter().map(|s| ctx.at_seed(s)).collect();
     let mut out = GraspProposals::default();
     for r in per_seed {
         out.absorb(r?);
@@ -382,7 +385,12 @@ mod tests {
             num_approaches: 0,
             ..AntipodalConfig::default()
         };
-        assert!(c.validate().unwrap_err().to_string().contains("num_approaches"));
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("num_approaches")
+        );
         AntipodalConfig::default().validate().unwrap();
     }
 }

@@ -215,7 +215,11 @@ mod tests {
         for i in 0..60 {
             for k in 0..20 {
                 let a = i as f32 / 60.0 * std::f32::consts::TAU;
-                pts.push(Point3::new(0.03 * a.cos(), 0.03 * a.sin(), k as f32 * 0.003));
+                pts.push(Point3::new(
+                    0.03 * a.cos(),
+                    0.03 * a.sin(),
+                    k as f32 * 0.003,
+                ));
             }
         }
         let normals: Vec<Option<Vector3<f32>>> = pts

@@ -138,7 +138,11 @@ impl GpgConfig {
         if let Some(v) = self.voxel_size
             && !positive(v)
         {
-            return bad("voxel_size", "a finite length > 0 m (or none)", v.to_string());
+            return bad(
+                "voxel_size",
+                "a finite length > 0 m (or none)",
+                v.to_string(),
+            );
         }
         for (field, v) in [
             ("normal_radius", self.normal_radius),
@@ -153,7 +157,10 @@ impl GpgConfig {
             ("num_samples", self.num_samples),
             ("num_orientations", self.num_orientations),
             ("num_finger_placements", self.num_finger_placements),
-            ("min_points_between_fingers", self.min_points_between_fingers),
+            (
+                "min_points_between_fingers",
+                self.min_points_between_fingers,
+            ),
             ("min_cloud_points", self.min_cloud_points),
         ] {
             if v == 0 {
@@ -197,9 +204,11 @@ pub fn propose_gpg(
     config.validate()?;
     cloud.check_finite()?;
     let points: Vec<Point3<f32>> = match config.voxel_size {
-        Some(v) => cloud::filters::voxel_down_sample(&PointCloud::new(cloud.points().to_vec()), v)?
-            .into_parts()
-            .0,
+        Some(v) => {
+            cloud::filters::voxel_down_sample(&PointCloud::new(cloud.points().to_vec()), v)?
+                .into_parts()
+                .0
+        }
         None => cloud.points().to_vec(),
     };
     let mut out = GraspProposals::default();
@@ -256,7 +265,9 @@ struct HandSearch<'a> {
 impl<'a> HandSearch<'a> {
     fn new(hand: &'a HandGeometry, config: &'a GpgConfig) -> Self {
         let n = config.num_orientations;
-        let angles = (0..n).map(|i| -PI / 2.0 + PI * i as f32 / n as f32).collect();
+        let angles = (0..n)
+            .map(|i| -PI / 2.0 + PI * i as f32 / n as f32)
+            .collect();
         let w = hand.max_width;
         let p = config.num_finger_placements;
         // Centres of p equal bins over [−w/2, w/2]: the seed sits anywhere
@@ -265,7 +276,8 @@ impl<'a> HandSearch<'a> {
             .map(|i| -0.5 * w + w * (i as f32 + 0.5) / p as f32)
             .collect();
         let m = config.collision_margin;
-        let x_reach = (hand.hand_depth + m).max(hand.hand_depth - hand.init_bite + hand.finger_width + m);
+        let x_reach =
+            (hand.hand_depth + m).max(hand.hand_depth - hand.init_bite + hand.finger_width + m);
         let y_reach = w + hand.finger_width + m;
         let z_reach = 0.5 * hand.hand_height + m;
         let reach = Vector3::new(x_reach, y_reach, z_reach).norm() * 1.001;
@@ -353,7 +365,10 @@ impl<'a> HandSearch<'a> {
         }
         let occupied: Vec<f32> = free
             .into_iter()
-            .filter(|&c| slab.iter().any(|q| open.in_closing_region(&at(q, start, c))))
+            .filter(|&c| {
+                slab.iter()
+                    .any(|q| open.in_closing_region(&at(q, start, c)))
+            })
             .collect();
         let Some(&center_y) = occupied.get(occupied.len().div_ceil(2).saturating_sub(1)) else {
             return Err(Filter::NoPointsBetweenFingers);
@@ -455,7 +470,12 @@ mod tests {
         assert!(c.validate().unwrap_err().to_string().contains("voxel_size"));
         c.voxel_size = None;
         c.num_orientations = 0;
-        assert!(c.validate().unwrap_err().to_string().contains("num_orientations"));
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("num_orientations")
+        );
         GpgConfig::default().validate().unwrap();
         let json = serde_json::to_string(&GpgConfig::default()).unwrap();
         let back: GpgConfig = serde_json::from_str(&json).unwrap();
