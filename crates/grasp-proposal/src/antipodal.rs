@@ -47,6 +47,7 @@ use cloud::parry_interop::{point_from_parry, point_to_parry, vector_to_parry};
 
 use crate::collision::HandBoxes;
 use crate::error::{GraspError, Result};
+use crate::gpg::MIN_DEEPEN_STEP_M;
 use crate::grasp::Grasp;
 use crate::hand::HandGeometry;
 use crate::proposals::{Filter, GraspOrigin, GraspProposals};
@@ -69,7 +70,8 @@ pub struct AntipodalConfig {
     pub num_cone_samples: usize,
     /// Approach directions per contact pair, about the contact axis. Default 8.
     pub num_approaches: usize,
-    /// Step of the deepening along the approach. Default 0.005 m.
+    /// Step of the deepening along the approach, at least
+    /// [`MIN_DEEPEN_STEP_M`]. Default 0.005 m.
     pub deepen_step: f32,
     /// Added to the contact distance to give the grasp width. Default 0.005 m.
     pub width_clearance: f32,
@@ -119,10 +121,10 @@ impl AntipodalConfig {
                 self.friction_coef.to_string(),
             );
         }
-        if !(self.deepen_step.is_finite() && self.deepen_step > 0.0) {
+        if !(self.deepen_step.is_finite() && self.deepen_step >= MIN_DEEPEN_STEP_M) {
             return bad(
                 "deepen_step",
-                "a finite length > 0 m",
+                "a finite length >= 0.0001 m",
                 self.deepen_step.to_string(),
             );
         }

@@ -64,6 +64,9 @@ use crate::grasp::Grasp;
 use crate::hand::HandGeometry;
 use crate::proposals::{Filter, GraspOrigin, GraspProposals};
 
+/// Smallest deepening step accepted (0.1 mm).
+pub const MIN_DEEPEN_STEP_M: f32 = 1e-4;
+
 /// GPG's settings. Lengths in metres, angles in radians.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -85,7 +88,8 @@ pub struct GpgConfig {
     pub num_orientations: usize,
     /// Offsets of the opened hand along the closing direction. Default 10 (GPG's).
     pub num_finger_placements: usize,
-    /// Step of the deepening along the approach. Default 0.005 m (GPG's).
+    /// Step of the deepening along the approach, at least
+    /// [`MIN_DEEPEN_STEP_M`]. Default 0.005 m (GPG's).
     pub deepen_step: f32,
     /// Fewest cloud points between the fingers of a kept grasp. Default 10.
     pub min_points_between_fingers: usize,
@@ -144,10 +148,18 @@ impl GpgConfig {
                 v.to_string(),
             );
         }
+        // A floor on the step bounds the deepening loop (hand_depth / step
+        // collision tests per candidate).
+        if !(self.deepen_step.is_finite() && self.deepen_step >= MIN_DEEPEN_STEP_M) {
+            return bad(
+                "deepen_step",
+                "a finite length >= 0.0001 m",
+                self.deepen_step.to_string(),
+            );
+        }
         for (field, v) in [
             ("normal_radius", self.normal_radius),
             ("frame_radius", self.frame_radius),
-            ("deepen_step", self.deepen_step),
         ] {
             if !positive(v) {
                 return bad(field, "a finite length > 0 m", v.to_string());

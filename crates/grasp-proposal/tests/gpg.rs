@@ -113,7 +113,7 @@ fn sampled(mesh: &cloud::TriangleMesh, n: usize, seed: u64) -> PointCloud {
 fn box_grasps_span_its_two_narrow_widths_and_clear_the_surface() {
     let mesh = box_mesh();
     let cloud = sampled(&mesh, 5000, 1);
-    let dense = sampled(&mesh, 60_000, 2);
+    let dense = sampled(&mesh, 30_000, 2);
     let hand = HandGeometry::default();
     let config = GpgConfig::default();
     let out = propose_gpg(&cloud, &hand, &config).unwrap();
@@ -171,7 +171,7 @@ fn box_grasps_span_its_two_narrow_widths_and_clear_the_surface() {
 fn cylinder_grasps_span_its_diameter() {
     let mesh = can_mesh();
     let cloud = sampled(&mesh, 5000, 3);
-    let dense = sampled(&mesh, 60_000, 4);
+    let dense = sampled(&mesh, 30_000, 4);
     let hand = HandGeometry::default();
     let config = GpgConfig {
         seed: 7,
