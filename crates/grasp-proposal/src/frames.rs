@@ -56,21 +56,45 @@ pub fn estimate_normals(
     radius_m: f32,
     orientation: NormalOrientation,
 ) -> Vec<Option<Vector3<f32>>> {
+    let all: Vec<usize> = (0..points.len()).collect();
+    estimate_normals_at(points, tree, radius_m, orientation, &all)
+}
+
+/// [`estimate_normals`] for the points at `indices` only; every other entry
+/// is `None`. The sign uses the centroid of all `points`, so a normal does not
+/// depend on which others were asked for.
+pub fn estimate_normals_at(
+    points: &[Point3<f32>],
+    tree: &KdTree,
+    radius_m: f32,
+    orientation: NormalOrientation,
+    indices: &[usize],
+) -> Vec<Option<Vector3<f32>>> {
     let centroid = cloud::point_cloud::centroid(points).unwrap_or_else(Point3::origin);
-    points
+    let computed: Vec<(usize, Option<Vector3<f32>>)> = indices
         .par_iter()
-        .map(|p| {
+        .filter_map(|&i| points.get(i).map(|p| (i, p)))
+        .map(|(i, p)| {
             let mut neighbours = tree.within_radius_unsorted(p, radius_m);
             // Fixed order so the f64 sums do not depend on the tree's layout.
             neighbours.sort_unstable_by_key(|&(j, _)| j);
-            let n = pca_normal(points, &neighbours)?;
-            let toward = match orientation {
-                NormalOrientation::AwayFromCentroid => p - centroid,
-                NormalOrientation::TowardsViewpoint(v) => Point3::from(v) - p,
-            };
-            Some(if n.dot(&toward) < 0.0 { -n } else { n })
+            let normal = pca_normal(points, &neighbours).map(|n| {
+                let toward = match orientation {
+                    NormalOrientation::AwayFromCentroid => p - centroid,
+                    NormalOrientation::TowardsViewpoint(v) => Point3::from(v) - p,
+                };
+                if n.dot(&toward) < 0.0 { -n } else { n }
+            });
+            (i, normal)
         })
-        .collect()
+        .collect();
+    let mut normals = vec![None; points.len()];
+    for (i, n) in computed {
+        if let Some(slot) = normals.get_mut(i) {
+            *slot = n;
+        }
+    }
+    normals
 }
 
 fn pca_normal(points: &[Point3<f32>], neighbours: &[(usize, f32)]) -> Option<Vector3<f32>> {
@@ -206,6 +230,29 @@ mod tests {
         assert!(is_collinear(&line));
         assert!(!is_collinear(&grid_plane(3, 0.01)));
         assert!(is_collinear(&[Point3::new(1.0, 2.0, 3.0); 5]));
+    }
+
+    #[test]
+    fn normals_at_a_subset_equal_the_full_estimate_there() {
+        let pts: Vec<Point3<f32>> = (0..400)
+            .map(|i| {
+                let (u, v) = ((i % 20) as f32 * 0.004, (i / 20) as f32 * 0.004);
+                Point3::new(u, v, 0.3 * u * u + 0.2 * v)
+            })
+            .collect();
+        let tree = KdTree::build(&pts);
+        let o = NormalOrientation::AwayFromCentroid;
+        let full = estimate_normals(&pts, &tree, 0.012, o);
+        let subset = [3usize, 77, 200, 399];
+        let part = estimate_normals_at(&pts, &tree, 0.012, o, &subset);
+        for i in 0..pts.len() {
+            if subset.contains(&i) {
+                assert!(part[i].is_some());
+                assert_eq!(part[i], full[i]);
+            } else {
+                assert!(part[i].is_none());
+            }
+        }
     }
 
     #[test]

@@ -5,9 +5,9 @@
 //! 1. voxelise the cloud ([`GpgConfig::voxel_size`]); a cloud left with fewer
 //!    than [`GpgConfig::min_cloud_points`] points is `too_few_points_in_cloud`,
 //!    one whose points lie on a line is `degenerate_cloud`;
-//! 2. PCA normals within [`GpgConfig::normal_radius`], oriented by
-//!    [`GpgConfig::normal_orientation`];
-//! 3. draw [`GpgConfig::num_samples`] seed points (without replacement, seeded);
+//! 2. draw [`GpgConfig::num_samples`] seed points (without replacement, seeded);
+//! 3. PCA normals within [`GpgConfig::normal_radius`], oriented by
+//!    [`GpgConfig::normal_orientation`], at the points the frames need;
 //! 4. at each seed, GPG's local frame from the normals within
 //!    [`GpgConfig::frame_radius`] (`no_normal` when none has one);
 //! 5. for each of [`GpgConfig::num_orientations`] hand orientations, rotating
@@ -234,15 +234,26 @@ pub fn propose_gpg(
         return Ok(out);
     }
     let tree = KdTree::build(&points);
-    let normals = frames::estimate_normals(
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+    let count = config.num_samples.min(points.len());
+    let seeds = rand::seq::index::sample(&mut rng, points.len(), count).into_vec();
+    // Frames read only the normals near a seed; on a large cloud with few
+    // seeds that is a small fraction of all points.
+    let mut needed: Vec<usize> = seeds
+        .iter()
+        .filter_map(|&i| points.get(i))
+        .flat_map(|s| tree.within_radius_unsorted(s, config.frame_radius))
+        .map(|(j, _)| j)
+        .collect();
+    needed.sort_unstable();
+    needed.dedup();
+    let normals = frames::estimate_normals_at(
         &points,
         &tree,
         config.normal_radius,
         config.normal_orientation,
+        &needed,
     );
-    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-    let count = config.num_samples.min(points.len());
-    let seeds = rand::seq::index::sample(&mut rng, points.len(), count).into_vec();
     let search = HandSearch::new(hand, config);
     let per_seed: Vec<Result<GraspProposals>> = seeds
         .par_iter()
