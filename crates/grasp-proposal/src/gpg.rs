@@ -19,8 +19,7 @@
 //!    [`GpgConfig::num_finger_placements`] offsets that keep the seed between
 //!    the fingers, with the fingertips [`HandGeometry::init_bite`] past the
 //!    seed; keep the placements whose fingers and palm clear every point by
-//!    [`GpgConfig::collision_margin`] (`collision` when none does) and that
-//!    have a point between the fingers (`no_points_between_fingers`); take the
+//!    [`GpgConfig::collision_margin`] (`collision` when none does); take the
 //!    middle one (GPG's `chooseMiddleHand`);
 //! 7. deepen the hand along the approach in [`GpgConfig::deepen_step`] steps
 //!    while it stays collision-free, at most until the palm reaches the seed
@@ -386,15 +385,10 @@ impl<'a> HandSearch<'a> {
         if free.is_empty() {
             return Err(Filter::Collision);
         }
-        let occupied: Vec<f32> = free
-            .into_iter()
-            .filter(|&c| {
-                slab.iter()
-                    .any(|q| open.in_closing_region(&at(q, start, c)))
-            })
-            .collect();
-        let Some(&center_y) = occupied.get(occupied.len().div_ceil(2).saturating_sub(1)) else {
-            return Err(Filter::NoPointsBetweenFingers);
+        // GPG's chooseMiddleHand. The seed itself lies between the fingers of
+        // every placement, so each free one has a point to close on.
+        let Some(&center_y) = free.get(free.len().div_ceil(2).saturating_sub(1)) else {
+            return Err(Filter::Collision);
         };
 
         let mut bottom_x = start;

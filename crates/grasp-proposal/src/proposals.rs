@@ -29,8 +29,6 @@ pub enum Filter {
     /// The hand's fingers or palm would intersect the object at every
     /// placement tried.
     Collision,
-    /// GPG: every collision-free placement has no point between the fingers.
-    NoPointsBetweenFingers,
     /// GPG: fewer points between the fingers than the configured minimum.
     TooFewPointsBetweenFingers,
     /// The object is narrower than the hand's smallest opening.
@@ -44,12 +42,11 @@ pub enum Filter {
 }
 
 impl Filter {
-    pub const ALL: [Filter; 10] = [
+    pub const ALL: [Filter; 9] = [
         Filter::TooFewPointsInCloud,
         Filter::DegenerateCloud,
         Filter::NoNormal,
         Filter::Collision,
-        Filter::NoPointsBetweenFingers,
         Filter::TooFewPointsBetweenFingers,
         Filter::TooNarrow,
         Filter::TooWide,
@@ -64,7 +61,6 @@ impl Filter {
             Filter::DegenerateCloud => "degenerate_cloud",
             Filter::NoNormal => "no_normal",
             Filter::Collision => "collision",
-            Filter::NoPointsBetweenFingers => "no_points_between_fingers",
             Filter::TooFewPointsBetweenFingers => "too_few_points_between_fingers",
             Filter::TooNarrow => "too_narrow",
             Filter::TooWide => "too_wide",

@@ -303,6 +303,24 @@ fn too_few_points_between_fingers_is_counted() {
 }
 
 #[test]
+fn objects_narrower_than_the_smallest_opening_are_too_narrow() {
+    // A hand that cannot close below 5 cm: the box's 4 cm side is too narrow,
+    // its 6 cm side is not.
+    let cloud = sampled(&box_mesh(), 5000, 1);
+    let hand = HandGeometry {
+        min_width: 0.05,
+        ..HandGeometry::default()
+    };
+    let config = GpgConfig::default();
+    let out = propose_gpg(&cloud, &hand, &config).unwrap();
+    assert!(out.rejected_by(Filter::TooNarrow) > 0, "{:?}", out.rejected);
+    for g in &out.grasps {
+        let (_, span) = closing_span(g, &hand, cloud.points());
+        assert!(span >= 0.05, "kept a grasp spanning only {span}");
+    }
+}
+
+#[test]
 fn bad_input_is_a_typed_error_naming_what_is_wrong() {
     let hand = HandGeometry::default();
     let config = GpgConfig::default();
