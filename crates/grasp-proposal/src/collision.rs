@@ -1,7 +1,7 @@
 //! The hand as solid boxes, and the point tests GPG runs against them.
 //!
-//! Boxes are the ones [`HandGeometry`](crate::HandGeometry)'s documentation
-//! gives, in the hand frame of [`Grasp`](crate::Grasp) (x approach, y closing,
+//! Boxes are the ones [`HandGeometry`]'s documentation
+//! gives, in the hand frame of [`Grasp`] (x approach, y closing,
 //! z = x × y, origin at the palm face's centre). A `margin` grows every box by
 //! that many metres along each axis: GPG treats cloud points as balls of that
 //! radius so the hand also clears the surface between two samples.

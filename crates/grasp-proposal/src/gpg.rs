@@ -382,9 +382,6 @@ impl<'a> HandSearch<'a> {
             .copied()
             .filter(|&c| !collides(&open, start, c))
             .collect();
-        if free.is_empty() {
-            return Err(Filter::Collision);
-        }
         // GPG's chooseMiddleHand. The seed itself lies between the fingers of
         // every placement, so each free one has a point to close on.
         let Some(&center_y) = free.get(free.len().div_ceil(2).saturating_sub(1)) else {

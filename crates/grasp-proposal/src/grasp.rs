@@ -5,7 +5,7 @@
 //! finger bases (GPG's "bottom"); its x axis is the approach direction (palm →
 //! fingertips, pointing into the object), y the closing direction (the fingers
 //! move towards each other along ±y), z = x × y (GPG's hand "axis"). Lengths
-//! are metres. [`HandGeometry`](crate::HandGeometry) gives the finger and palm
+//! are metres. [`HandGeometry`] gives the finger and palm
 //! boxes in this frame.
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
