@@ -14,6 +14,9 @@ pub enum GraspError {
     /// A hand-geometry file is not the JSON object expected, or lacks a field.
     #[error("{}: {message}", path.display())]
     HandFile { path: PathBuf, message: String },
+    /// A grasps JSON file is malformed; the message names the element.
+    #[error("{}: {message}", path.display())]
+    GraspsFile { path: PathBuf, message: String },
     /// A hand-geometry value is out of its valid range.
     #[error("hand geometry field `{field}`: expected {expected}, found {found}")]
     InvalidHand {

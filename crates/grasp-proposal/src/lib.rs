@@ -23,6 +23,7 @@ pub mod frames;
 pub mod gpg;
 pub mod grasp;
 pub mod hand;
+pub mod json;
 pub mod proposals;
 
 pub use antipodal::{AntipodalConfig, propose_antipodal};
