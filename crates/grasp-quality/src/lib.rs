@@ -12,3 +12,5 @@
 //!
 //! Units: metres, radians, newtons; wrenches use a torque scale (metres)
 //! stated where it is chosen.
+
+pub mod pointnetgpd;
