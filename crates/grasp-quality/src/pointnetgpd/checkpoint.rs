@@ -7,7 +7,8 @@
 //! tensors that configuration builds, with the same shapes; any mismatch (another network, a
 //! truncated or foreign file) is a [`PointNetGpdError::Checkpoint`] naming the file and what
 //! differs. Writing goes through `cloud::io::write_file_atomically`, with the header's keys
-//! sorted, so the same network always gives the same bytes. Adam's state is not saved.
+//! sorted, so the same network always gives the same bytes. [`PointNetGpd::save_training`] adds
+//! Adam's state for resuming.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -52,23 +53,48 @@ fn with_sorted_header(bytes: Vec<u8>, path: &Path) -> Result<Vec<u8>> {
     Ok(out)
 }
 
+const ADAM_M: &str = "optimizer.exp_avg";
+const ADAM_V: &str = "optimizer.exp_avg_sq";
+const ADAM_STEP: &str = "optimizer.step";
+
+fn to_bytes(values: &[f32]) -> Vec<u8> {
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
 impl PointNetGpd {
     /// Writes the network's weights and running statistics to `path` (safetensors), atomically.
     pub fn save(&self, path: &Path) -> Result<()> {
+        self.write(path, false, HashMap::new())
+    }
+
+    /// [`save`](Self::save) plus Adam's moments (tensors `optimizer.exp_avg`,
+    /// `optimizer.exp_avg_sq`, store layout) and step count (`optimizer.step`), and `extra`
+    /// header entries (the training loop's progress), so training resumes bit-identically with
+    /// [`load_training`](Self::load_training).
+    pub fn save_training(&self, path: &Path, extra: HashMap<String, String>) -> Result<()> {
+        self.write(path, true, extra)
+    }
+
+    fn write(&self, path: &Path, optimizer: bool, extra: HashMap<String, String>) -> Result<()> {
         let store = self.store();
-        let tensors: Vec<(String, Vec<usize>, Vec<u8>)> = store
+        let mut tensors: Vec<(String, Vec<usize>, Vec<u8>)> = store
             .param_entries()
             .iter()
             .map(|e| (e, store.values()))
             .chain(store.buffer_entries().iter().map(|e| (e, store.buffers())))
             .map(|(e, array)| {
-                let bytes = array[e.offset..e.offset + e.len]
-                    .iter()
-                    .flat_map(|v| v.to_le_bytes())
-                    .collect();
+                let bytes = to_bytes(&array[e.offset..e.offset + e.len]);
                 (e.name.clone(), e.shape.clone(), bytes)
             })
             .collect();
+        let mut metadata = extra;
+        if optimizer {
+            let adam = self.adam();
+            for (name, v) in [(ADAM_M, adam.exp_avg()), (ADAM_V, adam.exp_avg_sq())] {
+                tensors.push((name.to_string(), vec![v.len()], to_bytes(v)));
+            }
+            metadata.insert(ADAM_STEP.to_string(), adam.step_count().to_string());
+        }
         let views = tensors
             .iter()
             .map(|(name, shape, bytes)| {
@@ -79,10 +105,8 @@ impl PointNetGpd {
             .collect::<Result<Vec<_>>>()?;
         let config = serde_json::to_string(self.config())
             .map_err(|e| bad(path, format!("configuration: {e}")))?;
-        let metadata = HashMap::from([
-            (FORMAT_KEY.to_string(), CHECKPOINT_FORMAT.to_string()),
-            (CONFIG_KEY.to_string(), config),
-        ]);
+        metadata.insert(FORMAT_KEY.to_string(), CHECKPOINT_FORMAT.to_string());
+        metadata.insert(CONFIG_KEY.to_string(), config);
         let bytes = safetensors::serialize(views, Some(metadata))
             .map_err(|e| bad(path, format!("serialising: {e}")))?;
         let bytes = with_sorted_header(bytes, path)?;
@@ -90,18 +114,29 @@ impl PointNetGpd {
         Ok(())
     }
 
-    /// Reads a checkpoint written by [`save`](Self::save): builds the network its header
-    /// describes and loads every tensor into it. Evaluation gives the saved network's outputs
-    /// bit for bit; the optimiser starts fresh.
+    /// Reads a checkpoint written by [`save`](Self::save) or
+    /// [`save_training`](Self::save_training): builds the network its header describes and
+    /// loads every weight and running statistic into it. Evaluation gives the saved network's
+    /// outputs bit for bit; the optimiser starts fresh.
     pub fn load(path: &Path) -> Result<PointNetGpd> {
+        Ok(Self::read(path, false)?.0)
+    }
+
+    /// Reads a checkpoint written by [`save_training`](Self::save_training): the network, its
+    /// Adam state, and the header's other entries (the `extra` given when saving).
+    pub fn load_training(path: &Path) -> Result<(PointNetGpd, HashMap<String, String>)> {
+        Self::read(path, true)
+    }
+
+    fn read(path: &Path, optimizer: bool) -> Result<(PointNetGpd, HashMap<String, String>)> {
         let bytes = std::fs::read(path).map_err(|source| PointNetGpdError::Io {
             path: path.to_path_buf(),
             source,
         })?;
         let (_, header) = SafeTensors::read_metadata(&bytes)
             .map_err(|e| bad(path, format!("not a readable safetensors header: {e}")))?;
-        let metadata = header.metadata().clone().unwrap_or_default();
-        match metadata.get(FORMAT_KEY) {
+        let mut metadata = header.metadata().clone().unwrap_or_default();
+        match metadata.remove(FORMAT_KEY) {
             Some(f) if f == CHECKPOINT_FORMAT => {}
             Some(f) => {
                 return Err(bad(
@@ -117,9 +152,9 @@ impl PointNetGpd {
             }
         }
         let json = metadata
-            .get(CONFIG_KEY)
+            .remove(CONFIG_KEY)
             .ok_or_else(|| bad(path, format!("no `{CONFIG_KEY}` in the header")))?;
-        let config: PointNetGpdConfig = serde_json::from_str(json).map_err(|e| {
+        let config: PointNetGpdConfig = serde_json::from_str(&json).map_err(|e| {
             bad(
                 path,
                 format!("`{CONFIG_KEY}` is not a PointNetGPD configuration: {e}"),
@@ -131,8 +166,18 @@ impl PointNetGpd {
         let mut net = PointNetGpd::new(config, 0)?;
         let file =
             SafeTensors::deserialize(&bytes).map_err(|e| bad(path, format!("contents: {e}")))?;
+        let has_optimizer = file.tensor(ADAM_M).is_ok() || file.tensor(ADAM_V).is_ok();
+        if optimizer && !has_optimizer {
+            return Err(bad(
+                path,
+                "holds no optimiser state (written by `save`, not `save_training`)",
+            ));
+        }
         let store = net.store_mut();
-        let expected = store.param_entries().len() + store.buffer_entries().len();
+        let n_params = store.num_params();
+        let expected = store.param_entries().len()
+            + store.buffer_entries().len()
+            + if has_optimizer { 2 } else { 0 };
         if file.len() != expected {
             return Err(bad(
                 path,
@@ -142,19 +187,17 @@ impl PointNetGpd {
                 ),
             ));
         }
-        let decode = |e: &nn::Entry| -> Result<Vec<f32>> {
+        let decode = |name: &str, shape: &[usize]| -> Result<Vec<f32>> {
             let t = file
-                .tensor(&e.name)
-                .map_err(|_| bad(path, format!("tensor `{}` is missing", e.name)))?;
-            if t.dtype() != Dtype::F32 || t.shape() != e.shape.as_slice() {
+                .tensor(name)
+                .map_err(|_| bad(path, format!("tensor `{name}` is missing")))?;
+            if t.dtype() != Dtype::F32 || t.shape() != shape {
                 return Err(bad(
                     path,
                     format!(
-                        "tensor `{}` is {:?} {:?}, the network expects F32 {:?}",
-                        e.name,
+                        "tensor `{name}` is {:?} {:?}, the network expects F32 {shape:?}",
                         t.dtype(),
                         t.shape(),
-                        e.shape
                     ),
                 ));
             }
@@ -166,19 +209,40 @@ impl PointNetGpd {
         let params = store
             .param_entries()
             .iter()
-            .map(|e| Ok((e.offset, decode(e)?)))
+            .map(|e| Ok((e.offset, decode(&e.name, &e.shape)?)))
             .collect::<Result<Vec<_>>>()?;
         let buffers = store
             .buffer_entries()
             .iter()
-            .map(|e| Ok((e.offset, decode(e)?)))
+            .map(|e| Ok((e.offset, decode(&e.name, &e.shape)?)))
             .collect::<Result<Vec<_>>>()?;
+        let adam = if optimizer {
+            let m = decode(ADAM_M, &[n_params])?;
+            let v = decode(ADAM_V, &[n_params])?;
+            let step = metadata
+                .remove(ADAM_STEP)
+                .ok_or_else(|| bad(path, format!("no `{ADAM_STEP}` in the header")))?;
+            let step = step.parse::<u64>().map_err(|_| {
+                bad(
+                    path,
+                    format!("`{ADAM_STEP}` = {step:?} is not a step count"),
+                )
+            })?;
+            Some(nn::Adam::from_state(net.adam().config, m, v, step)?)
+        } else {
+            metadata.remove(ADAM_STEP);
+            None
+        };
+        let store = net.store_mut();
         for (offset, v) in params {
             store.values_mut()[offset..offset + v.len()].copy_from_slice(&v);
         }
         for (offset, v) in buffers {
             store.buffers_mut()[offset..offset + v.len()].copy_from_slice(&v);
         }
-        Ok(net)
+        if let Some(adam) = adam {
+            *net.adam_mut() = adam;
+        }
+        Ok((net, metadata))
     }
 }

@@ -145,9 +145,8 @@ fn learns_plate_versus_block_to_over_90_percent_validation_accuracy() {
         epochs: 15,
         batch_size: 16,
         val_fraction: 0.25,
-        lr_step_epochs: 30,
-        lr_gamma: 0.5,
         seed: 5,
+        ..TrainConfig::paper(PointNetGpdConfig::paper(64, 2))
     };
     let mut batches = 0;
     let mut epochs_seen = 0;
@@ -240,6 +239,76 @@ fn training_is_deterministic_for_a_seed_and_checks_its_input() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("batch_size"), "{e}");
+}
+
+#[test]
+fn an_interrupted_run_resumes_to_the_same_network() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("train.safetensors");
+    let samples = plate_or_block(24, 6);
+    let mut config = TrainConfig::paper(tiny(12, 2, 0.2));
+    config.batch_size = 5;
+    config.epochs = 3;
+    config.lr_step_epochs = 2;
+    let (mut straight, full) = train_pointnetgpd(&samples, &config, &mut |_| {}).unwrap();
+    // Killed after two epochs (the checkpoint is written after each), then run again.
+    let mut first = config.clone();
+    first.epochs = 2;
+    first.checkpoint = Some(path.clone());
+    train_pointnetgpd(&samples, &first, &mut |_| {}).unwrap();
+    let mut epochs_run = Vec::new();
+    let resumed_config = TrainConfig {
+        epochs: 3,
+        ..first.clone()
+    };
+    let (mut resumed, report) = train_pointnetgpd(&samples, &resumed_config, &mut |p| {
+        if let TrainProgress::Epoch(e) = p {
+            epochs_run.push(e.epoch)
+        }
+    })
+    .unwrap();
+    assert_eq!(epochs_run, [2]);
+    assert_eq!(report, full);
+    assert_eq!(resumed.store().values(), straight.store().values());
+    assert_eq!(resumed.store().buffers(), straight.store().buffers());
+    assert_eq!(resumed.adam().exp_avg(), straight.adam().exp_avg());
+    let x = random_clouds(2, 12, 9, 0.04);
+    assert_eq!(
+        resumed.predict(&x, 2).unwrap(),
+        straight.predict(&x, 2).unwrap()
+    );
+    // Other settings or other samples: refused, naming the file.
+    let other = TrainConfig {
+        seed: 9,
+        ..resumed_config.clone()
+    };
+    let e = train_pointnetgpd(&samples, &other, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("train.safetensors") && e.contains("fingerprint"),
+        "{e}"
+    );
+    let e = train_pointnetgpd(&samples[1..], &resumed_config, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("train.safetensors") && e.contains("fingerprint"),
+        "{e}"
+    );
+    // The training checkpoint restores Adam exactly; a weights-only one has no Adam to restore.
+    let (loaded, _) = PointNetGpd::load_training(&path).unwrap();
+    assert_eq!(loaded.adam().step_count(), resumed.adam().step_count());
+    let weights = dir.path().join("weights.safetensors");
+    resumed.save(&weights).unwrap();
+    let e = PointNetGpd::load_training(&weights)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("weights.safetensors") && e.contains("optimiser"),
+        "{e}"
+    );
+    assert!(PointNetGpd::load(&path).is_ok());
 }
 
 #[test]

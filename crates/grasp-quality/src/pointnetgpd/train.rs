@@ -3,18 +3,32 @@
 //! anew each time a grasp is loaded), Adam with PointNetGPD's step schedule, and train and
 //! validation accuracy per epoch.
 //!
-//! Determinism: the split, every epoch's order and every resampling are pure functions of
-//! [`TrainConfig::seed`], the epoch and the sample's index, so the same samples, configuration
-//! and thread count give the same network.
+//! Determinism: the split, every epoch's order, every resampling and every dropout mask are
+//! pure functions of [`TrainConfig::seed`], the epoch and the sample's index, so the same
+//! samples, configuration and thread count give the same network.
+//!
+//! Resuming: with [`TrainConfig::checkpoint`] set, the network, Adam's state and the report so
+//! far are written (atomically) after every epoch; a run that finds the file continues after
+//! its last epoch, and ends bit-identical to a run that was never interrupted. The file records
+//! a fingerprint of the samples and settings, and a resume with others is refused.
+//!
+//! Evaluation-mode caveat: batch norm's running variance starts at 1 and keeps `0.9ᵗ` of it
+//! after `t` steps, while metre-scale hand-frame coordinates give first-layer variances near
+//! 1e-5; validation accuracy is meaningful only after ~100 steps (PointNetGPD trains for many
+//! thousands).
+
+use std::collections::HashMap;
+use std::path::PathBuf;
 
 use nalgebra::Point3;
-use nn::Mode;
+use nn::{Mode, Par};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
 use super::crop::resample_to;
-use super::error::{Result, invalid_config, invalid_input};
+use super::error::{PointNetGpdError, Result, invalid_config, invalid_input};
 use super::loss::softmax_cross_entropy;
 use super::model::{PointNetGpd, PointNetGpdConfig, argmax_rows};
 
@@ -47,6 +61,11 @@ pub struct TrainConfig {
     pub lr_gamma: f32,
     /// Seeds the initialisation, the split, the batches, the resampling and dropout.
     pub seed: u64,
+    /// Parallelism of the network's products and loops (results depend only on the thread
+    /// count).
+    pub par: Par,
+    /// Where to write a resumable checkpoint after every epoch, and to resume from if it exists.
+    pub checkpoint: Option<PathBuf>,
 }
 
 impl TrainConfig {
@@ -61,12 +80,14 @@ impl TrainConfig {
             lr_step_epochs: 30,
             lr_gamma: 0.5,
             seed: 0,
+            par: Par::Seq,
+            checkpoint: None,
         }
     }
 }
 
 /// What one epoch measured.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpochStats {
     /// Epoch number, from 0.
     pub epoch: usize,
@@ -139,6 +160,64 @@ fn gather(
         labels.push(s.class);
     }
     Ok((flat, labels))
+}
+
+const FINGERPRINT_KEY: &str = "train.fingerprint";
+const REPORT_KEY: &str = "train.report";
+
+/// What a resumed run must share with the run that wrote its checkpoint: every setting but the
+/// epoch count, and the samples (an FNV-1a hash of their classes and coordinate bits).
+fn fingerprint(samples: &[GraspSample], config: &TrainConfig) -> String {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    let mut eat = |v: u64| h = (h ^ v).wrapping_mul(0x0000_0100_0000_01b3);
+    for s in samples {
+        eat(s.class as u64);
+        eat(s.points_in_hand_frame.len() as u64);
+        for p in &s.points_in_hand_frame {
+            p.coords.iter().for_each(|c| eat(c.to_bits() as u64));
+        }
+    }
+    serde_json::json!({
+        "model": config.model,
+        "batch_size": config.batch_size,
+        "val_fraction": config.val_fraction,
+        "lr_step_epochs": config.lr_step_epochs,
+        "lr_gamma": config.lr_gamma,
+        "seed": config.seed,
+        "samples": samples.len(),
+        "samples_fnv1a": format!("{h:016x}"),
+    })
+    .to_string()
+}
+
+/// The network and the epochs done so far: fresh, or from the checkpoint if it exists.
+fn start(config: &TrainConfig, print: &str) -> Result<(PointNetGpd, Vec<EpochStats>)> {
+    let Some(path) = config.checkpoint.as_deref().filter(|p| p.exists()) else {
+        return Ok((
+            PointNetGpd::new(config.model.clone(), config.seed)?,
+            Vec::new(),
+        ));
+    };
+    let bad = |message: String| PointNetGpdError::Checkpoint {
+        path: path.to_path_buf(),
+        message,
+    };
+    let (net, metadata) = PointNetGpd::load_training(path)?;
+    if metadata.get(FINGERPRINT_KEY).map(String::as_str) != Some(print) {
+        return Err(bad(format!(
+            "was written for other samples or settings (`{FINGERPRINT_KEY}` differs); \
+             remove it to start afresh"
+        )));
+    }
+    let report = metadata
+        .get(REPORT_KEY)
+        .ok_or_else(|| bad(format!("no `{REPORT_KEY}` in the header")))?;
+    let done: Vec<EpochStats> = serde_json::from_str(report).map_err(|e| {
+        bad(format!(
+            "`{REPORT_KEY}` is not a list of epoch statistics: {e}"
+        ))
+    })?;
+    Ok((net, done))
 }
 
 fn validate(samples: &[GraspSample], config: &TrainConfig) -> Result<()> {
@@ -214,20 +293,23 @@ pub fn train_pointnetgpd(
             ),
         ));
     }
-    let mut net = PointNetGpd::new(config.model.clone(), config.seed)?;
+    let print = fingerprint(samples, config);
+    let (mut net, done) = start(config, &print)?;
+    net.set_par(config.par);
     let n = config.model.points;
     let k = config.model.n_classes;
     let bs = config.batch_size;
     let mut report = TrainReport {
-        epochs: Vec::new(),
+        epochs: done,
         train_samples: train.len(),
         val_samples: val.len(),
     };
-    for epoch in 0..config.epochs {
+    for epoch in report.epochs.len()..config.epochs {
         let steps = epoch.checked_div(config.lr_step_epochs).unwrap_or(0);
         let lr =
             config.model.learning_rate * config.lr_gamma.powi(steps.min(i32::MAX as usize) as i32);
         net.adam_mut().config.lr = lr;
+        net.reseed_dropout(mix(config.seed, 3, epoch as u64));
         let mut epoch_order = train.to_vec();
         epoch_order.shuffle(&mut ChaCha8Rng::seed_from_u64(mix(
             config.seed,
@@ -282,6 +364,19 @@ pub fn train_pointnetgpd(
         };
         progress(TrainProgress::Epoch(stats.clone()));
         report.epochs.push(stats);
+        if let Some(path) = &config.checkpoint {
+            let history = serde_json::to_string(&report.epochs).map_err(|e| {
+                PointNetGpdError::Checkpoint {
+                    path: path.clone(),
+                    message: format!("epoch statistics: {e}"),
+                }
+            })?;
+            let extra = HashMap::from([
+                (FINGERPRINT_KEY.to_string(), print.clone()),
+                (REPORT_KEY.to_string(), history),
+            ]);
+            net.save_training(path, extra)?;
+        }
     }
     Ok((net, report))
 }
