@@ -547,33 +547,38 @@ impl PointNetGpd {
             .unwrap_or(0.0))
     }
 
-    /// [`score`](Self::score) for several grasps in one batched pass (grasp `i` resampled with
-    /// `seed + i`).
+    /// [`score`](Self::score) for several grasps, in batched passes of 16 (grasp `i` resampled
+    /// with `seed + i`).
     pub fn score_batch(&mut self, grasps: &[&[Point3<f32>]], seed: u64) -> Result<Vec<f32>> {
-        if grasps.is_empty() {
-            return Ok(Vec::new());
-        }
         let n = self.config.points;
-        let mut flat = Vec::with_capacity(grasps.len() * n * 3);
-        for (i, g) in grasps.iter().enumerate() {
-            let pts = resample_to(g, n, seed.wrapping_add(i as u64))
-                .map_err(|e| invalid_input(format!("grasp {i}"), e.to_string()))?;
-            flat.extend(pts.iter().flat_map(|p| [p.x, p.y, p.z]));
-        }
         let k = self.config.n_classes;
-        let probs = self.predict(&flat, grasps.len())?;
         let scale = 1.0 / (k - 1) as f32;
-        Ok(probs
-            .chunks_exact(k)
-            .map(|row| {
+        let mut scores = Vec::with_capacity(grasps.len());
+        // Passes of at most SCORE_CHUNK grasps: the forward pass keeps two `points × 1024`
+        // activations per grasp (8 MB at 1000 points), which a whole candidate set would
+        // multiply into gigabytes.
+        for (c, chunk) in grasps.chunks(SCORE_CHUNK).enumerate() {
+            let mut flat = Vec::with_capacity(chunk.len() * n * 3);
+            for (j, g) in chunk.iter().enumerate() {
+                let i = c * SCORE_CHUNK + j;
+                let pts = resample_to(g, n, seed.wrapping_add(i as u64))
+                    .map_err(|e| invalid_input(format!("grasp {i}"), e.to_string()))?;
+                flat.extend(pts.iter().flat_map(|p| [p.x, p.y, p.z]));
+            }
+            let probs = self.predict(&flat, chunk.len())?;
+            scores.extend(probs.chunks_exact(k).map(|row| {
                 row.iter()
                     .enumerate()
                     .map(|(c, &p)| p * c as f32 * scale)
-                    .sum()
-            })
-            .collect())
+                    .sum::<f32>()
+            }));
+        }
+        Ok(scores)
     }
 }
+
+/// Grasps per forward pass of [`PointNetGpd::score_batch`].
+const SCORE_CHUNK: usize = 16;
 
 /// The index of each row's largest value (the first on ties).
 pub(crate) fn argmax_rows(values: &[f32], k: usize) -> impl Iterator<Item = usize> + '_ {

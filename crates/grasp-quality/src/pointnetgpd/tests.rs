@@ -433,6 +433,30 @@ fn predictions_are_probabilities_and_bad_calls_are_errors() {
         .collect();
     let q = net.predict(&resampled, 1).unwrap();
     assert!((s - (q[1] * 0.5 + q[2])).abs() < 1e-6, "{s} vs {q:?}");
+    // Batched scoring (two passes for 20 grasps) agrees with one grasp at a time.
+    let clouds: Vec<Vec<Point3<f32>>> = (0..20)
+        .map(|i| {
+            random_clouds(1, 3 + i, i as u64, 0.04)
+                .chunks_exact(3)
+                .map(|c| Point3::new(c[0], c[1], c[2]))
+                .collect()
+        })
+        .collect();
+    let refs: Vec<&[Point3<f32>]> = clouds.iter().map(Vec::as_slice).collect();
+    let batched = net.score_batch(&refs, 40).unwrap();
+    assert_eq!(batched.len(), 20);
+    for (i, c) in clouds.iter().enumerate() {
+        let one = net.score(c, 40 + i as u64).unwrap();
+        assert!(
+            (one - batched[i]).abs() < 1e-5,
+            "grasp {i}: {one} vs {}",
+            batched[i]
+        );
+    }
+    let mut with_empty = refs.clone();
+    with_empty[18] = &[];
+    let e = net.score_batch(&with_empty, 0).unwrap_err().to_string();
+    assert!(e.contains("grasp 18"), "{e}");
     let e = net.score(&[], 0).unwrap_err().to_string();
     assert!(e.contains("grasp 0") && e.contains("no points"), "{e}");
     let e = net
