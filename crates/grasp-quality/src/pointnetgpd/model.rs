@@ -354,9 +354,15 @@ impl PointNetGpd {
 
     fn check_batch(&self, points: &[f32], batch: usize) -> Result<()> {
         let n = self.config.points;
-        let expected = batch
-            .checked_mul(n * 3)
-            .ok_or_else(|| invalid_input("batch", "size overflows"))?;
+        let expected = n
+            .checked_mul(3)
+            .and_then(|v| v.checked_mul(batch))
+            .ok_or_else(|| {
+                invalid_input(
+                    "batch",
+                    format!("{batch} grasps of {n} points overflow usize"),
+                )
+            })?;
         if batch == 0 || points.len() != expected {
             return Err(invalid_input(
                 "points",
