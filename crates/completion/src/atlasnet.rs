@@ -18,6 +18,7 @@
 use crate::decoder::ManifoldDecoder;
 use crate::encoder::{EncoderWidths, check_input};
 use crate::error::{CompletionError, Result, check_shape};
+use crate::frozen::{ChainScratch, pool_chain, run_chain};
 use crate::loss::Loss;
 use crate::model::ModelConfig;
 use crate::pointwise::{Activation, PointwiseStack, StackSpec};
@@ -105,6 +106,25 @@ impl AtlasNetEncoder {
         Ok(self.bottleneck.output())
     }
 
+    /// The evaluation-mode latent of `input [batch, points, 3]`, keeping nothing: the
+    /// point-wise layers run in row chunks with the last one fused into the max-pool, then the
+    /// bottleneck over the pooled vectors.
+    pub fn infer(
+        &self,
+        store: &ParamStore,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        par: Par,
+    ) -> Result<Vec<f32>> {
+        check_input(input, batch, points)?;
+        let layers = self.points.frozen(store)?;
+        let pooled = pool_chain(&layers, layers.len() - 1, input, batch, points, par)?;
+        let bottleneck = self.bottleneck.frozen(store)?;
+        let mut scratch = ChainScratch::default();
+        Ok(run_chain(&bottleneck, &pooled, batch, &mut scratch, par)?.to_vec())
+    }
+
     /// Adds every parameter's gradient for `d_latent [batch, latent]` into the store.
     pub fn backward(&mut self, store: &mut ParamStore, d_latent: &[f32], par: Par) -> Result<()> {
         let (batch, points) = self.shape.ok_or(CompletionError::NoForward {
@@ -184,6 +204,21 @@ impl AtlasNet {
             .forward(&mut self.store, &latent, batch, mode, rng, self.par)?;
         self.batch = Some(batch);
         Ok(self.decoder.last_output())
+    }
+
+    /// The evaluation-mode completion, keeping nothing (see [`crate::TransSc::infer`]).
+    pub fn infer<R: Rng>(
+        &self,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        rng: &mut R,
+    ) -> Result<Vec<f32>> {
+        let latent = self
+            .encoder
+            .infer(&self.store, input, batch, points, self.par)?;
+        self.decoder
+            .infer(&self.store, &latent, batch, rng, self.par)
     }
 
     /// Adds every parameter's gradient for `d_output [batch, output_points, 3]` into the store.

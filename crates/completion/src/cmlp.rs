@@ -21,6 +21,7 @@
 
 use crate::encoder::{EncoderWidths, check_input};
 use crate::error::{CompletionError, Result, check_shape};
+use crate::frozen::pool_chain;
 use crate::pointwise::{Activation, PointwiseStack, StackSpec};
 use nn::{Mode, Par, ParamStore};
 
@@ -142,6 +143,25 @@ impl ConcatPoolEncoder {
         }
         self.shape = Some((batch, points));
         Ok(&self.latent)
+    }
+
+    /// The evaluation-mode latent of `input [batch, points, 3]`, keeping nothing: every layer
+    /// runs in row chunks with its max-pool fused, so no `[batch·points, width]` activation
+    /// exists.
+    pub fn infer(
+        &self,
+        store: &ParamStore,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        par: Par,
+    ) -> Result<Vec<f32>> {
+        check_input(input, batch, points)?;
+        let mut layers = Vec::with_capacity(self.layers.len());
+        for stack in &self.layers {
+            layers.extend(stack.frozen(store)?);
+        }
+        pool_chain(&layers, self.first_pooled(), input, batch, points, par)
     }
 
     /// Adds every parameter's gradient for `d_latent [batch, latent]` into the store.

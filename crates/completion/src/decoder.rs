@@ -22,10 +22,13 @@
 //! then coincides: a patch degenerates to one point, which the ablation is meant to show).
 
 use crate::error::{CompletionError, Result, check_shape};
+use crate::frozen::{ChainScratch, ROW_CHUNK, run_chain};
 use crate::pointwise::{Activation, NormAct, PointwiseStack, StackSpec};
-use nn::{BatchNorm1d, BroadcastConcatLinear, Mode, Par, ParamStore};
+use nn::gemm::{Op, Strided, gemm_strided};
+use nn::{BatchNorm1d, BroadcastConcatLinear, EpilogueActivation, Mode, Par, ParamStore};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
 
 /// How each surface's seed points are drawn. Names (CLI, configs, checkpoints): `flat`,
 /// `spatial`, `gauss`, `zero`.
@@ -165,6 +168,23 @@ struct Surface {
     seeds: Vec<f32>,
 }
 
+/// One thread's scratch for [`ManifoldDecoder::infer`].
+#[derive(Clone, Debug, Default)]
+struct SurfaceScratch {
+    first: Vec<f32>,
+    chain: ChainScratch,
+}
+
+fn activate(act: EpilogueActivation, row: &mut [f32]) {
+    match act {
+        EpilogueActivation::Relu => row
+            .iter_mut()
+            .for_each(|v| *v = if *v > 0.0 { *v } else { 0.0 }),
+        EpilogueActivation::Tanh => row.iter_mut().for_each(|v| *v = v.tanh()),
+        EpilogueActivation::Identity => {}
+    }
+}
+
 /// The manifold decoder: latent `[batch, latent]` → cloud `[batch, output_points, 3]`.
 #[derive(Clone, Debug)]
 pub struct ManifoldDecoder {
@@ -274,6 +294,130 @@ impl ManifoldDecoder {
         }
         self.batch = Some(batch);
         Ok(&self.out)
+    }
+
+    /// Decodes `latent [batch, latent]` in evaluation mode, keeping nothing: the same seeds
+    /// (drawn from `rng` in [`forward`](Self::forward)'s order) and the same values up to
+    /// float rounding. Surfaces are independent tasks on the current rayon pool (sequential
+    /// inside) unless `par` is sequential; each runs its points in `ROW_CHUNK`-row pieces
+    /// through one thread's reused scratch, so memory does not grow with the surface count.
+    pub fn infer<R: Rng>(
+        &self,
+        store: &ParamStore,
+        latent: &[f32],
+        batch: usize,
+        rng: &mut R,
+        par: Par,
+    ) -> Result<Vec<f32>> {
+        let lw = self.latent_width;
+        check_shape("latent", latent.len(), batch * lw, || {
+            format!("[batch={batch}, latent={lw}]")
+        })?;
+        let (pps, n, sd) = (
+            self.per_surface,
+            self.config.output_points,
+            self.config.seed.dim(),
+        );
+        let rows = batch * pps;
+        let seeds: Vec<Vec<f32>> = (0..self.surfaces.len())
+            .map(|_| {
+                let mut s = vec![0.0f32; rows * sd];
+                self.config.seed.fill(&mut s, rng);
+                s
+            })
+            .collect();
+        let task = |scratch: &mut SurfaceScratch, k: usize| {
+            self.infer_surface(store, &self.surfaces[k], latent, &seeds[k], batch, scratch)
+        };
+        let k_all = 0..self.surfaces.len();
+        let clouds: Vec<Result<Vec<f32>>> = match par {
+            Par::Seq => {
+                let mut scratch = SurfaceScratch::default();
+                k_all.map(|k| task(&mut scratch, k)).collect()
+            }
+            Par::Rayon(_) => k_all
+                .into_par_iter()
+                .map_init(SurfaceScratch::default, task)
+                .collect(),
+        };
+        let mut out = vec![0.0f32; batch * n * 3];
+        for (k, y) in clouds.into_iter().enumerate() {
+            let y = y?;
+            for b in 0..batch {
+                let dst = (b * n + k * pps) * 3;
+                out[dst..dst + pps * 3].copy_from_slice(&y[b * pps * 3..(b + 1) * pps * 3]);
+            }
+        }
+        Ok(out)
+    }
+
+    /// One surface's points `[batch, points_per_surface, 3]`. The first layer is
+    /// `act((W_g·latent[b] + W_s·seed + bias − μ)·α + β)`: its latent product runs once per
+    /// cloud with the batch norm folded in, then each point adds its `seed_dim` scaled
+    /// columns, so the `latent ⊕ seed` input is never built.
+    fn infer_surface(
+        &self,
+        store: &ParamStore,
+        s: &Surface,
+        latent: &[f32],
+        seeds: &[f32],
+        batch: usize,
+        scratch: &mut SurfaceScratch,
+    ) -> Result<Vec<f32>> {
+        let (lw, sd, pps) = (self.latent_width, self.config.seed.dim(), self.per_surface);
+        let c0 = s.first.c_out;
+        let ld = lw + sd;
+        let w = store.value(s.first.weight)?;
+        let bias = s.first.bias.map(|b| store.value(b)).transpose()?;
+        let epi = s.first_post.epilogue(store, bias, c0)?;
+        let (scale, shift) = (epi.scale(), epi.shift());
+        let mut global = vec![0.0f32; batch * c0];
+        gemm_strided(
+            Strided::new(&mut global, c0),
+            Strided::new(latent, lw),
+            Op::N,
+            Strided::new(w, ld),
+            Op::T,
+            (batch, c0, lw),
+            1.0,
+            false,
+            Par::Seq,
+        )?;
+        for row in global.chunks_exact_mut(c0) {
+            for ((v, &a), &t) in row.iter_mut().zip(scale).zip(shift) {
+                *v = *v * a + t;
+            }
+        }
+        // The seed columns of the weight, scaled by the fold and transposed to `[sd, c0]` so
+        // each seed coordinate adds one contiguous row.
+        let mut seed_cols = vec![0.0f32; sd * c0];
+        for c in 0..c0 {
+            for j in 0..sd {
+                seed_cols[j * c0 + c] = w[c * ld + lw + j] * scale[c];
+            }
+        }
+        let rest = s.rest.frozen(store)?;
+        let rows = batch * pps;
+        let mut y = vec![0.0f32; rows * 3];
+        for r0 in (0..rows).step_by(ROW_CHUNK) {
+            let nr = ROW_CHUNK.min(rows - r0);
+            scratch.first.resize(nr * c0, 0.0);
+            let first = &mut scratch.first[..nr * c0];
+            for (i, row) in first.chunks_exact_mut(c0).enumerate() {
+                let r = r0 + i;
+                row.copy_from_slice(&global[(r / pps) * c0..(r / pps + 1) * c0]);
+                for j in 0..sd {
+                    let sv = seeds[r * sd + j];
+                    for (o, &wc) in row.iter_mut().zip(&seed_cols[j * c0..(j + 1) * c0]) {
+                        *o += wc * sv;
+                    }
+                }
+                activate(epi.activation(), row);
+            }
+            let out = run_chain(&rest, first, nr, &mut scratch.chain, Par::Seq)?;
+            y[r0 * 3..(r0 + nr) * 3].copy_from_slice(out);
+        }
+        Ok(y)
     }
 
     /// Adds every parameter's gradient into the store and the latent's gradient into

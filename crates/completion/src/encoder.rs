@@ -25,10 +25,12 @@
 
 pub use crate::cmlp::ConcatPoolEncoder;
 use crate::error::{CompletionError, Result, check_shape};
-use crate::mhsa_block::MhsaBlock;
+use crate::frozen::{ChainScratch, pool_chain, run_chain};
+use crate::mhsa_block::{BlockScratch, MhsaBlock};
 use crate::pointwise::{Activation, PointwiseStack, StackSpec};
 use nn::{Mode, Par, ParamStore};
 use rand::Rng;
+use rayon::prelude::*;
 
 /// Widths of an encoder.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -190,6 +192,22 @@ impl PointNetEncoder {
         Ok(&self.pool.latent)
     }
 
+    /// The evaluation-mode latent of `input [batch, points, 3]`, keeping nothing: batch norm
+    /// folded into each layer's epilogue, the last layer fused with the max-pool in row
+    /// chunks.
+    pub fn infer(
+        &self,
+        store: &ParamStore,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        par: Par,
+    ) -> Result<Vec<f32>> {
+        check_input(input, batch, points)?;
+        let layers = self.stack.frozen(store)?;
+        pool_chain(&layers, layers.len() - 1, input, batch, points, par)
+    }
+
     /// Adds every parameter's gradient for `d_latent [batch, latent]` into the store.
     pub fn backward(&mut self, store: &mut ParamStore, d_latent: &[f32], par: Par) -> Result<()> {
         let (batch, points) = self.shape.ok_or(CompletionError::NoForward {
@@ -299,6 +317,48 @@ impl TmlpEncoder {
             .forward(self.head.output(), batch, points, c, par)?;
         self.shape = Some((batch, points));
         Ok(&self.pool.latent)
+    }
+
+    /// The evaluation-mode latent of `input [batch, points, 3]`, keeping nothing. Clouds run
+    /// one at a time through front, attention block and head (the block never mixes clouds),
+    /// so the scratch is one cloud's; with several clouds and a parallel `par` the clouds are
+    /// spread over the rayon pool, each sequential inside.
+    pub fn infer(
+        &self,
+        store: &ParamStore,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        par: Par,
+    ) -> Result<Vec<f32>> {
+        check_input(input, batch, points)?;
+        let front = self.front.frozen(store)?;
+        let head = self.head.frozen(store)?;
+        let cloud = |scratch: &mut (ChainScratch, BlockScratch),
+                     b: usize,
+                     inner: Par|
+         -> Result<Vec<f32>> {
+            let x = &input[b * points * 3..(b + 1) * points * 3];
+            let f = run_chain(&front, x, points, &mut scratch.0, inner)?;
+            let out = self
+                .block
+                .infer(store, f, 1, points, &mut scratch.1, inner)?;
+            pool_chain(&head, 0, out, 1, points, inner)
+        };
+        let latents: Vec<Result<Vec<f32>>> = if batch > 1 && matches!(par, Par::Rayon(_)) {
+            (0..batch)
+                .into_par_iter()
+                .map_init(Default::default, |s, b| cloud(s, b, Par::Seq))
+                .collect()
+        } else {
+            let mut s = Default::default();
+            (0..batch).map(|b| cloud(&mut s, b, par)).collect()
+        };
+        let mut latent = Vec::with_capacity(batch * self.latent());
+        for l in latents {
+            latent.extend(l?);
+        }
+        Ok(latent)
     }
 
     /// Adds every parameter's gradient for `d_latent [batch, latent]` into the store.
@@ -436,6 +496,22 @@ impl Encoder {
             Encoder::PointNet(e) => e.forward(store, input, batch, points, mode, par),
             Encoder::ConcatPool(e) => e.forward(store, input, batch, points, mode, par),
             Encoder::Tmlp(e) => e.forward(store, input, batch, points, mode, rng, par),
+        }
+    }
+
+    /// The evaluation-mode latent, keeping nothing (see each encoder's `infer`).
+    pub fn infer(
+        &self,
+        store: &ParamStore,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        par: Par,
+    ) -> Result<Vec<f32>> {
+        match self {
+            Encoder::PointNet(e) => e.infer(store, input, batch, points, par),
+            Encoder::ConcatPool(e) => e.infer(store, input, batch, points, par),
+            Encoder::Tmlp(e) => e.infer(store, input, batch, points, par),
         }
     }
 

@@ -39,6 +39,7 @@ mod decoder;
 pub mod encoder;
 mod error;
 pub mod expansion;
+mod frozen;
 mod inference;
 mod loss;
 pub mod mds;

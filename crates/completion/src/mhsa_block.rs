@@ -15,8 +15,21 @@
 //! puts it on the two residual branches; its probability is a configuration field.
 
 use crate::error::{CompletionError, Result};
-use nn::{LayerNorm, LayerNormCache, Linear, MhaCache, Mode, MultiHeadAttention, Par, ParamStore};
+use nn::{
+    Epilogue, EpilogueActivation, LayerNorm, LayerNormCache, Linear, MhaCache, MhaScratch, Mode,
+    MultiHeadAttention, Par, ParamStore,
+};
 use rand::Rng;
+
+/// Scratch of [`MhsaBlock::infer`], reusable between calls and clouds.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct BlockScratch {
+    mha: MhaScratch,
+    z: Vec<f32>,
+    a_out: Vec<f32>,
+    h: Vec<f32>,
+    out: Vec<f32>,
+}
 
 /// One post-norm transformer encoder layer with its buffers.
 #[derive(Clone, Debug)]
@@ -166,6 +179,44 @@ impl MhsaBlock {
         )?;
         self.shape = Some((batch, points));
         Ok(())
+    }
+
+    /// The evaluation-mode block over `input [batch, points, d]` (dropout is the identity),
+    /// keeping nothing: each residual add is fused with its LayerNorm and the feed-forward
+    /// bias and ReLU with its product. The result lives in `scratch`.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn infer<'s>(
+        &self,
+        store: &ParamStore,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        scratch: &'s mut BlockScratch,
+        par: Par,
+    ) -> Result<&'s [f32]> {
+        let d = self.mha.d_model;
+        let rows = batch * points;
+        let n = rows * d;
+        let s = scratch;
+        for b in [&mut s.z, &mut s.a_out, &mut s.out] {
+            b.resize(n, 0.0);
+        }
+        let (z, a_out, out) = (&mut s.z[..n], &mut s.a_out[..n], &mut s.out[..n]);
+        self.mha
+            .infer(store, input, z, &mut s.mha, batch, points, par)?;
+        self.norm1
+            .infer_residual(store, input, z, a_out, rows, par)?;
+        let d_ff = self.ff1.c_out;
+        s.h.resize(rows * d_ff, 0.0);
+        let h = &mut s.h[..rows * d_ff];
+        let bias = |l: &Linear| l.bias.map(|b| store.value(b)).transpose();
+        let e1 = Epilogue::bias(bias(&self.ff1)?, d_ff, EpilogueActivation::Relu)?;
+        nn::linear_epilogue_forward(h, a_out, store.value(self.ff1.weight)?, &e1, rows, d, par)?;
+        let e2 = Epilogue::bias(bias(&self.ff2)?, d, EpilogueActivation::Identity)?;
+        // The attention output is dead: its buffer takes the feed-forward output.
+        nn::linear_epilogue_forward(z, h, store.value(self.ff2.weight)?, &e2, rows, d_ff, par)?;
+        self.norm2.infer_residual(store, a_out, z, out, rows, par)?;
+        Ok(out)
     }
 
     /// Adds parameter gradients into the store and the input's gradient into `d_input`.

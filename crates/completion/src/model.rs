@@ -93,6 +93,25 @@ impl TransSc {
         Ok(self.output())
     }
 
+    /// The evaluation-mode completion of `input [batch, points, 3]`, `[batch, output_points,
+    /// 3]`, without touching the network: nothing is kept for a backward pass, batch norm is
+    /// folded into each layer's epilogue, and the buffers are a chunk's or a cloud's, not the
+    /// batch's. The same values as [`forward`](Self::forward) in [`Mode::Eval`] with the same
+    /// `rng` state, up to float rounding.
+    pub fn infer<R: Rng>(
+        &self,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        rng: &mut R,
+    ) -> Result<Vec<f32>> {
+        let latent = self
+            .encoder
+            .infer(&self.store, input, batch, points, self.par)?;
+        self.decoder
+            .infer(&self.store, &latent, batch, rng, self.par)
+    }
+
     /// The output of the last forward pass.
     pub fn output(&self) -> &[f32] {
         self.decoder.last_output()

@@ -250,6 +250,81 @@ impl Msn {
         })
     }
 
+    /// The evaluation-mode output (the coarse cloud, or fusion's fine cloud) of `input
+    /// [batch, points, 3]`, keeping nothing: the same steps as [`forward`](Self::forward) in
+    /// [`Mode::Eval`] through the inference-only encoder, decoder and refinement.
+    pub fn infer<R: Rng>(
+        &self,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        rng: &mut R,
+    ) -> Result<Vec<f32>> {
+        let latent = self
+            .encoder
+            .infer(&self.store, input, batch, points, self.par)?;
+        let coarse = self
+            .decoder
+            .infer(&self.store, &latent, batch, rng, self.par)?;
+        let Some(res) = &self.residual else {
+            return Ok(coarse);
+        };
+        let n = self.output_points();
+        let pps = self.config.decoder.points_per_surface()?;
+        let penalty = expansion_penalty(&coarse, batch, n, pps, self.msn.expansion_alpha)?;
+        let res_input = self.fusion_input(&coarse, input, &penalty, batch, points)?;
+        let delta = res.infer(&self.store, &res_input, batch, n, self.par)?;
+        let ch = RESIDUAL_INPUT_CHANNELS;
+        Ok(delta
+            .iter()
+            .enumerate()
+            .map(|(i, d)| res_input[(i / 3) * ch + i % 3] + d)
+            .collect())
+    }
+
+    /// The refinement's input `[batch, n, 4]`: minimum-density samples of coarse ∪ input with
+    /// their source flags, as in [`forward`](Self::forward).
+    fn fusion_input(
+        &self,
+        coarse: &[f32],
+        input: &[f32],
+        penalty: &ExpansionPenalty,
+        batch: usize,
+        points: usize,
+    ) -> Result<Vec<f32>> {
+        let n = self.output_points();
+        let w_in = self.msn.input_density_weight;
+        let picked: Vec<Result<Vec<u32>>> = (0..batch)
+            .into_par_iter()
+            .map(|b| {
+                let mut union = Vec::with_capacity((n + points) * 3);
+                union.extend_from_slice(&coarse[b * n * 3..(b + 1) * n * 3]);
+                union.extend_from_slice(&input[b * points * 3..(b + 1) * points * 3]);
+                let mut weights = vec![1.0f32; n];
+                weights.resize(n + points, w_in);
+                let t = mds_kernel_width(penalty.mean_edge_length[b]);
+                minimum_density_sampling(&union, &weights, n, t)
+            })
+            .collect();
+        let ch = RESIDUAL_INPUT_CHANNELS;
+        let mut res_input = vec![0.0f32; batch * n * ch];
+        for (b, p) in picked.into_iter().enumerate() {
+            for (j, &src) in p?.iter().enumerate() {
+                let src = src as usize;
+                let (xyz, flag) = if src < n {
+                    (&coarse[(b * n + src) * 3..(b * n + src + 1) * 3], 0.0)
+                } else {
+                    let s = b * points + src - n;
+                    (&input[s * 3..(s + 1) * 3], 1.0)
+                };
+                let dst = (b * n + j) * ch;
+                res_input[dst..dst + 3].copy_from_slice(xyz);
+                res_input[dst + 3] = flag;
+            }
+        }
+        Ok(res_input)
+    }
+
     /// Adds every parameter's gradient for the gradients of the coarse and (fusion only) the
     /// fine cloud, each `[batch, output_points, 3]`; `None` is a zero gradient.
     pub fn backward(&mut self, d_coarse: Option<&[f32]>, d_fine: Option<&[f32]>) -> Result<()> {

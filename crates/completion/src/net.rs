@@ -267,6 +267,26 @@ impl CompletionNet {
         }
     }
 
+    /// The evaluation-mode completion of `input [batch, points, 3]` (normalised
+    /// coordinates), `[batch, output_points, 3]`, without touching the network: the
+    /// inference-only path (nothing kept for a backward pass, batch norm folded into each
+    /// layer's epilogue, chunked encoders, one scratch per thread in the decoder). The same
+    /// values as [`forward`](Self::forward) in [`Mode::Eval`] from the same `rng` state, up to
+    /// float rounding; use it for everything but training.
+    pub fn infer<R: Rng>(
+        &self,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        rng: &mut R,
+    ) -> Result<Vec<f32>> {
+        match &self.inner {
+            Inner::TransSc(m) => m.infer(input, batch, points, rng),
+            Inner::AtlasNet(m) => m.infer(input, batch, points, rng),
+            Inner::Msn(m) => m.infer(input, batch, points, rng),
+        }
+    }
+
     /// Adds every parameter's gradient for `d_output`, the gradient of the last
     /// [`forward`](Self::forward)'s output, into the store (call [`ParamStore::zero_grad`]
     /// first). Architecture-specific terms (MSN's coarse loss and expansion penalty) are not

@@ -6,7 +6,10 @@
 //! gradient scratch) between calls, so a training loop allocates only on the first step.
 
 use crate::error::{CompletionError, Result, check_shape};
-use nn::{BatchNorm1d, BatchNormCache, Linear, Mode, Par, ParamStore};
+use crate::frozen::FrozenLayer;
+use nn::{
+    BatchNorm1d, BatchNormCache, Epilogue, EpilogueActivation, Linear, Mode, Par, ParamStore,
+};
 
 /// The function applied after a layer's (optional) batch norm.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -16,6 +19,16 @@ pub(crate) enum Activation {
     /// No activation: PointNet's last layer (`bn3(conv3(x))` before the max-pool in AtlasNet
     /// and MSN).
     Identity,
+}
+
+impl Activation {
+    fn epilogue(self) -> EpilogueActivation {
+        match self {
+            Activation::Relu => EpilogueActivation::Relu,
+            Activation::Tanh => EpilogueActivation::Tanh,
+            Activation::Identity => EpilogueActivation::Identity,
+        }
+    }
 }
 
 /// Normalisation and activation after a linear map: the part shared with the decoder's first
@@ -37,6 +50,28 @@ impl NormAct {
             bn_cache: BatchNormCache::default(),
             out: Vec::new(),
         }
+    }
+
+    /// The evaluation-mode map `act(bn(z + bias))` as one [`Epilogue`] over `c_out` channels.
+    pub(crate) fn epilogue(
+        &self,
+        store: &ParamStore,
+        bias: Option<&[f32]>,
+        c_out: usize,
+    ) -> Result<Epilogue> {
+        let act = self.act.epilogue();
+        Ok(match &self.bn {
+            None => Epilogue::bias(bias, c_out, act)?,
+            Some(bn) => Epilogue::fold_batch_norm(
+                bias,
+                store.value(bn.gamma)?,
+                store.value(bn.beta)?,
+                store.buffer_values(bn.running_mean)?,
+                store.buffer_values(bn.running_var)?,
+                bn.config.eps,
+                act,
+            )?,
+        })
     }
 
     /// `out = act(bn(z))` over `z [rows, c]`.
@@ -190,6 +225,21 @@ impl PointwiseStack {
             d_z: Vec::new(),
             d_a: Vec::new(),
         })
+    }
+
+    /// The layers in inference form, borrowing their weights from `store`.
+    pub(crate) fn frozen<'a>(&self, store: &'a ParamStore) -> Result<Vec<FrozenLayer<'a>>> {
+        self.layers
+            .iter()
+            .map(|l| {
+                let bias = l.linear.bias.map(|b| store.value(b)).transpose()?;
+                Ok(FrozenLayer {
+                    weight: store.value(l.linear.weight)?,
+                    c_in: l.linear.c_in,
+                    epilogue: l.post.epilogue(store, bias, l.linear.c_out)?,
+                })
+            })
+            .collect()
     }
 
     pub(crate) fn c_out(&self) -> usize {

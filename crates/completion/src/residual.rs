@@ -14,7 +14,9 @@
 //! feature's product is computed once per cloud. Widths are [`ResidualWidths`].
 
 use crate::error::{CompletionError, Result, check_shape};
+use crate::frozen::{ChainScratch, pool_chain, run_chain};
 use crate::pointwise::{Activation, NormAct, PointwiseStack, StackSpec};
+use nn::gemm::{Op, Strided, gemm_strided};
 use nn::{BatchNorm1d, BroadcastConcatLinear, Mode, Par, ParamStore};
 
 /// Channels of each refinement input point: `x, y, z` and the source flag.
@@ -134,6 +136,75 @@ impl ResidualNet {
             .forward(store, &self.first_post.out, rows, mode, par)?;
         self.shape = Some((batch, points));
         Ok(self.head.output())
+    }
+
+    /// Offsets `[batch, points, 3]` for `input [batch, points, 4]` in evaluation mode,
+    /// keeping nothing: batch norm folded into each layer's epilogue, the global feature's
+    /// last layer fused with its max-pool, and the `global ⊕ feature` layer computed as
+    /// `W_g·g` once per cloud plus `W_f·feature` per point.
+    pub fn infer(
+        &self,
+        store: &ParamStore,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        par: Par,
+    ) -> Result<Vec<f32>> {
+        check_shape(
+            "residual input",
+            input.len(),
+            batch * points * RESIDUAL_INPUT_CHANNELS,
+            || format!("[batch={batch}, points={points}, {RESIDUAL_INPUT_CHANNELS}]"),
+        )?;
+        let rows = batch * points;
+        let mut scratch = ChainScratch::default();
+        let feature =
+            run_chain(&self.feature.frozen(store)?, input, rows, &mut scratch, par)?.to_vec();
+        let global = self.global.frozen(store)?;
+        let g = pool_chain(&global, global.len() - 1, &feature, batch, points, par)?;
+        let (cg, cl, c) = (self.first.cg, self.first.cl, self.first.c_out);
+        let w = store.value(self.first.weight)?;
+        let bias = self.first.bias.map(|b| store.value(b)).transpose()?;
+        let epi = self.first_post.epilogue(store, bias, c)?;
+        let mut g_part = vec![0.0f32; batch * c];
+        gemm_strided(
+            Strided::new(&mut g_part, c),
+            Strided::new(&g, cg),
+            Op::N,
+            Strided::new(w, cg + cl),
+            Op::T,
+            (batch, c, cg),
+            1.0,
+            false,
+            par,
+        )?;
+        let mut z = vec![0.0f32; rows * c];
+        gemm_strided(
+            Strided::new(&mut z, c),
+            Strided::new(&feature, cl),
+            Op::N,
+            Strided::new(&w[cg..], cg + cl),
+            Op::T,
+            (rows, c, cl),
+            1.0,
+            false,
+            par,
+        )?;
+        // z·α + (W_g·g + bias − μ)·α + β: the epilogue's shift is per channel, the global
+        // part per cloud, so both go in before the activation.
+        let act_only = nn::Epilogue::new(vec![1.0; c], vec![0.0; c], epi.activation())?;
+        for (r, row) in z.chunks_exact_mut(c).enumerate() {
+            let gp = &g_part[(r / points) * c..(r / points + 1) * c];
+            for ((v, &a), (&t, &gv)) in row
+                .iter_mut()
+                .zip(epi.scale())
+                .zip(epi.shift().iter().zip(gp))
+            {
+                *v = (*v + gv) * a + t;
+            }
+            act_only.apply_row(row);
+        }
+        Ok(run_chain(&self.head.frozen(store)?, &z, rows, &mut scratch, par)?.to_vec())
     }
 
     /// Adds parameter gradients and the input's gradient into `d_input [batch, points, 4]`

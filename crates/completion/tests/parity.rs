@@ -338,6 +338,14 @@ fn run(variant: &str, kind: EncoderKind, par: Par) {
         "{variant}: the eval pass drew fewer words than the script"
     );
     report.compare("output_eval", &output_eval, &fx.f32(&v("output_eval")));
+    // The inference-only path, from the same generator words, against PyTorch as well.
+    let mut rng = Replay::new(fx.u32(&v("rng_eval")));
+    let output_infer = model.infer(&input, BATCH, POINTS, &mut rng).unwrap();
+    assert!(
+        rng.exhausted(),
+        "{variant}: the inference path drew fewer words than the script"
+    );
+    report.compare("output_infer", &output_infer, &fx.f32(&v("output_eval")));
 
     // One Adam step (torch.optim.Adam with our defaults) from PyTorch's gradients, so the
     // step is checked on its own: Adam's first step is about lr·sign(g), which turns the f32

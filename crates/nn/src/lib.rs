@@ -43,6 +43,7 @@ mod batch_norm;
 mod combine;
 mod error;
 pub mod gemm;
+pub mod infer;
 mod init;
 mod layer_norm;
 mod linear;
@@ -69,6 +70,10 @@ pub use combine::{
 };
 pub use error::{NnError, Result};
 pub use faer::Par;
+pub use infer::{
+    Epilogue, EpilogueActivation, MhaScratch, linear_epilogue_forward, linear_epilogue_max_pool,
+    max_into, residual_layer_norm,
+};
 pub use init::{FanMode, Init, Nonlinearity, fans};
 pub use layer_norm::{LayerNorm, LayerNormCache, layer_norm_backward, layer_norm_forward};
 pub use linear::{Linear, linear_backward, linear_forward};
