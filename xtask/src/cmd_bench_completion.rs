@@ -13,7 +13,7 @@ use clap::{Args, ValueEnum};
 use completion::{EncoderKind, Loss, ModelConfig, SeedKind, TransSc};
 use indicatif::{ProgressBar, ProgressStyle};
 use metrics::emd::AuctionEmd;
-use nn::{Adam, AdamConfig, Mode, Par};
+use nn::{Adam, AdamConfig, Par};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -24,8 +24,8 @@ use crate::output::MarkdownTable;
 #[command(after_help = "Example:\n  cargo xtask bench-completion --json\n  \
 python3 tools/bench_pytorch.py          # the PyTorch baseline, same keys\n\n\
 train_step_s: median seconds of one training step at --batch (training-mode forward,\n\
-Chamfer-L2 loss, backward, Adam). infer_s: median seconds of one evaluation-mode forward\n\
-pass at --batch. peak_rss_mb: peak resident memory (VmHWM, MiB) of a process running\n\
+Chamfer-L2 loss, backward, Adam). infer_s: median seconds of one inference pass at --batch\n\
+(TransSc::infer, the evaluation-mode network with nothing kept for backward). peak_rss_mb: peak resident memory (VmHWM, MiB) of a process running\n\
 training steps at --mem-batch; infer_peak_rss_mb that of a process running only inference\n\
 at --batch. train_step_cpu_s and infer_cpu_s are the same steps' median CPU seconds (all\n\
 threads), steadier than wall time on a loaded machine. The loss is Chamfer-L2 on both sides because PyTorch has no CPU EMD;\n\
@@ -364,8 +364,8 @@ fn run_phase(args: &BenchCompletionArgs, phase: Phase) -> anyhow::Result<PhaseRe
             let (t, c) = (Instant::now(), cpu_seconds()?);
             if phase == Phase::Infer {
                 model
-                    .forward(&partial, batch, points, Mode::Eval, &mut rng)
-                    .context("forward pass")?;
+                    .infer(&partial, batch, points, &mut rng)
+                    .context("inference pass")?;
             } else {
                 model
                     .train_step(

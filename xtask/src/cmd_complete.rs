@@ -37,7 +37,7 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
     if args.threads == 0 {
         bail!("--threads must be at least 1");
     }
-    let (mut net, meta) = CompletionNet::load(&args.checkpoint, Par::rayon(args.threads))
+    let (net, meta) = CompletionNet::load(&args.checkpoint, Par::rayon(args.threads))
         .with_context(|| format!("loading checkpoint {}", args.checkpoint.display()))?;
     let settings = InferenceSettings::from_metadata(&meta, &args.checkpoint)?;
     let partial = cloud::io::read_point_cloud(&args.input)
@@ -58,7 +58,7 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
         .build()
         .context("starting the worker threads")?;
     let completed = pool
-        .install(|| complete_cloud(&mut net, &settings, &partial, args.seed))
+        .install(|| complete_cloud(&net, &settings, &partial, args.seed))
         .with_context(|| format!("completing {}", args.input.display()))?;
     cloud::io::write_point_cloud(&args.output, &completed)
         .with_context(|| format!("writing {}", args.output.display()))?;

@@ -26,7 +26,7 @@ use completion::{CompletionNet, InferenceSettings};
 use dataset::reader::{DatasetReader, Half};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Point3;
-use nn::{Mode, Par};
+use nn::Par;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -161,7 +161,7 @@ pub fn evaluate_checkpoint(
     renders: Option<(&Path, &str, usize)>,
     show_progress: bool,
 ) -> anyhow::Result<ObjectScores> {
-    let (mut net, meta) = CompletionNet::load(path, Par::rayon(threads))
+    let (net, meta) = CompletionNet::load(path, Par::rayon(threads))
         .with_context(|| format!("loading checkpoint {}", path.display()))?;
     let settings = InferenceSettings::from_metadata(&meta, path)?;
     let (inp, outp) = (settings.input_points, net.output_points());
@@ -174,7 +174,7 @@ pub fn evaluate_checkpoint(
         let (input, target) = crate::cmd_train::load_batch(reader, chunk, inp, outp)?;
         // One generator per chunk start: scores do not depend on what was evaluated before.
         let mut rng = ChaCha8Rng::seed_from_u64(chunk[0] as u64);
-        let pred = net.forward(&input, chunk.len(), inp, Mode::Eval, &mut rng)?;
+        let pred = net.infer(&input, chunk.len(), inp, &mut rng)?;
         for (b, &i) in chunk.iter().enumerate() {
             let p = PointCloud::from_flat(&pred[b * outp * 3..(b + 1) * outp * 3])?;
             let t = PointCloud::from_flat(&target[b * outp * 3..(b + 1) * outp * 3])?;

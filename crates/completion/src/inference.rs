@@ -20,7 +20,6 @@ use cloud::PointCloud;
 use cloud::fps::resample_to_count;
 use cloud::normalize::UnitSphereNormalization;
 use nalgebra::{Point3, Vector3};
-use nn::Mode;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -140,7 +139,7 @@ impl InferenceSettings {
 /// returning the completion in metres (the network's `output_points` points). `seed` fixes
 /// the input resampling and the decoder's seed points.
 pub fn complete_cloud(
-    net: &mut CompletionNet,
+    net: &CompletionNet,
     settings: &InferenceSettings,
     partial: &PointCloud,
     seed: u64,
@@ -157,8 +156,8 @@ pub fn complete_cloud(
         .flat_map(|p| normalization.apply_point(p).coords.data.0[0])
         .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let output = net.forward(&input, 1, settings.input_points, Mode::Eval, &mut rng)?;
-    let completed = PointCloud::from_flat(output)?;
+    let output = net.infer(&input, 1, settings.input_points, &mut rng)?;
+    let completed = PointCloud::from_flat(&output)?;
     Ok(normalization.undo(&completed))
 }
 

@@ -19,9 +19,7 @@
 //! These functions give the same values as the layers' `forward` in [`crate::Mode::Eval`] up
 //! to float rounding (the fold reassociates `(W·x + b − μ)·α` as `W·x·α + (b − μ)·α`).
 
-use crate::attention::{
-    AttentionShape, AttentionStats, attention_forward, merge_heads, split_heads,
-};
+use crate::attention::{merge_heads, split_heads};
 use crate::error::{NnError, Result, check_len, check_nonzero};
 use crate::gemm::{Op, gemm};
 use crate::params::ParamStore;
@@ -349,7 +347,98 @@ pub struct MhaScratch {
     tokens: Vec<f32>,
     heads: Vec<f32>,
     o_heads: Vec<f32>,
-    stats: AttentionStats,
+}
+
+/// Query rows per chunk of [`attention_infer`]: `64 × points` scores (512 KiB at 2048 points)
+/// per thread, training's chunk; 128, 256 and 1024 measured slower (min of 10, one thread).
+pub const INFER_QUERY_CHUNK: usize = crate::DEFAULT_QUERY_CHUNK;
+
+/// `o = softmax(q·kᵀ/√d_head)·v` for every (cloud, head) pair of head-major
+/// `[batch·heads, points, d_head]` buffers, keeping no statistics: each query chunk's
+/// exponentials multiply `v` unnormalised and the `d_head`-wide output rows are divided by
+/// their sums, one pass over the `chunk × points` scores fewer than a normalised softmax.
+/// Pairs run in parallel unless `par` is sequential.
+#[allow(clippy::too_many_arguments)]
+pub fn attention_infer(
+    o: &mut [f32],
+    q: &[f32],
+    k: &[f32],
+    v: &[f32],
+    batch_heads: usize,
+    points: usize,
+    d_head: usize,
+    query_chunk: usize,
+    par: Par,
+) -> Result<()> {
+    let op = "attention_infer";
+    let (n, dh) = (points, d_head);
+    check_nonzero(op, "points", n)?;
+    check_nonzero(op, "d_head", dh)?;
+    check_nonzero(op, "query_chunk", query_chunk)?;
+    let len = batch_heads * n * dh;
+    let shape = || format!("[batch·heads={batch_heads}, points={n}, d_head={dh}]");
+    for (name, got) in [
+        ("o", o.len()),
+        ("q", q.len()),
+        ("k", k.len()),
+        ("v", v.len()),
+    ] {
+        check_len(op, name, got, len, shape)?;
+    }
+    let chunk = query_chunk.min(n);
+    let scale = 1.0 / (dh as f32).sqrt();
+    let result = std::sync::Mutex::new(Ok(()));
+    crate::par::chunks_mut(par, o, n * dh, |t, o_t| {
+        let base = t * n * dh;
+        let (q_t, k_t, v_t) = (
+            &q[base..base + n * dh],
+            &k[base..base + n * dh],
+            &v[base..base + n * dh],
+        );
+        let mut s = vec![0.0f32; chunk * n];
+        let mut inv = vec![0.0f32; chunk];
+        let mut run = || -> Result<()> {
+            for i0 in (0..n).step_by(chunk) {
+                let rows = chunk.min(n - i0);
+                let s = &mut s[..rows * n];
+                gemm(
+                    s,
+                    &q_t[i0 * dh..(i0 + rows) * dh],
+                    Op::N,
+                    k_t,
+                    Op::T,
+                    (rows, n, dh),
+                    scale,
+                    false,
+                    Par::Seq,
+                )?;
+                crate::simd::softmax_rows_unnormalized(s, n, &mut inv[..rows]);
+                let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
+                gemm(
+                    o_c,
+                    s,
+                    Op::N,
+                    v_t,
+                    Op::N,
+                    (rows, dh, n),
+                    1.0,
+                    false,
+                    Par::Seq,
+                )?;
+                for (row, &r) in o_c.chunks_exact_mut(dh).zip(&inv[..rows]) {
+                    row.iter_mut().for_each(|x| *x *= r);
+                }
+            }
+            Ok(())
+        };
+        if let Err(e) = run()
+            && let Ok(mut g) = result.lock()
+            && g.is_ok()
+        {
+            *g = Err(e);
+        }
+    });
+    result.into_inner().unwrap_or_else(|p| p.into_inner())
 }
 
 impl MultiHeadAttention {
@@ -379,7 +468,6 @@ impl MultiHeadAttention {
             tokens,
             heads: qkv,
             o_heads,
-            stats,
         } = scratch;
         tokens.resize(rows * 3 * d, 0.0);
         qkv.resize(3 * n, 0.0);
@@ -396,13 +484,17 @@ impl MultiHeadAttention {
         }
         let (q, rest) = qkv.split_at(n);
         let (k, v) = rest.split_at(n);
-        let shape = AttentionShape {
-            batch_heads: batch * heads,
+        attention_infer(
+            o_heads,
+            q,
+            k,
+            v,
+            batch * heads,
             points,
-            d_head: dh,
-            query_chunk: self.query_chunk,
-        };
-        attention_forward(o_heads, stats, q, k, v, shape, par)?;
+            dh,
+            INFER_QUERY_CHUNK,
+            par,
+        )?;
         // The token-major attention output reuses the projection scratch.
         let o_tokens = &mut tokens[..n];
         merge_heads(o_tokens, d, 0, o_heads, heads, points, dh, par);

@@ -71,8 +71,8 @@ pub use combine::{
 pub use error::{NnError, Result};
 pub use faer::Par;
 pub use infer::{
-    Epilogue, EpilogueActivation, MhaScratch, linear_epilogue_forward, linear_epilogue_max_pool,
-    max_into, residual_layer_norm,
+    Epilogue, EpilogueActivation, INFER_QUERY_CHUNK, MhaScratch, attention_infer,
+    linear_epilogue_forward, linear_epilogue_max_pool, max_into, residual_layer_norm,
 };
 pub use init::{FanMode, Init, Nonlinearity, fans};
 pub use layer_norm::{LayerNorm, LayerNormCache, layer_norm_backward, layer_norm_forward};

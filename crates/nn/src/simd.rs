@@ -130,6 +130,18 @@ multiversion! {
 }
 
 multiversion! {
+    /// The numerators of a row-wise softmax: `s ← exp(s − max)` in place, `row_inv_sum ←
+    /// 1/Σ exp(s − max)`, the division left to the caller (inference scales the `d_head`-wide
+    /// output rows instead of the `n`-wide probability rows: one pass over `s` fewer).
+    pub(crate) fn softmax_rows_unnormalized(s: &mut [f32], n: usize, row_inv_sum: &mut [f32]) {
+        for (row, inv_out) in s.chunks_exact_mut(n).zip(row_inv_sum.iter_mut()) {
+            let m = max_of(row);
+            *inv_out = 1.0 / exp_shifted_sum(row, m);
+        }
+    }
+}
+
+multiversion! {
     /// Recomputes the softmax of `s` (`[rows, n]`, in place) from the recorded statistics,
     /// bit-identical to [`softmax_rows`].
     pub(crate) fn softmax_rows_recompute(s: &mut [f32], n: usize, row_max: &[f32], row_inv_sum: &[f32]) {
