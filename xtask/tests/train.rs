@@ -303,10 +303,10 @@ fn complete_maps_a_metres_cloud_to_a_metres_completion_like_the_library_call() {
         );
     }
     // The library call gives the same cloud.
-    let (mut net, meta) = completion::CompletionNet::load(&ckpt, nn::Par::Seq).unwrap();
+    let (net, meta) = completion::CompletionNet::load(&ckpt, nn::Par::Seq).unwrap();
     let settings = completion::InferenceSettings::from_metadata(&meta, &ckpt).unwrap();
     let partial = cloud::io::read_point_cloud(&input).unwrap();
-    let lib = completion::complete_cloud(&mut net, &settings, &partial, 0).unwrap();
+    let lib = completion::complete_cloud(&net, &settings, &partial, 0).unwrap();
     for (a, b) in lib.points().iter().zip(full.points()) {
         assert!((a - b).norm() <= 1e-6 * scale.max(1.0), "{a:?} vs {b:?}");
     }

@@ -7,7 +7,7 @@
 //! frozen layers borrow the store's weights and own only their small epilogues, rebuilt per
 //! call (a few thousand floats), so no weight is ever copied.
 
-use crate::error::Result;
+use crate::error::{Result, check_shape};
 use nn::{Epilogue, Par};
 use rayon::prelude::*;
 
@@ -154,6 +154,9 @@ pub(crate) fn pool_chain(
     par: Par,
 ) -> Result<Vec<f32>> {
     let c_in = layers.first().map_or(0, |l| l.c_in);
+    check_shape("pooled chain input", x.len(), batch * points * c_in, || {
+        format!("[batch={batch}, points={points}, {c_in}]")
+    })?;
     let lw = pooled_width(layers, pooled_from);
     let per_cloud = points.div_ceil(ROW_CHUNK);
     let task = |scratch: &mut ChainScratch, t: usize| -> Result<Vec<f32>> {

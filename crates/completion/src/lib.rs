@@ -10,7 +10,9 @@
 //!   with fusion ([`Msn`], [`msn`]: MSN's [expansion penalty](expansion),
 //!   [minimum-density sampling](mds) and [residual refinement](residual));
 //! - [`CompletionNet`], the one handle the training and evaluation tools use, whose
-//!   checkpoints carry their [`NetConfig`];
+//!   checkpoints carry their [`NetConfig`]; [`CompletionNet::infer`] is its inference-only
+//!   pass (`&self`, nothing kept for backward, batch norm folded, chunked encoders), which
+//!   evaluation and [`complete_cloud`] use;
 //! - EMD / Chamfer training losses ([`Loss`]);
 //! - the paper's Oracle row ([`oracle_from_mesh`], and [`oracle_from_points`] when only the
 //!   ground-truth points exist), which is not a network.
