@@ -12,3 +12,31 @@
 //!
 //! Units: metres, radians, newtons; wrenches use a torque scale (metres)
 //! stated where it is chosen.
+//!
+//! Map: [`object`] prepares a mesh once (BVH, centre of mass, radius);
+//! [`contacts`] closes the fingers by ray casting; [`wrench`] builds friction
+//! cones and wrenches; [`closure`] tests force closure (antipodal and by
+//! wrench hull); [`ferrari_canny`] computes ε; [`label`] forms PointNetGPD's
+//! score and classes; [`quality`] ties them into [`evaluate_grasp`];
+//! [`crop`] cuts the points between the fingers; [`dataset`] writes labelled
+//! grasp datasets.
+
+pub mod closure;
+pub mod contacts;
+pub mod crop;
+pub mod dataset;
+pub mod error;
+pub mod ferrari_canny;
+mod hull;
+pub mod label;
+pub mod object;
+pub mod quality;
+mod sampler;
+pub mod wrench;
+
+pub use contacts::{Contact, ContactConfig, Finger, GraspContacts, find_contacts};
+pub use crop::{points_in_closing_region, resample_points};
+pub use error::{QualityError, Result};
+pub use label::{ClassThresholds, FRICTION_STEPS};
+pub use object::ObjectForQuality;
+pub use quality::{GraspQuality, QualityConfig, evaluate_grasp};

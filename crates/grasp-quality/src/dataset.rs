@@ -1,0 +1,458 @@
+//! Labelled grasp datasets: sampled grasps on meshes, their analytic quality
+//! and PointNetGPD label, and the object points between the fingers.
+//!
+//! Layout of the output directory:
+//! - `grasps_<index>_<name>.jsonl`, one per object (index zero-padded to 4
+//!   digits, the name reduced to `[A-Za-z0-9_-]`): a header line
+//!   `{"format": ..., "object": ..., "config": ...}` then one
+//!   [`GraspRecord`] per line, in sampling order;
+//! - `manifest.json`: the configuration and per-object counts, rewritten
+//!   after every object.
+//!
+//! Each file is written whole through `cloud::io::write_file_atomically`, so
+//! an object's file exists only when it is complete: a killed run continues
+//! with the first missing object. A file whose header differs from the
+//! current run's (another configuration or seed) is an error, never silently
+//! mixed. All randomness derives from `config.seed` and the object index, and
+//! grasps are evaluated in parallel (rayon) but written in sampling order, so
+//! the same seed gives the same bytes for any thread count.
+//!
+//! Frames and units: grasp poses in the object (mesh) frame, metres; the
+//! points of each record are in the hand frame of [`crate::crop`], metres.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+
+use cloud::TriangleMesh;
+use cloud::procedural::ProceduralObject;
+use grasp_proposal::{Grasp, HandGeometry};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::crop::{points_in_closing_region, resample_points};
+use crate::error::{QualityError, Result, check_positive};
+use crate::object::ObjectForQuality;
+use crate::quality::{QualityConfig, evaluate_grasp};
+use crate::sampler::sample_antipodal_grasps;
+
+/// Format tag of the header line.
+pub const FORMAT: &str = "transsc-grasp-quality/grasps-v1";
+
+/// One named mesh to sample grasps on (metres, its own frame).
+#[derive(Debug, Clone)]
+pub struct DatasetObject {
+    pub name: String,
+    pub mesh: TriangleMesh,
+}
+
+impl DatasetObject {
+    /// A procedural object; its name is `<family>_<seed>`.
+    pub fn procedural(family: ProceduralObject, seed: u64) -> DatasetObject {
+        DatasetObject {
+            name: format!("{}_{seed}", family.name()),
+            mesh: family.generate(seed),
+        }
+    }
+}
+
+/// How a dataset is generated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetConfig {
+    /// Grasps sampled per object (fewer when sampling runs out of attempts).
+    pub grasps_per_object: usize,
+    /// Sampling attempts allowed per requested grasp.
+    pub attempts_per_grasp: usize,
+    /// Largest angle (radians) between a sampled closing direction and the
+    /// inward surface normal.
+    pub max_tilt: f64,
+    /// Points sampled uniformly on each object's surface for the crops.
+    pub object_points: usize,
+    /// Points stored per grasp (PointNetGPD: 750 or 1000).
+    pub points_per_grasp: usize,
+    /// Keep grasps whose open hand collides with the object (class 0).
+    pub keep_colliding: bool,
+    pub seed: u64,
+    pub hand: HandGeometry,
+    pub quality: QualityConfig,
+}
+
+impl Default for DatasetConfig {
+    fn default() -> Self {
+        DatasetConfig {
+            grasps_per_object: 200,
+            attempts_per_grasp: 20,
+            max_tilt: 0.6,
+            object_points: 20_000,
+            points_per_grasp: 750,
+            keep_colliding: false,
+            seed: 0,
+            hand: HandGeometry::default(),
+            quality: QualityConfig::default(),
+        }
+    }
+}
+
+impl DatasetConfig {
+    pub fn validate(&self) -> Result<()> {
+        let counts = [
+            ("grasps_per_object", self.grasps_per_object),
+            ("attempts_per_grasp", self.attempts_per_grasp),
+            ("object_points", self.object_points),
+            ("points_per_grasp", self.points_per_grasp),
+        ];
+        for (field, n) in counts {
+            if n == 0 {
+                return Err(QualityError::InvalidParameter {
+                    field,
+                    expected: "at least 1",
+                    found: "0".into(),
+                });
+            }
+        }
+        check_positive("max_tilt", self.max_tilt)?;
+        self.hand.validate()?;
+        self.quality.validate()
+    }
+}
+
+/// One labelled grasp, as stored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraspRecord {
+    pub object: String,
+    pub grasp_index: usize,
+    /// Palm centre (hand frame origin), object frame, metres.
+    pub bottom: [f32; 3],
+    /// Hand → object rotation as `[w, x, y, z]`.
+    pub rotation_wxyz: [f32; 4],
+    pub approach: [f32; 3],
+    pub closing: [f32; 3],
+    /// Opening, metres.
+    pub width: f32,
+    /// Fingers that touched (0, 1 or 2).
+    pub contacts: usize,
+    pub collides: Option<bool>,
+    pub force_closure_mu: Option<f32>,
+    pub ferrari_canny: f64,
+    pub label_score: Option<f64>,
+    pub class: u8,
+    /// Object points inside the closing region before resampling.
+    pub points_in_region: usize,
+    /// `points_per_grasp` points in the hand frame (empty when none were in
+    /// the region).
+    pub points: Vec<[f32; 3]>,
+}
+
+#[derive(Serialize, Deserialize, PartialEq)]
+struct Header {
+    format: String,
+    object: String,
+    config: DatasetConfig,
+}
+
+/// Reported after each object.
+#[derive(Debug, Clone)]
+pub struct DatasetProgress {
+    pub objects_done: usize,
+    pub objects_total: usize,
+    pub object: String,
+    pub grasps: usize,
+    /// The object's file was already complete and was kept.
+    pub resumed: bool,
+}
+
+/// What a run produced.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DatasetSummary {
+    pub objects_written: usize,
+    pub objects_resumed: usize,
+    pub grasps: usize,
+    /// Grasps per class (index = class).
+    pub class_counts: Vec<usize>,
+}
+
+#[derive(Serialize)]
+struct Manifest<'a> {
+    format: &'static str,
+    config: &'a DatasetConfig,
+    objects: &'a [ManifestObject],
+}
+
+#[derive(Serialize, Clone)]
+struct ManifestObject {
+    name: String,
+    file: String,
+    grasps: usize,
+}
+
+/// The file name of object `index`.
+pub fn object_file_name(index: usize, name: &str) -> String {
+    let clean: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    format!("grasps_{index:04}_{clean}.jsonl")
+}
+
+/// Samples, evaluates and writes grasps for every object into `out_dir`
+/// (created if missing), skipping objects whose file is already complete.
+///
+/// Errors: an invalid config, a mesh that cannot be evaluated (empty, no
+/// area), an unreadable or foreign existing file, an I/O failure.
+pub fn generate_grasp_dataset(
+    objects: &[DatasetObject],
+    out_dir: &Path,
+    config: &DatasetConfig,
+    progress: &mut dyn FnMut(&DatasetProgress),
+) -> Result<DatasetSummary> {
+    config.validate()?;
+    std::fs::create_dir_all(out_dir).map_err(|source| QualityError::Io {
+        path: out_dir.to_path_buf(),
+        source,
+    })?;
+    let mut summary = DatasetSummary {
+        class_counts: vec![0; config.quality.classes.class_count()],
+        ..Default::default()
+    };
+    let mut manifest = Vec::with_capacity(objects.len());
+    for (index, object) in objects.iter().enumerate() {
+        let file = object_file_name(index, &object.name);
+        let path = out_dir.join(&file);
+        let header = serde_json::to_string(&Header {
+            format: FORMAT.into(),
+            object: object.name.clone(),
+            config: config.clone(),
+        })
+        .map_err(|e| invalid_json(&path, e))?;
+        let (records, resumed) = match read_existing(&path, &header)? {
+            Some(records) => (records, true),
+            None => {
+                let records = label_object(object, index, config)?;
+                write_records(&path, &header, &records)?;
+                (records, false)
+            }
+        };
+        for r in &records {
+            if let Some(c) = summary.class_counts.get_mut(r.class as usize) {
+                *c += 1;
+            }
+        }
+        summary.grasps += records.len();
+        if resumed {
+            summary.objects_resumed += 1;
+        } else {
+            summary.objects_written += 1;
+        }
+        manifest.push(ManifestObject {
+            name: object.name.clone(),
+            file,
+            grasps: records.len(),
+        });
+        write_manifest(out_dir, config, &manifest)?;
+        progress(&DatasetProgress {
+            objects_done: index + 1,
+            objects_total: objects.len(),
+            object: object.name.clone(),
+            grasps: records.len(),
+            resumed,
+        });
+    }
+    Ok(summary)
+}
+
+/// Seed of object `index`: distinct streams per object from one run seed.
+fn object_seed(seed: u64, index: usize) -> u64 {
+    seed ^ (index as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+}
+
+fn label_object(
+    object: &DatasetObject,
+    index: usize,
+    config: &DatasetConfig,
+) -> Result<Vec<GraspRecord>> {
+    let seed = object_seed(config.seed, index);
+    let prepared = ObjectForQuality::new(&object.mesh).map_err(|e| QualityError::InvalidInput {
+        what: format!("object {index} ({})", object.name),
+        message: e.to_string(),
+    })?;
+    let surface =
+        cloud::sampling::sample_points_uniformly(&object.mesh, config.object_points, seed)?;
+    let grasps = sample_antipodal_grasps(
+        &prepared,
+        &surface,
+        &config.hand,
+        config.grasps_per_object,
+        config.attempts_per_grasp,
+        config.max_tilt,
+        seed.wrapping_add(1),
+    );
+    let records: Vec<Option<GraspRecord>> = grasps
+        .par_iter()
+        .enumerate()
+        .map(|(i, g)| label_grasp(&prepared, surface.points(), object, i, g, seed, config))
+        .collect::<Result<_>>()?;
+    let mut kept: Vec<GraspRecord> = records.into_iter().flatten().collect();
+    for (i, r) in kept.iter_mut().enumerate() {
+        r.grasp_index = i;
+    }
+    Ok(kept)
+}
+
+fn label_grasp(
+    prepared: &ObjectForQuality,
+    surface: &[nalgebra::Point3<f32>],
+    object: &DatasetObject,
+    i: usize,
+    grasp: &Grasp,
+    seed: u64,
+    config: &DatasetConfig,
+) -> Result<Option<GraspRecord>> {
+    let q = evaluate_grasp(prepared, grasp, &config.hand, &config.quality)?;
+    if q.collides == Some(true) && !config.keep_colliding {
+        return Ok(None);
+    }
+    let region = points_in_closing_region(surface, grasp, &config.hand);
+    let crop_seed = seed ^ (i as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03);
+    let points = resample_points(&region, config.points_per_grasp, crop_seed);
+    let b = grasp.bottom();
+    let (a, c) = (grasp.approach(), grasp.closing());
+    Ok(Some(GraspRecord {
+        object: object.name.clone(),
+        grasp_index: i,
+        bottom: [b.x, b.y, b.z],
+        rotation_wxyz: grasp.rotation_wxyz(),
+        approach: [a.x, a.y, a.z],
+        closing: [c.x, c.y, c.z],
+        width: grasp.width,
+        contacts: q.contacts.count(),
+        collides: q.collides,
+        force_closure_mu: q.force_closure_mu,
+        ferrari_canny: q.ferrari_canny,
+        label_score: q.label_score,
+        class: q.class,
+        points_in_region: region.len(),
+        points: points.iter().map(|p| [p.x, p.y, p.z]).collect(),
+    }))
+}
+
+fn invalid_json(path: &Path, e: serde_json::Error) -> QualityError {
+    QualityError::Corrupt {
+        path: path.to_path_buf(),
+        line: e.line(),
+        message: e.to_string(),
+    }
+}
+
+fn write_records(path: &Path, header: &str, records: &[GraspRecord]) -> Result<()> {
+    let mut lines = Vec::with_capacity(records.len());
+    for r in records {
+        lines.push(serde_json::to_string(r).map_err(|e| invalid_json(path, e))?);
+    }
+    cloud::io::write_file_atomically(path, |w: &mut dyn Write| {
+        writeln!(w, "{header}")?;
+        for l in &lines {
+            writeln!(w, "{l}")?;
+        }
+        Ok(())
+    })?;
+    Ok(())
+}
+
+/// The records of a complete earlier file, None when there is none.
+fn read_existing(path: &Path, header: &str) -> Result<Option<Vec<GraspRecord>>> {
+    let file = match std::fs::File::open(path) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(source) => {
+            return Err(QualityError::Io {
+                path: path.to_path_buf(),
+                source,
+            });
+        }
+    };
+    read_records(path, BufReader::new(file), Some(header)).map(Some)
+}
+
+/// Reads a file written by [`generate_grasp_dataset`].
+///
+/// Errors: I/O, a missing or malformed header, a line that is not a record.
+pub fn read_grasp_file(path: &Path) -> Result<Vec<GraspRecord>> {
+    let file = std::fs::File::open(path).map_err(|source| QualityError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    read_records(path, BufReader::new(file), None)
+}
+
+fn read_records(
+    path: &Path,
+    reader: impl BufRead,
+    expected_header: Option<&str>,
+) -> Result<Vec<GraspRecord>> {
+    let corrupt = |line: usize, message: String| QualityError::Corrupt {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    let mut records = Vec::new();
+    for (n, line) in reader.lines().enumerate() {
+        let line = line.map_err(|source| QualityError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        if n == 0 {
+            let header: Header = serde_json::from_str(&line)
+                .map_err(|e| corrupt(1, format!("expected a {FORMAT} header: {e}")))?;
+            if header.format != FORMAT {
+                return Err(corrupt(
+                    1,
+                    format!("format {:?}, expected {FORMAT}", header.format),
+                ));
+            }
+            if let Some(expected) = expected_header
+                && line != expected
+            {
+                return Err(corrupt(
+                    1,
+                    "written with another configuration or seed; remove it or use another output directory"
+                        .into(),
+                ));
+            }
+            continue;
+        }
+        records.push(
+            serde_json::from_str(&line)
+                .map_err(|e| corrupt(n + 1, format!("not a grasp record: {e}")))?,
+        );
+    }
+    if records.is_empty() && expected_header.is_some() {
+        // An empty object is legitimate only with a header, which the loop
+        // above has checked; a zero-length file has no header at all.
+        let len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+        if len == 0 {
+            return Err(corrupt(1, "empty file, expected a header line".into()));
+        }
+    }
+    Ok(records)
+}
+
+fn write_manifest(
+    out_dir: &Path,
+    config: &DatasetConfig,
+    objects: &[ManifestObject],
+) -> Result<()> {
+    let path: PathBuf = out_dir.join("manifest.json");
+    let text = serde_json::to_string_pretty(&Manifest {
+        format: FORMAT,
+        config,
+        objects,
+    })
+    .map_err(|e| invalid_json(&path, e))?;
+    cloud::io::write_file_atomically(&path, |w: &mut dyn Write| w.write_all(text.as_bytes()))?;
+    Ok(())
+}

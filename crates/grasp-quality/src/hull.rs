@@ -1,0 +1,361 @@
+//! Facets of the convex hull of a small point set in D dimensions (D = 3 or
+//! 6 here), by the beneath–beyond incremental algorithm.
+//!
+//! Why our own: the only maintained hull crates are either C bindings (qhull,
+//! a C build and a global-state library) or pure-Rust quickhulls that are not
+//! robust on the degenerate inputs wrench sets are (each contact's friction
+//! cone edges lie in one 2-flat). Wrench sets have tens of points, so a simple
+//! algorithm over all facets is fast enough.
+//!
+//! Robustness, as qhull's `QJ` option: after checking that the points span D
+//! dimensions at all (otherwise there is no full-dimensional hull and `None`
+//! is returned), every point is joggled by a seeded uniform offset of
+//! `joggle · scale` per coordinate (`scale` = largest |coordinate|), which
+//! puts them in general position. The hull is then exact for the joggled
+//! points, within `joggle · scale · √D` of the true one (Hausdorff distance),
+//! and it is verified (every point beneath every facet, every ridge shared by
+//! two facets); a failed check is retried with a new seed and a joggle ten
+//! times larger.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// One facet: its vertex indices (sorted), outward unit normal and offset
+/// (`normal · x = offset` on the facet, `< offset` inside).
+#[derive(Debug, Clone)]
+pub(crate) struct Facet<const D: usize> {
+    pub verts: [usize; D],
+    pub normal: [f64; D],
+    pub offset: f64,
+}
+
+/// Relative joggle of the first attempt.
+const JOGGLE: f64 = 1e-7;
+const ATTEMPTS: usize = 3;
+
+/// The hull facets of `points`, or `None` when they do not span D dimensions
+/// (relative tolerance 1e-9). Errors only when every attempt failed its
+/// consistency check.
+pub(crate) fn hull_facets<const D: usize>(
+    points: &[[f64; D]],
+) -> Result<Option<Vec<Facet<D>>>, String> {
+    if points.len() < D + 1 {
+        return Ok(None);
+    }
+    let scale = points
+        .iter()
+        .flat_map(|p| p.iter())
+        .fold(0.0f64, |m, v| m.max(v.abs()))
+        .max(1e-300);
+    if !scale.is_finite() {
+        return Err("a point is not finite".into());
+    }
+    let Some(simplex) = initial_simplex(points, 1e-9 * scale) else {
+        return Ok(None);
+    };
+    let mut last = String::new();
+    let mut joggle = JOGGLE;
+    for attempt in 0..ATTEMPTS {
+        let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_0000 + attempt as u64);
+        let jogged: Vec<[f64; D]> = points
+            .iter()
+            .map(|p| {
+                let mut q = *p;
+                for v in q.iter_mut() {
+                    *v += joggle * scale * rng.random_range(-1.0..1.0);
+                }
+                q
+            })
+            .collect();
+        match build(&jogged, &simplex, scale) {
+            Ok(facets) => return Ok(Some(facets)),
+            Err(e) => last = e,
+        }
+        joggle *= 10.0;
+    }
+    Err(last)
+}
+
+/// D+1 indices of affinely independent points, chosen greedily (each the
+/// farthest from the affine hull of those before), or None if the points
+/// span fewer than D dimensions.
+fn initial_simplex<const D: usize>(points: &[[f64; D]], tol: f64) -> Option<Vec<usize>> {
+    let origin = points[0];
+    let mut chosen = vec![0usize];
+    let mut basis: Vec<[f64; D]> = Vec::with_capacity(D);
+    for _ in 0..D {
+        let mut best: Option<(usize, f64, [f64; D])> = None;
+        for (i, p) in points.iter().enumerate() {
+            let mut r = sub(p, &origin);
+            for b in &basis {
+                let d = dot(&r, b);
+                for k in 0..D {
+                    r[k] -= d * b[k];
+                }
+            }
+            let n = dot(&r, &r).sqrt();
+            if best.as_ref().is_none_or(|(_, bn, _)| n > *bn) {
+                best = Some((i, n, r));
+            }
+        }
+        let (i, n, r) = best?;
+        if n <= tol {
+            return None;
+        }
+        chosen.push(i);
+        basis.push(r.map(|v| v / n));
+    }
+    Some(chosen)
+}
+
+fn build<const D: usize>(
+    points: &[[f64; D]],
+    simplex: &[usize],
+    scale: f64,
+) -> Result<Vec<Facet<D>>, String> {
+    let mut interior = [0.0f64; D];
+    for &i in simplex {
+        for k in 0..D {
+            interior[k] += points[i][k] / simplex.len() as f64;
+        }
+    }
+    let mut facets: Vec<Facet<D>> = Vec::new();
+    for skip in 0..simplex.len() {
+        let mut verts = [0usize; D];
+        let mut n = 0;
+        for (j, &i) in simplex.iter().enumerate() {
+            if j != skip {
+                verts[n] = i;
+                n += 1;
+            }
+        }
+        verts.sort_unstable();
+        facets.push(make_facet(points, verts, &interior, scale).ok_or("degenerate simplex")?);
+    }
+    let visible_tol = 1e-12 * scale;
+    let mut in_simplex = vec![false; points.len()];
+    for &i in simplex {
+        in_simplex[i] = true;
+    }
+    let mut ridges: Vec<[usize; D]> = Vec::new();
+    for (pi, p) in points.iter().enumerate() {
+        if in_simplex[pi] {
+            continue;
+        }
+        let visible: Vec<bool> = facets
+            .iter()
+            .map(|f| dot(&f.normal, p) - f.offset > visible_tol)
+            .collect();
+        if !visible.iter().any(|&v| v) {
+            continue;
+        }
+        ridges.clear();
+        for (f, _) in facets.iter().zip(&visible).filter(|(_, v)| **v) {
+            for skip in 0..D {
+                ridges.push(ridge_key(&f.verts, skip));
+            }
+        }
+        ridges.sort_unstable();
+        let mut new_facets = Vec::new();
+        let mut i = 0;
+        while i < ridges.len() {
+            let mut j = i + 1;
+            while j < ridges.len() && ridges[j] == ridges[i] {
+                j += 1;
+            }
+            match j - i {
+                1 => {
+                    let mut verts = ridges[i];
+                    verts[D - 1] = pi;
+                    verts.sort_unstable();
+                    new_facets.push(
+                        make_facet(points, verts, &interior, scale)
+                            .ok_or("new facet is degenerate")?,
+                    );
+                }
+                2 => {}
+                k => return Err(format!("a ridge is shared by {k} visible facets")),
+            }
+            i = j;
+        }
+        let mut keep = visible.iter();
+        facets.retain(|_| !*keep.next().unwrap_or(&true));
+        facets.extend(new_facets);
+    }
+    verify(points, &facets, scale)?;
+    Ok(facets)
+}
+
+/// The facet's vertices without `verts[skip]`, padded with `usize::MAX` so
+/// that equal ridges compare equal.
+fn ridge_key<const D: usize>(verts: &[usize; D], skip: usize) -> [usize; D] {
+    let mut key = [usize::MAX; D];
+    let mut n = 0;
+    for (j, &v) in verts.iter().enumerate() {
+        if j != skip {
+            key[n] = v;
+            n += 1;
+        }
+    }
+    key
+}
+
+fn verify<const D: usize>(
+    points: &[[f64; D]],
+    facets: &[Facet<D>],
+    scale: f64,
+) -> Result<(), String> {
+    let tol = 1e-9 * scale;
+    for f in facets {
+        for p in points {
+            if dot(&f.normal, p) - f.offset > tol {
+                return Err("a point lies outside a facet".into());
+            }
+        }
+    }
+    let mut ridges: Vec<[usize; D]> = facets
+        .iter()
+        .flat_map(|f| (0..D).map(move |s| ridge_key(&f.verts, s)))
+        .collect();
+    ridges.sort_unstable();
+    let mut i = 0;
+    while i < ridges.len() {
+        let mut j = i + 1;
+        while j < ridges.len() && ridges[j] == ridges[i] {
+            j += 1;
+        }
+        if j - i != 2 {
+            return Err(format!("a ridge belongs to {} facets, not 2", j - i));
+        }
+        i = j;
+    }
+    Ok(())
+}
+
+/// The hyperplane through `verts`, oriented away from `interior`.
+fn make_facet<const D: usize>(
+    points: &[[f64; D]],
+    verts: [usize; D],
+    interior: &[f64; D],
+    scale: f64,
+) -> Option<Facet<D>> {
+    let rows: Vec<[f64; D]> = (1..D)
+        .map(|k| sub(&points[verts[k]], &points[verts[0]]))
+        .collect();
+    let mut normal = null_vector(&rows, 1e-13 * scale)?;
+    let mut offset = dot(&normal, &points[verts[0]]);
+    if dot(&normal, interior) > offset {
+        normal = normal.map(|v| -v);
+        offset = -offset;
+    }
+    Some(Facet {
+        verts,
+        normal,
+        offset,
+    })
+}
+
+/// A unit vector orthogonal to the D−1 `rows`, by Gaussian elimination with
+/// full pivoting; None when the rows are (numerically) dependent.
+pub(crate) fn null_vector<const D: usize>(rows: &[[f64; D]], tol: f64) -> Option<[f64; D]> {
+    let m = rows.len();
+    debug_assert_eq!(m + 1, D);
+    let mut a: Vec<[f64; D]> = rows.to_vec();
+    let mut cols: [usize; D] = std::array::from_fn(|i| i);
+    for r in 0..m {
+        let (mut pr, mut pc, mut best) = (r, r, 0.0f64);
+        for (i, row) in a.iter().enumerate().skip(r) {
+            for c in r..D {
+                let v = row[cols[c]].abs();
+                if v > best {
+                    (pr, pc, best) = (i, c, v);
+                }
+            }
+        }
+        if best <= tol {
+            return None;
+        }
+        a.swap(r, pr);
+        cols.swap(r, pc);
+        let pivot = a[r][cols[r]];
+        let pivot_row = a[r];
+        for row in a.iter_mut().skip(r + 1) {
+            let factor = row[cols[r]] / pivot;
+            if factor != 0.0 {
+                for c in r..D {
+                    row[cols[c]] -= factor * pivot_row[cols[c]];
+                }
+            }
+        }
+    }
+    // Free variable: the last permuted column.
+    let mut x = [0.0f64; D];
+    x[cols[D - 1]] = 1.0;
+    for r in (0..m).rev() {
+        let mut s = 0.0;
+        for c in r + 1..D {
+            s += a[r][cols[c]] * x[cols[c]];
+        }
+        x[cols[r]] = -s / a[r][cols[r]];
+    }
+    let n = dot(&x, &x).sqrt();
+    (n.is_finite() && n > 0.0).then(|| x.map(|v| v / n))
+}
+
+pub(crate) fn dot<const D: usize>(a: &[f64; D], b: &[f64; D]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn sub<const D: usize>(a: &[f64; D], b: &[f64; D]) -> [f64; D] {
+    std::array::from_fn(|k| a[k] - b[k])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cube_has_twelve_triangles_at_unit_distance() {
+        let mut pts = Vec::new();
+        for i in 0..8 {
+            pts.push([
+                if i & 1 == 0 { -1.0 } else { 1.0 },
+                if i & 2 == 0 { -1.0 } else { 1.0 },
+                if i & 4 == 0 { -1.0 } else { 1.0 },
+            ]);
+        }
+        pts.push([0.1, 0.2, -0.3]); // interior point, never a vertex
+        let facets = hull_facets::<3>(&pts).unwrap().unwrap();
+        // A joggled cube triangulates each square face into two triangles.
+        assert_eq!(facets.len(), 12);
+        for f in &facets {
+            assert!((f.offset - 1.0).abs() < 1e-5, "{}", f.offset);
+            assert!(!f.verts.contains(&8));
+        }
+    }
+
+    #[test]
+    fn flat_sets_have_no_hull() {
+        let pts: Vec<[f64; 3]> = (0..10).map(|i| [i as f64, (i * i) as f64, 0.0]).collect();
+        assert!(hull_facets::<3>(&pts).unwrap().is_none());
+        assert!(hull_facets::<6>(&[[0.0; 6]; 5]).unwrap().is_none());
+    }
+
+    #[test]
+    fn cross_polytope_in_six_d_is_exact() {
+        // conv{±e_i}: 64 facets, each at distance 1/√6 from the origin.
+        let mut pts = Vec::new();
+        for i in 0..6 {
+            for s in [-1.0, 1.0] {
+                let mut p = [0.0; 6];
+                p[i] = s;
+                pts.push(p);
+            }
+        }
+        let facets = hull_facets::<6>(&pts).unwrap().unwrap();
+        assert_eq!(facets.len(), 64);
+        for f in &facets {
+            assert!((f.offset - 1.0 / 6f64.sqrt()).abs() < 1e-5);
+        }
+    }
+}

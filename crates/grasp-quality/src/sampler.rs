@@ -1,0 +1,92 @@
+//! A small antipodal grasp sampler on meshes, for the dataset generator until
+//! the grasp-proposal crate's samplers are used there.
+//!
+//! For a random surface point `p` with outward normal `n`, the closing
+//! direction is `−n` tilted by an angle uniform in [0, `max_tilt`] towards a
+//! uniform azimuth; a ray from `p` along it finds the far side `q` of the
+//! object. The grasp centres its closing region on the midpoint of `p q`, opens
+//! `|p q| + 2 · width_margin` (rejected above the hand's maximum), and
+//! approaches along a uniform direction perpendicular to the closing one.
+
+use cloud::PointCloud;
+use cloud::parry_interop::{point_from_parry, point_to_parry, vector_to_parry};
+use grasp_proposal::{Grasp, HandGeometry};
+use nalgebra::{Point3, Vector3};
+use parry3d::query::{Ray, RayCast};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::object::ObjectForQuality;
+
+/// Extra opening on each side of the object, metres.
+const WIDTH_MARGIN: f32 = 0.005;
+
+/// Up to `count` grasps from at most `count · attempts_per_grasp` tries.
+pub(crate) fn sample_antipodal_grasps(
+    object: &ObjectForQuality,
+    surface: &PointCloud,
+    hand: &HandGeometry,
+    count: usize,
+    attempts_per_grasp: usize,
+    max_tilt: f64,
+    seed: u64,
+) -> Vec<Grasp> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (points, Some(normals)) = (surface.points(), surface.normals()) else {
+        return Vec::new();
+    };
+    if points.is_empty() {
+        return Vec::new();
+    }
+    let mut grasps = Vec::with_capacity(count);
+    for _ in 0..count.saturating_mul(attempts_per_grasp) {
+        if grasps.len() == count {
+            break;
+        }
+        let i = rng.random_range(0..points.len());
+        let (p, n) = (points[i], normals[i]);
+        let Some(n) = n.try_normalize(1e-9) else {
+            continue;
+        };
+        let closing = tilt(&(-n), max_tilt as f32, &mut rng);
+        let ray = Ray::new(
+            point_to_parry(&(p + closing * 1e-5)),
+            vector_to_parry(&closing),
+        );
+        let Some(t) = object.trimesh().cast_local_ray(&ray, hand.max_width, false) else {
+            continue;
+        };
+        let q: Point3<f32> = point_from_parry(ray.point_at(t));
+        let width = (q - p).norm() + 2.0 * WIDTH_MARGIN;
+        if width > hand.max_width || width <= hand.min_width {
+            continue;
+        }
+        let centre = p + (q - p) * 0.5;
+        let (u, v) = perpendiculars(&closing);
+        let phi = rng.random_range(0.0..std::f32::consts::TAU);
+        let approach = u * phi.cos() + v * phi.sin();
+        let bottom = centre - approach * (0.5 * hand.hand_depth);
+        if let Ok(g) = Grasp::from_axes(bottom, approach, closing, width) {
+            grasps.push(g);
+        }
+    }
+    grasps
+}
+
+fn perpendiculars(d: &Vector3<f32>) -> (Vector3<f32>, Vector3<f32>) {
+    let a = if d.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let u = (a - d * d.dot(&a)).normalize();
+    (u, d.cross(&u))
+}
+
+/// `d` tilted by an angle uniform in [0, max_tilt] at a uniform azimuth.
+fn tilt(d: &Vector3<f32>, max_tilt: f32, rng: &mut ChaCha8Rng) -> Vector3<f32> {
+    let (u, v) = perpendiculars(d);
+    let angle = rng.random_range(0.0..=max_tilt.max(0.0));
+    let phi = rng.random_range(0.0..std::f32::consts::TAU);
+    (d * angle.cos() + (u * phi.cos() + v * phi.sin()) * angle.sin()).normalize()
+}

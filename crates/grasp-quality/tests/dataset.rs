@@ -1,0 +1,213 @@
+//! The points-between-the-fingers crop against brute force, and the dataset
+//! generator's determinism, resumption and errors.
+
+mod common;
+
+use cloud::procedural::ProceduralObject;
+use grasp_proposal::Grasp;
+use grasp_quality::dataset::{
+    DatasetConfig, DatasetObject, generate_grasp_dataset, object_file_name, read_grasp_file,
+};
+use grasp_quality::{points_in_closing_region, resample_points};
+use nalgebra::{Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+#[test]
+fn closing_region_crop_matches_brute_force() {
+    let hand = common::hand();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for _ in 0..20 {
+        let bottom = Point3::new(
+            rng.random_range(-0.05..0.05),
+            rng.random_range(-0.05..0.05),
+            rng.random_range(-0.05..0.05),
+        );
+        let approach = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        let closing = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        let width = rng.random_range(0.02..0.085);
+        let Ok(grasp) = Grasp::from_axes(bottom, approach, closing, width) else {
+            continue;
+        };
+        let points: Vec<Point3<f32>> = (0..3000)
+            .map(|_| {
+                Point3::new(
+                    rng.random_range(-0.2..0.2),
+                    rng.random_range(-0.2..0.2),
+                    rng.random_range(-0.2..0.2),
+                )
+            })
+            .collect();
+        let got = points_in_closing_region(&points, &grasp, &hand);
+        // Brute force: coordinates along the three axes from the palm centre.
+        let (a, c, m) = (grasp.approach(), grasp.closing(), grasp.minor_axis());
+        let expected: Vec<Point3<f32>> = points
+            .iter()
+            .map(|p| {
+                let d = p - bottom;
+                Point3::new(a.dot(&d), c.dot(&d), m.dot(&d))
+            })
+            .filter(|q| {
+                q.x >= 0.0
+                    && q.x <= hand.hand_depth
+                    && q.y.abs() <= 0.5 * width
+                    && q.z.abs() <= 0.5 * hand.hand_height
+            })
+            .collect();
+        assert_eq!(got.len(), expected.len());
+        for (g, e) in got.iter().zip(&expected) {
+            assert!((g - e).norm() < 1e-6);
+        }
+    }
+}
+
+#[test]
+fn resampling_draws_from_the_input_with_or_without_replacement() {
+    let pts: Vec<Point3<f32>> = (0..100).map(|i| Point3::new(i as f32, 0.0, 0.0)).collect();
+    let sub = resample_points(&pts, 40, 1);
+    assert_eq!(sub.len(), 40);
+    let mut xs: Vec<i64> = sub.iter().map(|p| p.x as i64).collect();
+    xs.sort_unstable();
+    xs.dedup();
+    assert_eq!(xs.len(), 40, "a subset draws without replacement");
+    let up = resample_points(&pts[..10], 750, 1);
+    assert_eq!(up.len(), 750);
+    assert!(up.iter().all(|p| p.x < 10.0));
+    assert_eq!(up, resample_points(&pts[..10], 750, 1));
+    assert_ne!(up, resample_points(&pts[..10], 750, 2));
+    assert!(resample_points(&[], 750, 1).is_empty());
+}
+
+fn small_config() -> DatasetConfig {
+    DatasetConfig {
+        grasps_per_object: 12,
+        object_points: 3000,
+        points_per_grasp: 64,
+        seed: 11,
+        ..DatasetConfig::default()
+    }
+}
+
+fn objects() -> Vec<DatasetObject> {
+    vec![
+        DatasetObject::procedural(ProceduralObject::Box, 1),
+        DatasetObject::procedural(ProceduralObject::Can, 2),
+        DatasetObject::procedural(ProceduralObject::Bottle, 3),
+    ]
+}
+
+fn read_all(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    files
+        .into_iter()
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn dataset_is_deterministic_resumable_and_labelled() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let config = small_config();
+    let mut seen = Vec::new();
+    let summary = generate_grasp_dataset(&objects(), a.path(), &config, &mut |p| {
+        seen.push((p.objects_done, p.resumed))
+    })
+    .unwrap();
+    assert_eq!(seen, vec![(1, false), (2, false), (3, false)]);
+    assert_eq!(summary.objects_written, 3);
+    assert!(summary.grasps > 0);
+    assert_eq!(summary.class_counts.iter().sum::<usize>(), summary.grasps);
+
+    // Same seed, other directory and thread count: same bytes.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    pool.install(|| generate_grasp_dataset(&objects(), b.path(), &config, &mut |_| {}))
+        .unwrap();
+    assert_eq!(read_all(a.path()), read_all(b.path()));
+
+    // A killed run: the second object's file never got written.
+    let second = a.path().join(object_file_name(1, &objects()[1].name));
+    std::fs::remove_file(&second).unwrap();
+    let mut seen = Vec::new();
+    let resumed =
+        generate_grasp_dataset(&objects(), a.path(), &config, &mut |p| seen.push(p.resumed))
+            .unwrap();
+    assert_eq!(seen, vec![true, false, true]);
+    assert_eq!((resumed.objects_resumed, resumed.objects_written), (2, 1));
+    assert_eq!(resumed.grasps, summary.grasps);
+    assert_eq!(read_all(a.path()), read_all(b.path()));
+
+    // Records are consistent with their labels.
+    let records = read_grasp_file(&a.path().join(object_file_name(0, &objects()[0].name))).unwrap();
+    assert!(!records.is_empty());
+    for r in &records {
+        assert!(r.points.len() == 64 || (r.points.is_empty() && r.points_in_region == 0));
+        assert_eq!(r.label_score.is_some(), r.force_closure_mu.is_some());
+        if let (Some(mu), Some(s)) = (r.force_closure_mu, r.label_score) {
+            assert!((s - (mu as f64 + 0.01 * r.ferrari_canny)).abs() < 1e-6);
+            assert_eq!(r.class, u8::from(s < 0.6));
+        } else {
+            assert_eq!((r.class, r.ferrari_canny), (0, 0.0));
+        }
+        assert_ne!(r.collides, Some(true), "colliding grasps are dropped");
+        for p in &r.points {
+            assert!(p[0] >= 0.0 && p[0] <= 0.125 && p[1].abs() <= 0.5 * r.width + 1e-6);
+        }
+    }
+    assert!(records.iter().any(|r| r.force_closure_mu.is_some()));
+}
+
+#[test]
+fn a_foreign_file_and_bad_config_are_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = small_config();
+    let objs = objects()[..1].to_vec();
+    generate_grasp_dataset(&objs, dir.path(), &config, &mut |_| {}).unwrap();
+    let other = DatasetConfig {
+        seed: 12,
+        ..config.clone()
+    };
+    let e = generate_grasp_dataset(&objs, dir.path(), &other, &mut |_| {}).unwrap_err();
+    assert!(e.to_string().contains("another configuration"), "{e}");
+    let path = dir.path().join(object_file_name(0, &objs[0].name));
+    let mut text = std::fs::read_to_string(&path).unwrap();
+    text.push_str("{not json\n");
+    std::fs::write(&path, text).unwrap();
+    let e = read_grasp_file(&path).unwrap_err().to_string();
+    assert!(
+        e.contains("grasps_0000_box_1.jsonl") && e.contains("not a grasp record"),
+        "{e}"
+    );
+
+    let bad = DatasetConfig {
+        points_per_grasp: 0,
+        ..config
+    };
+    let e = generate_grasp_dataset(&objs, dir.path(), &bad, &mut |_| {}).unwrap_err();
+    assert!(e.to_string().contains("points_per_grasp"), "{e}");
+    let empty = vec![DatasetObject {
+        name: "empty".into(),
+        mesh: cloud::TriangleMesh::default(),
+    }];
+    let e = generate_grasp_dataset(&empty, dir.path(), &small_config(), &mut |_| {}).unwrap_err();
+    assert!(e.to_string().contains("empty"), "{e}");
+}
