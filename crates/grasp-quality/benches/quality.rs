@@ -12,7 +12,10 @@ use std::hint::black_box;
 use cloud::TriangleMesh;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use grasp_proposal::{Grasp, HandGeometry};
-use grasp_quality::{ObjectForQuality, QualityConfig, evaluate_grasp};
+use grasp_quality::contacts::hand_collides;
+use grasp_quality::ferrari_canny::{WrenchSpace, ferrari_canny_epsilon};
+use grasp_quality::wrench::ContactModel;
+use grasp_quality::{ObjectForQuality, QualityConfig, evaluate_grasp, find_contacts};
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -92,6 +95,53 @@ fn bench(c: &mut Criterion) {
         })
     });
     group.finish();
+
+    // Where the time goes, one grasp at a time on one thread.
+    let mut parts = c.benchmark_group("evaluate_grasp_parts");
+    parts.sample_size(10);
+    parts.throughput(Throughput::Elements(grasps.len() as u64));
+    let contact_config = grasp_quality::ContactConfig::default();
+    parts.bench_function("find_contacts", |b| {
+        b.iter(|| {
+            for g in &grasps {
+                black_box(find_contacts(&object, g, &hand, &contact_config).unwrap());
+            }
+        })
+    });
+    parts.bench_function("hand_collides", |b| {
+        b.iter(|| {
+            for g in &grasps {
+                black_box(hand_collides(&object, g, &hand));
+            }
+        })
+    });
+    let pairs: Vec<_> = grasps
+        .iter()
+        .filter_map(|g| {
+            let c = find_contacts(&object, g, &hand, &contact_config).unwrap();
+            c.pair().map(|p| (*p, g.approach().cast::<f64>()))
+        })
+        .collect();
+    parts.bench_function("ferrari_canny_6d", |b| {
+        b.iter(|| {
+            for (pair, reference) in &pairs {
+                black_box(
+                    ferrari_canny_epsilon(
+                        pair,
+                        &object.center_of_mass(),
+                        reference,
+                        0.8,
+                        8,
+                        ContactModel::SoftFinger { patch_radius: 0.01 },
+                        1.0 / object.max_radius(),
+                        WrenchSpace::Full,
+                    )
+                    .unwrap(),
+                );
+            }
+        })
+    });
+    parts.finish();
 }
 
 criterion_group!(benches, bench);

@@ -22,7 +22,7 @@ use crate::error::{Result, check_positive};
 pub fn antipodal_angles(contacts: &[Contact; 2]) -> Option<[f64; 2]> {
     let d = contacts[1].point - contacts[0].point;
     let len = d.norm();
-    if !(len > 1e-12) {
+    if len.is_nan() || len <= 1e-12 {
         return None;
     }
     let d = d / len;
@@ -69,4 +69,40 @@ pub fn lowest_force_closure_mu(
 /// `tolerance` on the Ferrari–Canny ε (see [`crate::ferrari_canny`]).
 pub fn force_closure_by_wrench_hull(wrenches: &[[f64; 6]], tolerance: f64) -> Result<bool> {
     Ok(crate::ferrari_canny::epsilon_of_wrenches(wrenches)? > tolerance)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn friction_level_follows_the_dataset_script_loop() {
+        let steps = [2.0, 1.6, 1.2, 0.8, 0.5];
+        let run = |pattern: [bool; 5]| {
+            lowest_force_closure_mu(&steps, |mu| {
+                Ok(pattern[steps.iter().position(|&s| s == mu).unwrap()])
+            })
+            .unwrap()
+        };
+        assert_eq!(run([true, true, true, false, false]), Some(1.2));
+        assert_eq!(run([true; 5]), Some(0.5));
+        assert_eq!(run([false; 5]), None);
+        // Holds late, then fails: the script records the last success.
+        assert_eq!(run([false, true, true, false, true]), Some(1.2));
+        assert_eq!(run([false, false, false, false, true]), Some(0.5));
+    }
+
+    #[test]
+    fn coincident_contacts_are_never_in_closure() {
+        let c = Contact {
+            finger: crate::contacts::Finger::Left,
+            point: nalgebra::Point3::new(0.0, 0.0, 0.0),
+            normal: nalgebra::Vector3::x(),
+            travel: 0.0,
+        };
+        let mut d = c;
+        d.normal = -d.normal;
+        assert!(antipodal_angles(&[c, d]).is_none());
+        assert!(!antipodal_force_closure(&[c, d], 2.0).unwrap());
+    }
 }

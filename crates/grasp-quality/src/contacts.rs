@@ -17,8 +17,9 @@
 
 use cloud::parry_interop::{point_from_parry, point_to_parry, vector_to_parry};
 use grasp_proposal::{Grasp, HandGeometry};
-use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use nalgebra::{Point3, Vector3};
 use parry3d::math::{Pose, Rot3, Vector as ParryVector};
+use parry3d::query::details::intersection_test_cuboid_triangle;
 use parry3d::query::{Ray, RayCast};
 use parry3d::shape::Cuboid;
 
@@ -59,7 +60,10 @@ impl Contact {
 pub enum GraspContacts {
     /// Neither finger touched the object within the opening.
     NoContact,
-    /// Only one finger touched: the object would be pushed, not held.
+    /// Only one finger touched: the object would be pushed, not held. With
+    /// both fingers sweeping the same full-width segments this needs a
+    /// grazing hit at a segment's very end (or a ray lost to rounding); it is
+    /// reported, never silently treated as a pair.
     OneContact(Contact),
     /// Both fingers touched: `[left, right]`.
     TwoContacts([Contact; 2]),
@@ -254,8 +258,13 @@ fn surface_normal(
 /// Whether the open hand (both finger boxes and the palm box of
 /// [`HandGeometry`]'s documentation) overlaps the object's surface.
 ///
-/// Only the surface is tested (parry's triangle-mesh intersection), so a hand
-/// entirely inside a closed object is not reported.
+/// Only the surface is tested, so a hand entirely inside a closed object is
+/// not reported. Why not parry's `intersection_test`: it culls the BVH with
+/// the box's axis-aligned bounds, which for a long finger at an angle cover
+/// most of the object, and then runs one exact test per triangle. Here the
+/// BVH is culled with the oriented box itself (separating axes of the node and
+/// the box faces) and only surviving triangles get parry's exact
+/// cuboid–triangle test.
 pub fn hand_collides(object: &ObjectForQuality, grasp: &Grasp, hand: &HandGeometry) -> bool {
     let w = grasp.width;
     let h = hand.hand_height;
@@ -275,17 +284,56 @@ pub fn hand_collides(object: &ObjectForQuality, grasp: &Grasp, hand: &HandGeomet
             Vector3::new(0.5 * fw, 0.5 * w + fw, 0.5 * h),
         ),
     ];
-    let mesh_pose = Pose::IDENTITY;
+    let rotation = grasp.pose.rotation.to_rotation_matrix();
+    let axes: [Vector3<f32>; 3] = std::array::from_fn(|k| rotation.matrix().column(k).into());
+    let q = grasp.pose.rotation.quaternion();
+    let parry_rotation = Rot3::from_xyzw(q.i, q.j, q.k, q.w);
+    let trimesh = object.trimesh();
     boxes.iter().any(|(centre, half)| {
-        let pose: Isometry3<f32> = grasp.pose * Translation3::from(*centre);
-        let q = pose.rotation.quaternion();
-        let parry_pose = Pose::from_parts(
-            vector_to_parry(&pose.translation.vector),
-            Rot3::from_xyzw(q.i, q.j, q.k, q.w),
-        );
+        let world_centre = grasp.pose * Point3::from(*centre);
+        let box_pose = Pose::from_parts(point_to_parry(&world_centre), parry_rotation);
+        let mesh_in_box = box_pose.inverse();
         let cuboid = Cuboid::new(ParryVector::new(half.x, half.y, half.z));
-        parry3d::query::intersection_test(&parry_pose, &cuboid, &mesh_pose, object.trimesh())
-            .map(|hit| hit.intersecting)
-            .unwrap_or(false)
+        trimesh
+            .bvh()
+            .leaves(|node| {
+                !aabb_separated_from_box(
+                    point_from_parry(node.mins()),
+                    point_from_parry(node.maxs()),
+                    &world_centre,
+                    &axes,
+                    half,
+                )
+            })
+            .any(|t| intersection_test_cuboid_triangle(&mesh_in_box, &cuboid, &trimesh.triangle(t)))
     })
+}
+
+/// Whether a separating axis among the world axes and the box's face normals
+/// parts the AABB `[mins, maxs]` from the oriented box (conservative: the
+/// nine edge–edge axes are not tried, so `false` may still be disjoint).
+fn aabb_separated_from_box(
+    mins: Point3<f32>,
+    maxs: Point3<f32>,
+    centre: &Point3<f32>,
+    axes: &[Vector3<f32>; 3],
+    half: &Vector3<f32>,
+) -> bool {
+    let a_centre = nalgebra::center(&mins, &maxs);
+    let a_half = (maxs - mins) * 0.5;
+    let d = centre - a_centre;
+    // World axes: the box's extent along e_i is Σ_k half_k |axes_k[i]|.
+    for i in 0..3 {
+        let r = (0..3).map(|k| half[k] * axes[k][i].abs()).sum::<f32>();
+        if d[i].abs() > a_half[i] + r {
+            return true;
+        }
+    }
+    for (k, axis) in axes.iter().enumerate() {
+        let r = a_half.x * axis.x.abs() + a_half.y * axis.y.abs() + a_half.z * axis.z.abs();
+        if d.dot(axis).abs() > half[k] + r {
+            return true;
+        }
+    }
+    false
 }

@@ -25,6 +25,8 @@ use rand_chacha::ChaCha8Rng;
 #[derive(Debug, Clone)]
 pub(crate) struct Facet<const D: usize> {
     pub verts: [usize; D],
+    /// `verts` as a bit set, so ridges compare as integers.
+    pub mask: u128,
     pub normal: [f64; D],
     pub offset: f64,
 }
@@ -41,6 +43,9 @@ pub(crate) fn hull_facets<const D: usize>(
 ) -> Result<Option<Vec<Facet<D>>>, String> {
     if points.len() < D + 1 {
         return Ok(None);
+    }
+    if points.len() > 128 {
+        return Err(format!("{} points, at most 128 supported", points.len()));
     }
     let scale = points
         .iter()
@@ -137,26 +142,30 @@ fn build<const D: usize>(
     for &i in simplex {
         in_simplex[i] = true;
     }
-    let mut ridges: Vec<[usize; D]> = Vec::new();
+    let mut visible: Vec<bool> = Vec::new();
+    let mut ridges: Vec<u128> = Vec::new();
+    let mut new_facets: Vec<Facet<D>> = Vec::new();
     for (pi, p) in points.iter().enumerate() {
         if in_simplex[pi] {
             continue;
         }
-        let visible: Vec<bool> = facets
-            .iter()
-            .map(|f| dot(&f.normal, p) - f.offset > visible_tol)
-            .collect();
+        visible.clear();
+        visible.extend(
+            facets
+                .iter()
+                .map(|f| dot(&f.normal, p) - f.offset > visible_tol),
+        );
         if !visible.iter().any(|&v| v) {
             continue;
         }
         ridges.clear();
         for (f, _) in facets.iter().zip(&visible).filter(|(_, v)| **v) {
-            for skip in 0..D {
-                ridges.push(ridge_key(&f.verts, skip));
+            for &v in &f.verts {
+                ridges.push(f.mask & !(1u128 << v));
             }
         }
         ridges.sort_unstable();
-        let mut new_facets = Vec::new();
+        new_facets.clear();
         let mut i = 0;
         while i < ridges.len() {
             let mut j = i + 1;
@@ -164,15 +173,15 @@ fn build<const D: usize>(
                 j += 1;
             }
             match j - i {
-                1 => {
-                    let mut verts = ridges[i];
-                    verts[D - 1] = pi;
-                    verts.sort_unstable();
-                    new_facets.push(
-                        make_facet(points, verts, &interior, scale)
-                            .ok_or("new facet is degenerate")?,
-                    );
-                }
+                1 => new_facets.push(
+                    make_facet(
+                        points,
+                        mask_to_verts(ridges[i] | (1u128 << pi)),
+                        &interior,
+                        scale,
+                    )
+                    .ok_or("new facet is degenerate")?,
+                ),
                 2 => {}
                 k => return Err(format!("a ridge is shared by {k} visible facets")),
             }
@@ -180,24 +189,20 @@ fn build<const D: usize>(
         }
         let mut keep = visible.iter();
         facets.retain(|_| !*keep.next().unwrap_or(&true));
-        facets.extend(new_facets);
+        facets.append(&mut new_facets);
     }
     verify(points, &facets, scale)?;
     Ok(facets)
 }
 
-/// The facet's vertices without `verts[skip]`, padded with `usize::MAX` so
-/// that equal ridges compare equal.
-fn ridge_key<const D: usize>(verts: &[usize; D], skip: usize) -> [usize; D] {
-    let mut key = [usize::MAX; D];
-    let mut n = 0;
-    for (j, &v) in verts.iter().enumerate() {
-        if j != skip {
-            key[n] = v;
-            n += 1;
-        }
+/// The D indices of a facet's bit set, ascending.
+fn mask_to_verts<const D: usize>(mut mask: u128) -> [usize; D] {
+    let mut verts = [0usize; D];
+    for v in verts.iter_mut() {
+        *v = mask.trailing_zeros() as usize;
+        mask &= mask - 1;
     }
-    key
+    verts
 }
 
 fn verify<const D: usize>(
@@ -213,9 +218,9 @@ fn verify<const D: usize>(
             }
         }
     }
-    let mut ridges: Vec<[usize; D]> = facets
+    let mut ridges: Vec<u128> = facets
         .iter()
-        .flat_map(|f| (0..D).map(move |s| ridge_key(&f.verts, s)))
+        .flat_map(|f| f.verts.iter().map(move |&v| f.mask & !(1u128 << v)))
         .collect();
     ridges.sort_unstable();
     let mut i = 0;
@@ -239,17 +244,20 @@ fn make_facet<const D: usize>(
     interior: &[f64; D],
     scale: f64,
 ) -> Option<Facet<D>> {
-    let rows: Vec<[f64; D]> = (1..D)
-        .map(|k| sub(&points[verts[k]], &points[verts[0]]))
-        .collect();
-    let mut normal = null_vector(&rows, 1e-13 * scale)?;
+    let mut rows = [[0.0f64; D]; D];
+    for k in 1..D {
+        rows[k - 1] = sub(&points[verts[k]], &points[verts[0]]);
+    }
+    let mut normal = null_vector(&rows[..D - 1], 1e-13 * scale)?;
     let mut offset = dot(&normal, &points[verts[0]]);
     if dot(&normal, interior) > offset {
         normal = normal.map(|v| -v);
         offset = -offset;
     }
+    let mask = verts.iter().fold(0u128, |m, &v| m | (1u128 << v));
     Some(Facet {
         verts,
+        mask,
         normal,
         offset,
     })
@@ -260,7 +268,9 @@ fn make_facet<const D: usize>(
 pub(crate) fn null_vector<const D: usize>(rows: &[[f64; D]], tol: f64) -> Option<[f64; D]> {
     let m = rows.len();
     debug_assert_eq!(m + 1, D);
-    let mut a: Vec<[f64; D]> = rows.to_vec();
+    let mut a = [[0.0f64; D]; D];
+    a[..m].copy_from_slice(rows);
+    let a = &mut a[..m];
     let mut cols: [usize; D] = std::array::from_fn(|i| i);
     for r in 0..m {
         let (mut pr, mut pc, mut best) = (r, r, 0.0f64);

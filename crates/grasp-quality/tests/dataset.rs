@@ -209,5 +209,5 @@ fn a_foreign_file_and_bad_config_are_errors() {
         mesh: cloud::TriangleMesh::default(),
     }];
     let e = generate_grasp_dataset(&empty, dir.path(), &small_config(), &mut |_| {}).unwrap_err();
-    assert!(e.to_string().contains("empty"), "{e}");
+    assert!(e.to_string().contains("no triangles"), "{e}");
 }

@@ -311,3 +311,64 @@ fn bad_inputs_are_typed_errors() {
     };
     assert!(evaluate_grasp(&object, &grasp, &hand(), &config).is_err());
 }
+
+/// The oriented-box culling must not change parry's exact answer.
+#[test]
+fn hand_collision_agrees_with_parry_intersection_test() {
+    use cloud::parry_interop::vector_to_parry;
+    use grasp_quality::contacts::hand_collides;
+    use parry3d::math::{Pose, Rot3, Vector as PV};
+    use parry3d::shape::Cuboid;
+    let mesh = cloud::procedural::ProceduralObject::Mug.generate(5);
+    let object = ObjectForQuality::new(&mesh).unwrap();
+    let hand = hand();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let v = |rng: &mut ChaCha8Rng, s: f32| {
+        Vector3::new(
+            rng.random_range(-s..s),
+            rng.random_range(-s..s),
+            rng.random_range(-s..s),
+        )
+    };
+    let (mut hits, mut misses) = (0, 0);
+    for _ in 0..300 {
+        let bottom = Point3::from(v(&mut rng, 0.15) + Vector3::new(0.0, 0.0, 0.05));
+        let Ok(g) = Grasp::from_axes(bottom, v(&mut rng, 1.0), v(&mut rng, 1.0), 0.06) else {
+            continue;
+        };
+        let (w, fw, h) = (g.width, hand.finger_width, hand.hand_height);
+        let boxes = [
+            (
+                Vector3::new(0.5 * hand.hand_depth, -(0.5 * w + 0.5 * fw), 0.0),
+                Vector3::new(0.5 * hand.hand_depth, 0.5 * fw, 0.5 * h),
+            ),
+            (
+                Vector3::new(0.5 * hand.hand_depth, 0.5 * w + 0.5 * fw, 0.0),
+                Vector3::new(0.5 * hand.hand_depth, 0.5 * fw, 0.5 * h),
+            ),
+            (
+                Vector3::new(-0.5 * fw, 0.0, 0.0),
+                Vector3::new(0.5 * fw, 0.5 * w + fw, 0.5 * h),
+            ),
+        ];
+        let reference = boxes.iter().any(|(c, half)| {
+            let pose = g.pose * Translation3::from(*c);
+            let q = pose.rotation.quaternion();
+            let p = Pose::from_parts(
+                vector_to_parry(&pose.translation.vector),
+                Rot3::from_xyzw(q.i, q.j, q.k, q.w),
+            );
+            parry3d::query::intersection_test(
+                &p,
+                &Cuboid::new(PV::new(half.x, half.y, half.z)),
+                &Pose::IDENTITY,
+                object.trimesh(),
+            )
+            .unwrap()
+            .intersecting
+        });
+        assert_eq!(hand_collides(&object, &g, &hand), reference, "{g:?}");
+        if reference { hits += 1 } else { misses += 1 }
+    }
+    assert!(hits > 20 && misses > 20, "{hits} colliding, {misses} free");
+}
