@@ -1,5 +1,8 @@
 //! Facets of the convex hull of a small point set in D dimensions (D = 3 or
-//! 6 here), by the beneath–beyond incremental algorithm.
+//! 6 here), by the beneath–beyond incremental algorithm with facet
+//! adjacency: a new facet through a horizon ridge and the new point gets its
+//! normal as the positive combination of the two old normals at that ridge,
+//! so only the first simplex needs linear solves.
 //!
 //! Why our own: the only maintained hull crates are either C bindings (qhull,
 //! a C build and a global-state library) or pure-Rust quickhulls that are not
@@ -22,7 +25,7 @@ use rand_chacha::ChaCha8Rng;
 
 /// One facet: its vertex indices (sorted), outward unit normal and offset
 /// (`normal · x = offset` on the facet, `< offset` inside).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Copy)]
 pub(crate) struct Facet<const D: usize> {
     pub verts: [usize; D],
     /// `verts` as a bit set, so ridges compare as integers.
@@ -113,6 +116,14 @@ fn initial_simplex<const D: usize>(points: &[[f64; D]], tol: f64) -> Option<Vec<
     Some(chosen)
 }
 
+/// A facet with its neighbours: `neighbors[k]` shares the ridge opposite
+/// `facet.verts[k]`.
+struct Node<const D: usize> {
+    facet: Facet<D>,
+    neighbors: [usize; D],
+    alive: bool,
+}
+
 fn build<const D: usize>(
     points: &[[f64; D]],
     simplex: &[usize],
@@ -124,7 +135,7 @@ fn build<const D: usize>(
             interior[k] += points[i][k] / simplex.len() as f64;
         }
     }
-    let mut facets: Vec<Facet<D>> = Vec::new();
+    let mut nodes: Vec<Node<D>> = Vec::new();
     for skip in 0..simplex.len() {
         let mut verts = [0usize; D];
         let mut n = 0;
@@ -135,7 +146,14 @@ fn build<const D: usize>(
             }
         }
         verts.sort_unstable();
-        facets.push(make_facet(points, verts, &interior, scale).ok_or("degenerate simplex")?);
+        let facet = make_facet(points, verts, &interior, scale).ok_or("degenerate simplex")?;
+        // Across the ridge opposite simplex vertex s lies the facet skipping s.
+        let neighbors = verts.map(|v| simplex.iter().position(|&s| s == v).unwrap_or(usize::MAX));
+        nodes.push(Node {
+            facet,
+            neighbors,
+            alive: true,
+        });
     }
     let visible_tol = 1e-12 * scale;
     let mut in_simplex = vec![false; points.len()];
@@ -143,54 +161,115 @@ fn build<const D: usize>(
         in_simplex[i] = true;
     }
     let mut visible: Vec<bool> = Vec::new();
-    let mut ridges: Vec<u128> = Vec::new();
-    let mut new_facets: Vec<Facet<D>> = Vec::new();
+    let mut links: Vec<(u128, usize, usize)> = Vec::new();
     for (pi, p) in points.iter().enumerate() {
         if in_simplex[pi] {
             continue;
         }
         visible.clear();
         visible.extend(
-            facets
+            nodes
                 .iter()
-                .map(|f| dot(&f.normal, p) - f.offset > visible_tol),
+                .map(|n| n.alive && dot(&n.facet.normal, p) - n.facet.offset > visible_tol),
         );
         if !visible.iter().any(|&v| v) {
             continue;
         }
-        ridges.clear();
-        for (f, _) in facets.iter().zip(&visible).filter(|(_, v)| **v) {
-            for &v in &f.verts {
-                ridges.push(f.mask & !(1u128 << v));
+        let first_new = nodes.len();
+        for fi in 0..first_new {
+            if !visible[fi] {
+                continue;
+            }
+            for k in 0..D {
+                let g = nodes[fi].neighbors[k];
+                if visible.get(g).copied().unwrap_or(true) {
+                    continue;
+                }
+                // The new facet contains the horizon ridge, so its normal lies
+                // in the plane of the two old normals (the ridge's orthogonal
+                // complement): the positive combination through `p`. No
+                // elimination, and no cancellation (both weights are ≥ 0).
+                let (nf, ng) = (nodes[fi].facet.normal, nodes[g].facet.normal);
+                let r0 = nodes[fi].facet.verts[(k + 1) % D];
+                let d = sub(p, &points[r0]);
+                let (b, a) = (dot(&nf, &d), dot(&ng, &d).min(0.0));
+                let mut normal: [f64; D] = std::array::from_fn(|c| -a * nf[c] + b * ng[c]);
+                let len = dot(&normal, &normal).sqrt();
+                if !(len.is_finite() && len > 0.0) {
+                    return Err("new facet has no normal".into());
+                }
+                normal = normal.map(|v| v / len);
+                let offset = dot(&normal, p);
+                if dot(&normal, &interior) >= offset {
+                    return Err("new facet faces inwards".into());
+                }
+                let old = nodes[fi].facet;
+                let mask = (old.mask & !(1u128 << old.verts[k])) | (1u128 << pi);
+                let verts: [usize; D] = mask_to_verts(mask);
+                let mut neighbors = [usize::MAX; D];
+                let slot = verts.iter().position(|&v| v == pi).unwrap_or(0);
+                neighbors[slot] = g;
+                let new_index = nodes.len();
+                if let Some(s) = nodes[g].neighbors.iter_mut().find(|n| **n == fi) {
+                    *s = new_index;
+                } else {
+                    return Err("adjacency is inconsistent".into());
+                }
+                nodes.push(Node {
+                    facet: Facet {
+                        verts,
+                        mask,
+                        normal,
+                        offset,
+                    },
+                    neighbors,
+                    alive: true,
+                });
             }
         }
-        ridges.sort_unstable();
-        new_facets.clear();
-        let mut i = 0;
-        while i < ridges.len() {
-            let mut j = i + 1;
-            while j < ridges.len() && ridges[j] == ridges[i] {
-                j += 1;
+        // New facets meet each other across the ridges through `p`.
+        links.clear();
+        for (ni, node) in nodes.iter().enumerate().skip(first_new) {
+            for (k, &v) in node.facet.verts.iter().enumerate() {
+                if v != pi {
+                    links.push((node.facet.mask & !(1u128 << v), ni, k));
+                }
             }
-            match j - i {
-                1 => new_facets.push(
-                    make_facet(
-                        points,
-                        mask_to_verts(ridges[i] | (1u128 << pi)),
-                        &interior,
-                        scale,
-                    )
-                    .ok_or("new facet is degenerate")?,
-                ),
-                2 => {}
-                k => return Err(format!("a ridge is shared by {k} visible facets")),
-            }
-            i = j;
         }
-        let mut keep = visible.iter();
-        facets.retain(|_| !*keep.next().unwrap_or(&true));
-        facets.append(&mut new_facets);
+        links.sort_unstable();
+        if links.len() % 2 != 0 {
+            return Err("odd number of new ridges".into());
+        }
+        for pair in links.chunks_exact(2) {
+            let ((ka, na, sa), (kb, nb, sb)) = (pair[0], pair[1]);
+            if ka != kb {
+                return Err("a new ridge is not shared by two new facets".into());
+            }
+            nodes[na].neighbors[sa] = nb;
+            nodes[nb].neighbors[sb] = na;
+        }
+        for (node, &v) in nodes.iter_mut().zip(&visible) {
+            if v {
+                node.alive = false;
+            }
+        }
     }
+    // Every live facet must have D live neighbours that point back.
+    for (i, n) in nodes.iter().enumerate().filter(|(_, n)| n.alive) {
+        for &g in &n.neighbors {
+            let back = nodes
+                .get(g)
+                .is_some_and(|m| m.alive && m.neighbors.contains(&i));
+            if !back {
+                return Err("a ridge is not shared by two facets".into());
+            }
+        }
+    }
+    let facets: Vec<Facet<D>> = nodes
+        .into_iter()
+        .filter(|n| n.alive)
+        .map(|n| n.facet)
+        .collect();
     verify(points, &facets, scale)?;
     Ok(facets)
 }
@@ -212,27 +291,17 @@ fn verify<const D: usize>(
 ) -> Result<(), String> {
     let tol = 1e-9 * scale;
     for f in facets {
+        if f.verts
+            .iter()
+            .any(|&v| (dot(&f.normal, &points[v]) - f.offset).abs() > tol)
+        {
+            return Err("a facet does not pass through its vertices".into());
+        }
         for p in points {
             if dot(&f.normal, p) - f.offset > tol {
                 return Err("a point lies outside a facet".into());
             }
         }
-    }
-    let mut ridges: Vec<u128> = facets
-        .iter()
-        .flat_map(|f| f.verts.iter().map(move |&v| f.mask & !(1u128 << v)))
-        .collect();
-    ridges.sort_unstable();
-    let mut i = 0;
-    while i < ridges.len() {
-        let mut j = i + 1;
-        while j < ridges.len() && ridges[j] == ridges[i] {
-            j += 1;
-        }
-        if j - i != 2 {
-            return Err(format!("a ridge belongs to {} facets, not 2", j - i));
-        }
-        i = j;
     }
     Ok(())
 }
