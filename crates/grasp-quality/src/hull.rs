@@ -237,7 +237,7 @@ fn build<const D: usize>(
             }
         }
         links.sort_unstable();
-        if links.len() % 2 != 0 {
+        if !links.len().is_multiple_of(2) {
             return Err("odd number of new ridges".into());
         }
         for pair in links.chunks_exact(2) {
