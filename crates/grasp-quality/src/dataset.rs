@@ -289,6 +289,7 @@ fn label_object(
         config.grasps_per_object,
         config.attempts_per_grasp,
         config.max_tilt,
+        config.keep_colliding,
         seed.wrapping_add(1),
     );
     let records: Vec<Option<GraspRecord>> = grasps

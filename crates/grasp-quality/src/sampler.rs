@@ -4,9 +4,12 @@
 //! For a random surface point `p` with outward normal `n`, the closing
 //! direction is `−n` tilted by an angle uniform in [0, `max_tilt`] towards a
 //! uniform azimuth; a ray from `p` along it finds the far side `q` of the
-//! object. The grasp centres its closing region on the midpoint of `p q`, opens
-//! `|p q| + 2 · width_margin` (rejected above the hand's maximum), and
-//! approaches along a uniform direction perpendicular to the closing one.
+//! object. The grasp opens `|p q| + 2 · width_margin` (rejected above the
+//! hand's maximum) and approaches perpendicular to the closing direction, at
+//! the first of 8 evenly spaced angles (from a uniform start) and 3 finger
+//! depths where the open hand does not collide; when all collide the
+//! attempt is dropped, or (`keep_colliding`) its first placement is kept and
+//! the evaluation's collision check reports it.
 
 use cloud::PointCloud;
 use cloud::parry_interop::{point_from_parry, point_to_parry, vector_to_parry};
@@ -16,12 +19,17 @@ use parry3d::query::{Ray, RayCast};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::contacts::hand_collides;
 use crate::object::ObjectForQuality;
+
+/// Approach angles tried about the closing axis before keeping a colliding grasp.
+const APPROACH_ANGLES: usize = 8;
 
 /// Extra opening on each side of the object, metres.
 const WIDTH_MARGIN: f32 = 0.005;
 
 /// Up to `count` grasps from at most `count · attempts_per_grasp` tries.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn sample_antipodal_grasps(
     object: &ObjectForQuality,
     surface: &PointCloud,
@@ -29,6 +37,7 @@ pub(crate) fn sample_antipodal_grasps(
     count: usize,
     attempts_per_grasp: usize,
     max_tilt: f64,
+    keep_colliding: bool,
     seed: u64,
 ) -> Vec<Grasp> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -63,10 +72,29 @@ pub(crate) fn sample_antipodal_grasps(
         }
         let centre = p + (q - p) * 0.5;
         let (u, v) = perpendiculars(&closing);
-        let phi = rng.random_range(0.0..std::f32::consts::TAU);
-        let approach = u * phi.cos() + v * phi.sin();
-        let bottom = centre - approach * (0.5 * hand.hand_depth);
-        if let Ok(g) = Grasp::from_axes(bottom, approach, closing, width) {
+        let phi0 = rng.random_range(0.0..std::f32::consts::TAU);
+        // Deepest first: the contact line `init_bite` short of the
+        // fingertips keeps the palm farthest from the object; shallower
+        // placements, then other approach angles about the closing axis (as
+        // dex-net's `num_grasp_rots`), are tried while the open hand collides.
+        let depths = [
+            hand.hand_depth - hand.init_bite,
+            0.75 * hand.hand_depth,
+            0.5 * hand.hand_depth,
+        ];
+        let grasp_at = |r: usize, depth: f32| {
+            let phi = phi0 + std::f32::consts::TAU * r as f32 / APPROACH_ANGLES as f32;
+            let approach = u * phi.cos() + v * phi.sin();
+            Grasp::from_axes(centre - approach * depth, approach, closing, width).ok()
+        };
+        let placed = (0..APPROACH_ANGLES).find_map(|r| {
+            depths.iter().find_map(|&depth| {
+                let g = grasp_at(r, depth)?;
+                (!hand_collides(object, &g, hand)).then_some(g)
+            })
+        });
+        let fallback = || keep_colliding.then(|| grasp_at(0, depths[0])).flatten();
+        if let Some(g) = placed.or_else(fallback) {
             grasps.push(g);
         }
     }
