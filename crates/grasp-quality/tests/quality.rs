@@ -372,3 +372,18 @@ fn hand_collision_agrees_with_parry_intersection_test() {
     }
     assert!(hits > 20 && misses > 20, "{hits} colliding, {misses} free");
 }
+
+/// A mesh wound inside out encloses negative volume: its winding is not
+/// trusted, and contact normals still face the fingers (out of the object).
+#[test]
+fn inside_out_meshes_still_give_outward_contact_normals() {
+    let (vertices, triangles) = box_mesh(2.0 * HX, 0.08, 0.2).into_parts();
+    let flipped: Vec<[u32; 3]> = triangles.iter().map(|&[a, b, c]| [a, c, b]).collect();
+    let object =
+        ObjectForQuality::new(&cloud::TriangleMesh::new(vertices, flipped).unwrap()).unwrap();
+    assert!(!object.outward_normals_trusted());
+    let grasp = top_down_grasp(0.1, Vector3::x(), 0.07);
+    let c = find_contacts(&object, &grasp, &hand(), &ContactConfig::default()).unwrap();
+    let [l, r] = *c.pair().unwrap();
+    assert!((l.normal + Vector3::x()).norm() < 1e-9 && (r.normal - Vector3::x()).norm() < 1e-9);
+}
