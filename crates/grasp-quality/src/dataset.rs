@@ -29,9 +29,9 @@ use grasp_proposal::{Grasp, HandGeometry};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::crop::{points_in_closing_region, resample_points};
 use crate::error::{QualityError, Result, check_positive};
 use crate::object::ObjectForQuality;
+use crate::pointnetgpd::{crop_closing_region, resample_to};
 use crate::quality::{QualityConfig, evaluate_grasp};
 use crate::sampler::sample_antipodal_grasps;
 
@@ -317,9 +317,14 @@ fn label_grasp(
     if q.collides == Some(true) && !config.keep_colliding {
         return Ok(None);
     }
-    let region = points_in_closing_region(surface, grasp, &config.hand);
+    let region = crop_closing_region(surface, grasp, &config.hand);
     let crop_seed = seed ^ (i as u64 + 1).wrapping_mul(0xD1B5_4A32_D192_ED03);
-    let points = resample_points(&region, config.points_per_grasp, crop_seed);
+    // An empty region stores no points (the record still carries its label).
+    let points = if region.is_empty() {
+        Vec::new()
+    } else {
+        resample_to(&region, config.points_per_grasp, crop_seed)?
+    };
     let b = grasp.bottom();
     let (a, c) = (grasp.approach(), grasp.closing());
     Ok(Some(GraspRecord {

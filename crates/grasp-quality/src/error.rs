@@ -42,6 +42,9 @@ pub enum QualityError {
     /// An error from the grasp-proposal crate (hand geometry).
     #[error(transparent)]
     Grasp(#[from] grasp_proposal::GraspError),
+    /// An error from the PointNetGPD classifier (crop, resampling, checkpoints).
+    #[error(transparent)]
+    PointNetGpd(#[from] crate::pointnetgpd::PointNetGpdError),
 }
 
 pub type Result<T> = std::result::Result<T, QualityError>;

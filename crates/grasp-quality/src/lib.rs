@@ -18,12 +18,12 @@
 //! cones and wrenches; [`closure`] tests force closure (antipodal and by
 //! wrench hull); [`ferrari_canny`] computes ε; [`label`] forms PointNetGPD's
 //! score and classes; [`quality`] ties them into [`evaluate_grasp`];
-//! [`crop`] cuts the points between the fingers; [`dataset`] writes labelled
-//! grasp datasets; [`pointnetgpd`] is the learned classifier.
+//! [`dataset`] writes labelled grasp datasets; [`pointnetgpd`] crops the
+//! points between the fingers (`crop_closing_region`) and is the classifier
+//! that learns the labels from them.
 
 pub mod closure;
 pub mod contacts;
-pub mod crop;
 pub mod dataset;
 pub mod error;
 pub mod ferrari_canny;
@@ -36,8 +36,8 @@ mod sampler;
 pub mod wrench;
 
 pub use contacts::{Contact, ContactConfig, Finger, GraspContacts, find_contacts};
-pub use crop::{points_in_closing_region, resample_points};
 pub use error::{QualityError, Result};
 pub use label::{ClassThresholds, FRICTION_STEPS};
 pub use object::ObjectForQuality;
+pub use pointnetgpd::{crop_closing_region, resample_to};
 pub use quality::{GraspQuality, QualityConfig, evaluate_grasp};

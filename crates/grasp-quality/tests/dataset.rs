@@ -1,90 +1,12 @@
-//! The points-between-the-fingers crop against brute force, and the dataset
-//! generator's determinism, resumption and errors.
+//! The dataset generator's determinism, resumption and errors (the crop and
+//! resampling it uses are tested with the classifier, `pointnetgpd::crop`).
 
 mod common;
 
 use cloud::procedural::ProceduralObject;
-use grasp_proposal::Grasp;
 use grasp_quality::dataset::{
     DatasetConfig, DatasetObject, generate_grasp_dataset, object_file_name, read_grasp_file,
 };
-use grasp_quality::{points_in_closing_region, resample_points};
-use nalgebra::{Point3, Vector3};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-
-#[test]
-fn closing_region_crop_matches_brute_force() {
-    let hand = common::hand();
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    for _ in 0..20 {
-        let bottom = Point3::new(
-            rng.random_range(-0.05..0.05),
-            rng.random_range(-0.05..0.05),
-            rng.random_range(-0.05..0.05),
-        );
-        let approach = Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
-        let closing = Vector3::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
-        let width = rng.random_range(0.02..0.085);
-        let Ok(grasp) = Grasp::from_axes(bottom, approach, closing, width) else {
-            continue;
-        };
-        let points: Vec<Point3<f32>> = (0..3000)
-            .map(|_| {
-                Point3::new(
-                    rng.random_range(-0.2..0.2),
-                    rng.random_range(-0.2..0.2),
-                    rng.random_range(-0.2..0.2),
-                )
-            })
-            .collect();
-        let got = points_in_closing_region(&points, &grasp, &hand);
-        // Brute force: coordinates along the three axes from the palm centre.
-        let (a, c, m) = (grasp.approach(), grasp.closing(), grasp.minor_axis());
-        let expected: Vec<Point3<f32>> = points
-            .iter()
-            .map(|p| {
-                let d = p - bottom;
-                Point3::new(a.dot(&d), c.dot(&d), m.dot(&d))
-            })
-            .filter(|q| {
-                q.x >= 0.0
-                    && q.x <= hand.hand_depth
-                    && q.y.abs() <= 0.5 * width
-                    && q.z.abs() <= 0.5 * hand.hand_height
-            })
-            .collect();
-        assert_eq!(got.len(), expected.len());
-        for (g, e) in got.iter().zip(&expected) {
-            assert!((g - e).norm() < 1e-6);
-        }
-    }
-}
-
-#[test]
-fn resampling_draws_from_the_input_with_or_without_replacement() {
-    let pts: Vec<Point3<f32>> = (0..100).map(|i| Point3::new(i as f32, 0.0, 0.0)).collect();
-    let sub = resample_points(&pts, 40, 1);
-    assert_eq!(sub.len(), 40);
-    let mut xs: Vec<i64> = sub.iter().map(|p| p.x as i64).collect();
-    xs.sort_unstable();
-    xs.dedup();
-    assert_eq!(xs.len(), 40, "a subset draws without replacement");
-    let up = resample_points(&pts[..10], 750, 1);
-    assert_eq!(up.len(), 750);
-    assert!(up.iter().all(|p| p.x < 10.0));
-    assert_eq!(up, resample_points(&pts[..10], 750, 1));
-    assert_ne!(up, resample_points(&pts[..10], 750, 2));
-    assert!(resample_points(&[], 750, 1).is_empty());
-}
 
 fn small_config() -> DatasetConfig {
     DatasetConfig {
