@@ -23,6 +23,7 @@
 //! that learns the labels from them.
 
 pub mod closure;
+pub mod cloud_quality;
 pub mod contacts;
 pub mod dataset;
 pub mod error;
@@ -35,6 +36,7 @@ pub mod quality;
 mod sampler;
 pub mod wrench;
 
+pub use cloud_quality::{CloudContactConfig, CloudForQuality, evaluate_grasp_on_cloud};
 pub use contacts::{Contact, ContactConfig, Finger, GraspContacts, find_contacts};
 pub use error::{QualityError, Result};
 pub use label::{ClassThresholds, FRICTION_STEPS};

@@ -1,6 +1,7 @@
 //! One call from a grasp to its analytic quality and PointNetGPD label.
 
 use grasp_proposal::{Grasp, HandGeometry};
+use nalgebra::Point3;
 
 use crate::closure::{antipodal_force_closure, lowest_force_closure_mu};
 use crate::contacts::{ContactConfig, GraspContacts, find_contacts, hand_collides};
@@ -124,6 +125,31 @@ pub fn evaluate_grasp(
     let collides = config
         .reject_colliding
         .then(|| hand_collides(object, grasp, hand));
+    let torque_scale = match config.torque_scale {
+        TorqueScale::InverseObjectRadius => 1.0 / object.max_radius().max(1e-9),
+        TorqueScale::PerMetre(s) => s,
+    };
+    quality_from_contacts(
+        contacts,
+        collides,
+        &object.center_of_mass(),
+        torque_scale,
+        grasp,
+        config,
+    )
+}
+
+/// The friction level, ε, label and class of contacts already found (on a mesh by
+/// [`find_contacts`], or on a cloud by [`crate::cloud_quality`]); `torque_scale` in 1/m
+/// turns torques into the units of forces. `config` must be valid.
+pub fn quality_from_contacts(
+    contacts: GraspContacts,
+    collides: Option<bool>,
+    center_of_mass: &Point3<f64>,
+    torque_scale: f64,
+    grasp: &Grasp,
+    config: &QualityConfig,
+) -> Result<GraspQuality> {
     let Some(pair) = contacts.pair().filter(|_| collides != Some(true)) else {
         return Ok(GraspQuality::without_closure(contacts, collides));
     };
@@ -133,14 +159,10 @@ pub fn evaluate_grasp(
     else {
         return Ok(GraspQuality::without_closure(contacts, collides));
     };
-    let torque_scale = match config.torque_scale {
-        TorqueScale::InverseObjectRadius => 1.0 / object.max_radius().max(1e-9),
-        TorqueScale::PerMetre(s) => s,
-    };
     let reference = grasp.approach().cast::<f64>();
     let epsilon = ferrari_canny_epsilon(
         pair,
-        &object.center_of_mass(),
+        center_of_mass,
         &reference,
         mu,
         config.friction_cone_edges,
