@@ -12,10 +12,15 @@ mod cmd_complete;
 mod cmd_dataset_stats;
 mod cmd_demo;
 mod cmd_eval_completion;
+mod cmd_grasp_dataset;
+mod cmd_grasps;
 mod cmd_metrics;
 mod cmd_train;
+mod cmd_train_grasp;
+mod grasp_scoring;
 mod output;
 mod plot;
+mod plot_grasps;
 mod train_config;
 
 use clap::{Parser, Subcommand};
@@ -55,6 +60,12 @@ enum Command {
     Complete(cmd_complete::CompleteArgs),
     /// Train and evaluate the paper's encoder, seed or surface ablation.
     Ablation(cmd_ablation::AblationArgs),
+    /// Label sampled grasps on meshes analytically and store the points between the fingers.
+    GraspDataset(cmd_grasp_dataset::GraspDatasetArgs),
+    /// Train the PointNetGPD grasp classifier on a grasp dataset (resumable).
+    TrainGrasp(cmd_train_grasp::TrainGraspArgs),
+    /// Propose grasps on a cloud with GPG, score them and print or write the top K.
+    Grasps(cmd_grasps::GraspsArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -70,6 +81,9 @@ fn main() -> std::process::ExitCode {
         Command::EvalCompletion(args) => cmd_eval_completion::run(args),
         Command::Complete(args) => cmd_complete::run(args),
         Command::Ablation(args) => cmd_ablation::run(args),
+        Command::GraspDataset(args) => cmd_grasp_dataset::run(args),
+        Command::TrainGrasp(args) => cmd_train_grasp::run(args),
+        Command::Grasps(args) => cmd_grasps::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -24,13 +24,19 @@ impl Canvas {
         }
     }
 
-    fn put(&mut self, x: i64, y: i64, color: [u8; 3]) {
+    /// The colour at pixel (x, y), if it is on the canvas.
+    #[cfg(test)]
+    pub(crate) fn pixel(&self, x: usize, y: usize) -> Option<[u8; 3]> {
+        (x < self.width && y < self.height).then(|| self.pixels[y * self.width + x])
+    }
+
+    pub(crate) fn put(&mut self, x: i64, y: i64, color: [u8; 3]) {
         if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
             self.pixels[y as usize * self.width + x as usize] = color;
         }
     }
 
-    fn dot(&mut self, x: i64, y: i64, radius: i64, color: [u8; 3]) {
+    pub(crate) fn dot(&mut self, x: i64, y: i64, radius: i64, color: [u8; 3]) {
         for dy in -radius..=radius {
             for dx in -radius..=radius {
                 if dx * dx + dy * dy <= radius * radius {
@@ -41,7 +47,7 @@ impl Canvas {
     }
 
     /// A straight line (Bresenham) from `a` to `b` in pixels.
-    fn line(&mut self, a: (i64, i64), b: (i64, i64), color: [u8; 3]) {
+    pub(crate) fn line(&mut self, a: (i64, i64), b: (i64, i64), color: [u8; 3]) {
         let (mut x, mut y) = a;
         let (dx, dy) = ((b.0 - a.0).abs(), -(b.1 - a.1).abs());
         let (sx, sy) = ((b.0 - a.0).signum(), (b.1 - a.1).signum());
@@ -83,7 +89,7 @@ impl Canvas {
 
 const LOSS_COLOR: [u8; 3] = [31, 119, 180];
 const VAL_COLOR: [u8; 3] = [214, 39, 40];
-const AXIS_COLOR: [u8; 3] = [0, 0, 0];
+pub(crate) const AXIS_COLOR: [u8; 3] = [0, 0, 0];
 
 /// Draws `log.jsonl`'s per-step `loss` (blue) and validation `val_emd` (red dots) against the
 /// step, log-scaled loss axis, into `png`; writes the axis ranges and tick values to `md`.

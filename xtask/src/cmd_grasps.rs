@@ -1,0 +1,189 @@
+//! `cargo xtask grasps`: proposes parallel-jaw grasps on a cloud with GPG, scores them, and
+//! prints or writes the top K (metres, the cloud's frame) with the count each filter removed.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use clap::{Args, ValueEnum};
+use grasp_proposal::json::{GraspRecord, GraspsFile, write_grasps_json};
+use grasp_proposal::{GpgConfig, Grasp, HandGeometry, NormalOrientation, propose_gpg};
+
+use crate::output::MarkdownTable;
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Scorer {
+    /// Force closure over PointNetGPD's friction steps + 0.01·Ferrari–Canny, from contacts
+    /// found on the cloud (or on `--mesh` when given).
+    Analytic,
+    /// A PointNetGPD classifier trained by `cargo xtask train-grasp` (`--checkpoint`).
+    Pointnetgpd,
+    /// No scoring: GPG's order.
+    None,
+}
+
+#[derive(Args)]
+#[command(after_help = "Examples:\n  \
+cargo xtask grasps --input completed.ply --top 10 --json\n  \
+cargo xtask grasps --input partial.pcd --viewpoint 0,0,0 --scorer pointnetgpd --checkpoint runs/gpd/pointnetgpd.safetensors --png grasps.png\n\n\
+Grasp position is the palm centre between the finger bases, rotation the hand frame\n\
+(x approach, y closing) as a [w, x, y, z] quaternion, width the finger opening; metres.")]
+pub struct GraspsArgs {
+    /// Object cloud, metres (PLY, PCD, NPY, XYZ, ...).
+    #[arg(long)]
+    input: PathBuf,
+    /// Number of best grasps to keep.
+    #[arg(long, default_value_t = 10)]
+    top: usize,
+    /// How to rank the candidates.
+    #[arg(long, value_enum, default_value_t = Scorer::Analytic)]
+    scorer: Scorer,
+    /// PointNetGPD checkpoint for `--scorer pointnetgpd`.
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Mesh (metres, same frame) to find the analytic contacts on instead of the cloud.
+    #[arg(long)]
+    mesh: Option<PathBuf>,
+    /// Hand geometry file (PointNetGPD `params.json`); default Robotiq 2F-85.
+    #[arg(long)]
+    hand: Option<PathBuf>,
+    /// Camera position `X,Y,Z` (metres) for single-view clouds: normals are turned towards it.
+    /// Without it normals point away from the cloud's centroid (complete clouds).
+    #[arg(long, value_parser = parse_point)]
+    viewpoint: Option<[f32; 3]>,
+    /// GPG seed points.
+    #[arg(long, default_value_t = 100)]
+    samples: usize,
+    /// Seeds GPG's sampling and the scorer's resampling.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Write the grasps file here (same JSON as `--json`).
+    #[arg(long)]
+    output: Option<PathBuf>,
+    /// Draw the cloud and the top grasps into this PNG.
+    #[arg(long)]
+    png: Option<PathBuf>,
+    /// Print one JSON object `{grasps: [...], rejected: {FILTER: count}}` instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Worker threads.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+}
+
+fn parse_point(s: &str) -> Result<[f32; 3], String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("expected X,Y,Z in metres: {e}"))?;
+    match v.as_slice() {
+        &[x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
+        _ => Err(format!("expected three finite numbers X,Y,Z, found {s:?}")),
+    }
+}
+
+pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
+    if args.threads == 0 {
+        bail!("--threads must be at least 1");
+    }
+    if args.top == 0 {
+        bail!("--top must be at least 1");
+    }
+    if args.scorer == Scorer::Pointnetgpd && args.checkpoint.is_none() {
+        bail!("--scorer pointnetgpd needs --checkpoint (train one with `cargo xtask train-grasp`)");
+    }
+    let hand = match &args.hand {
+        Some(p) => HandGeometry::from_json_file(p)?,
+        None => HandGeometry::default(),
+    };
+    let cloud = cloud::io::read_point_cloud(&args.input)
+        .with_context(|| format!("reading {}", args.input.display()))?;
+    let config = GpgConfig {
+        num_samples: args.samples,
+        normal_orientation: match args.viewpoint {
+            Some(v) => NormalOrientation::TowardsViewpoint(v),
+            None => NormalOrientation::AwayFromCentroid,
+        },
+        seed: args.seed,
+        ..GpgConfig::default()
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build()
+        .context("starting the worker threads")?;
+    let proposals = pool
+        .install(|| propose_gpg(&cloud, &hand, &config))
+        .with_context(|| format!("proposing grasps on {}", args.input.display()))?;
+    let scores: Vec<Option<f32>> = pool.install(|| {
+        crate::grasp_scoring::score(
+            args.scorer,
+            &proposals.grasps,
+            cloud.points(),
+            &hand,
+            args.mesh.as_deref(),
+            args.checkpoint.as_deref(),
+            args.seed,
+        )
+    })?;
+    let mut order: Vec<usize> = (0..proposals.grasps.len()).collect();
+    // Best first; ties (and no scorer) keep GPG's order, so the ranking is deterministic.
+    order.sort_by(|&a, &b| {
+        let (sa, sb) = (scores[a].unwrap_or(0.0), scores[b].unwrap_or(0.0));
+        sb.total_cmp(&sa).then(a.cmp(&b))
+    });
+    order.truncate(args.top);
+    let top: Vec<Grasp> = order.iter().map(|&i| proposals.grasps[i]).collect();
+    let file = GraspsFile {
+        grasps: order
+            .iter()
+            .map(|&i| GraspRecord::from_grasp(&proposals.grasps[i], scores[i]))
+            .collect(),
+        rejected: proposals.rejected.clone(),
+    };
+    if let Some(out) = &args.output {
+        write_grasps_json(out, &file)?;
+    }
+    if let Some(png) = &args.png {
+        crate::plot_grasps::render_grasps(png, cloud.points(), &top, &hand, 400)?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&file)?);
+    } else {
+        print_table(&file, proposals.candidates, proposals.grasps.len());
+    }
+    if proposals.grasps.is_empty() {
+        eprintln!(
+            "no grasp survived GPG's filters on {} ({} points); see the rejected counts",
+            args.input.display(),
+            cloud.len()
+        );
+    }
+    Ok(())
+}
+
+fn print_table(file: &GraspsFile, candidates: usize, kept: usize) {
+    let mut t = MarkdownTable::new([
+        "rank",
+        "position (m)",
+        "rotation (w,x,y,z)",
+        "width (m)",
+        "score",
+    ]);
+    for (k, g) in file.grasps.iter().enumerate() {
+        let [x, y, z] = g.position;
+        let [qw, qx, qy, qz] = g.rotation;
+        t.push([
+            (k + 1).to_string(),
+            format!("{x:.4}, {y:.4}, {z:.4}"),
+            format!("{qw:.3}, {qx:.3}, {qy:.3}, {qz:.3}"),
+            format!("{:.4}", g.width),
+            g.score.map_or("-".into(), |s| format!("{s:.4}")),
+        ]);
+    }
+    println!("{}", t.render());
+    let mut r = MarkdownTable::new(["filter", "candidates removed"]);
+    for (name, n) in &file.rejected {
+        r.push([name.clone(), n.to_string()]);
+    }
+    println!("{candidates} candidates, {kept} kept\n\n{}", r.render());
+}

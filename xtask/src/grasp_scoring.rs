@@ -1,0 +1,96 @@
+//! Scores a list of grasps with the scorer `cargo xtask grasps --scorer` names. Shared by the
+//! commands that rank grasps (grasps, demo), so every one ranks the same way.
+
+use std::path::Path;
+
+use anyhow::Context;
+use grasp_proposal::{Grasp, HandGeometry};
+use grasp_quality::pointnetgpd::{PointNetGpd, crop_closing_region};
+use nalgebra::Point3;
+
+use crate::cmd_grasps::Scorer;
+
+/// One score per grasp (higher is better); `None` for every grasp with `Scorer::None`.
+pub fn score(
+    scorer: Scorer,
+    grasps: &[Grasp],
+    cloud: &[Point3<f32>],
+    hand: &HandGeometry,
+    mesh: Option<&Path>,
+    checkpoint: Option<&Path>,
+    seed: u64,
+) -> anyhow::Result<Vec<Option<f32>>> {
+    match scorer {
+        Scorer::None => Ok(vec![None; grasps.len()]),
+        Scorer::Pointnetgpd => {
+            let path = checkpoint.context("--scorer pointnetgpd needs --checkpoint")?;
+            let mut net = PointNetGpd::load(path)
+                .with_context(|| format!("loading PointNetGPD checkpoint {}", path.display()))?;
+            net.set_par(nn::Par::rayon(rayon::current_num_threads()));
+            let crops: Vec<Vec<Point3<f32>>> = grasps
+                .iter()
+                .map(|g| crop_closing_region(cloud, g, hand))
+                .collect();
+            // A grasp with an empty closing region cannot be classified; it ranks last.
+            let nonempty: Vec<usize> = (0..crops.len()).filter(|&i| !crops[i].is_empty()).collect();
+            let batch: Vec<&[Point3<f32>]> =
+                nonempty.iter().map(|&i| crops[i].as_slice()).collect();
+            let scored = net.score_batch(&batch, seed)?;
+            let mut out = vec![Some(0.0); grasps.len()];
+            for (&i, s) in nonempty.iter().zip(scored) {
+                out[i] = Some(s);
+            }
+            Ok(out)
+        }
+        Scorer::Analytic => analytic(grasps, cloud, hand, mesh),
+    }
+}
+
+/// PointNetGPD's label score `μ + 0.01·ε` is lower-better and absent without closure; turn
+/// it into a higher-better score in [0, 1]: 0 without closure, else
+/// `1 − score / (μ_max + 0.01)` with μ_max the widest friction step.
+fn analytic_score(q: &grasp_quality::GraspQuality, mu_max: f64) -> f32 {
+    match q.label_score {
+        Some(s) => (1.0 - s / (mu_max + 0.01)).clamp(0.0, 1.0) as f32,
+        None => 0.0,
+    }
+}
+
+fn analytic(
+    grasps: &[Grasp],
+    cloud: &[Point3<f32>],
+    hand: &HandGeometry,
+    mesh: Option<&Path>,
+) -> anyhow::Result<Vec<Option<f32>>> {
+    use grasp_quality::{
+        CloudForQuality, ObjectForQuality, QualityConfig, evaluate_grasp, evaluate_grasp_on_cloud,
+    };
+    use rayon::prelude::*;
+    let config = QualityConfig::default();
+    let mu_max = config.friction_steps.iter().copied().fold(0.0, f64::max);
+    let qualities: Vec<grasp_quality::GraspQuality> = match mesh {
+        Some(path) => {
+            let mesh = cloud::io::read_triangle_mesh(path)
+                .with_context(|| format!("reading mesh {}", path.display()))?;
+            let object = ObjectForQuality::new(&mesh)
+                .with_context(|| format!("preparing mesh {}", path.display()))?;
+            grasps
+                .par_iter()
+                .map(|g| evaluate_grasp(&object, g, hand, &config))
+                .collect::<Result<_, _>>()?
+        }
+        None => {
+            let prepared =
+                CloudForQuality::new(cloud).context("preparing the cloud for scoring")?;
+            let contacts = Default::default();
+            grasps
+                .par_iter()
+                .map(|g| evaluate_grasp_on_cloud(&prepared, g, hand, &contacts, &config))
+                .collect::<Result<_, _>>()?
+        }
+    };
+    Ok(qualities
+        .iter()
+        .map(|q| Some(analytic_score(q, mu_max)))
+        .collect())
+}
