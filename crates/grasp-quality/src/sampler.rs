@@ -1,5 +1,8 @@
-//! A small antipodal grasp sampler on meshes, for the dataset generator until
-//! the grasp-proposal crate's samplers are used there.
+//! The dataset generator's grasp sampler. Unlike grasp-proposal's antipodal
+//! proposer, which keeps only pairs inside a friction cone, this one tilts the
+//! closing direction up to `max_tilt` off the normal on purpose, so the labels
+//! span the whole quality range and a classifier sees bad grasps as well as
+//! good ones.
 //!
 //! For a random surface point `p` with outward normal `n`, the closing
 //! direction is `−n` tilted by an angle uniform in [0, `max_tilt`] towards a
