@@ -1,0 +1,79 @@
+//! Trials per second: one parallel-jaw trial on a box (held to the end, the
+//! slowest outcome), and a batch of 16 on rayon with every thread.
+//!
+//! `cargo bench -p transsc-grasp-sim -- --warm-up-time 1 --measurement-time 3`
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use grasp_proposal::Grasp;
+use grasp_sim::{
+    BuiltinGripper, GripperModel, ObjectOptions, SimObject, TrialConfig, simulate_grasp,
+    simulate_grasps,
+};
+use nalgebra::{Point3, Vector3};
+
+fn box_object() -> SimObject {
+    let h = [0.025f32, 0.025, 0.05];
+    let v = (0..8)
+        .map(|i| {
+            Point3::new(
+                if i & 1 == 0 { -h[0] } else { h[0] },
+                if i & 2 == 0 { -h[1] } else { h[1] },
+                if i & 4 == 0 { -h[2] } else { h[2] },
+            )
+        })
+        .collect();
+    let t = vec![
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
+    ];
+    let mesh = cloud::TriangleMesh::new(v, t).expect("box mesh");
+    let options = ObjectOptions {
+        density_kg_m3: 800.0,
+        ..ObjectOptions::default()
+    };
+    SimObject::from_mesh(&mesh, &options).expect("box object")
+}
+
+fn grasp(dy: f32) -> Grasp {
+    Grasp::from_axes(
+        Point3::new(-0.035, dy, 0.0),
+        Vector3::x(),
+        Vector3::y(),
+        0.05,
+    )
+    .expect("grasp")
+}
+
+fn trials(c: &mut Criterion) {
+    let object = box_object();
+    let config = TrialConfig::default();
+    let mut group = c.benchmark_group("trials");
+    group.sample_size(10);
+    for kind in BuiltinGripper::ALL {
+        let hand = GripperModel::builtin(kind).expect("gripper");
+        group.throughput(Throughput::Elements(1));
+        group.bench_function(format!("{}_held", kind.name()), |b| {
+            b.iter(|| simulate_grasp(&object, &grasp(0.0), &hand, &config).expect("trial"))
+        });
+    }
+    let hand = GripperModel::builtin(BuiltinGripper::ParallelJaw).expect("gripper");
+    let batch: Vec<Grasp> = (0..16).map(|i| grasp(0.002 * (i % 4) as f32)).collect();
+    group.throughput(Throughput::Elements(batch.len() as u64));
+    group.bench_function("parallel_batch16_rayon", |b| {
+        b.iter(|| simulate_grasps(&object, &batch, &hand, &config, &|| {}))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, trials);
+criterion_main!(benches);

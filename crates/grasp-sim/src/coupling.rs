@@ -1,0 +1,158 @@
+//! Our own finger coupling: rapier has no mimic joints, so one closing
+//! command drives a force-limited position motor on every movable joint.
+//!
+//! The command `c` ramps from 0 (open) to 1 (closed). A joint's target is
+//! `lower + c · (upper − lower)` ([`JointDrive::Command`]: every joint closes
+//! towards its upper limit), `multiplier · q_followed + offset` for a URDF
+//! `<mimic>`, or a constant for a held joint (the Barrett spread), always
+//! clamped to the joint's limits. A mimic joint follows the *measured* value
+//! of the joint it mimics, not that joint's target: a linkage moves both
+//! fingers of a Robotiq 2F-85 together, so when one finger is blocked the
+//! other stops in the mirror position, and the object stays centred instead
+//! of being pushed aside by two force-limited fingers. To act as that
+//! linkage, a mimic joint's motor is [`MIMIC_GAIN`] times stiffer, better
+//! damped and stronger than its own limits say; the grip force is then the
+//! leading joint's. Each motor's force (N) or torque (N·m) is
+//! capped at the joint's URDF effort times [`crate::TrialConfig::effort_scale`],
+//! so a finger blocked by the object squeezes with at most that force.
+//!
+//! Underactuation, simply: a *proximal* joint (a revolute joint with another
+//! movable joint after it on the same finger) stops where it is once its
+//! link touches the object: its target freezes at its current angle plus
+//! [`PROXIMAL_SQUEEZE_RAD`], so it keeps pressing but no longer advances,
+//! while the joints after it follow the command on and wrap around the
+//! object, as a Robotiq 3F's phalanges do. The last joint of each finger and
+//! prismatic joints press with their full force limit.
+
+use crate::gripper::{GripperModel, JointDrive};
+
+/// Factor on a mimic joint's motor stiffness, damping and force cap.
+pub const MIMIC_GAIN: f32 = 4.0;
+
+/// How far past its angle at first contact a stopped proximal joint keeps
+/// pushing, radians: enough to keep pressing, too little to pass through.
+pub const PROXIMAL_SQUEEZE_RAD: f32 = 0.05;
+
+/// The motor target of every movable joint of `gripper` for command `c`
+/// with every joint where the command puts it (mimic joints following
+/// their leader's target), before any proximal joint is frozen.
+pub fn joint_targets(gripper: &GripperModel, c: f32) -> Vec<f32> {
+    let c = c.clamp(0.0, 1.0);
+    let commanded = |i: usize| {
+        let j = &gripper.joints[i];
+        j.lower + c * (j.upper - j.lower)
+    };
+    gripper
+        .joints
+        .iter()
+        .map(|j| {
+            let q = match j.drive {
+                JointDrive::Command => j.lower + c * (j.upper - j.lower),
+                JointDrive::Mimic {
+                    joint,
+                    multiplier,
+                    offset,
+                } => {
+                    // A mimic of a held joint follows the held value.
+                    let followed = match gripper.joints[joint].drive {
+                        JointDrive::Held(v) => v,
+                        _ => commanded(joint),
+                    };
+                    multiplier * followed + offset
+                }
+                JointDrive::Held(v) => v,
+            };
+            q.clamp(j.lower, j.upper)
+        })
+        .collect()
+}
+
+/// Per-joint state of the underactuation rule during one trial.
+#[derive(Debug, Clone)]
+pub struct Coupling {
+    /// `Some(target)` once a proximal joint has stopped.
+    frozen: Vec<Option<f32>>,
+}
+
+impl Coupling {
+    pub fn new(gripper: &GripperModel) -> Coupling {
+        Coupling {
+            frozen: vec![None; gripper.joints.len()],
+        }
+    }
+
+    /// Targets for command `c`, given each joint's current value and whether
+    /// its child body touches the object now.
+    pub fn targets(
+        &mut self,
+        gripper: &GripperModel,
+        c: f32,
+        current: &[f32],
+        child_touches: &[bool],
+    ) -> Vec<f32> {
+        let mut targets = joint_targets(gripper, c);
+        for (i, j) in gripper.joints.iter().enumerate() {
+            if let JointDrive::Mimic {
+                joint,
+                multiplier,
+                offset,
+            } = j.drive
+                && let Some(&q) = current.get(joint)
+                && !matches!(gripper.joints[joint].drive, JointDrive::Held(_))
+            {
+                targets[i] = (multiplier * q + offset).clamp(j.lower, j.upper);
+            }
+            let stoppable = j.proximal && !matches!(j.drive, JointDrive::Held(_));
+            if stoppable
+                && self.frozen[i].is_none()
+                && child_touches.get(i).copied().unwrap_or(false)
+            {
+                let q = current.get(i).copied().unwrap_or(targets[i]);
+                self.frozen[i] = Some((q + PROXIMAL_SQUEEZE_RAD).clamp(j.lower, j.upper));
+            }
+            if let Some(f) = self.frozen[i] {
+                targets[i] = f.min(targets[i]);
+            }
+        }
+        targets
+    }
+
+    /// Which joints have stopped on contact.
+    pub fn frozen(&self) -> Vec<bool> {
+        self.frozen.iter().map(Option::is_some).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gripper::{BuiltinGripper, GripperModel};
+
+    #[test]
+    fn mimic_follows_and_limits_clamp() {
+        let g = GripperModel::builtin(BuiltinGripper::ParallelJaw).unwrap();
+        assert_eq!(joint_targets(&g, 0.0), vec![0.0, 0.0]);
+        let half = joint_targets(&g, 0.5);
+        assert!((half[0] - 0.02125).abs() < 1e-6 && (half[1] - half[0]).abs() < 1e-7);
+        assert_eq!(joint_targets(&g, 7.0), joint_targets(&g, 1.0));
+    }
+
+    #[test]
+    fn proximal_joint_stops_on_contact_distal_goes_on() {
+        let g = GripperModel::builtin(BuiltinGripper::ThreeFinger).unwrap();
+        let j1 = g.joint_index("finger_middle_joint_1").unwrap();
+        let j3 = g.joint_index("finger_middle_joint_3").unwrap();
+        assert!(g.joints[j1].proximal && !g.joints[j3].proximal);
+        let mut c = Coupling::new(&g);
+        let n = g.joints.len();
+        let mut touch = vec![false; n];
+        touch[j1] = true;
+        touch[j3] = true;
+        let now = joint_targets(&g, 0.3);
+        c.targets(&g, 0.3, &now, &touch);
+        let later = c.targets(&g, 1.0, &now, &vec![false; n]);
+        assert!((later[j1] - (now[j1] + PROXIMAL_SQUEEZE_RAD)).abs() < 1e-6);
+        assert_eq!(later[j3], g.joints[j3].upper);
+        assert!(c.frozen()[j1] && !c.frozen()[j3]);
+    }
+}

@@ -1,0 +1,42 @@
+//! Physical grasp trials: does a hand placed at a grasp pick the object up?
+//!
+//! For: evaluating [`grasp_proposal::Grasp`]s (GPG hand frame, object frame,
+//! metres) by simulation in rapier, as the paper's GraspIt! experiment does
+//! with a Barrett hand: the hand starts 20 cm back along the approach,
+//! approaches until contact, closes with force-limited motors, lifts 10 cm,
+//! shakes and holds ([`trial`]). Grippers come from URDF ([`urdf`],
+//! resolved without ROS by [`package`]): a Robotiq 2F-85-like parallel jaw,
+//! a Robotiq 3F-like underactuated 3-finger gripper and a Barrett-like hand
+//! ship with the crate ([`BuiltinGripper`]); real URDFs with STL/OBJ meshes
+//! load too. Finger coupling (mimic joints, underactuation) is ours
+//! ([`coupling`]). Objects come from triangle meshes ([`object`]).
+//!
+//! Not for: proposing or scoring grasps (the `grasp-proposal` and
+//! `grasp-quality` crates), arm motion planning, visual meshes, or soft
+//! contact. Deterministic: same inputs and seed ⇒ the same report; it never
+//! learns anything and prints nothing.
+//!
+//! Units: metres, kilograms, seconds, radians, newtons everywhere.
+
+pub mod batch;
+pub mod convert;
+pub mod coupling;
+pub mod error;
+pub mod gripper;
+pub mod object;
+pub mod package;
+pub mod sampler;
+pub mod scene;
+pub mod stl;
+pub mod trial;
+pub mod urdf;
+
+pub use batch::{simulate_grasps, trial_seed};
+pub use error::{Result, SimError};
+pub use gripper::{BuiltinGripper, GripperModel, LoadReport};
+pub use object::{ObjectCollision, ObjectOptions, SimObject};
+pub use package::PackageMap;
+pub use sampler::AntipodalSampler;
+pub use trial::{
+    FingerContacts, JointValue, TrialConfig, TrialOutcome, TrialPhase, TrialReport, simulate_grasp,
+};

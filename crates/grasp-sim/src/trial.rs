@@ -1,0 +1,492 @@
+//! The trial protocol: does the hand, placed at a grasp, pick the object up
+//! and keep it through lift and shake?
+//!
+//! The object stands on the table (its frame's z up, lowest point on the
+//! table top, see [`crate::object`]) and settles for [`TrialConfig::settle_s`].
+//! The grasp pose (object frame, GPG hand frame) gives the hand's pose:
+//!
+//! 1. **Approach** (after the paper's GraspIt! protocol): the hand starts
+//!    [`TrialConfig::approach_distance_m`] (20 cm) back along its approach
+//!    axis, fully open, and moves along it at [`TrialConfig::approach_speed_m_s`]
+//!    until any gripper collider touches the object or the table, or it
+//!    reaches the grasp pose.
+//! 2. **Close**: the closing command ramps 0 → 1 over [`TrialConfig::close_s`],
+//!    then holds for [`TrialConfig::close_hold_s`]; motors are force-limited
+//!    ([`crate::coupling`]). No finger touching the object ends the trial
+//!    ([`TrialOutcome::NoContact`]).
+//! 3. **Lift** [`TrialConfig::lift_m`] (10 cm) straight up (world +z) over
+//!    [`TrialConfig::lift_s`], on a smooth (1 − cos) profile.
+//! 4. **Shake**: [`TrialConfig::shake_count`] sinusoidal cycles of
+//!    [`TrialConfig::shake_amplitude_m`] at [`TrialConfig::shake_frequency_hz`],
+//!    each along a random direction drawn from [`TrialConfig::seed`] (defaults:
+//!    5 mm at 4 Hz, peak acceleration 3.2 m/s²).
+//! 5. **Hold** still for [`TrialConfig::hold_s`].
+//!
+//! *Slip* is how far the object's centre of mass moved in the hand's frame
+//! since the end of closing. From the start of the lift on, a slip above
+//! [`TrialConfig::slip_threshold_m`] (2 cm) fails the trial at once
+//! ([`TrialOutcome::Slipped`]); a trial passes when it reaches the end of the
+//! hold within it. The gripper's root body is kinematic: it follows this
+//! trajectory exactly whatever the object does. Time step 1/240 s (at 1/60 s
+//! held objects drop). Same inputs and seed ⇒ the same report, bit for bit.
+
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use grasp_proposal::Grasp;
+
+use crate::coupling::{Coupling, joint_targets};
+use crate::error::{Result, SimError};
+use crate::gripper::GripperModel;
+use crate::object::SimObject;
+use crate::scene::Scene;
+
+const CONTACT_HZ: f32 = 120.0;
+
+/// Parameters of a trial; [`Default`] gives the documented protocol.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct TrialConfig {
+    /// Integration step, seconds (≤ 1/240).
+    pub dt_s: f32,
+    /// Rapier solver iterations per step.
+    pub solver_iterations: usize,
+    /// Stiffness of rapier's soft contacts between moving bodies (its
+    /// default is 30 Hz, under which a light finger pressing with tens of
+    /// newtons sinks centimetres into the object).
+    pub contact_natural_frequency_hz: f32,
+    /// Object settling on the table before the approach, seconds.
+    pub settle_s: f32,
+    /// Start distance behind the grasp pose along the approach, metres.
+    pub approach_distance_m: f32,
+    pub approach_speed_m_s: f32,
+    /// Ramp of the closing command from open to closed, seconds.
+    pub close_s: f32,
+    /// Time closed before lifting, seconds.
+    pub close_hold_s: f32,
+    pub lift_m: f32,
+    pub lift_s: f32,
+    pub shake_count: u32,
+    pub shake_amplitude_m: f32,
+    pub shake_frequency_hz: f32,
+    pub hold_s: f32,
+    /// Largest allowed slip of the object in the hand, metres.
+    pub slip_threshold_m: f32,
+    /// Friction coefficients; rapier uses the mean of the two surfaces'.
+    pub object_friction: f32,
+    pub finger_friction: f32,
+    pub table_friction: f32,
+    /// Multiplies every joint's URDF effort limit (its motor's force cap).
+    pub effort_scale: f32,
+    /// Position-motor gains of prismatic joints: N/m and N·s/m.
+    pub prismatic_stiffness_n_m: f32,
+    pub prismatic_damping_n_s_m: f32,
+    /// Position-motor gains of revolute joints: N·m/rad and N·m·s/rad.
+    pub revolute_stiffness_nm_rad: f32,
+    pub revolute_damping_nm_s_rad: f32,
+    /// Draws the shake directions.
+    pub seed: u64,
+}
+
+impl Default for TrialConfig {
+    fn default() -> Self {
+        TrialConfig {
+            dt_s: 1.0 / 240.0,
+            solver_iterations: 8,
+            contact_natural_frequency_hz: CONTACT_HZ,
+            settle_s: 0.05,
+            approach_distance_m: 0.20,
+            approach_speed_m_s: 0.4,
+            close_s: 0.4,
+            close_hold_s: 0.15,
+            lift_m: 0.10,
+            lift_s: 0.4,
+            shake_count: 3,
+            shake_amplitude_m: 0.005,
+            shake_frequency_hz: 4.0,
+            hold_s: 0.25,
+            slip_threshold_m: 0.02,
+            object_friction: 0.6,
+            finger_friction: 1.0,
+            table_friction: 0.5,
+            effort_scale: 1.0,
+            prismatic_stiffness_n_m: 5000.0,
+            prismatic_damping_n_s_m: 50.0,
+            revolute_stiffness_nm_rad: 20.0,
+            revolute_damping_nm_s_rad: 0.2,
+            seed: 0,
+        }
+    }
+}
+
+impl TrialConfig {
+    /// Checks every value's range.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.dt_s.is_finite() && self.dt_s > 0.0 && self.dt_s <= 1.0 / 240.0 + 1e-9) {
+            return Err(SimError::invalid(
+                "dt_s",
+                format!(
+                    "{} s: must be in (0, 1/240] (held objects drop at 1/60)",
+                    self.dt_s
+                ),
+            ));
+        }
+        if self.solver_iterations == 0 {
+            return Err(SimError::invalid("solver_iterations", "must be at least 1"));
+        }
+        let positive = [
+            ("approach_speed_m_s", self.approach_speed_m_s),
+            ("close_s", self.close_s),
+            (
+                "contact_natural_frequency_hz",
+                self.contact_natural_frequency_hz,
+            ),
+            ("slip_threshold_m", self.slip_threshold_m),
+            ("effort_scale", self.effort_scale),
+            ("prismatic_stiffness_n_m", self.prismatic_stiffness_n_m),
+            ("revolute_stiffness_nm_rad", self.revolute_stiffness_nm_rad),
+        ];
+        for (field, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SimError::invalid(field, format!("{v} must be > 0")));
+            }
+        }
+        let non_negative = [
+            ("settle_s", self.settle_s),
+            ("approach_distance_m", self.approach_distance_m),
+            ("close_hold_s", self.close_hold_s),
+            ("lift_m", self.lift_m),
+            ("lift_s", self.lift_s),
+            ("shake_amplitude_m", self.shake_amplitude_m),
+            ("shake_frequency_hz", self.shake_frequency_hz),
+            ("hold_s", self.hold_s),
+            ("object_friction", self.object_friction),
+            ("finger_friction", self.finger_friction),
+            ("table_friction", self.table_friction),
+            ("prismatic_damping_n_s_m", self.prismatic_damping_n_s_m),
+            ("revolute_damping_nm_s_rad", self.revolute_damping_nm_s_rad),
+        ];
+        for (field, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SimError::invalid(field, format!("{v} must be ≥ 0")));
+            }
+        }
+        if self.shake_count > 0 && self.shake_frequency_hz <= 0.0 {
+            return Err(SimError::invalid(
+                "shake_frequency_hz",
+                "must be > 0 when shaking",
+            ));
+        }
+        Ok(())
+    }
+
+    fn steps(&self, seconds: f32) -> u32 {
+        (seconds / self.dt_s).round() as u32
+    }
+}
+
+/// The phases of a trial, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrialPhase {
+    Settle,
+    Approach,
+    Close,
+    Lift,
+    Shake,
+    Hold,
+    /// Every phase completed.
+    Done,
+}
+
+/// How a trial ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrialOutcome {
+    /// Held through the hold phase within the slip threshold.
+    Held,
+    /// No finger touched the object after closing.
+    NoContact,
+    /// The object slipped more than the threshold.
+    Slipped,
+    /// The simulation produced non-finite poses.
+    Unstable,
+}
+
+/// Touching contact points between one finger and the object.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct FingerContacts {
+    pub finger: String,
+    pub points: u32,
+}
+
+/// A joint's value at the end of the trial (radians or metres).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct JointValue {
+    pub joint: String,
+    pub value: f32,
+}
+
+/// What happened in one trial. Lengths in metres.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TrialReport {
+    pub passed: bool,
+    pub outcome: TrialOutcome,
+    /// The phase in which the trial ended ([`TrialPhase::Done`] if it ran to the end).
+    pub phase_reached: TrialPhase,
+    /// Slip at the end of the trial (or when it was cut short).
+    pub slip_m: f32,
+    /// Largest slip seen from the end of closing on.
+    pub max_slip_m: f32,
+    /// How far the hand travelled of the approach distance.
+    pub approach_travel_m: f32,
+    /// Whether a contact stopped the approach before the grasp pose.
+    pub approach_blocked: bool,
+    /// Touching contact points per finger at the end of closing.
+    pub contacts: Vec<FingerContacts>,
+    /// Sum of `contacts`.
+    pub contact_count: u32,
+    /// How many fingers touched the object at the end of closing.
+    pub fingers_in_contact: u32,
+    /// Height the object's centre of mass gained from the end of closing.
+    pub object_lift_m: f32,
+    pub final_joint_values: Vec<JointValue>,
+    pub steps: u32,
+}
+
+/// Where the object stands in the world: its frame's orientation, lowest
+/// point on the table top (z = 0).
+pub fn world_from_object(object: &SimObject) -> Isometry3<f32> {
+    Isometry3::translation(0.0, 0.0, -object.aabb_min.z)
+}
+
+struct Run<'a> {
+    scene: Scene,
+    gripper: &'a GripperModel,
+    coupling: Coupling,
+    command: f32,
+    steps: u32,
+    /// Object centre of mass in the root frame at the end of closing.
+    reference: Option<Point3<f32>>,
+    slip: f32,
+    max_slip: f32,
+}
+
+impl Run<'_> {
+    fn step(&mut self, root: &Isometry3<f32>) {
+        self.scene.move_root(root);
+        let current = self.scene.joint_values(self.gripper);
+        let per_body = self
+            .scene
+            .object_contacts_per_body(self.gripper.bodies.len());
+        let touches: Vec<bool> = self
+            .gripper
+            .joints
+            .iter()
+            .map(|j| per_body[j.child_body] > 0)
+            .collect();
+        let targets = self
+            .coupling
+            .targets(self.gripper, self.command, &current, &touches);
+        self.scene.set_joint_targets(&targets);
+        self.scene.world.step();
+        self.steps += 1;
+    }
+
+    /// Updates the slip; false when the object is lost or poses are non-finite.
+    fn measure(&mut self, threshold: f32) -> std::result::Result<(), TrialOutcome> {
+        let Some(reference) = self.reference else {
+            return Ok(());
+        };
+        let com = Point3::from(self.scene.object_com());
+        let root = self.scene.body_pose(0);
+        let in_hand = root.inverse() * com;
+        if !in_hand.coords.iter().all(|c| c.is_finite()) {
+            return Err(TrialOutcome::Unstable);
+        }
+        self.slip = (in_hand - reference).norm();
+        self.max_slip = self.max_slip.max(self.slip);
+        if self.slip > threshold {
+            return Err(TrialOutcome::Slipped);
+        }
+        Ok(())
+    }
+}
+
+/// Runs one trial of `grasp` (object frame) on `object` with `gripper`.
+///
+/// Errors only on invalid input (configuration out of range, non-finite
+/// grasp pose); a grasp that fails is a report with `passed == false`.
+pub fn simulate_grasp(
+    object: &SimObject,
+    grasp: &Grasp,
+    gripper: &GripperModel,
+    config: &TrialConfig,
+) -> Result<TrialReport> {
+    config.validate()?;
+    let finite = grasp.pose.translation.vector.iter().all(|v| v.is_finite())
+        && grasp.pose.rotation.coords.iter().all(|v| v.is_finite());
+    if !finite {
+        return Err(SimError::invalid("grasp.pose", "is not finite"));
+    }
+    let world_from_object = world_from_object(object);
+    let world_from_hand = world_from_object * grasp.pose;
+    let root_at_grasp = world_from_hand * gripper.root_from_hand.inverse();
+    let approach = world_from_hand.rotation * Vector3::x();
+    let at_travel =
+        |s: f32| Translation3::from(approach * (s - config.approach_distance_m)) * root_at_grasp;
+    let q0 = joint_targets(gripper, 0.0);
+    let start = at_travel(0.0);
+    let scene = Scene::new(object, &world_from_object, gripper, &start, &q0, config);
+    let mut run = Run {
+        scene,
+        gripper,
+        coupling: Coupling::new(gripper),
+        command: 0.0,
+        steps: 0,
+        reference: None,
+        slip: 0.0,
+        max_slip: 0.0,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+
+    for _ in 0..config.steps(config.settle_s) {
+        run.step(&start);
+    }
+
+    let mut travel = 0.0;
+    let mut blocked = false;
+    let approach_steps =
+        (config.approach_distance_m / (config.approach_speed_m_s * config.dt_s)).ceil() as u32;
+    for k in 1..=approach_steps {
+        let s =
+            (k as f32 * config.approach_speed_m_s * config.dt_s).min(config.approach_distance_m);
+        run.step(&at_travel(s));
+        travel = s;
+        if run.scene.gripper_touches_anything() {
+            blocked = s < config.approach_distance_m;
+            break;
+        }
+    }
+    let grasp_root = at_travel(travel);
+
+    let close_steps = config.steps(config.close_s).max(1);
+    for k in 1..=close_steps {
+        run.command = k as f32 / close_steps as f32;
+        run.step(&grasp_root);
+    }
+    for _ in 0..config.steps(config.close_hold_s) {
+        run.step(&grasp_root);
+    }
+    let per_body = run.scene.object_contacts_per_body(gripper.bodies.len());
+    let mut per_finger = vec![0u32; gripper.fingers.len()];
+    for (b, n) in gripper.bodies.iter().zip(&per_body) {
+        if let Some(f) = b.finger {
+            per_finger[f] += n;
+        }
+    }
+    let contacts: Vec<FingerContacts> = gripper
+        .fingers
+        .iter()
+        .zip(&per_finger)
+        .map(|(f, &points)| FingerContacts {
+            finger: f.clone(),
+            points,
+        })
+        .collect();
+    let contact_count = per_body.iter().sum();
+    let fingers_in_contact = per_finger.iter().filter(|&&n| n > 0).count() as u32;
+    let com_closed = run.scene.object_com();
+    run.reference = Some(run.scene.body_pose(0).inverse() * Point3::from(com_closed));
+
+    let mut phase = TrialPhase::Close;
+    let mut outcome = if contact_count == 0 {
+        TrialOutcome::NoContact
+    } else if !com_closed.iter().all(|c| c.is_finite()) {
+        TrialOutcome::Unstable
+    } else {
+        TrialOutcome::Held
+    };
+
+    if outcome == TrialOutcome::Held {
+        outcome = lift_shake_hold(&mut run, &grasp_root, config, &mut rng, &mut phase);
+    }
+    let object_lift_m = run.scene.object_com().z - com_closed.z;
+    let final_joint_values = gripper
+        .joints
+        .iter()
+        .zip(run.scene.joint_values(gripper))
+        .map(|(j, value)| JointValue {
+            joint: j.name.clone(),
+            value,
+        })
+        .collect();
+    Ok(TrialReport {
+        passed: outcome == TrialOutcome::Held,
+        outcome,
+        phase_reached: phase,
+        slip_m: run.slip,
+        max_slip_m: run.max_slip,
+        approach_travel_m: travel,
+        approach_blocked: blocked,
+        contacts,
+        contact_count,
+        fingers_in_contact,
+        object_lift_m,
+        final_joint_values,
+        steps: run.steps,
+    })
+}
+
+fn lift_shake_hold(
+    run: &mut Run<'_>,
+    grasp_root: &Isometry3<f32>,
+    config: &TrialConfig,
+    rng: &mut ChaCha8Rng,
+    phase: &mut TrialPhase,
+) -> TrialOutcome {
+    let threshold = config.slip_threshold_m;
+    let lifted = |dz: f32, d: Vector3<f32>| Translation3::from(Vector3::z() * dz + d) * grasp_root;
+    *phase = TrialPhase::Lift;
+    let lift_steps = config.steps(config.lift_s).max(1);
+    for k in 1..=lift_steps {
+        let u = k as f32 / lift_steps as f32;
+        let h = config.lift_m * 0.5 * (1.0 - (std::f32::consts::PI * u).cos());
+        run.step(&lifted(h, Vector3::zeros()));
+        if let Err(o) = run.measure(threshold) {
+            return o;
+        }
+    }
+    *phase = TrialPhase::Shake;
+    if config.shake_count > 0 {
+        let cycle_steps = config.steps(1.0 / config.shake_frequency_hz).max(1);
+        for _ in 0..config.shake_count {
+            let dir = random_direction(rng);
+            for k in 1..=cycle_steps {
+                let t = k as f32 / cycle_steps as f32;
+                let d = dir * (config.shake_amplitude_m * (std::f32::consts::TAU * t).sin());
+                run.step(&lifted(config.lift_m, d));
+                if let Err(o) = run.measure(threshold) {
+                    return o;
+                }
+            }
+        }
+    }
+    *phase = TrialPhase::Hold;
+    for _ in 0..config.steps(config.hold_s) {
+        run.step(&lifted(config.lift_m, Vector3::zeros()));
+        if let Err(o) = run.measure(threshold) {
+            return o;
+        }
+    }
+    *phase = TrialPhase::Done;
+    TrialOutcome::Held
+}
+
+/// A direction uniform on the unit sphere.
+fn random_direction(rng: &mut ChaCha8Rng) -> Vector3<f32> {
+    let z: f32 = rng.random_range(-1.0..=1.0);
+    let phi: f32 = rng.random_range(0.0..std::f32::consts::TAU);
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    Vector3::new(r * phi.cos(), r * phi.sin(), z)
+}

@@ -1,0 +1,168 @@
+//! Trials on a box: grasps that must hold, grasps that must not, and the
+//! same seed giving the same report.
+
+mod common;
+
+use common::{side_grasp, test_box};
+use grasp_sim::{
+    BuiltinGripper, GripperModel, TrialConfig, TrialOutcome, TrialPhase, simulate_grasp,
+    simulate_grasps,
+};
+
+fn gripper(kind: BuiltinGripper) -> GripperModel {
+    GripperModel::builtin(kind).unwrap()
+}
+
+#[test]
+fn centred_grasp_holds_with_the_parallel_jaw() {
+    let r = simulate_grasp(
+        &test_box(0.2),
+        &side_grasp(0.0, 0.0),
+        &gripper(BuiltinGripper::ParallelJaw),
+        &TrialConfig::default(),
+    )
+    .unwrap();
+    assert!(r.passed, "{r:#?}");
+    assert_eq!(r.phase_reached, TrialPhase::Done);
+    assert_eq!(r.fingers_in_contact, 2, "{r:#?}");
+    // Lifted with the hand, not left on the table.
+    assert!(r.object_lift_m > 0.08, "{r:#?}");
+    assert!(r.max_slip_m < 0.02);
+    // Both fingers stopped on the box, not at their closed limit: the opening
+    // left between them is the box's width across, between its face width
+    // (5 cm, less 2 mm of contact penetration) and its diagonal (7.1 cm).
+    let travel: f32 = r.final_joint_values.iter().map(|j| j.value).sum();
+    let opening = 0.085 - travel;
+    assert!((0.048..0.071).contains(&opening), "{opening} {r:#?}");
+    for j in &r.final_joint_values {
+        assert!(j.value < 0.04, "{j:?}");
+    }
+}
+
+#[test]
+fn centred_grasp_holds_with_the_three_finger_gripper() {
+    let r = simulate_grasp(
+        &test_box(0.2),
+        &side_grasp(0.0, 0.01),
+        &gripper(BuiltinGripper::ThreeFinger),
+        &TrialConfig::default(),
+    )
+    .unwrap();
+    assert!(r.passed, "{r:#?}");
+    assert_eq!(r.fingers_in_contact, 3, "{r:#?}");
+    assert!(r.object_lift_m > 0.08, "{r:#?}");
+}
+
+#[test]
+fn centred_grasp_holds_with_the_barrett_hand() {
+    let r = simulate_grasp(
+        &test_box(0.2),
+        &side_grasp(0.0, 0.01),
+        &gripper(BuiltinGripper::Barrett),
+        &TrialConfig::default(),
+    )
+    .unwrap();
+    assert!(r.passed, "{r:#?}");
+    assert!(r.fingers_in_contact >= 2, "{r:#?}");
+}
+
+#[test]
+fn grasp_beside_the_object_fails() {
+    let r = simulate_grasp(
+        &test_box(0.2),
+        &side_grasp(0.15, 0.0),
+        &gripper(BuiltinGripper::ParallelJaw),
+        &TrialConfig::default(),
+    )
+    .unwrap();
+    assert!(!r.passed);
+    assert_eq!(r.outcome, TrialOutcome::NoContact);
+    assert_eq!(r.contact_count, 0);
+    // Nothing in the way: the hand reached the grasp pose and closed fully.
+    assert!(!r.approach_blocked);
+    for j in &r.final_joint_values {
+        assert!((j.value - 0.0425).abs() < 0.002, "{j:?}");
+    }
+}
+
+#[test]
+fn grasp_beyond_the_friction_limit_slips() {
+    // Two contacts of µ = 0.01 under ≤ 60 N hold at most ~1.2 N; the box weighs 1.96 N.
+    let config = TrialConfig {
+        object_friction: 0.01,
+        finger_friction: 0.01,
+        ..TrialConfig::default()
+    };
+    let r = simulate_grasp(
+        &test_box(0.2),
+        &side_grasp(0.0, 0.0),
+        &gripper(BuiltinGripper::ParallelJaw),
+        &config,
+    )
+    .unwrap();
+    assert!(!r.passed, "{r:#?}");
+    assert_eq!(r.outcome, TrialOutcome::Slipped);
+    assert_eq!(r.fingers_in_contact, 2, "it was touched, then lost: {r:#?}");
+    assert!(r.phase_reached >= TrialPhase::Lift);
+}
+
+#[test]
+fn heavy_object_with_a_weak_grip_slips() {
+    // 2 kg (19.6 N) against a 1.2 N squeeze at µ 0.8: at most ~1.9 N of friction.
+    let config = TrialConfig {
+        effort_scale: 0.02,
+        ..TrialConfig::default()
+    };
+    let hand = gripper(BuiltinGripper::ParallelJaw);
+    let r = simulate_grasp(&test_box(2.0), &side_grasp(0.0, 0.0), &hand, &config).unwrap();
+    assert!(!r.passed, "{r:#?}");
+    assert_eq!(r.outcome, TrialOutcome::Slipped);
+}
+
+#[test]
+fn same_seed_same_report_in_batch_and_alone() {
+    let object = test_box(0.2);
+    let hand = gripper(BuiltinGripper::ParallelJaw);
+    let config = TrialConfig {
+        seed: 7,
+        ..TrialConfig::default()
+    };
+    let grasps = [
+        side_grasp(0.0, 0.0),
+        side_grasp(0.15, 0.0),
+        side_grasp(0.005, 0.01),
+    ];
+    let a = simulate_grasps(&object, &grasps, &hand, &config, &|| {});
+    let b = simulate_grasps(&object, &grasps, &hand, &config, &|| {});
+    let a: Vec<_> = a.into_iter().map(Result::unwrap).collect();
+    let b: Vec<_> = b.into_iter().map(Result::unwrap).collect();
+    assert_eq!(a, b);
+    let alone = simulate_grasp(
+        &object,
+        &grasps[2],
+        &hand,
+        &TrialConfig {
+            seed: grasp_sim::trial_seed(7, 2),
+            ..config
+        },
+    )
+    .unwrap();
+    assert_eq!(alone, a[2]);
+}
+
+#[test]
+fn bad_configuration_is_refused() {
+    let config = TrialConfig {
+        dt_s: 1.0 / 60.0,
+        ..TrialConfig::default()
+    };
+    let e = simulate_grasp(
+        &test_box(0.2),
+        &side_grasp(0.0, 0.0),
+        &gripper(BuiltinGripper::ParallelJaw),
+        &config,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("dt_s"), "{e}");
+}
