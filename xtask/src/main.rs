@@ -13,6 +13,7 @@ mod cmd_dataset_stats;
 mod cmd_demo;
 mod cmd_eval_completion;
 mod cmd_metrics;
+mod cmd_sim_grasp;
 mod cmd_train;
 mod output;
 mod plot;
@@ -55,6 +56,8 @@ enum Command {
     Complete(cmd_complete::CompleteArgs),
     /// Train and evaluate the paper's encoder, seed or surface ablation.
     Ablation(cmd_ablation::AblationArgs),
+    /// Physical grasp trials of one object in rapier: approach, close, lift, shake.
+    SimGrasp(cmd_sim_grasp::SimGraspArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -70,6 +73,7 @@ fn main() -> std::process::ExitCode {
         Command::EvalCompletion(args) => cmd_eval_completion::run(args),
         Command::Complete(args) => cmd_complete::run(args),
         Command::Ablation(args) => cmd_ablation::run(args),
+        Command::SimGrasp(args) => cmd_sim_grasp::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -1,0 +1,266 @@
+//! `cargo xtask sim-grasp`: physical grasp trials of one object in rapier.
+//!
+//! The object is a mesh file or a procedural object; the grasps come from a
+//! JSON file (`{"grasps": [{"position": [x, y, z], "rotation": [w, x, y, z],
+//! "width": w, "score": s}]}`, object frame, metres, position = palm centre,
+//! GPG hand frame) or, without one, from the crate's small antipodal sampler.
+//! Each grasp is one trial of the `grasp_sim` protocol (approach from 20 cm,
+//! close, lift 10 cm, shake, hold).
+
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
+use clap::Args;
+use cloud::procedural::ProceduralObject;
+use grasp_proposal::Grasp;
+use grasp_sim::{
+    AntipodalSampler, BuiltinGripper, GripperModel, ObjectOptions, SimObject, TrialConfig,
+    TrialReport, simulate_grasps,
+};
+use indicatif::{ProgressBar, ProgressStyle};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+
+use crate::output::MarkdownTable;
+
+#[derive(Args)]
+#[command(
+    after_help = "Examples:\n  cargo xtask sim-grasp --procedural box --trials 50 --seed 1\n  \
+cargo xtask sim-grasp --mesh mug.obj --grasps grasps.json --gripper three-finger --json\n\n\
+Lengths are metres. A trial passes when the object stays within 2 cm of where\n\
+the closed hand held it through the lift, shake and hold."
+)]
+pub struct SimGraspArgs {
+    /// Object mesh (OBJ, STL or PLY; metres).
+    #[arg(
+        long,
+        required_unless_present = "procedural",
+        conflicts_with = "procedural"
+    )]
+    mesh: Option<PathBuf>,
+    /// A procedural object instead of a mesh (shape drawn from --seed).
+    #[arg(long)]
+    procedural: Option<ProceduralObject>,
+    /// Grasps JSON (see the command's doc); without it grasps are sampled.
+    #[arg(long)]
+    grasps: Option<PathBuf>,
+    /// Which shipped gripper to simulate.
+    #[arg(long, default_value = "parallel", value_parser = ["parallel", "three-finger", "barrett"])]
+    gripper: String,
+    /// Number of trials: grasps sampled, or the first N of --grasps (default: 20 / all).
+    #[arg(long)]
+    trials: Option<usize>,
+    /// Seed of the procedural shape, the sampler and the shakes.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Object density, kg/m³.
+    #[arg(long, default_value_t = grasp_sim::object::DEFAULT_OBJECT_DENSITY_KG_M3)]
+    density: f32,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Deserialize)]
+struct GraspFile {
+    grasps: Vec<GraspRecord>,
+}
+
+#[derive(Deserialize, Serialize, Clone, Copy)]
+struct GraspRecord {
+    position: [f32; 3],
+    /// Unit quaternion `[w, x, y, z]`, hand frame → object frame.
+    rotation: [f32; 4],
+    width: f32,
+    #[serde(default)]
+    score: f32,
+}
+
+#[derive(Serialize)]
+struct TrialRecord {
+    index: usize,
+    grasp: GraspRecord,
+    #[serde(flatten)]
+    report: TrialReport,
+}
+
+#[derive(Serialize)]
+struct Output {
+    object: String,
+    gripper: String,
+    seed: u64,
+    trials: usize,
+    passed: usize,
+    success_rate: f64,
+    records: Vec<TrialRecord>,
+}
+
+fn to_grasp(r: &GraspRecord, i: usize) -> anyhow::Result<Grasp> {
+    let [w, x, y, z] = r.rotation;
+    let q = Quaternion::new(w, x, y, z);
+    let norm = q.norm();
+    if !(norm.is_finite() && (norm - 1.0).abs() < 1e-3) {
+        bail!("grasps[{i}].rotation: expected a unit quaternion [w, x, y, z], norm is {norm}");
+    }
+    if !r.position.iter().all(|v| v.is_finite()) {
+        bail!("grasps[{i}].position: not finite");
+    }
+    if !(r.width.is_finite() && r.width > 0.0) {
+        bail!(
+            "grasps[{i}].width: expected a length > 0 m, found {}",
+            r.width
+        );
+    }
+    let [px, py, pz] = r.position;
+    Ok(Grasp {
+        pose: Isometry3::from_parts(
+            Translation3::new(px, py, pz),
+            UnitQuaternion::new_normalize(q),
+        ),
+        width: r.width,
+    })
+}
+
+fn to_record(g: &Grasp, score: f32) -> GraspRecord {
+    let t = g.pose.translation.vector;
+    GraspRecord {
+        position: [t.x, t.y, t.z],
+        rotation: g.rotation_wxyz(),
+        width: g.width,
+        score,
+    }
+}
+
+pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
+    let (name, mesh) = match (&args.mesh, args.procedural) {
+        (Some(path), _) => (
+            path.display().to_string(),
+            cloud::io::read_triangle_mesh(path)
+                .with_context(|| format!("reading {}", path.display()))?,
+        ),
+        (None, Some(p)) => (p.name().to_string(), p.generate(args.seed)),
+        (None, None) => bail!("give --mesh FILE or --procedural NAME"),
+    };
+    let object = SimObject::from_mesh(
+        &mesh,
+        &ObjectOptions {
+            density_kg_m3: args.density,
+            ..ObjectOptions::default()
+        },
+    )
+    .with_context(|| format!("building the collider of {name}"))?;
+    let kind = BuiltinGripper::from_name(&args.gripper)
+        .with_context(|| format!("unknown gripper `{}`", args.gripper))?;
+    let gripper = GripperModel::builtin(kind)?;
+
+    let records: Vec<GraspRecord> = match &args.grasps {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            let file: GraspFile = serde_json::from_str(&text).with_context(|| {
+                format!(
+                    "{}: expected {{\"grasps\": [{{position, rotation, width, score}}]}}",
+                    path.display()
+                )
+            })?;
+            let n = args
+                .trials
+                .unwrap_or(file.grasps.len())
+                .min(file.grasps.len());
+            file.grasps.into_iter().take(n).collect()
+        }
+        None => {
+            let n = args.trials.unwrap_or(20);
+            AntipodalSampler::default()
+                .sample(&mesh, n, args.seed)?
+                .iter()
+                .map(|g| to_record(g, 0.0))
+                .collect()
+        }
+    };
+    if records.is_empty() {
+        bail!("no grasp to try (the sampler found none, or the file lists none)");
+    }
+    let grasps = records
+        .iter()
+        .enumerate()
+        .map(|(i, r)| to_grasp(r, i))
+        .collect::<anyhow::Result<Vec<_>>>()
+        .with_context(|| {
+            args.grasps
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default()
+        })?;
+
+    let config = TrialConfig {
+        seed: args.seed,
+        ..TrialConfig::default()
+    };
+    let bar = ProgressBar::new(grasps.len() as u64).with_style(
+        ProgressStyle::with_template(
+            "{spinner} sim-grasp [{bar:20}] {pos}/{len} trials {per_sec} {eta}",
+        )
+        .context("progress template")?,
+    );
+    let reports = simulate_grasps(&object, &grasps, &gripper, &config, &|| bar.inc(1));
+    bar.finish_and_clear();
+    let mut out = Vec::with_capacity(reports.len());
+    for (i, (r, g)) in reports.into_iter().zip(records).enumerate() {
+        out.push(TrialRecord {
+            index: i,
+            grasp: g,
+            report: r.with_context(|| format!("trial {i}"))?,
+        });
+    }
+    let passed = out.iter().filter(|r| r.report.passed).count();
+    let output = Output {
+        object: name,
+        gripper: kind.name().to_string(),
+        seed: args.seed,
+        trials: out.len(),
+        passed,
+        success_rate: passed as f64 / out.len() as f64,
+        records: out,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&output)?);
+        return Ok(());
+    }
+    let mut table = MarkdownTable::new([
+        "trial",
+        "passed",
+        "outcome",
+        "phase",
+        "slip (mm)",
+        "max slip (mm)",
+        "contacts",
+        "fingers",
+        "width (m)",
+    ]);
+    for r in &output.records {
+        let rep = &r.report;
+        table.push([
+            r.index.to_string(),
+            if rep.passed { "yes" } else { "no" }.to_string(),
+            format!("{:?}", rep.outcome),
+            format!("{:?}", rep.phase_reached),
+            format!("{:.1}", rep.slip_m * 1e3),
+            format!("{:.1}", rep.max_slip_m * 1e3),
+            rep.contact_count.to_string(),
+            format!("{}/{}", rep.fingers_in_contact, rep.contacts.len()),
+            format!("{:.4}", r.grasp.width),
+        ]);
+    }
+    print!("{}", table.render());
+    println!(
+        "\n{}: {} of {} trials passed ({:.1} %) with the {} gripper, seed {}",
+        output.object,
+        output.passed,
+        output.trials,
+        100.0 * output.success_rate,
+        output.gripper,
+        output.seed
+    );
+    Ok(())
+}
