@@ -6,7 +6,8 @@
 //! towards its upper limit), `multiplier · q_followed + offset` for a URDF
 //! `<mimic>`, or a constant for a held joint (the Barrett spread), always
 //! clamped to the joint's limits. A mimic joint follows the *measured* value
-//! of the joint it mimics, not that joint's target: a linkage moves both
+//! of the joint it mimics (at most [`MIMIC_LEAD_M`] / [`MIMIC_LEAD_RAD`]
+//! ahead of it, and never past its target): a linkage moves both
 //! fingers of a Robotiq 2F-85 together, so when one finger is blocked the
 //! other stops in the mirror position, and the object stays centred instead
 //! of being pushed aside by two force-limited fingers. To act as that
@@ -25,6 +26,14 @@
 //! prismatic joints press with their full force limit.
 
 use crate::gripper::{GripperModel, JointDrive};
+
+/// How far a mimic joint's followed value may run ahead of its leader's
+/// measured value: while both move freely it follows the leader's target
+/// (so it does not lag the leader by the motors' tracking error), once the
+/// leader is blocked it stops this close to the mirror position.
+pub const MIMIC_LEAD_M: f32 = 0.0005;
+/// [`MIMIC_LEAD_M`] for revolute leaders, radians.
+pub const MIMIC_LEAD_RAD: f32 = 0.01;
 
 /// Factor on a mimic joint's motor stiffness, damping and force cap.
 pub const MIMIC_GAIN: f32 = 4.0;
@@ -100,7 +109,18 @@ impl Coupling {
                 && let Some(&q) = current.get(joint)
                 && !matches!(gripper.joints[joint].drive, JointDrive::Held(_))
             {
-                targets[i] = (multiplier * q + offset).clamp(j.lower, j.upper);
+                let leader = &gripper.joints[joint];
+                let lead = leader.lower + c.clamp(0.0, 1.0) * (leader.upper - leader.lower);
+                let ahead = match leader.kind {
+                    crate::urdf::JointKind::Prismatic => MIMIC_LEAD_M,
+                    _ => MIMIC_LEAD_RAD,
+                };
+                let followed = if leader.upper >= leader.lower {
+                    lead.min(q + ahead)
+                } else {
+                    lead
+                };
+                targets[i] = (multiplier * followed + offset).clamp(j.lower, j.upper);
             }
             let stoppable = j.proximal && !matches!(j.drive, JointDrive::Held(_));
             if stoppable
