@@ -104,9 +104,15 @@ impl SimObject {
                 points.len()
             ))
         })?;
+        let hull_volume = hull.mass_properties(1.0).mass() as f64;
+        if !(hull_volume.is_finite() && hull_volume > 0.0) {
+            return Err(SimError::InvalidObject(format!(
+                "the convex hull of its {} vertices is flat: the mesh has no volume",
+                points.len()
+            )));
+        }
         let collision = match options.collision {
             ObjectCollision::Auto => {
-                let hull_volume = hull.mass_properties(1.0).mass() as f64;
                 if mesh.signed_volume().abs() >= CONVEX_VOLUME_RATIO * hull_volume {
                     ObjectCollision::ConvexHull
                 } else {
