@@ -52,6 +52,8 @@ pub(crate) struct Scene {
     frames: Vec<(Isometry3<f32>, Isometry3<f32>)>,
     stiffness: Vec<(f32, f32)>,
     axes: Vec<JointAxis>,
+    /// The motor targets last set.
+    targets: Vec<f32>,
 }
 
 /// A rotation taking x onto `axis`.
@@ -106,6 +108,9 @@ impl Scene {
         world.integration_parameters.dt = config.dt_s;
         world.integration_parameters.length_unit = RAPIER_LENGTH_UNIT_M;
         world.integration_parameters.num_solver_iterations = config.solver_iterations;
+        // Nothing moves fast enough to tunnel (the hand at most 0.5 m/s, 2.1 mm
+        // a step, against centimetre-thick bodies), so CCD would only cost time.
+        world.integration_parameters.max_ccd_substeps = 0;
         let hz = config.contact_natural_frequency_hz;
         world
             .integration_parameters
@@ -224,6 +229,7 @@ impl Scene {
             frames,
             stiffness,
             axes,
+            targets: q0.to_vec(),
         }
     }
 
@@ -271,11 +277,19 @@ impl Scene {
             .collect()
     }
 
+    /// Sets the motor targets that changed (touching a joint makes rapier
+    /// rebuild its constraint, so unchanged ones are left alone).
     pub fn set_joint_targets(&mut self, targets: &[f32]) {
         for (i, &t) in targets.iter().enumerate() {
+            if self.targets.get(i) == Some(&t) {
+                continue;
+            }
             let (k, d) = self.stiffness[i];
             if let Some(j) = self.world.impulse_joints.get_mut(self.joints[i], true) {
                 j.data.set_motor(self.axes[i], t, 0.0, k, d);
+            }
+            if let Some(slot) = self.targets.get_mut(i) {
+                *slot = t;
             }
         }
     }

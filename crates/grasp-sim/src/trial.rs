@@ -19,7 +19,7 @@
 //! 4. **Shake**: [`TrialConfig::shake_count`] sinusoidal cycles of
 //!    [`TrialConfig::shake_amplitude_m`] at [`TrialConfig::shake_frequency_hz`],
 //!    each along a random direction drawn from [`TrialConfig::seed`] (defaults:
-//!    5 mm at 4 Hz, peak acceleration 3.2 m/s²).
+//!    5 mm at 5 Hz, peak acceleration 4.9 m/s²).
 //! 5. **Hold** still for [`TrialConfig::hold_s`].
 //!
 //! *Slip* is how far the object's centre of mass moved in the hand's frame
@@ -94,17 +94,17 @@ impl Default for TrialConfig {
             dt_s: 1.0 / 240.0,
             solver_iterations: 8,
             contact_natural_frequency_hz: CONTACT_HZ,
-            settle_s: 0.05,
+            settle_s: 0.02,
             approach_distance_m: 0.20,
-            approach_speed_m_s: 0.4,
-            close_s: 0.4,
-            close_hold_s: 0.15,
+            approach_speed_m_s: 0.5,
+            close_s: 0.3,
+            close_hold_s: 0.1,
             lift_m: 0.10,
-            lift_s: 0.4,
+            lift_s: 0.3,
             shake_count: 3,
             shake_amplitude_m: 0.005,
-            shake_frequency_hz: 4.0,
-            hold_s: 0.25,
+            shake_frequency_hz: 5.0,
+            hold_s: 0.2,
             slip_threshold_m: 0.02,
             object_friction: 0.6,
             finger_friction: 1.0,

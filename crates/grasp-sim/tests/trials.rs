@@ -30,10 +30,11 @@ fn centred_grasp_holds_with_the_parallel_jaw() {
     assert!(r.max_slip_m < 0.02);
     // Both fingers stopped on the box, not at their closed limit: the opening
     // left between them is the box's width across, between its face width
-    // (5 cm, less 2 mm of contact penetration) and its diagonal (7.1 cm).
+    // (5 cm, less up to 2 mm of contact penetration per finger under 60 N)
+    // and its diagonal (7.1 cm).
     let travel: f32 = r.final_joint_values.iter().map(|j| j.value).sum();
     let opening = 0.085 - travel;
-    assert!((0.048..0.071).contains(&opening), "{opening} {r:#?}");
+    assert!((0.046..0.071).contains(&opening), "{opening} {r:#?}");
     for j in &r.final_joint_values {
         assert!(j.value < 0.04, "{j:?}");
     }
