@@ -15,6 +15,7 @@ mod cmd_eval_completion;
 mod cmd_grasp_dataset;
 mod cmd_grasps;
 mod cmd_metrics;
+mod cmd_sim_grasp;
 mod cmd_train;
 mod cmd_train_grasp;
 mod grasp_scoring;
@@ -66,6 +67,8 @@ enum Command {
     TrainGrasp(cmd_train_grasp::TrainGraspArgs),
     /// Propose grasps on a cloud with GPG, score them and print or write the top K.
     Grasps(cmd_grasps::GraspsArgs),
+    /// Physical grasp trials of one object in rapier: approach, close, lift, shake.
+    SimGrasp(cmd_sim_grasp::SimGraspArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -84,6 +87,7 @@ fn main() -> std::process::ExitCode {
         Command::GraspDataset(args) => cmd_grasp_dataset::run(args),
         Command::TrainGrasp(args) => cmd_train_grasp::run(args),
         Command::Grasps(args) => cmd_grasps::run(args),
+        Command::SimGrasp(args) => cmd_sim_grasp::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
