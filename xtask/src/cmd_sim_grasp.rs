@@ -13,13 +13,13 @@ use anyhow::{Context, bail};
 use clap::Args;
 use cloud::procedural::ProceduralObject;
 use grasp_proposal::Grasp;
+use grasp_proposal::json::{GraspRecord, read_grasps_json};
 use grasp_sim::{
     AntipodalSampler, BuiltinGripper, GripperModel, ObjectOptions, SimObject, TrialConfig,
     TrialReport, simulate_grasps,
 };
 use indicatif::{ProgressBar, ProgressStyle};
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use crate::output::MarkdownTable;
 
@@ -61,21 +61,6 @@ pub struct SimGraspArgs {
     json: bool,
 }
 
-#[derive(Deserialize)]
-struct GraspFile {
-    grasps: Vec<GraspRecord>,
-}
-
-#[derive(Deserialize, Serialize, Clone, Copy)]
-struct GraspRecord {
-    position: [f32; 3],
-    /// Unit quaternion `[w, x, y, z]`, hand frame → object frame.
-    rotation: [f32; 4],
-    width: f32,
-    #[serde(default)]
-    score: f32,
-}
-
 #[derive(Serialize)]
 struct TrialRecord {
     index: usize,
@@ -93,42 +78,6 @@ struct Output {
     passed: usize,
     success_rate: f64,
     records: Vec<TrialRecord>,
-}
-
-fn to_grasp(r: &GraspRecord, i: usize) -> anyhow::Result<Grasp> {
-    let [w, x, y, z] = r.rotation;
-    let q = Quaternion::new(w, x, y, z);
-    let norm = q.norm();
-    if !(norm.is_finite() && (norm - 1.0).abs() < 1e-3) {
-        bail!("grasps[{i}].rotation: expected a unit quaternion [w, x, y, z], norm is {norm}");
-    }
-    if !r.position.iter().all(|v| v.is_finite()) {
-        bail!("grasps[{i}].position: not finite");
-    }
-    if !(r.width.is_finite() && r.width > 0.0) {
-        bail!(
-            "grasps[{i}].width: expected a length > 0 m, found {}",
-            r.width
-        );
-    }
-    let [px, py, pz] = r.position;
-    Ok(Grasp {
-        pose: Isometry3::from_parts(
-            Translation3::new(px, py, pz),
-            UnitQuaternion::new_normalize(q),
-        ),
-        width: r.width,
-    })
-}
-
-fn to_record(g: &Grasp, score: f32) -> GraspRecord {
-    let t = g.pose.translation.vector;
-    GraspRecord {
-        position: [t.x, t.y, t.z],
-        rotation: g.rotation_wxyz(),
-        width: g.width,
-        score,
-    }
 }
 
 pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
@@ -153,45 +102,35 @@ pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
         .with_context(|| format!("unknown gripper `{}`", args.gripper))?;
     let gripper = GripperModel::builtin(kind)?;
 
-    let records: Vec<GraspRecord> = match &args.grasps {
+    // The grasps file is checked element by element (errors name `grasps[i].field`).
+    let (records, grasps): (Vec<GraspRecord>, Vec<Grasp>) = match &args.grasps {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            let file: GraspFile = serde_json::from_str(&text).with_context(|| {
-                format!(
-                    "{}: expected {{\"grasps\": [{{position, rotation, width, score}}]}}",
-                    path.display()
-                )
-            })?;
+            let file = read_grasps_json(path)?;
             let n = args
                 .trials
                 .unwrap_or(file.grasps.len())
                 .min(file.grasps.len());
-            file.grasps.into_iter().take(n).collect()
+            let grasps = file.to_grasps();
+            (
+                file.grasps.into_iter().take(n).collect(),
+                grasps.into_iter().take(n).collect(),
+            )
         }
         None => {
             let n = args.trials.unwrap_or(20);
-            AntipodalSampler::default()
-                .sample(&mesh, n, args.seed)?
-                .iter()
-                .map(|g| to_record(g, 0.0))
-                .collect()
+            let grasps = AntipodalSampler::default().sample(&mesh, n, args.seed)?;
+            (
+                grasps
+                    .iter()
+                    .map(|g| GraspRecord::from_grasp(g, None))
+                    .collect(),
+                grasps,
+            )
         }
     };
-    if records.is_empty() {
+    if grasps.is_empty() {
         bail!("no grasp to try (the sampler found none, or the file lists none)");
     }
-    let grasps = records
-        .iter()
-        .enumerate()
-        .map(|(i, r)| to_grasp(r, i))
-        .collect::<anyhow::Result<Vec<_>>>()
-        .with_context(|| {
-            args.grasps
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_default()
-        })?;
 
     let config = TrialConfig {
         seed: args.seed,
