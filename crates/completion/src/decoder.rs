@@ -446,13 +446,17 @@ impl ManifoldDecoder {
         let rows = batch * pps;
         let mut d_surface = vec![0.0f32; rows * 3];
         let mut d_z1 = Vec::new();
+        // One input-gradient buffer for every surface (they are the same size): a fresh one
+        // per surface cost 16 page-faulting 4 MiB allocations a step at the paper's sizes.
+        let mut d_a1 = Vec::new();
         for (k, s) in self.surfaces.iter_mut().enumerate() {
             for b in 0..batch {
                 let src = (b * n + k * pps) * 3;
                 d_surface[b * pps * 3..(b + 1) * pps * 3]
                     .copy_from_slice(&d_output[src..src + pps * 3]);
             }
-            let mut d_a1 = vec![0.0f32; s.first_post.out.len()];
+            d_a1.clear();
+            d_a1.resize(s.first_post.out.len(), 0.0);
             s.rest
                 .backward_borrowed(store, &s.first_post.out, &d_surface, Some(&mut d_a1), par)?;
             s.first_post

@@ -203,8 +203,71 @@ pub fn gemm_strided(
     } else {
         Accum::Replace
     };
-    matmul(dst_view, accum, a_view, b_view, alpha, par);
+    let pieces = match par {
+        Par::Seq => 1,
+        Par::Rayon(threads) => pieces_for(m, n, k, threads.get()),
+    };
+    split_matmul(dst_view, accum, a_view, b_view, alpha, pieces);
     Ok(())
+}
+
+/// Products with fewer multiply-adds than this run on one thread even when `par` allows more.
+const PARALLEL_PRODUCT: usize = 1 << 21;
+
+/// Into how many blocks of `dst` a product is cut: one per thread, none thinner than 32
+/// rows (or columns).
+fn pieces_for(m: usize, n: usize, k: usize, threads: usize) -> usize {
+    if threads <= 1 || m * n * k < PARALLEL_PRODUCT {
+        return 1;
+    }
+    threads.min((m.max(n) / 32).max(1))
+}
+
+/// `dst (+)= alpha · a · b` as `pieces` independent single-threaded products over blocks of
+/// `dst`'s rows (or columns, when it is wider than tall), run as rayon tasks.
+///
+/// Why not faer's own parallel product: it synchronises its threads with spinning barriers
+/// at every packed panel, which a profile showed costing ~18 % of a training step once the
+/// two cores were shared with other processes; independent blocks need no barrier, and a
+/// task whose thread is busy is run by the thread that queued it. Each block is computed by
+/// the same sequential kernel over the full depth `k`, and the cut depends only on the shape
+/// and the thread count, so results are deterministic for a thread count.
+fn split_matmul(
+    dst: MatMut<'_, f32>,
+    accum: Accum,
+    a: MatRef<'_, f32>,
+    b: MatRef<'_, f32>,
+    alpha: f32,
+    pieces: usize,
+) {
+    let (m, n) = (dst.nrows(), dst.ncols());
+    if pieces <= 1 || m.max(n) < 2 {
+        matmul(dst, accum, a, b, alpha, Par::Seq);
+        return;
+    }
+    let first = pieces / 2;
+    // Cut at a multiple of 16 (a vector of f32 on AVX-512) where the size allows.
+    let cut = |len: usize| {
+        let c = (len * first / pieces + 8) / 16 * 16;
+        c.clamp(1, len - 1)
+    };
+    if m >= n {
+        let mid = cut(m);
+        let (d0, d1) = dst.split_at_row_mut(mid);
+        let (a0, a1) = a.split_at_row(mid);
+        rayon::join(
+            || split_matmul(d0, accum, a0, b, alpha, first),
+            || split_matmul(d1, accum, a1, b, alpha, pieces - first),
+        );
+    } else {
+        let mid = cut(n);
+        let (d0, d1) = dst.split_at_col_mut(mid);
+        let (b0, b1) = b.split_at_col(mid);
+        rayon::join(
+            || split_matmul(d0, accum, a, b0, alpha, first),
+            || split_matmul(d1, accum, a, b1, alpha, pieces - first),
+        );
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -319,6 +382,56 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn parallel_blocks_match_naive_and_repeat_bit_identically() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        // Tall (cut by rows) and wide (cut by columns) shapes above PARALLEL_PRODUCT, with 2
+        // and 3 pieces (an uneven cut).
+        for &(m, n, k) in &[(160, 150, 100), (40, 600, 100)] {
+            assert!(m * n * k >= PARALLEL_PRODUCT);
+            for op_a in [Op::N, Op::T] {
+                for op_b in [Op::N, Op::T] {
+                    let a: Vec<f32> = (0..m * k).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let b: Vec<f32> = (0..k * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let init: Vec<f32> = (0..m * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let want = naive(&a, op_a, &b, op_b, m, n, k);
+                    for threads in [2, 3] {
+                        assert_eq!(pieces_for(m, n, k, threads), threads);
+                        let run = || {
+                            let mut dst = init.clone();
+                            gemm(
+                                &mut dst,
+                                &a,
+                                op_a,
+                                &b,
+                                op_b,
+                                (m, n, k),
+                                -1.5,
+                                true,
+                                Par::rayon(threads),
+                            )
+                            .unwrap();
+                            dst
+                        };
+                        let dst = run();
+                        for i in 0..m * n {
+                            let w = init[i] as f64 - 1.5 * want[i];
+                            assert!(
+                                (dst[i] as f64 - w).abs() < 1e-4 * (1.0 + w.abs()),
+                                "({m},{n},{k}) {op_a:?}{op_b:?} threads={threads}: {} vs {w}",
+                                dst[i]
+                            );
+                        }
+                        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                        assert_eq!(bits(&dst), bits(&run()));
+                    }
+                }
+            }
+        }
+        assert_eq!(pieces_for(1000, 1000, 1000, 1), 1);
+        assert_eq!(pieces_for(10, 10, 10, 4), 1);
     }
 
     #[test]
