@@ -449,6 +449,7 @@ impl ManifoldDecoder {
         // One input-gradient buffer for every surface (they are the same size): a fresh one
         // per surface cost 16 page-faulting 4 MiB allocations a step at the paper's sizes.
         let mut d_a1 = Vec::new();
+        let mut bn_scratch = Vec::new();
         for (k, s) in self.surfaces.iter_mut().enumerate() {
             for b in 0..batch {
                 let src = (b * n + k * pps) * 3;
@@ -460,7 +461,7 @@ impl ManifoldDecoder {
             s.rest
                 .backward_borrowed(store, &s.first_post.out, &d_surface, Some(&mut d_a1), par)?;
             s.first_post
-                .backward(store, &s.z1, &d_a1, &mut d_z1, rows, par)?;
+                .backward(store, &s.z1, &d_a1, &mut d_z1, &mut bn_scratch, rows, par)?;
             s.first.backward(
                 store,
                 &self.latent,

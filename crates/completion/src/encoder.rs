@@ -106,6 +106,13 @@ pub(crate) fn check_input(input: &[f32], batch: usize, points: usize) -> Result<
 struct MaxPool {
     argmax: Vec<u32>,
     latent: Vec<f32>,
+    /// The input's gradient `[batch, points, c]`, kept from step to step: it is live at the
+    /// step's memory peak anyway, and at the paper's sizes (64 MiB at batch 8) a fresh one
+    /// is an mmap whose every page faults in. Nonzero only at the argmax positions, which
+    /// [`release_grad`](Self::release_grad) zeroes again, so no pass clears it.
+    dx: Vec<f32>,
+    /// Whether `dx` may hold nonzeros (a backward pass not followed by `release_grad`).
+    dx_dirty: bool,
 }
 
 impl MaxPool {
@@ -122,16 +129,26 @@ impl MaxPool {
         Ok(())
     }
 
-    fn backward(
-        &self,
-        d_latent: &[f32],
-        batch: usize,
-        points: usize,
-        c: usize,
-    ) -> Result<Vec<f32>> {
-        let mut dx = vec![0.0; batch * points * c];
-        nn::max_pool_points_backward(&mut dx, d_latent, &self.argmax, batch, points, c)?;
-        Ok(dx)
+    /// Writes the input's gradient into [`dx`](Self::dx).
+    fn backward(&mut self, d_latent: &[f32], batch: usize, points: usize, c: usize) -> Result<()> {
+        if self.dx_dirty {
+            self.dx.fill(0.0);
+        }
+        self.dx.resize(batch * points * c, 0.0);
+        self.dx_dirty = true;
+        nn::max_pool_points_backward(&mut self.dx, d_latent, &self.argmax, batch, points, c)?;
+        Ok(())
+    }
+
+    /// Zeroes the entries of `dx` the last backward pass wrote, once it has been consumed.
+    fn release_grad(&mut self, points: usize, c: usize) {
+        for (i, &n) in self.argmax.iter().enumerate() {
+            let (b, ch) = (i / c, i % c);
+            if let Some(v) = self.dx.get_mut((b * points + n as usize) * c + ch) {
+                *v = 0.0;
+            }
+        }
+        self.dx_dirty = false;
     }
 }
 
@@ -149,7 +166,7 @@ impl PointNetEncoder {
         let mut w = vec![3];
         w.extend_from_slice(&widths.point);
         w.push(widths.latent);
-        let stack = PointwiseStack::new(
+        let mut stack = PointwiseStack::new(
             store,
             StackSpec {
                 prefix: "encoder",
@@ -159,6 +176,8 @@ impl PointNetEncoder {
                 last_act: Activation::Relu,
             },
         )?;
+        // The latent-wide layer's scratch is live at the memory peak anyway.
+        stack.keep_backward_scratch();
         Ok(PointNetEncoder {
             stack,
             pool: MaxPool::default(),
@@ -217,8 +236,10 @@ impl PointNetEncoder {
         check_shape("d_latent", d_latent.len(), batch * c, || {
             format!("[batch={batch}, latent={c}]")
         })?;
-        let dx = self.pool.backward(d_latent, batch, points, c)?;
-        self.stack.backward(store, &dx, None, par)
+        self.pool.backward(d_latent, batch, points, c)?;
+        self.stack.backward(store, &self.pool.dx, None, par)?;
+        self.pool.release_grad(points, c);
+        Ok(())
     }
 }
 
@@ -268,7 +289,7 @@ impl TmlpEncoder {
             widths.feed_forward,
             widths.dropout,
         )?;
-        let head = PointwiseStack::new(
+        let mut head = PointwiseStack::new(
             store,
             StackSpec {
                 prefix: "encoder",
@@ -278,6 +299,8 @@ impl TmlpEncoder {
                 last_act: Activation::Relu,
             },
         )?;
+        // The latent-wide layer's scratch is live at the memory peak anyway.
+        head.keep_backward_scratch();
         Ok(TmlpEncoder {
             front,
             block,
@@ -370,17 +393,17 @@ impl TmlpEncoder {
         check_shape("d_latent", d_latent.len(), batch * c, || {
             format!("[batch={batch}, latent={c}]")
         })?;
-        let d_head_out = self.pool.backward(d_latent, batch, points, c)?;
+        self.pool.backward(d_latent, batch, points, c)?;
         let d = self.front.c_out();
         let mut d_block_out = vec![0.0; batch * points * d];
         self.head.backward_borrowed(
             store,
             &self.block.out,
-            &d_head_out,
+            &self.pool.dx,
             Some(&mut d_block_out),
             par,
         )?;
-        drop(d_head_out);
+        self.pool.release_grad(points, c);
         let mut d_front_out = vec![0.0; batch * points * d];
         self.block
             .backward(store, &d_block_out, &mut d_front_out, par)?;

@@ -87,37 +87,47 @@ impl NormAct {
         // The batch norm writes straight into `out` and the activation runs in place: the
         // backward pass reads only the activation's output (and `z`), so the normalised
         // values need no buffer of their own (a third of each layer's cache).
+        // With a batch norm the activation runs in its normalising pass (one pass over the
+        // layer's output fewer, the same values).
         match &self.bn {
-            Some(bn) => bn.forward(store, z, &mut self.out, &mut self.bn_cache, rows, mode, par)?,
-            None => self.out.copy_from_slice(z),
-        }
-        match self.act {
-            Activation::Relu => nn::relu_in_place(&mut self.out, par),
-            Activation::Tanh => nn::tanh_in_place(&mut self.out, par),
-            Activation::Identity => {}
+            Some(bn) => {
+                let act = self.act.epilogue();
+                let cache = &mut self.bn_cache;
+                bn.forward_act(store, z, &mut self.out, cache, rows, mode, act, par)?;
+            }
+            None => {
+                self.out.copy_from_slice(z);
+                match self.act {
+                    Activation::Relu => nn::relu_in_place(&mut self.out, par),
+                    Activation::Tanh => nn::tanh_in_place(&mut self.out, par),
+                    Activation::Identity => {}
+                }
+            }
         }
         Ok(())
     }
 
     /// Writes (not adds) `d_z` from `d_out`, adding the batch norm's parameter gradients.
+    /// `bn_scratch` holds the activation's input gradient for the length of the call (the
+    /// caller decides whether it outlives it).
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn backward(
         &mut self,
         store: &mut ParamStore,
         z: &[f32],
         d_out: &[f32],
         d_z: &mut Vec<f32>,
+        bn_scratch: &mut Vec<f32>,
         rows: usize,
         par: Par,
     ) -> Result<()> {
         d_z.clear();
         d_z.resize(z.len(), 0.0);
-        // The activation's input gradient lives only for this call: kept between steps, one
-        // per layer, these buffers were a third of a training step's peak memory.
-        let mut bn_scratch = Vec::new();
+        bn_scratch.clear();
         let d_act_in = match &self.bn {
             Some(_) => {
                 bn_scratch.resize(z.len(), 0.0);
-                &mut bn_scratch
+                &mut *bn_scratch
             }
             None => &mut *d_z,
         };
@@ -132,7 +142,7 @@ impl NormAct {
             }
         }
         if let Some(bn) = &self.bn {
-            bn.backward(store, z, &bn_scratch, Some(d_z), &self.bn_cache, rows, par)?;
+            bn.backward(store, z, bn_scratch, Some(d_z), &self.bn_cache, rows, par)?;
         }
         Ok(())
     }
@@ -158,6 +168,11 @@ pub(crate) struct PointwiseStack {
     rows: Option<usize>,
     d_z: Vec<f32>,
     d_a: Vec<f32>,
+    /// The batch norms' activation-gradient scratch.
+    d_act: Vec<f32>,
+    /// Whether the backward scratch outlives a backward pass (see
+    /// [`keep_backward_scratch`](Self::keep_backward_scratch)).
+    keep_scratch: bool,
 }
 
 /// How the layers of a stack are registered.
@@ -224,7 +239,18 @@ impl PointwiseStack {
             rows: None,
             d_z: Vec::new(),
             d_a: Vec::new(),
+            d_act: Vec::new(),
+            keep_scratch: false,
         })
+    }
+
+    /// Keeps the backward pass's gradient scratch from one step to the next instead of
+    /// freeing it. For a stack whose scratch is live at the step's memory peak anyway (an
+    /// encoder's latent-wide head, backpropagated while every forward cache is alive), this
+    /// costs no peak memory and saves re-faulting buffers above glibc's 32 MiB mmap
+    /// threshold on every step (64 MiB each at batch 8, 2048 points, 1024 channels).
+    pub(crate) fn keep_backward_scratch(&mut self) {
+        self.keep_scratch = true;
     }
 
     /// The layers in inference form, borrowing their weights from `store`.
@@ -369,7 +395,15 @@ impl PointwiseStack {
             let d_out: &[f32] = if i == top { d_output } else { &self.d_a };
             layer
                 .post
-                .backward(store, &layer.z, d_out, &mut self.d_z, rows, par)?;
+                .backward(
+                    store,
+                    &layer.z,
+                    d_out,
+                    &mut self.d_z,
+                    &mut self.d_act,
+                    rows,
+                    par,
+                )?;
             let x: &[f32] = match (before.last(), borrowed) {
                 (Some(prev), _) => &prev.post.out,
                 (None, Some(input)) => input,
@@ -387,10 +421,14 @@ impl PointwiseStack {
                     .backward(store, x, &self.d_z, d_input.take(), rows, par)?;
             }
         }
-        // Gradient scratch is not kept between steps: the forward caches of every layer are
-        // live again by the next backward, and these would only add to that peak.
-        self.d_z = Vec::new();
-        self.d_a = Vec::new();
+        // Gradient scratch is not kept between steps unless asked: the forward caches of
+        // every layer are live again by the next backward, and these would only add to
+        // that peak.
+        if !self.keep_scratch {
+            self.d_z = Vec::new();
+            self.d_a = Vec::new();
+            self.d_act = Vec::new();
+        }
         Ok(())
     }
 }

@@ -8,6 +8,7 @@
 //! normalises with the running statistics.
 
 use crate::Mode;
+use crate::infer::EpilogueActivation;
 use crate::error::{NnError, Result, check_len, check_nonzero};
 use crate::init::Init;
 use crate::par::{chunks_mut, column_reduce, rows_per_chunk};
@@ -70,6 +71,36 @@ pub fn batch_norm_forward(
     channels: usize,
     config: BatchNormConfig,
     mode: Mode,
+    par: Par,
+) -> Result<()> {
+    batch_norm_act_forward(
+        out,
+        cache,
+        t,
+        inp,
+        rows,
+        channels,
+        config,
+        mode,
+        EpilogueActivation::Identity,
+        par,
+    )
+}
+
+/// [`batch_norm_forward`] followed by `act` in the same pass over `out`: the same values as
+/// the batch norm and then [`crate::relu_in_place`] or [`crate::tanh_in_place`], one memory
+/// pass fewer.
+#[allow(clippy::too_many_arguments)]
+pub fn batch_norm_act_forward(
+    out: &mut [f32],
+    cache: &mut BatchNormCache,
+    t: BatchNormTensors<'_>,
+    inp: &[f32],
+    rows: usize,
+    channels: usize,
+    config: BatchNormConfig,
+    mode: Mode,
+    act: EpilogueActivation,
     par: Par,
 ) -> Result<()> {
     let op = "batch_norm_forward";
@@ -140,17 +171,38 @@ pub fn batch_norm_forward(
     let shift: Vec<f32> = (0..c)
         .map(|ch| t.beta[ch] - cache.mean[ch] * alpha[ch])
         .collect();
+    match act {
+        EpilogueActivation::Identity => affine_rows(out, inp, &alpha, &shift, par, |y| y),
+        // `if y > 0 { y } else { 0 }`, not `max`: NaN becomes 0, as in `relu_in_place`.
+        EpilogueActivation::Relu => affine_rows(out, inp, &alpha, &shift, par, |y| {
+            if y > 0.0 { y } else { 0.0 }
+        }),
+        EpilogueActivation::Tanh => affine_rows(out, inp, &alpha, &shift, par, f32::tanh),
+    }
+    Ok(())
+}
+
+/// `out[r, ch] = act(inp[r, ch]·alpha[ch] + shift[ch])`, rows in parallel chunks.
+#[inline(always)]
+fn affine_rows(
+    out: &mut [f32],
+    inp: &[f32],
+    alpha: &[f32],
+    shift: &[f32],
+    par: Par,
+    act: impl Fn(f32) -> f32 + Sync,
+) {
+    let c = alpha.len();
     let rpc = rows_per_chunk(c);
     chunks_mut(par, out, rpc * c, |chunk, oc| {
         let base = chunk * rpc * c;
         for (r, orow) in oc.chunks_exact_mut(c).enumerate() {
             let x = &inp[base + r * c..base + (r + 1) * c];
-            for (((o, &xv), &a), &s) in orow.iter_mut().zip(x).zip(&alpha).zip(&shift) {
-                *o = xv * a + s;
+            for (((o, &xv), &a), &s) in orow.iter_mut().zip(x).zip(alpha).zip(shift) {
+                *o = act(xv * a + s);
             }
         }
     });
-    Ok(())
 }
 
 /// Backward of [`batch_norm_forward`]: adds into `dgamma`, `dbeta` and (if given) `dinp`.
@@ -311,6 +363,24 @@ impl BatchNorm1d {
         mode: Mode,
         par: Par,
     ) -> Result<()> {
+        let id = EpilogueActivation::Identity;
+        self.forward_act(store, inp, out, cache, rows, mode, id, par)
+    }
+
+    /// [`forward`](Self::forward) with `act` applied in the same pass
+    /// ([`batch_norm_act_forward`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn forward_act(
+        &self,
+        store: &mut ParamStore,
+        inp: &[f32],
+        out: &mut [f32],
+        cache: &mut BatchNormCache,
+        rows: usize,
+        mode: Mode,
+        act: EpilogueActivation,
+        par: Par,
+    ) -> Result<()> {
         // Not `parts_mut`: that would allocate the gradients an inference never needs.
         let (values, buffers) = store.values_and_buffers_mut();
         let [running_mean, running_var] =
@@ -321,7 +391,7 @@ impl BatchNorm1d {
             running_mean,
             running_var,
         };
-        batch_norm_forward(
+        batch_norm_act_forward(
             out,
             cache,
             t,
@@ -330,6 +400,7 @@ impl BatchNorm1d {
             self.channels,
             self.config,
             mode,
+            act,
             par,
         )
     }

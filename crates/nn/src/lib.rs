@@ -60,8 +60,8 @@ pub use activation::{
 pub use adam::{Adam, AdamConfig};
 pub use attention::{AttentionShape, AttentionStats, attention_backward, attention_forward};
 pub use batch_norm::{
-    BatchNorm1d, BatchNormCache, BatchNormConfig, BatchNormTensors, batch_norm_backward,
-    batch_norm_forward,
+    BatchNorm1d, BatchNormCache, BatchNormConfig, BatchNormTensors, batch_norm_act_forward,
+    batch_norm_backward, batch_norm_forward,
 };
 pub use combine::{
     add_backward, add_forward, broadcast_concat_backward, broadcast_concat_forward,

@@ -222,6 +222,40 @@ fn batch_norm_train_normalises_and_updates_running_stats_like_pytorch() {
 }
 
 #[test]
+fn batch_norm_with_fused_activation_equals_batch_norm_then_activation_bit_for_bit() {
+    let (rows, c) = (300, 24);
+    let mut r = rng(9);
+    let x = rand_vec(&mut r, rows * c, -3.0, 3.0);
+    for act in [
+        EpilogueActivation::Relu,
+        EpilogueActivation::Tanh,
+        EpilogueActivation::Identity,
+    ] {
+        for mode in [Mode::Train, Mode::Eval] {
+            // Two stores from one seed, so the running statistics start (and end) equal.
+            let mut s1 = ParamStore::new(3);
+            let bn = BatchNorm1d::new(&mut s1, "bn", c).unwrap();
+            let mut s2 = s1.clone();
+            let (mut c1, mut c2) = (BatchNormCache::default(), BatchNormCache::default());
+            let mut want = vec![0.0; rows * c];
+            bn.forward(&mut s1, &x, &mut want, &mut c1, rows, mode, Par::rayon(2))
+                .unwrap();
+            match act {
+                EpilogueActivation::Relu => relu_in_place(&mut want, Par::Seq),
+                EpilogueActivation::Tanh => tanh_in_place(&mut want, Par::Seq),
+                EpilogueActivation::Identity => {}
+            }
+            let mut got = vec![0.0; rows * c];
+            bn.forward_act(&mut s2, &x, &mut got, &mut c2, rows, mode, act, Par::rayon(2))
+                .unwrap();
+            assert_eq!(bits(&got), bits(&want), "{act:?} {mode:?}");
+            assert_eq!(bits(s1.buffers()), bits(s2.buffers()), "{act:?} {mode:?}");
+            assert_eq!(c1, c2);
+        }
+    }
+}
+
+#[test]
 fn layer_norm_matches_formula() {
     let (rows, c) = (9, 128);
     let mut r = rng(5);
