@@ -471,8 +471,8 @@ impl std::str::FromStr for EncoderKind {
 /// Any of the paper's encoders.
 #[derive(Clone, Debug)]
 pub enum Encoder {
-    /// The paper's "MLP".
-    PointNet(PointNetEncoder),
+    /// The paper's "MLP" (boxed, like the others: its stack keeps backward scratch).
+    PointNet(Box<PointNetEncoder>),
     /// CMLP or MSF.
     ConcatPool(Box<ConcatPoolEncoder>),
     /// The paper's TMLP (boxed: it holds the attention block's many buffers).
@@ -483,7 +483,9 @@ impl Encoder {
     /// Registers the encoder of the given kind.
     pub fn new(store: &mut ParamStore, kind: EncoderKind, widths: &EncoderWidths) -> Result<Self> {
         Ok(match kind {
-            EncoderKind::PointNet => Encoder::PointNet(PointNetEncoder::new(store, widths)?),
+            EncoderKind::PointNet => {
+                Encoder::PointNet(Box::new(PointNetEncoder::new(store, widths)?))
+            }
             EncoderKind::Cmlp => {
                 Encoder::ConcatPool(Box::new(ConcatPoolEncoder::cmlp(store, widths)?))
             }

@@ -393,17 +393,15 @@ impl PointwiseStack {
             // The top layer reads `d_output` in place: copying it cost a buffer as wide as
             // the stack's output (the encoder's 1024-d head over every point).
             let d_out: &[f32] = if i == top { d_output } else { &self.d_a };
-            layer
-                .post
-                .backward(
-                    store,
-                    &layer.z,
-                    d_out,
-                    &mut self.d_z,
-                    &mut self.d_act,
-                    rows,
-                    par,
-                )?;
+            layer.post.backward(
+                store,
+                &layer.z,
+                d_out,
+                &mut self.d_z,
+                &mut self.d_act,
+                rows,
+                par,
+            )?;
             let x: &[f32] = match (before.last(), borrowed) {
                 (Some(prev), _) => &prev.post.out,
                 (None, Some(input)) => input,

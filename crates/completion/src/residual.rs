@@ -226,8 +226,15 @@ impl ResidualNet {
         let mut d_a4 = vec![0.0f32; self.first_post.out.len()];
         self.head.backward(store, d_offsets, Some(&mut d_a4), par)?;
         let mut d_z4 = Vec::new();
-        self.first_post
-            .backward(store, &self.z4, &d_a4, &mut d_z4, &mut Vec::new(), rows, par)?;
+        self.first_post.backward(
+            store,
+            &self.z4,
+            &d_a4,
+            &mut d_z4,
+            &mut Vec::new(),
+            rows,
+            par,
+        )?;
         let mut d_pooled = vec![0.0f32; self.pooled.len()];
         let mut d_feature = vec![0.0f32; rows * self.feature.c_out()];
         self.first.backward(

@@ -8,8 +8,8 @@
 //! normalises with the running statistics.
 
 use crate::Mode;
-use crate::infer::EpilogueActivation;
 use crate::error::{NnError, Result, check_len, check_nonzero};
+use crate::infer::EpilogueActivation;
 use crate::init::Init;
 use crate::par::{chunks_mut, column_reduce, rows_per_chunk};
 use crate::params::{Buffer, Param, ParamStore, disjoint_mut};
@@ -174,9 +174,18 @@ pub fn batch_norm_act_forward(
     match act {
         EpilogueActivation::Identity => affine_rows(out, inp, &alpha, &shift, par, |y| y),
         // `if y > 0 { y } else { 0 }`, not `max`: NaN becomes 0, as in `relu_in_place`.
-        EpilogueActivation::Relu => affine_rows(out, inp, &alpha, &shift, par, |y| {
-            if y > 0.0 { y } else { 0.0 }
-        }),
+        EpilogueActivation::Relu => {
+            affine_rows(
+                out,
+                inp,
+                &alpha,
+                &shift,
+                par,
+                |y| {
+                    if y > 0.0 { y } else { 0.0 }
+                },
+            )
+        }
         EpilogueActivation::Tanh => affine_rows(out, inp, &alpha, &shift, par, f32::tanh),
     }
     Ok(())

@@ -246,8 +246,17 @@ fn batch_norm_with_fused_activation_equals_batch_norm_then_activation_bit_for_bi
                 EpilogueActivation::Identity => {}
             }
             let mut got = vec![0.0; rows * c];
-            bn.forward_act(&mut s2, &x, &mut got, &mut c2, rows, mode, act, Par::rayon(2))
-                .unwrap();
+            bn.forward_act(
+                &mut s2,
+                &x,
+                &mut got,
+                &mut c2,
+                rows,
+                mode,
+                act,
+                Par::rayon(2),
+            )
+            .unwrap();
             assert_eq!(bits(&got), bits(&want), "{act:?} {mode:?}");
             assert_eq!(bits(s1.buffers()), bits(s2.buffers()), "{act:?} {mode:?}");
             assert_eq!(c1, c2);
