@@ -124,6 +124,20 @@ impl NormAct {
         d_z.clear();
         d_z.resize(z.len(), 0.0);
         bn_scratch.clear();
+        if let (Some(bn), Activation::Relu) = (&self.bn, self.act) {
+            // The ReLU's mask is applied inside batch norm's passes: no scratch, one pass fewer.
+            let cache = &self.bn_cache;
+            return Ok(bn.backward_relu(
+                store,
+                z,
+                &self.out,
+                d_out,
+                Some(d_z),
+                cache,
+                rows,
+                par,
+            )?);
+        }
         let d_act_in = match &self.bn {
             Some(_) => {
                 bn_scratch.resize(z.len(), 0.0);

@@ -230,7 +230,80 @@ pub fn batch_norm_backward(
     channels: usize,
     par: Par,
 ) -> Result<()> {
-    let op = "batch_norm_backward";
+    let t = BackwardTensors {
+        dout,
+        relu_out: None,
+        inp,
+        gamma,
+        cache,
+    };
+    backward_impl::<false>(dinp, dgamma, dbeta, t, rows, channels, par)
+}
+
+/// Backward of `relu(batch_norm(inp))` given the ReLU's output `out` (as kept by
+/// [`batch_norm_act_forward`] with ReLU) and its gradient `dout`: the same values as
+/// [`crate::relu_backward`] into a zeroed buffer followed by [`batch_norm_backward`], with the
+/// ReLU's mask applied inside batch norm's two passes instead of in a pass (and a buffer) of
+/// its own.
+#[allow(clippy::too_many_arguments)]
+pub fn batch_norm_relu_backward(
+    dinp: Option<&mut [f32]>,
+    dgamma: &mut [f32],
+    dbeta: &mut [f32],
+    dout: &[f32],
+    out: &[f32],
+    inp: &[f32],
+    gamma: &[f32],
+    cache: &BatchNormCache,
+    rows: usize,
+    channels: usize,
+    par: Par,
+) -> Result<()> {
+    let t = BackwardTensors {
+        dout,
+        relu_out: Some(out),
+        inp,
+        gamma,
+        cache,
+    };
+    backward_impl::<true>(dinp, dgamma, dbeta, t, rows, channels, par)
+}
+
+struct BackwardTensors<'a> {
+    dout: &'a [f32],
+    relu_out: Option<&'a [f32]>,
+    inp: &'a [f32],
+    gamma: &'a [f32],
+    cache: &'a BatchNormCache,
+}
+
+/// The ReLU's gradient mask: `g` where the output is positive, else 0 (as `relu_backward`).
+#[inline(always)]
+fn masked<const RELU: bool>(g: f32, y: f32) -> f32 {
+    if !RELU || y > 0.0 { g } else { 0.0 }
+}
+
+fn backward_impl<const RELU: bool>(
+    dinp: Option<&mut [f32]>,
+    dgamma: &mut [f32],
+    dbeta: &mut [f32],
+    t: BackwardTensors<'_>,
+    rows: usize,
+    channels: usize,
+    par: Par,
+) -> Result<()> {
+    let BackwardTensors {
+        dout,
+        relu_out,
+        inp,
+        gamma,
+        cache,
+    } = t;
+    let op = if RELU {
+        "batch_norm_relu_backward"
+    } else {
+        "batch_norm_backward"
+    };
     let c = channels;
     check_nonzero(op, "channels", c)?;
     let shape = || format!("[rows={rows}, channels={c}]");
@@ -248,6 +321,9 @@ pub fn batch_norm_backward(
     if let Some(d) = &dinp {
         check_len(op, "dinp", d.len(), rows * c, shape)?;
     }
+    // Without the ReLU the mask is never read; `dout` stands in so both zip the same way.
+    let out = relu_out.unwrap_or(dout);
+    check_len(op, "out", out.len(), rows * c, shape)?;
     let Some(mode) = cache.mode else {
         return Err(NnError::InvalidParameter {
             op,
@@ -262,12 +338,15 @@ pub fn batch_norm_backward(
         let (sd, sdx) = acc.split_at_mut(c);
         let x = &inp[r * c..(r + 1) * c];
         let dy = &dout[r * c..(r + 1) * c];
+        let y = &out[r * c..(r + 1) * c];
         // Zipped rather than indexed, so that the loops vectorise.
-        for (a, &g) in sd.iter_mut().zip(dy) {
-            *a += g;
+        for ((a, &g), &yv) in sd.iter_mut().zip(dy).zip(y) {
+            *a += masked::<RELU>(g, yv);
         }
-        for ((((a, &g), &xv), &m), &s) in sdx.iter_mut().zip(dy).zip(x).zip(mean).zip(rstd) {
-            *a += g * (xv - m) * s;
+        for (((((a, &g), &yv), &xv), &m), &s) in
+            sdx.iter_mut().zip(dy).zip(y).zip(x).zip(mean).zip(rstd)
+        {
+            *a += masked::<RELU>(g, yv) * (xv - m) * s;
         }
     });
     for ch in 0..c {
@@ -293,17 +372,18 @@ pub fn batch_norm_backward(
         for (r, drow) in dc.chunks_exact_mut(c).enumerate() {
             let x = &inp[base + r * c..base + (r + 1) * c];
             let dy = &dout[base + r * c..base + (r + 1) * c];
+            let y = &out[base + r * c..base + (r + 1) * c];
             let per_channel = mean
                 .iter()
                 .zip(rstd)
                 .zip(&scale)
                 .zip(&mean_dy)
                 .zip(&mean_dyx);
-            for (((d, &xv), &g), ((((&m, &s), &sc), &md), &mdx)) in
-                drow.iter_mut().zip(x).zip(dy).zip(per_channel)
+            for ((((d, &xv), &g), &yv), ((((&m, &s), &sc), &md), &mdx)) in
+                drow.iter_mut().zip(x).zip(dy).zip(y).zip(per_channel)
             {
                 let xhat = (xv - m) * s;
-                *d += sc * (g - md - xhat * mdx);
+                *d += sc * (masked::<RELU>(g, yv) - md - xhat * mdx);
             }
         }
     });
@@ -434,6 +514,38 @@ impl BatchNorm1d {
             dg,
             db,
             dout,
+            inp,
+            gamma,
+            cache,
+            rows,
+            self.channels,
+            par,
+        )
+    }
+
+    /// Backward of [`forward_act`](Self::forward_act) with ReLU, given its output `out`
+    /// ([`batch_norm_relu_backward`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_relu(
+        &self,
+        store: &mut ParamStore,
+        inp: &[f32],
+        out: &[f32],
+        dout: &[f32],
+        dinp: Option<&mut [f32]>,
+        cache: &BatchNormCache,
+        rows: usize,
+        par: Par,
+    ) -> Result<()> {
+        let (values, grads) = store.values_and_grads_mut();
+        let gamma = self.gamma.of(values)?;
+        let [dg, db] = disjoint_mut(grads, [self.gamma, self.beta])?;
+        batch_norm_relu_backward(
+            dinp,
+            dg,
+            db,
+            dout,
+            out,
             inp,
             gamma,
             cache,

@@ -61,7 +61,7 @@ pub use adam::{Adam, AdamConfig};
 pub use attention::{AttentionShape, AttentionStats, attention_backward, attention_forward};
 pub use batch_norm::{
     BatchNorm1d, BatchNormCache, BatchNormConfig, BatchNormTensors, batch_norm_act_forward,
-    batch_norm_backward, batch_norm_forward,
+    batch_norm_backward, batch_norm_forward, batch_norm_relu_backward,
 };
 pub use combine::{
     add_backward, add_forward, broadcast_concat_backward, broadcast_concat_forward,

@@ -504,3 +504,66 @@ fn broadcast_concat_linear_gradients() {
         assert_grad_close("bcl param", store.grad(p).unwrap(), &num, RTOL, ATOL);
     }
 }
+
+#[test]
+fn fused_batch_norm_relu_backward_equals_relu_then_batch_norm_backward_bit_for_bit() {
+    let (rows, c) = (300, 24);
+    let mut r = rng(11);
+    let x = rand_vec(&mut r, rows * c, -3.0, 3.0);
+    let dy = rand_vec(&mut r, rows * c, -1.0, 1.0);
+    for mode in [Mode::Train, Mode::Eval] {
+        let mut store = ParamStore::new(5);
+        let bn = BatchNorm1d::new(&mut store, "bn", c).unwrap();
+        store
+            .value_mut(bn.gamma)
+            .unwrap()
+            .copy_from_slice(&rand_vec(&mut r, c, 0.5, 1.5));
+        store
+            .value_mut(bn.beta)
+            .unwrap()
+            .copy_from_slice(&rand_vec(&mut r, c, -0.5, 0.5));
+        let mut cache = BatchNormCache::default();
+        let mut y = vec![0.0; rows * c];
+        let relu = EpilogueActivation::Relu;
+        bn.forward_act(
+            &mut store,
+            &x,
+            &mut y,
+            &mut cache,
+            rows,
+            mode,
+            relu,
+            Par::rayon(2),
+        )
+        .unwrap();
+        assert!(y.contains(&0.0) && y.iter().any(|&v| v > 0.0));
+        let mut separate = store.clone();
+        let mut d_act = vec![0.0; rows * c];
+        relu_backward(&mut d_act, &dy, &y, Par::Seq).unwrap();
+        let mut want = vec![0.0; rows * c];
+        bn.backward(
+            &mut separate,
+            &x,
+            &d_act,
+            Some(&mut want),
+            &cache,
+            rows,
+            Par::rayon(2),
+        )
+        .unwrap();
+        let mut got = vec![0.0; rows * c];
+        bn.backward_relu(
+            &mut store,
+            &x,
+            &y,
+            &dy,
+            Some(&mut got),
+            &cache,
+            rows,
+            Par::rayon(2),
+        )
+        .unwrap();
+        assert_eq!(bits(&got), bits(&want), "{mode:?} input gradient");
+        assert_eq!(bits(store.grads()), bits(separate.grads()), "{mode:?} γ, β");
+    }
+}
