@@ -571,6 +571,10 @@ fn stl_malformed_inputs() {
         Location::Element(0),
         "not finite",
     );
+    // Facet normals are ignored, so Assimp's `-nan` normals do not stop an ascii read.
+    let nan_normals = b"solid AssimpScene\n facet normal -nan -nan -nan\n  outer loop\n  vertex 0 0 0\n  vertex 1 0 0\n  vertex 0 1 0\n  endloop\n endfacet\nendsolid AssimpScene\n";
+    let m = stl::parse_stl_mesh(nan_normals, path()).unwrap();
+    assert_eq!((m.vertices().len(), m.triangles().len()), (3, 1));
     // A binary STL whose header happens to start with "solid " is still binary.
     let mut solid = binary.clone();
     solid[..6].copy_from_slice(b"solid ");

@@ -27,7 +27,6 @@ pub mod object;
 pub mod package;
 pub mod sampler;
 pub mod scene;
-pub mod stl;
 pub mod trial;
 pub mod urdf;
 

@@ -543,23 +543,16 @@ fn read_mesh_hull(
     if !file.is_file() {
         return Err(mesh_err(file, "file not found".into()));
     }
-    let is_stl = file
-        .extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("stl"));
-    let raw: Vec<Vector> = if is_stl {
-        crate::stl::read_stl_vertices(&file).map_err(|e| mesh_err(file.clone(), e))?
-    } else {
-        let mesh = cloud::io::read_triangle_mesh(&file)
-            .map_err(|e| mesh_err(file.clone(), e.to_string()))?;
-        if mesh.triangles().is_empty() {
-            return Err(mesh_err(file, "the mesh has no triangles".into()));
-        }
-        mesh.vertices()
-            .iter()
-            .map(|p| Vector::new(p.x, p.y, p.z))
-            .collect()
-    };
+    let mesh =
+        cloud::io::read_triangle_mesh(&file).map_err(|e| mesh_err(file.clone(), e.to_string()))?;
+    if mesh.triangles().is_empty() {
+        return Err(mesh_err(file, "the mesh has no triangles".into()));
+    }
+    let raw: Vec<Vector> = mesh
+        .vertices()
+        .iter()
+        .map(|p| Vector::new(p.x, p.y, p.z))
+        .collect();
     if raw.is_empty() {
         return Err(mesh_err(file, "the mesh has no triangles".into()));
     }

@@ -3,7 +3,8 @@
 //! STL stores each triangle's three corners separately; `stl_io` merges
 //! corners with bit-identical coordinates, which is how the vertices of a
 //! [`TriangleMesh`] (and of the point cloud [`super::read_point_cloud`] makes
-//! from an STL) are de-duplicated. Facet normals in the file are ignored;
+//! from an STL) are de-duplicated. Facet normals in the file are ignored (an
+//! ascii file's may even be `-nan`, as Assimp writes them);
 //! the writer computes them by the right-hand rule.
 //!
 //! Around the crate: `stl_io` treats any file starting with `solid ` as ascii,
@@ -34,7 +35,7 @@ pub fn parse_stl_mesh(bytes: &[u8], path: &Path) -> Result<TriangleMesh> {
     let exact_binary = binary_size == Some(bytes.len() as u64);
     let ascii = bytes.starts_with(b"solid ") && !exact_binary;
     let indexed = if ascii {
-        stl_io::read_stl(&mut Cursor::new(bytes))
+        stl_io::read_stl(&mut Cursor::new(blank_facet_normals(bytes)))
             .map_err(|e| CloudError::parse(path, Location::File, format!("ascii STL: {e}")))?
     } else {
         let (Some(n), Some(need)) = (declared, binary_size) else {
@@ -85,6 +86,25 @@ pub fn parse_stl_mesh(bytes: &[u8], path: &Path) -> Result<TriangleMesh> {
         triangles.push([a, b, c]);
     }
     TriangleMesh::new(vertices, triangles).map_err(|e| mesh_error(path, e))
+}
+
+/// The ascii text with every `facet normal` line's numbers replaced by `0 0 0`. The normals
+/// are ignored anyway, and real files carry unparsable ones: Assimp writes
+/// `facet normal -nan -nan -nan` for degenerate facets (e.g. the Robotiq 2F-85's convex
+/// collision meshes), which `stl_io` rejects.
+fn blank_facet_normals(bytes: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(bytes.len());
+    for line in bytes.split_inclusive(|&b| b == b'\n') {
+        let start = line.iter().position(|b| !b.is_ascii_whitespace());
+        match start {
+            Some(i) if line[i..].starts_with(b"facet normal") => {
+                out.extend_from_slice(&line[..i]);
+                out.extend_from_slice(b"facet normal 0 0 0\n");
+            }
+            _ => out.extend_from_slice(line),
+        }
+    }
+    out
 }
 
 /// Writes a binary STL with facet normals by the right-hand rule (zero for
