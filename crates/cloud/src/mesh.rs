@@ -40,6 +40,16 @@ impl TriangleMesh {
         })
     }
 
+    /// A closed box of edge lengths `size` (metres) centred on the origin, with
+    /// counter-clockwise (outward-facing) triangles. The procedural `Box` object instead
+    /// stands on z = 0. Errors when a size is not finite.
+    pub fn cuboid(size: [f32; 3]) -> Result<TriangleMesh> {
+        let h = Point3::from(nalgebra::Vector3::from(size.map(|s| 0.5 * s)));
+        let mut b = crate::procedural::primitives::MeshBuilder::new();
+        crate::procedural::primitives::cuboid(&mut b, Point3::from(-h.coords), h);
+        b.build()
+    }
+
     pub fn vertices(&self) -> &[Point3<f32>] {
         &self.vertices
     }
@@ -139,6 +149,23 @@ impl TriangleMesh {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cuboid_is_closed_outward_and_centred() {
+        let m = TriangleMesh::cuboid([0.05, 0.07, 0.12]).unwrap();
+        assert!(TriangleMesh::cuboid([f32::NAN, 1.0, 1.0]).is_err());
+        assert!((m.signed_volume() - 0.05 * 0.07 * 0.12).abs() < 1e-9);
+        let area = 2.0 * (0.05 * 0.07 + 0.05 * 0.12 + 0.07 * 0.12);
+        assert!((m.surface_area() - area).abs() < 1e-7);
+        let (lo, hi) = m.aabb().unwrap();
+        assert!((lo.coords + hi.coords).norm() < 1e-7);
+        // Every face's normal points away from the centre.
+        for t in 0..m.triangles().len() {
+            let [a, b, c] = m.triangle(t);
+            let centre = (a.coords + b.coords + c.coords) / 3.0;
+            assert!(m.triangle_normal(t).dot(&centre) > 0.0, "triangle {t}");
+        }
+    }
 
     /// A unit cube [0,1]^3 with outward counter-clockwise faces.
     fn unit_cube() -> TriangleMesh {

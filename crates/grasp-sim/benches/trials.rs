@@ -12,31 +12,7 @@ use grasp_sim::{
 use nalgebra::{Point3, Vector3};
 
 fn box_object() -> SimObject {
-    let h = [0.025f32, 0.025, 0.05];
-    let v = (0..8)
-        .map(|i| {
-            Point3::new(
-                if i & 1 == 0 { -h[0] } else { h[0] },
-                if i & 2 == 0 { -h[1] } else { h[1] },
-                if i & 4 == 0 { -h[2] } else { h[2] },
-            )
-        })
-        .collect();
-    let t = vec![
-        [0, 2, 1],
-        [1, 2, 3],
-        [4, 5, 6],
-        [5, 7, 6],
-        [0, 1, 4],
-        [1, 5, 4],
-        [2, 6, 3],
-        [3, 6, 7],
-        [0, 4, 2],
-        [2, 4, 6],
-        [1, 3, 5],
-        [3, 7, 5],
-    ];
-    let mesh = cloud::TriangleMesh::new(v, t).expect("box mesh");
+    let mesh = cloud::TriangleMesh::cuboid([0.05, 0.05, 0.1]).expect("box mesh");
     let options = ObjectOptions {
         density_kg_m3: 800.0,
         ..ObjectOptions::default()

@@ -157,31 +157,8 @@ fn random_perpendicular(v: &Vector3<f32>, rng: &mut ChaCha8Rng) -> Vector3<f32> 
 mod tests {
     use super::*;
 
-    fn box_mesh(h: [f32; 3]) -> cloud::TriangleMesh {
-        let v = (0..8)
-            .map(|i| {
-                Point3::new(
-                    if i & 1 == 0 { -h[0] } else { h[0] },
-                    if i & 2 == 0 { -h[1] } else { h[1] },
-                    if i & 4 == 0 { -h[2] } else { h[2] },
-                )
-            })
-            .collect();
-        let t = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
-        cloud::TriangleMesh::new(v, t).unwrap()
+    fn box_mesh(half: [f32; 3]) -> cloud::TriangleMesh {
+        cloud::TriangleMesh::cuboid(half.map(|h| 2.0 * h)).unwrap()
     }
 
     #[test]

@@ -34,31 +34,7 @@ pub fn shared_grippers_dir() -> Option<PathBuf> {
 
 /// A closed box mesh of size `size` centred on the origin (outward normals).
 pub fn box_mesh(size: [f32; 3]) -> cloud::TriangleMesh {
-    let [hx, hy, hz] = size.map(|s| s / 2.0);
-    let v: Vec<Point3<f32>> = (0..8)
-        .map(|i| {
-            Point3::new(
-                if i & 1 == 0 { -hx } else { hx },
-                if i & 2 == 0 { -hy } else { hy },
-                if i & 4 == 0 { -hz } else { hz },
-            )
-        })
-        .collect();
-    let t = vec![
-        [0, 2, 1],
-        [1, 2, 3], // -z
-        [4, 5, 6],
-        [5, 7, 6], // +z
-        [0, 1, 4],
-        [1, 5, 4], // -y
-        [2, 6, 3],
-        [3, 6, 7], // +y
-        [0, 4, 2],
-        [2, 4, 6], // -x
-        [1, 3, 5],
-        [3, 7, 5], // +x
-    ];
-    cloud::TriangleMesh::new(v, t).unwrap()
+    cloud::TriangleMesh::cuboid(size).unwrap()
 }
 
 /// The 5 × 5 × 10 cm box standing upright, of `mass_kg`.
