@@ -138,7 +138,7 @@ pub fn attention_forward(
 }
 
 /// Keeps the first error a parallel task reports.
-fn record(slot: &std::sync::Mutex<Result<()>>, r: Result<()>) {
+pub(crate) fn record(slot: &std::sync::Mutex<Result<()>>, r: Result<()>) {
     if let Err(e) = r
         && let Ok(mut g) = slot.lock()
         && g.is_ok()
@@ -147,7 +147,7 @@ fn record(slot: &std::sync::Mutex<Result<()>>, r: Result<()>) {
     }
 }
 
-fn take(slot: std::sync::Mutex<Result<()>>) -> Result<()> {
+pub(crate) fn take(slot: std::sync::Mutex<Result<()>>) -> Result<()> {
     slot.into_inner().unwrap_or_else(|p| p.into_inner())
 }
 

@@ -19,7 +19,7 @@
 //! These functions give the same values as the layers' `forward` in [`crate::Mode::Eval`] up
 //! to float rounding (the fold reassociates `(W·x + b − μ)·α` as `W·x·α + (b − μ)·α`).
 
-use crate::attention::{merge_heads, split_heads};
+use crate::attention::{merge_heads, record, split_heads, take};
 use crate::error::{NnError, Result, check_len, check_nonzero};
 use crate::gemm::{Op, gemm};
 use crate::params::ParamStore;
@@ -431,14 +431,9 @@ pub fn attention_infer(
             }
             Ok(())
         };
-        if let Err(e) = run()
-            && let Ok(mut g) = result.lock()
-            && g.is_ok()
-        {
-            *g = Err(e);
-        }
+        record(&result, run());
     });
-    result.into_inner().unwrap_or_else(|p| p.into_inner())
+    take(result)
 }
 
 impl MultiHeadAttention {
