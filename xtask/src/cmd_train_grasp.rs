@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
-use grasp_quality::dataset::read_grasp_file;
+use grasp_quality::dataset::{DatasetConfig, read_grasp_file};
 use grasp_quality::pointnetgpd::{
     GraspSample, PointNetGpdConfig, TrainConfig, TrainProgress, train_pointnetgpd,
 };
@@ -19,7 +19,7 @@ use crate::output::{MarkdownTable, write_text_atomically};
 pub enum GpdSize {
     /// PointNetGPD's widths: 3→64→128→1024, head 512→256.
     Paper,
-    /// A quarter of the widest layers (3→64→128→256, head 128→64): trains on 2 cores in minutes.
+    /// A quarter of the widest layers (3→64→128→256, head 128→64), for 2-core machines.
     Cpu,
 }
 
@@ -99,14 +99,9 @@ fn load_samples(dir: &Path) -> anyhow::Result<(Vec<GraspSample>, usize, usize)> 
         .with_context(|| format!("reading {}", manifest.display()))?;
     let v: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", manifest.display()))?;
-    let classes = if v["config"]["quality"]["classes"]
-        .get("ThreeClass")
-        .is_some()
-    {
-        3
-    } else {
-        2
-    };
+    let config: DatasetConfig = serde_json::from_value(v["config"].clone())
+        .with_context(|| format!("{}: field `config`", manifest.display()))?;
+    let classes = config.quality.classes.class_count();
     if samples.is_empty() {
         bail!("{}: no grasp has points between the fingers", dir.display());
     }
