@@ -30,6 +30,7 @@ pub mod parry_interop;
 pub mod partial_view;
 pub mod point_cloud;
 pub mod procedural;
+pub mod reconstruction;
 pub mod sampling;
 
 pub use error::{CloudError, Location, Result};
