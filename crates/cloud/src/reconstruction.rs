@@ -470,12 +470,12 @@ mod tests {
             let [nx, ny, _] = grid.dims;
             grid.node(idx % nx, (idx / nx) % ny, idx / (nx * ny))
         };
-        for idx in 0..grid.len() {
+        for (idx, &got) in d.iter().enumerate() {
             let want = (0..grid.len())
                 .filter(|&s| seeds[s])
                 .map(|s| (coords(s) - coords(idx)).norm())
                 .fold(f32::INFINITY, f32::min);
-            assert!((d[idx] - want).abs() < 1e-5, "{idx}: {} vs {want}", d[idx]);
+            assert!((got - want).abs() < 1e-5, "{idx}: {got} vs {want}");
         }
     }
 }
