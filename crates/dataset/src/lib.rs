@@ -9,7 +9,8 @@
 //! synthetic table-top scenes rendered with a depth-sensor model into that
 //! same layout ([`synthetic`]), reading and writing the BOP layout ([`bop`]),
 //! and building a sharded, resumable dataset
-//! directory with a `manifest.json` from them ([`build`]).
+//! directory with a `manifest.json` from them ([`build`]); held-out single-object
+//! views with their true mesh and poses for grasp experiments ([`views`]).
 //!
 //! What it is not for: geometry primitives (filters, FPS, normalisation, camera
 //! model live in the `cloud` crate), metrics, networks or training loops.
@@ -29,6 +30,7 @@ pub mod reader;
 pub mod shards;
 pub mod skips;
 pub mod synthetic;
+pub mod views;
 pub mod ycb;
 
 pub use error::{DatasetError, Result};
