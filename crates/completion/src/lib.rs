@@ -15,7 +15,9 @@
 //!   evaluation and [`complete_cloud`] use;
 //! - EMD / Chamfer training losses ([`Loss`]);
 //! - the paper's Oracle row ([`oracle_from_mesh`], and [`oracle_from_points`] when only the
-//!   ground-truth points exist), which is not a network.
+//!   ground-truth points exist), which is not a network;
+//! - the paper's Mirror baseline of the grasp table ([`mirror_completion`]: reflection through
+//!   a vertical symmetry plane), which is not a network either.
 //!
 //! What it is for: training a completion network on pairs of (partial, complete) clouds that
 //! have already been normalised into the unit sphere (`cloud::normalize::UnitSphereNormalization`
@@ -46,6 +48,7 @@ mod inference;
 mod loss;
 pub mod mds;
 mod mhsa_block;
+pub mod mirror;
 mod model;
 pub mod msn;
 mod net;
@@ -68,6 +71,7 @@ pub use inference::{
 };
 pub use loss::Loss;
 pub use mds::minimum_density_sampling;
+pub use mirror::mirror_completion;
 pub use model::{ModelConfig, TransSc};
 pub use msn::{Msn, MsnConfig};
 pub use net::{
