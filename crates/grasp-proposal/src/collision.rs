@@ -110,6 +110,34 @@ pub fn grasp_collides_with_points(
         .any(|p| boxes.collides(&to_hand_frame(grasp, p), margin))
 }
 
+/// Whether the hand opened to the grasp's width stays at least `margin`
+/// metres above the plane through `plane_point` with unit normal `up` (a
+/// table top), both at the grasp and `approach_back` metres back along its
+/// approach, where a trial starts (lengths in metres, the grasp's parent
+/// frame). The hand moves on a straight line between the two, so checking
+/// the box corners at both ends checks the whole approach.
+pub fn hand_clears_plane(
+    grasp: &Grasp,
+    hand: &HandGeometry,
+    plane_point: &Point3<f32>,
+    up: &Vector3<f32>,
+    approach_back: f32,
+    margin: f32,
+) -> bool {
+    let boxes = HandBoxes::new(hand, grasp.width);
+    let back = -grasp.approach() * approach_back;
+    boxes.boxes().iter().all(|(centre, half)| {
+        (0..8).all(|corner| {
+            let sign = |bit: u32| if corner & bit == 0 { -1.0 } else { 1.0 };
+            let local = centre + Vector3::new(sign(1) * half.x, sign(2) * half.y, sign(4) * half.z);
+            let at_grasp = grasp.pose * Point3::from(local);
+            [at_grasp, at_grasp + back]
+                .iter()
+                .all(|p| (p - plane_point).dot(up) >= margin)
+        })
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -150,5 +178,65 @@ mod tests {
         assert!(b.in_closing_region(&Vector3::new(0.05, 0.02, 0.0)));
         assert!(!b.collides(&Vector3::new(0.05, 0.02, 0.0), 0.002));
         assert!(!b.in_closing_region(&Vector3::new(0.05, 0.03, 0.0)));
+    }
+
+    #[test]
+    fn hand_clears_the_table_from_above_but_not_from_below() {
+        let hand = HandGeometry::default();
+        let table = Point3::origin();
+        let up = Vector3::z();
+        // Top-down grasp of something 10 cm tall: approach −z, palm 15 cm up.
+        let from_above = Grasp::from_axes(
+            Point3::new(0.0, 0.0, 0.15),
+            -Vector3::z(),
+            Vector3::x(),
+            0.05,
+        )
+        .unwrap();
+        assert!(hand_clears_plane(
+            &from_above,
+            &hand,
+            &table,
+            &up,
+            0.2,
+            0.005
+        ));
+        // The same grasp lowered until the finger tips pass the table top.
+        let too_low = Grasp::from_axes(
+            Point3::new(0.0, 0.0, hand.hand_depth - 0.01),
+            -Vector3::z(),
+            Vector3::x(),
+            0.05,
+        )
+        .unwrap();
+        assert!(!hand_clears_plane(&too_low, &hand, &table, &up, 0.2, 0.0));
+        // From below: the start pose, 20 cm back, is under the table.
+        let from_below = Grasp::from_axes(
+            Point3::new(0.0, 0.0, 0.05),
+            Vector3::z(),
+            Vector3::x(),
+            0.05,
+        )
+        .unwrap();
+        assert!(!hand_clears_plane(
+            &from_below,
+            &hand,
+            &table,
+            &up,
+            0.2,
+            0.0
+        ));
+        // A side grasp high enough clears it; a margin larger than the
+        // clearance does not.
+        let half_height = 0.5 * hand.hand_height;
+        let side = Grasp::from_axes(
+            Point3::new(-0.1, 0.0, half_height + 0.01),
+            Vector3::x(),
+            Vector3::y(),
+            0.05,
+        )
+        .unwrap();
+        assert!(hand_clears_plane(&side, &hand, &table, &up, 0.2, 0.005));
+        assert!(!hand_clears_plane(&side, &hand, &table, &up, 0.2, 0.02));
     }
 }
