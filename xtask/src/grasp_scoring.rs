@@ -62,35 +62,60 @@ fn analytic(
     hand: &HandGeometry,
     mesh: Option<&Path>,
 ) -> anyhow::Result<Vec<Option<f32>>> {
-    use grasp_quality::{
-        CloudForQuality, ObjectForQuality, QualityConfig, evaluate_grasp, evaluate_grasp_on_cloud,
-    };
-    use rayon::prelude::*;
-    let config = QualityConfig::default();
-    let mu_max = config.friction_steps.iter().copied().fold(0.0, f64::max);
-    let qualities: Vec<grasp_quality::GraspQuality> = match mesh {
+    use grasp_quality::{CloudForQuality, ObjectForQuality};
+    let scores = match mesh {
         Some(path) => {
             let mesh = cloud::io::read_triangle_mesh(path)
                 .with_context(|| format!("reading mesh {}", path.display()))?;
             let object = ObjectForQuality::new(&mesh)
                 .with_context(|| format!("preparing mesh {}", path.display()))?;
-            grasps
-                .par_iter()
-                .map(|g| evaluate_grasp(&object, g, hand, &config))
-                .collect::<Result<_, _>>()?
+            analytic_scores_on_mesh(grasps, &object, hand)?
         }
         None => {
             let prepared =
                 CloudForQuality::new(cloud).context("preparing the cloud for scoring")?;
-            let contacts = Default::default();
-            grasps
-                .par_iter()
-                .map(|g| evaluate_grasp_on_cloud(&prepared, g, hand, &contacts, &config))
-                .collect::<Result<_, _>>()?
+            analytic_scores_on_cloud(grasps, &prepared, hand)?
         }
     };
-    Ok(qualities
-        .iter()
-        .map(|q| Some(analytic_score(q, mu_max)))
-        .collect())
+    Ok(scores.into_iter().map(Some).collect())
+}
+
+/// The analytic score (see [`score`]) of each grasp on a mesh: contacts by ray casts.
+pub fn analytic_scores_on_mesh(
+    grasps: &[Grasp],
+    object: &grasp_quality::ObjectForQuality,
+    hand: &HandGeometry,
+) -> anyhow::Result<Vec<f32>> {
+    use rayon::prelude::*;
+    let config = grasp_quality::QualityConfig::default();
+    let mu_max = config.friction_steps.iter().copied().fold(0.0, f64::max);
+    grasps
+        .par_iter()
+        .map(|g| {
+            grasp_quality::evaluate_grasp(object, g, hand, &config)
+                .map(|q| analytic_score(&q, mu_max))
+        })
+        .collect::<Result<_, _>>()
+        .context("scoring grasps on the mesh")
+}
+
+/// The analytic score (see [`score`]) of each grasp on a bare cloud: contacts read off the
+/// points between the fingers.
+pub fn analytic_scores_on_cloud(
+    grasps: &[Grasp],
+    prepared: &grasp_quality::CloudForQuality,
+    hand: &HandGeometry,
+) -> anyhow::Result<Vec<f32>> {
+    use rayon::prelude::*;
+    let config = grasp_quality::QualityConfig::default();
+    let mu_max = config.friction_steps.iter().copied().fold(0.0, f64::max);
+    let contacts = Default::default();
+    grasps
+        .par_iter()
+        .map(|g| {
+            grasp_quality::evaluate_grasp_on_cloud(prepared, g, hand, &contacts, &config)
+                .map(|q| analytic_score(&q, mu_max))
+        })
+        .collect::<Result<_, _>>()
+        .context("scoring grasps on the cloud")
 }

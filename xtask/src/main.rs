@@ -12,12 +12,15 @@ mod cmd_complete;
 mod cmd_dataset_stats;
 mod cmd_demo;
 mod cmd_eval_completion;
+mod cmd_eval_grasp;
 mod cmd_grasp_dataset;
 mod cmd_grasps;
 mod cmd_metrics;
 mod cmd_sim_grasp;
 mod cmd_train;
 mod cmd_train_grasp;
+mod grasp_eval;
+mod grasp_eval_report;
 mod grasp_scoring;
 mod output;
 mod plot;
@@ -69,6 +72,8 @@ enum Command {
     Grasps(cmd_grasps::GraspsArgs),
     /// Physical grasp trials of one object in rapier: approach, close, lift, shake.
     SimGrasp(cmd_sim_grasp::SimGraspArgs),
+    /// The paper's grasp experiments in simulation: GraspIt!-style errors and success with/without completion.
+    EvalGrasp(cmd_eval_grasp::EvalGraspArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -88,6 +93,7 @@ fn main() -> std::process::ExitCode {
         Command::TrainGrasp(args) => cmd_train_grasp::run(args),
         Command::Grasps(args) => cmd_grasps::run(args),
         Command::SimGrasp(args) => cmd_sim_grasp::run(args),
+        Command::EvalGrasp(args) => cmd_eval_grasp::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -46,6 +46,15 @@ impl Canvas {
         }
     }
 
+    /// A filled axis-aligned rectangle between two corners (inclusive), in pixels.
+    pub(crate) fn fill_rect(&mut self, a: (i64, i64), b: (i64, i64), color: [u8; 3]) {
+        for y in a.1.min(b.1)..=a.1.max(b.1) {
+            for x in a.0.min(b.0)..=a.0.max(b.0) {
+                self.put(x, y, color);
+            }
+        }
+    }
+
     /// A straight line (Bresenham) from `a` to `b` in pixels.
     pub(crate) fn line(&mut self, a: (i64, i64), b: (i64, i64), color: [u8; 3]) {
         let (mut x, mut y) = a;
@@ -204,6 +213,79 @@ pub fn render_clouds(path: &Path, clouds: &[&[Point3<f32>]], size: usize) -> any
         if k > 0 {
             let x = (k * size) as i64;
             canvas.line((x, 0), (x, size as i64 - 1), AXIS_COLOR);
+        }
+    }
+    canvas.write_png(path)
+}
+
+/// One bar of [`write_bar_chart`]: a value and an optional interval (whisker).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bar {
+    pub value: f64,
+    pub interval: Option<(f64, f64)>,
+}
+
+/// Grouped bars with whiskers, y from 0 to `y_max` with a tick every quarter; `values[g][s]`
+/// is series `s` of group `g`, drawn in `colors[s]`. A legend row of colour squares (series
+/// order) sits above the plot; labels and numbers go into the markdown next to the PNG.
+pub fn write_bar_chart(
+    path: &Path,
+    colors: &[[u8; 3]],
+    values: &[Vec<Bar>],
+    y_max: f64,
+) -> anyhow::Result<()> {
+    const BAR: usize = 12;
+    const GAP: usize = 18;
+    const LEFT: usize = 40;
+    const TOP: usize = 30;
+    const PLOT_H: usize = 240;
+    let series = colors.len().max(1);
+    let width = LEFT + values.len() * (series * BAR + GAP) + GAP;
+    let height = TOP + PLOT_H + 20;
+    let mut canvas = Canvas::new(width.max(120), height);
+    let y_max = if y_max.is_finite() && y_max > 0.0 {
+        y_max
+    } else {
+        1.0
+    };
+    let y_of =
+        |v: f64| (TOP + PLOT_H) as i64 - ((v / y_max).clamp(0.0, 1.0) * PLOT_H as f64) as i64;
+    for (s, &color) in colors.iter().enumerate() {
+        let x = (LEFT + s * 16) as i64;
+        canvas.fill_rect((x, 8), (x + 10, 18), color);
+    }
+    let axis_x = LEFT as i64 - 4;
+    canvas.line(
+        (axis_x, TOP as i64),
+        (axis_x, (TOP + PLOT_H) as i64),
+        AXIS_COLOR,
+    );
+    canvas.line(
+        (axis_x, (TOP + PLOT_H) as i64),
+        (width as i64 - 4, (TOP + PLOT_H) as i64),
+        AXIS_COLOR,
+    );
+    for q in 0..=4 {
+        let y = y_of(y_max * q as f64 / 4.0);
+        canvas.line((axis_x - 6, y), (axis_x, y), AXIS_COLOR);
+        for x in (axis_x..width as i64 - 4).step_by(6) {
+            canvas.put(x, y, [210, 210, 210]);
+        }
+    }
+    for (g, bars) in values.iter().enumerate() {
+        let x0 = LEFT + GAP / 2 + g * (series * BAR + GAP);
+        for (s, bar) in bars.iter().enumerate().take(series) {
+            let x = (x0 + s * BAR) as i64;
+            let color = colors[s % colors.len()];
+            if bar.value.is_finite() {
+                canvas.fill_rect((x, y_of(bar.value)), (x + BAR as i64 - 2, y_of(0.0)), color);
+            }
+            if let Some((lo, hi)) = bar.interval.filter(|(a, b)| a.is_finite() && b.is_finite()) {
+                let xm = x + (BAR as i64 - 2) / 2;
+                canvas.line((xm, y_of(lo)), (xm, y_of(hi)), AXIS_COLOR);
+                canvas.line((xm - 3, y_of(lo)), (xm + 3, y_of(lo)), AXIS_COLOR);
+                canvas.line((xm - 3, y_of(hi)), (xm + 3, y_of(hi)), AXIS_COLOR);
+            }
         }
     }
     canvas.write_png(path)

@@ -17,12 +17,13 @@
 //! 3. `d_F(x)`, the distance from each node to the nearest outside-free node
 //!    (an exact Euclidean distance transform of the grid, Felzenszwalb and
 //!    Huttenlocher's separable algorithm);
-//! 4. the surface is the level set `d_F = α + h/2` (h the voxel size: grid
-//!    nodes stand for the free region's boundary half a voxel late on
-//!    average), extracted by naive surface nets (the `fast-surface-nets`
-//!    crate), with one exception: nodes closer than [`AlphaHullConfig::min_half_thickness_m`]
-//!    to a point are always solid, so a one-sided surface patch (a partial
-//!    view) becomes a thin shell instead of vanishing.
+//! 4. the surface is the level set `d_F = α + h/2 − offset` (h the voxel
+//!    size: grid nodes stand for the free region's boundary half a voxel
+//!    late on average; `offset`, [`AlphaHullConfig::offset_m`], pushes the
+//!    surface outwards so that a one-sided surface patch, as a partial view
+//!    is, becomes a shell at least a voxel thick instead of vanishing
+//!    between nodes), extracted by naive surface nets (the
+//!    `fast-surface-nets` crate) and smoothed (Taubin).
 //!
 //! Why not a Delaunay-based alpha shape: there is no maintained pure-Rust 3-D
 //! Delaunay crate, and an alpha *shape* of a noisy cloud is rarely watertight
@@ -34,9 +35,8 @@
 //! always manifold: where two sheets of the surface pass through one grid
 //! cell, surface nets joins them along edges used four times (under 1 % of
 //! the edges of a sampled box). Colliders (convex hulls, V-HACD) and ray
-//! casts do not mind. Errors of the grid approach are below a voxel: a closed surface is neither
-//! grown nor shrunk on average (the `min_half_thickness_m` shell can grow it
-//! by up to that much around each point). Units: metres.
+//! casts do not mind. A closed surface comes out `offset` (default one voxel) outside the
+//! points, give or take half a voxel. Units: metres.
 
 use fast_surface_nets::ndshape::{RuntimeShape, Shape};
 use fast_surface_nets::{SurfaceNetsBuffer, surface_nets};
@@ -56,10 +56,17 @@ pub struct AlphaHullConfig {
     /// Voxel size h, metres. Default α/4, enlarged if the grid would exceed
     /// [`AlphaHullConfig::max_nodes_per_axis`].
     pub voxel_m: Option<f32>,
-    /// Nodes closer than this to a point are solid. Default: h/2.
-    pub min_half_thickness_m: Option<f32>,
+    /// The surface is pushed this far outwards, metres, so that a one-sided
+    /// patch (a partial view) becomes a shell about twice as thick instead of
+    /// vanishing between grid nodes. Default: h.
+    pub offset_m: Option<f32>,
     /// Grid size cap along each axis.
     pub max_nodes_per_axis: usize,
+    /// Rounds of Taubin smoothing (λ = 0.5, μ = −0.53) of the extracted
+    /// surface. Surface nets leaves voxel-scale ripples whose normals swing by
+    /// tens of degrees, more than a friction cone allows; Taubin's pairs of
+    /// shrinking and inflating steps remove them without shrinking the shape.
+    pub smoothing_iterations: usize,
 }
 
 impl AlphaHullConfig {
@@ -72,8 +79,9 @@ impl Default for AlphaHullConfig {
         AlphaHullConfig {
             alpha_m: None,
             voxel_m: None,
-            min_half_thickness_m: None,
+            offset_m: None,
             max_nodes_per_axis: 160,
+            smoothing_iterations: 10,
         }
     }
 }
@@ -83,7 +91,7 @@ impl Default for AlphaHullConfig {
 pub struct AlphaHullReport {
     pub alpha_m: f32,
     pub voxel_m: f32,
-    pub min_half_thickness_m: f32,
+    pub offset_m: f32,
     /// Grid nodes along x, y, z.
     pub nodes: [usize; 3],
 }
@@ -134,15 +142,15 @@ pub fn alpha_hull_mesh(
     if (max_extent + 2.0 * alpha) / h + 7.0 > cap {
         h = (max_extent + 2.0 * alpha) / (cap - 7.0);
     }
-    let half_thickness = match config.min_half_thickness_m {
-        Some(t) if t.is_finite() && t >= 0.0 => t,
+    let offset = match config.offset_m {
+        Some(t) if t.is_finite() && t >= 0.0 && t < alpha => t,
         Some(t) => {
             return Err(CloudError::invalid(
-                "min_half_thickness_m",
-                format!("{t} must be ≥ 0"),
+                "offset_m",
+                format!("{t} must be in [0, α = {alpha})"),
             ));
         }
-        None => h / 2.0,
+        None => h,
     };
     let pad = alpha + 3.0 * h;
     let origin = lo - Vector3::repeat(pad);
@@ -153,26 +161,21 @@ pub fn alpha_hull_mesh(
     let d_points = grid.point_distance_band(points, alpha + 2.0 * h);
     let outside = grid.outside_free(&d_points, alpha);
     let d_free = grid.distance_to(&outside);
-    let level = alpha + h / 2.0;
+    // Grid nodes see the free region's boundary half a voxel late on
+    // average, so `α + h/2` would be the unbiased level; `offset` lowers it.
+    let level = alpha + h / 2.0 - offset;
     // Surface nets: negative inside.
-    let sdf: Vec<f32> = d_free
-        .iter()
-        .zip(&d_points)
-        .map(|(&df, &dp)| {
-            if dp < half_thickness {
-                (dp - half_thickness).min(level - df)
-            } else {
-                level - df
-            }
-        })
-        .collect();
-    let mesh = grid.extract(&sdf)?;
+    let sdf: Vec<f32> = d_free.iter().map(|&df| level - df).collect();
+    let mut mesh = grid.extract(&sdf)?;
+    if config.smoothing_iterations > 0 {
+        mesh = taubin_smooth(mesh, config.smoothing_iterations)?;
+    }
     Ok((
         mesh,
         AlphaHullReport {
             alpha_m: alpha,
             voxel_m: h,
-            min_half_thickness_m: half_thickness,
+            offset_m: offset,
             nodes: dims,
         },
     ))
@@ -377,6 +380,41 @@ impl Grid {
         }
         Ok(mesh)
     }
+}
+
+/// Taubin's λ|μ smoothing: each round moves every vertex λ = 0.5 of the way
+/// to its neighbours' mean, then μ = −0.53 of the way back (a low-pass filter
+/// that, unlike plain Laplacian smoothing, keeps the volume).
+fn taubin_smooth(mesh: TriangleMesh, iterations: usize) -> Result<TriangleMesh> {
+    let (mut vertices, triangles) = mesh.into_parts();
+    let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); vertices.len()];
+    for t in &triangles {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            neighbours[a as usize].push(b);
+            neighbours[b as usize].push(a);
+        }
+    }
+    for n in &mut neighbours {
+        n.sort_unstable();
+        n.dedup();
+    }
+    let mut next = vertices.clone();
+    for _ in 0..iterations {
+        for factor in [0.5_f32, -0.53] {
+            for (i, n) in neighbours.iter().enumerate() {
+                if n.is_empty() {
+                    continue;
+                }
+                let mean = n
+                    .iter()
+                    .fold(Vector3::zeros(), |s, &j| s + vertices[j as usize].coords)
+                    / n.len() as f32;
+                next[i] = vertices[i] + (mean - vertices[i].coords) * factor;
+            }
+            std::mem::swap(&mut vertices, &mut next);
+        }
+    }
+    TriangleMesh::new(vertices, triangles)
 }
 
 /// Felzenszwalb–Huttenlocher lower envelope of parabolas: `out[q] =

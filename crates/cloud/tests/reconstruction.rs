@@ -30,12 +30,13 @@ fn sphere_comes_back_with_its_radius_and_volume() {
     let mean_r: f32 =
         mesh.vertices().iter().map(|v| v.coords.norm()).sum::<f32>() / mesh.vertices().len() as f32;
     assert!(
-        (mean_r - radius).abs() < report.voxel_m,
-        "mean vertex radius {mean_r} vs {radius} (voxel {})",
+        (mean_r - radius - report.offset_m).abs() < report.voxel_m,
+        "mean vertex radius {mean_r} vs {radius} + offset {} (voxel {})",
+        report.offset_m,
         report.voxel_m
     );
     let volume = mesh.signed_volume();
-    let want = 4.0 / 3.0 * std::f64::consts::PI * (radius as f64).powi(3);
+    let want = 4.0 / 3.0 * std::f64::consts::PI * ((radius + report.offset_m) as f64).powi(3);
     assert!(
         (volume / want - 1.0).abs() < 0.12,
         "volume {volume} vs {want}"
@@ -52,9 +53,10 @@ fn box_extent_is_kept_and_surface_is_closed() {
     for a in 0..3 {
         let got = hi[a] - lo[a];
         assert!(
-            (got - size[a]).abs() < 1.5 * report.voxel_m,
-            "axis {a}: extent {got} vs {} (voxel {})",
+            (got - size[a] - 2.0 * report.offset_m).abs() < 1.5 * report.voxel_m,
+            "axis {a}: extent {got} vs {} + 2 · offset {} (voxel {})",
             size[a],
+            report.offset_m,
             report.voxel_m
         );
     }
@@ -77,8 +79,23 @@ fn box_extent_is_kept_and_surface_is_closed() {
     );
     let non_manifold = edges.values().filter(|&&c| c != 2).count();
     assert!(non_manifold * 50 < edges.len(), "use counts {histogram:?}");
+    // Smoothed faces: two thirds of the triangle normals within 15° of a face normal of
+    // the box (a grasp planner's friction cones need that).
+    let aligned = (0..mesh.triangles().len())
+        .filter(|&t| {
+            let n = mesh.triangle_normal(t);
+            n.x.abs().max(n.y.abs()).max(n.z.abs()) > 15f32.to_radians().cos()
+        })
+        .count();
+    assert!(
+        aligned * 100 > mesh.triangles().len() * 65,
+        "{aligned} of {} triangles aligned",
+        mesh.triangles().len()
+    );
     let volume = mesh.signed_volume();
-    let want = (size[0] * size[1] * size[2]) as f64;
+    let grown = size.map(|s| (s + 2.0 * report.offset_m) as f64);
+    // The α-ball rounds edges and corners, so a little less than the grown box.
+    let want = grown[0] * grown[1] * grown[2];
     assert!(
         (volume / want - 1.0).abs() < 0.15,
         "volume {volume} vs {want}"

@@ -104,8 +104,12 @@ pub fn render_object_views(
     };
     let mut views = Vec::with_capacity(count);
     let mut attempt = 0u32;
+    let mut last_error = None;
     while views.len() < count {
         if attempt as usize >= MAX_ATTEMPTS_PER_VIEW * count.max(1) {
+            if let Some(e) = last_error {
+                return Err(e);
+            }
             return Err(DatasetError::invalid(
                 "views",
                 format!(
@@ -117,7 +121,15 @@ pub fn render_object_views(
         }
         let scene_seed = sample_seed(seed, name, attempt, 0);
         attempt += 1;
-        let scene = generate_scene_from(&single, &scene_config, scene_seed)?;
+        // A lone object can still bounce off the table: draw again, and
+        // report the last such error if every draw fails.
+        let scene = match generate_scene_from(&single, &scene_config, scene_seed) {
+            Ok(scene) => scene,
+            Err(e) => {
+                last_error = Some(e);
+                continue;
+            }
+        };
         let Some(object) = scene.objects.first() else {
             continue;
         };

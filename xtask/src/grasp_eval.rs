@@ -1,0 +1,471 @@
+//! The grasp experiments of the paper, per held-out view, in the simulator.
+//!
+//! Frames: every cloud, mesh and grasp here is in the view's *rest frame*:
+//! the world frame (table top z = 0, z up) shifted horizontally so the
+//! object's origin is over the world origin. The object stands as it came to
+//! rest; the camera pose is the view's. Metres, radians.
+//!
+//! - **GraspIt!-style** ([`graspit_view`], the paper's Table V): each method's
+//!   cloud is meshed (α-hull, `cloud::reconstruction`), antipodal grasps are
+//!   planned on that mesh and ranked by the analytic score, and each planned
+//!   grasp is closed in the simulator twice, with approach-and-close only (no
+//!   lift), as GraspIt! does: on the method's mesh (the *planned* grasp) and
+//!   on the true mesh (the *executed* one). Joint error = mean |Δq| over the
+//!   gripper's driven revolute joints (degrees), pose error = |Δ| of where
+//!   the approach stopped (millimetres; the hand only moves along its
+//!   approach). A plan counts only if at least two fingers touch the
+//!   method's mesh. Each executed grasp is also run through the full trial
+//!   (lift, shake, hold) on the true object for a success rate.
+//! - **With vs without completion** ([`success_view`], the paper's real-robot
+//!   table): GPG grasps proposed on the partial cloud, on the completed cloud
+//!   and on the true cloud, ranked by the analytic cloud score; the top K of
+//!   each run through the full trial on the true object with each gripper.
+//!
+//! Grasps whose hand would pass through the table at the grasp or where a
+//! trial starts (20 cm back) are dropped before ranking, for every method.
+
+use std::collections::BTreeMap;
+
+use anyhow::Context;
+use cloud::PointCloud;
+use cloud::reconstruction::{AlphaHullConfig, alpha_hull_mesh};
+use completion::{CompletionNet, InferenceSettings, complete_cloud, mirror_completion};
+use dataset::views::ObjectView;
+use grasp_proposal::collision::hand_clears_plane;
+use grasp_proposal::{
+    AntipodalConfig, GpgConfig, Grasp, HandGeometry, NormalOrientation, propose_antipodal,
+    propose_gpg,
+};
+use grasp_quality::{CloudForQuality, ObjectForQuality};
+use grasp_sim::gripper::JointDrive;
+use grasp_sim::urdf::JointKind;
+use grasp_sim::{
+    GripperModel, ObjectOptions, SimObject, TrialConfig, TrialReport, simulate_grasps,
+};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use serde::Serialize;
+
+use crate::grasp_scoring::{analytic_scores_on_cloud, analytic_scores_on_mesh};
+
+/// Start of a trial behind the grasp along the approach (the protocol's 20 cm).
+const APPROACH_BACK_M: f32 = 0.20;
+/// Clearance the hand must keep above the table, metres.
+const TABLE_MARGIN_M: f32 = 0.002;
+
+/// Where a method's cloud comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// The partial cloud as seen.
+    Partial,
+    /// The partial and its mirror image (`completion::mirror_completion`).
+    Mirror,
+    /// The network, fed the partial in the object frame (the paper's canonical).
+    OursCanonical,
+    /// The network, fed the partial in the camera frame (the paper's arbitrary).
+    OursCamera,
+    /// Ground-truth points of the true mesh: the floor (or ceiling) of the table.
+    GroundTruth,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Partial => "partial",
+            Method::Mirror => "mirror",
+            Method::OursCanonical => "ours-canonical",
+            Method::OursCamera => "ours-camera",
+            Method::GroundTruth => "ground-truth",
+        }
+    }
+
+    /// The paper's Table V row (joint error °, pose error mm), where it has one.
+    pub fn paper_graspit(self) -> Option<(f64, f64)> {
+        match self {
+            Method::Partial => Some((6.27, 20.8)),
+            Method::Mirror => Some((4.05, 15.6)),
+            Method::OursCanonical => Some((1.15, 0.4)),
+            Method::OursCamera => Some((2.02, 0.2)),
+            Method::GroundTruth => None,
+        }
+    }
+}
+
+/// A loaded completion network and how to feed it.
+pub struct Completer {
+    pub net: CompletionNet,
+    pub settings: InferenceSettings,
+}
+
+/// One view, moved into its rest frame.
+pub struct RestView<'a> {
+    pub view: &'a ObjectView,
+    pub rest_from_camera: Isometry3<f32>,
+    pub rest_from_object: Isometry3<f32>,
+    /// The true object for trials.
+    pub truth: SimObject,
+}
+
+impl<'a> RestView<'a> {
+    pub fn new(view: &'a ObjectView) -> anyhow::Result<Self> {
+        let t = view.world_from_object.translation.vector;
+        let rest_from_world = Isometry3::from_parts(
+            Translation3::new(-t.x, -t.y, 0.0),
+            nalgebra::UnitQuaternion::identity(),
+        );
+        let rest_from_object = rest_from_world * view.world_from_object;
+        let mesh = view.mesh.transformed(&rest_from_object);
+        let truth = SimObject::from_mesh(&mesh, &ObjectOptions::default())
+            .with_context(|| format!("building the collider of {}", view.object))?;
+        Ok(RestView {
+            view,
+            rest_from_camera: rest_from_world * view.world_from_camera,
+            rest_from_object,
+            truth,
+        })
+    }
+
+    pub fn viewpoint(&self) -> Point3<f32> {
+        self.rest_from_camera * Point3::origin()
+    }
+
+    pub fn partial(&self) -> Vec<Point3<f32>> {
+        self.view
+            .partial_camera
+            .iter()
+            .map(|p| self.rest_from_camera * p)
+            .collect()
+    }
+
+    /// The cloud `method` gives for this view (rest frame, metres), points
+    /// below the table top dropped. `None` when the method needs a network
+    /// and there is none.
+    pub fn cloud(
+        &self,
+        method: Method,
+        completer: Option<&Completer>,
+        seed: u64,
+    ) -> anyhow::Result<Option<Vec<Point3<f32>>>> {
+        let points = match method {
+            Method::Partial => self.partial(),
+            Method::Mirror => mirror_completion(&self.partial(), &self.viewpoint(), &Vector3::z())?,
+            Method::GroundTruth => self
+                .view
+                .complete_object
+                .iter()
+                .map(|p| self.rest_from_object * p)
+                .collect(),
+            Method::OursCanonical | Method::OursCamera => {
+                let Some(c) = completer else {
+                    return Ok(None);
+                };
+                let (input, rest_from_input) = if method == Method::OursCanonical {
+                    (self.view.partial_object(), self.rest_from_object)
+                } else {
+                    (self.view.partial_camera.clone(), self.rest_from_camera)
+                };
+                let completed = complete_cloud(&c.net, &c.settings, &PointCloud::new(input), seed)?;
+                completed
+                    .points()
+                    .iter()
+                    .map(|p| rest_from_input * p)
+                    .collect()
+            }
+        };
+        let kept: Vec<Point3<f32>> = points
+            .into_iter()
+            .filter(|p| p.z >= -TABLE_MARGIN_M)
+            .collect();
+        Ok((kept.len() >= 3).then_some(kept))
+    }
+}
+
+/// Trials of the GraspIt! protocol: approach and close, nothing after.
+pub fn close_only(config: &TrialConfig) -> TrialConfig {
+    TrialConfig {
+        lift_m: 0.0,
+        lift_s: 0.0,
+        shake_count: 0,
+        hold_s: 0.0,
+        ..*config
+    }
+}
+
+/// The grasps that keep the hand above the table top at height `table_z`.
+fn above_table(grasps: Vec<Grasp>, hand: &HandGeometry, table_z: f32) -> Vec<Grasp> {
+    let plane = Point3::new(0.0, 0.0, table_z);
+    grasps
+        .into_iter()
+        .filter(|g| {
+            hand_clears_plane(
+                g,
+                hand,
+                &plane,
+                &Vector3::z(),
+                APPROACH_BACK_M,
+                TABLE_MARGIN_M,
+            )
+        })
+        .collect()
+}
+
+/// The `k` best grasps by score (ties keep the proposal order).
+fn top_k(grasps: Vec<Grasp>, scores: &[f32], k: usize) -> Vec<Grasp> {
+    let mut order: Vec<usize> = (0..grasps.len()).collect();
+    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+    order.into_iter().take(k).map(|i| grasps[i]).collect()
+}
+
+/// What every experiment shares: the hand the planners assume, the trial
+/// protocol and the seed of the planners and trials.
+pub struct Protocol<'a> {
+    pub hand: &'a HandGeometry,
+    pub trial: TrialConfig,
+    pub seed: u64,
+}
+
+/// One planned-and-executed grasp of the GraspIt!-style experiment.
+#[derive(Debug, Clone, Serialize)]
+pub struct GraspItRecord {
+    pub joint_error_deg: f64,
+    pub pose_error_mm: f64,
+    /// The full trial of the executed grasp on the true object passed.
+    pub held: bool,
+}
+
+/// What one method gave on one view.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct GraspItView {
+    /// The method's cloud could not be meshed or gave no grasp.
+    pub failed: Option<String>,
+    /// Grasps planned (ranked, above the table) and of those, how many
+    /// touched the method's mesh with two fingers.
+    pub planned: usize,
+    pub records: Vec<GraspItRecord>,
+}
+
+/// Mean |Δq| of the driven revolute joints in degrees, and of the driven
+/// prismatic joints in millimetres (`None` when the gripper has none).
+pub fn joint_errors(
+    gripper: &GripperModel,
+    planned: &TrialReport,
+    executed: &TrialReport,
+) -> (Option<f64>, Option<f64>) {
+    let (mut rev, mut n_rev, mut pri, mut n_pri) = (0.0, 0, 0.0, 0);
+    for j in &gripper.joints {
+        if matches!(j.drive, JointDrive::Held(_)) {
+            continue;
+        }
+        let value = |r: &TrialReport| {
+            r.final_joint_values
+                .iter()
+                .find(|v| v.joint == j.name)
+                .map(|v| v.value as f64)
+        };
+        let (Some(a), Some(b)) = (value(planned), value(executed)) else {
+            continue;
+        };
+        match j.kind {
+            JointKind::Revolute => {
+                rev += (a - b).abs().to_degrees();
+                n_rev += 1;
+            }
+            JointKind::Prismatic => {
+                pri += (a - b).abs() * 1e3;
+                n_pri += 1;
+            }
+            _ => {}
+        }
+    }
+    (
+        (n_rev > 0).then(|| rev / n_rev as f64),
+        (n_pri > 0).then(|| pri / n_pri as f64),
+    )
+}
+
+/// The GraspIt!-style experiment of one method on one view (module doc).
+pub fn graspit_view(
+    rest: &RestView,
+    points: &[Point3<f32>],
+    protocol: &Protocol,
+    gripper: &GripperModel,
+    grasps: usize,
+) -> anyhow::Result<GraspItView> {
+    let (hand, trial, seed) = (protocol.hand, &protocol.trial, protocol.seed);
+    let mesh = match alpha_hull_mesh(points, &AlphaHullConfig::default()) {
+        Ok((mesh, _)) => mesh,
+        Err(e) => {
+            return Ok(GraspItView {
+                failed: Some(format!("meshing: {e}")),
+                ..GraspItView::default()
+            });
+        }
+    };
+    let planned_object = match SimObject::from_mesh(&mesh, &ObjectOptions::default()) {
+        Ok(o) => o,
+        Err(e) => {
+            return Ok(GraspItView {
+                failed: Some(format!("collider: {e}")),
+                ..GraspItView::default()
+            });
+        }
+    };
+    let config = AntipodalConfig {
+        num_samples: (4 * grasps).max(50),
+        seed,
+        ..AntipodalConfig::default()
+    };
+    let proposals = propose_antipodal(&mesh, hand, &config)?;
+    // The planner's table is where the method's mesh rests.
+    let table_z = planned_object.aabb_min.z;
+    let candidates = above_table(proposals.grasps, hand, table_z);
+    if candidates.is_empty() {
+        return Ok(GraspItView {
+            failed: Some("no antipodal grasp above the table".into()),
+            ..GraspItView::default()
+        });
+    }
+    let quality =
+        ObjectForQuality::new(&mesh).context("preparing the method's mesh for scoring")?;
+    let scores = analytic_scores_on_mesh(&candidates, &quality, hand)?;
+    let ranked = top_k(candidates, &scores, grasps);
+    let short = close_only(trial);
+    let plans = simulate_grasps(&planned_object, &ranked, gripper, &short, &|| {});
+    let mut kept = Vec::new();
+    let mut kept_plans = Vec::new();
+    for (g, p) in ranked.iter().zip(plans) {
+        let p = p?;
+        if p.fingers_in_contact >= 2 {
+            kept.push(*g);
+            kept_plans.push(p);
+        }
+    }
+    let executed = simulate_grasps(&rest.truth, &kept, gripper, &short, &|| {});
+    let full = simulate_grasps(&rest.truth, &kept, gripper, trial, &|| {});
+    let mut records = Vec::with_capacity(kept.len());
+    for ((p, e), f) in kept_plans.iter().zip(executed).zip(full) {
+        let (e, f) = (e?, f?);
+        let (deg, mm) = joint_errors(gripper, p, &e);
+        records.push(GraspItRecord {
+            joint_error_deg: deg.or(mm).unwrap_or(0.0),
+            pose_error_mm: ((p.approach_travel_m - e.approach_travel_m).abs() as f64) * 1e3,
+            held: f.passed,
+        });
+    }
+    Ok(GraspItView {
+        failed: None,
+        planned: ranked.len(),
+        records,
+    })
+}
+
+/// Top-K GPG grasps of one cloud, ranked by the analytic cloud score.
+pub fn ranked_gpg_grasps(
+    points: &[Point3<f32>],
+    viewpoint: Option<Point3<f32>>,
+    hand: &HandGeometry,
+    k: usize,
+    seed: u64,
+) -> anyhow::Result<Vec<Grasp>> {
+    let config = GpgConfig {
+        normal_orientation: match viewpoint {
+            Some(v) => NormalOrientation::TowardsViewpoint([v.x, v.y, v.z]),
+            None => NormalOrientation::AwayFromCentroid,
+        },
+        num_samples: 200,
+        seed,
+        ..GpgConfig::default()
+    };
+    let proposals = propose_gpg(&PointCloud::new(points.to_vec()), hand, &config)?;
+    let candidates = above_table(proposals.grasps, hand, 0.0);
+    if candidates.is_empty() {
+        return Ok(Vec::new());
+    }
+    let prepared = CloudForQuality::new(points).context("preparing the cloud for scoring")?;
+    let scores = analytic_scores_on_cloud(&candidates, &prepared, hand)?;
+    Ok(top_k(candidates, &scores, k))
+}
+
+/// Trials of one source's top grasps on the true object, per gripper name.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SuccessView {
+    /// Gripper name → (trials, passed).
+    pub per_gripper: BTreeMap<String, (usize, usize)>,
+    /// Grasps that reached the trials (fewer than K when GPG found fewer).
+    pub grasps: usize,
+}
+
+/// The with/without-completion experiment of one source cloud on one view.
+pub fn success_view(
+    rest: &RestView,
+    points: &[Point3<f32>],
+    viewpoint: Option<Point3<f32>>,
+    protocol: &Protocol,
+    grippers: &[(String, GripperModel)],
+    k: usize,
+) -> anyhow::Result<SuccessView> {
+    let grasps = ranked_gpg_grasps(points, viewpoint, protocol.hand, k, protocol.seed)?;
+    let mut out = SuccessView {
+        grasps: grasps.len(),
+        ..SuccessView::default()
+    };
+    for (name, gripper) in grippers {
+        let reports = simulate_grasps(&rest.truth, &grasps, gripper, &protocol.trial, &|| {});
+        let mut passed = 0;
+        for r in reports {
+            if r?.passed {
+                passed += 1;
+            }
+        }
+        // A source that yields no grasp fails its K trials: the robot had nothing to try.
+        out.per_gripper.insert(name.clone(), (k, passed));
+    }
+    Ok(out)
+}
+
+/// Wilson score interval for `passed` of `trials` at 95 % (z = 1.96).
+pub fn wilson_interval(passed: usize, trials: usize) -> (f64, f64) {
+    if trials == 0 {
+        return (0.0, 1.0);
+    }
+    let (n, p, z) = (trials as f64, passed as f64 / trials as f64, 1.959_964);
+    let denom = 1.0 + z * z / n;
+    let centre = (p + z * z / (2.0 * n)) / denom;
+    let half = z * ((p * (1.0 - p) / n) + z * z / (4.0 * n * n)).sqrt() / denom;
+    ((centre - half).max(0.0), (centre + half).min(1.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wilson_interval_matches_published_values() {
+        // Newcombe (1998), table I: 81/263 → 0.2553–0.3662; 15/148 → 0.0624–0.1605.
+        let (lo, hi) = wilson_interval(81, 263);
+        assert!(
+            (lo - 0.2553).abs() < 5e-4 && (hi - 0.3662).abs() < 5e-4,
+            "{lo} {hi}"
+        );
+        let (lo, hi) = wilson_interval(15, 148);
+        assert!(
+            (lo - 0.0624).abs() < 5e-4 && (hi - 0.1605).abs() < 5e-4,
+            "{lo} {hi}"
+        );
+        let (lo, hi) = wilson_interval(0, 10);
+        assert_eq!(lo, 0.0);
+        assert!((hi - 0.2775).abs() < 5e-4, "{hi}");
+        assert_eq!(wilson_interval(0, 0), (0.0, 1.0));
+    }
+
+    #[test]
+    fn top_k_keeps_the_best_in_proposal_order_on_ties() {
+        let g = |x: f32| {
+            Grasp::from_axes(Point3::new(x, 0.0, 0.0), Vector3::x(), Vector3::y(), 0.05).unwrap()
+        };
+        let grasps = vec![g(0.0), g(1.0), g(2.0), g(3.0)];
+        let best = top_k(grasps, &[0.5, 0.9, 0.5, 0.1], 3);
+        let xs: Vec<f32> = best.iter().map(|g| g.pose.translation.x).collect();
+        assert_eq!(xs, vec![1.0, 0.0, 2.0]);
+    }
+}

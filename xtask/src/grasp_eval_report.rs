@@ -1,0 +1,512 @@
+//! Tables, JSON and figures of `cargo xtask eval-grasp` (and the demo's grasp section).
+//!
+//! Conventions: joint errors in degrees (the driven revolute joints; a parallel jaw's
+//! prismatic joints in millimetres), pose errors in millimetres, success rates as fractions
+//! in [0, 1] in JSON and percentages in tables, 95 % intervals by Wilson's score method.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde_json::{Value, json};
+
+use crate::grasp_eval::{GraspItRecord, GraspItView, Method, wilson_interval};
+use crate::output::{MarkdownTable, write_text_atomically};
+use crate::plot::{Bar, write_bar_chart};
+
+/// The paper's real-robot table (PointNetGPD without / with TransSC, 10 trials each).
+pub const PAPER_SUCCESS: [(&str, f64, f64); 6] = [
+    ("cracker box", 0.7, 0.8),
+    ("mug", 0.7, 1.0),
+    ("meat can", 0.8, 1.0),
+    ("pitcher base", 0.8, 0.8),
+    ("bleach cleanser", 0.9, 0.9),
+    ("power drill", 0.4, 0.5),
+];
+
+/// Everything one method did on one object in the GraspIt!-style experiment.
+#[derive(Debug, Clone, Default)]
+pub struct GraspItCell {
+    pub records: Vec<GraspItRecord>,
+    pub planned: usize,
+    pub views: usize,
+    /// Views whose cloud could not be meshed or gave no grasp, with why.
+    pub failures: Vec<String>,
+}
+
+impl GraspItCell {
+    pub fn add(&mut self, view: GraspItView) {
+        self.views += 1;
+        self.planned += view.planned;
+        if let Some(why) = view.failed {
+            self.failures.push(why);
+        }
+        self.records.extend(view.records);
+    }
+
+    fn summary(records: &[&GraspItRecord]) -> Summary {
+        let n = records.len();
+        let mean = |f: &dyn Fn(&GraspItRecord) -> f64| {
+            if n == 0 {
+                f64::NAN
+            } else {
+                records.iter().map(|r| f(r)).sum::<f64>() / n as f64
+            }
+        };
+        let half_ci = |f: &dyn Fn(&GraspItRecord) -> f64, m: f64| {
+            if n < 2 {
+                f64::NAN
+            } else {
+                let var = records.iter().map(|r| (f(r) - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+                1.96 * (var / n as f64).sqrt()
+            }
+        };
+        let joint = mean(&|r| r.joint_error_deg);
+        let pose = mean(&|r| r.pose_error_mm);
+        Summary {
+            grasps: n,
+            joint_error_deg: joint,
+            joint_ci: half_ci(&|r| r.joint_error_deg, joint),
+            pose_error_mm: pose,
+            pose_ci: half_ci(&|r| r.pose_error_mm, pose),
+            held: records.iter().filter(|r| r.held).count(),
+        }
+    }
+}
+
+struct Summary {
+    grasps: usize,
+    joint_error_deg: f64,
+    /// Half width of the 95 % interval of the mean (normal approximation).
+    joint_ci: f64,
+    pose_error_mm: f64,
+    pose_ci: f64,
+    held: usize,
+}
+
+impl Summary {
+    fn json(&self) -> Value {
+        let num = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
+        json!({
+            "grasps": self.grasps,
+            "joint_error_deg": num(self.joint_error_deg),
+            "joint_error_ci95_half_deg": num(self.joint_ci),
+            "pose_error_mm": num(self.pose_error_mm),
+            "pose_error_ci95_half_mm": num(self.pose_ci),
+            "held": self.held,
+            "held_rate": num(self.held as f64 / self.grasps as f64),
+        })
+    }
+}
+
+/// Trials of one source's grasps with one gripper on one object.
+#[derive(Debug, Clone, Default)]
+pub struct SuccessCell {
+    pub trials: usize,
+    pub passed: usize,
+    /// Grasps the source actually produced (at most trials; a missing one counts as a failure).
+    pub grasps_found: usize,
+}
+
+impl SuccessCell {
+    fn rate(&self) -> f64 {
+        if self.trials == 0 {
+            f64::NAN
+        } else {
+            self.passed as f64 / self.trials as f64
+        }
+    }
+
+    fn json(&self) -> Value {
+        let (lo, hi) = wilson_interval(self.passed, self.trials);
+        json!({
+            "trials": self.trials,
+            "passed": self.passed,
+            "success_rate": if self.trials > 0 { json!(self.rate()) } else { Value::Null },
+            "ci95": [lo, hi],
+            "grasps_found": self.grasps_found,
+        })
+    }
+}
+
+/// The whole evaluation.
+#[derive(Debug, Clone)]
+pub struct EvalReport {
+    pub objects: Vec<String>,
+    pub views_per_object: usize,
+    pub seed: u64,
+    pub checkpoint: Option<PathBuf>,
+    pub graspit_gripper: String,
+    pub grasps_per_object: usize,
+    pub top_per_view: usize,
+    pub grippers: Vec<String>,
+    pub graspit: BTreeMap<(Method, String), GraspItCell>,
+    /// (source, gripper, object) → trials.
+    pub success: BTreeMap<(Method, String, String), SuccessCell>,
+}
+
+impl EvalReport {
+    fn graspit_methods(&self) -> Vec<Method> {
+        let mut m: Vec<Method> = self.graspit.keys().map(|(m, _)| *m).collect();
+        m.dedup();
+        m
+    }
+
+    fn success_sources(&self) -> Vec<Method> {
+        let mut m: Vec<Method> = self.success.keys().map(|(m, _, _)| *m).collect();
+        m.dedup();
+        m
+    }
+
+    fn graspit_summary(&self, method: Method, object: Option<&str>) -> Summary {
+        let records: Vec<&GraspItRecord> = self
+            .graspit
+            .iter()
+            .filter(|((m, o), _)| *m == method && object.is_none_or(|x| x == o))
+            .flat_map(|(_, c)| c.records.iter())
+            .collect();
+        GraspItCell::summary(&records)
+    }
+
+    /// Totals of one (source, gripper) over all objects.
+    pub fn success_total(&self, source: Method, gripper: &str) -> SuccessCell {
+        let mut total = SuccessCell::default();
+        for ((m, g, _), c) in &self.success {
+            if *m == source && g == gripper {
+                total.trials += c.trials;
+                total.passed += c.passed;
+                total.grasps_found += c.grasps_found;
+            }
+        }
+        total
+    }
+
+    pub fn to_json(&self) -> Value {
+        let mut graspit = serde_json::Map::new();
+        for method in self.graspit_methods() {
+            let mut objects = serde_json::Map::new();
+            for object in &self.objects {
+                if let Some(cell) = self.graspit.get(&(method, object.clone())) {
+                    let mut s = self.graspit_summary(method, Some(object)).json();
+                    s["planned"] = json!(cell.planned);
+                    s["views"] = json!(cell.views);
+                    s["failed_views"] = json!(cell.failures);
+                    objects.insert(object.clone(), s);
+                }
+            }
+            let paper = method
+                .paper_graspit()
+                .map(|(j, p)| json!({"joint_error_deg": j, "pose_error_mm": p}))
+                .unwrap_or(Value::Null);
+            graspit.insert(
+                method.name().into(),
+                json!({"objects": objects, "all": self.graspit_summary(method, None).json(), "paper": paper}),
+            );
+        }
+        let mut success = serde_json::Map::new();
+        for source in self.success_sources() {
+            let mut per_gripper = serde_json::Map::new();
+            for gripper in &self.grippers {
+                let mut objects = serde_json::Map::new();
+                for object in &self.objects {
+                    if let Some(c) = self.success.get(&(source, gripper.clone(), object.clone())) {
+                        objects.insert(object.clone(), c.json());
+                    }
+                }
+                per_gripper.insert(
+                    gripper.clone(),
+                    json!({"objects": objects, "all": self.success_total(source, gripper).json()}),
+                );
+            }
+            success.insert(source.name().into(), Value::Object(per_gripper));
+        }
+        let paper_success: Vec<Value> = PAPER_SUCCESS
+            .iter()
+            .map(|(o, without, with)| json!({"object": o, "without_completion": without, "with_completion": with}))
+            .collect();
+        json!({
+            "objects": self.objects,
+            "views_per_object": self.views_per_object,
+            "seed": self.seed,
+            "checkpoint": self.checkpoint,
+            "units": {"joint_error": "degrees (prismatic joints: mm)", "pose_error": "mm", "success_rate": "fraction"},
+            "graspit": {"gripper": self.graspit_gripper, "grasps_per_object": self.grasps_per_object, "methods": graspit},
+            "success": {"top_per_view": self.top_per_view, "grippers": self.grippers, "sources": success, "paper": paper_success},
+        })
+    }
+
+    fn graspit_table(&self) -> MarkdownTable {
+        let mut t = MarkdownTable::new([
+            "method",
+            "object",
+            "grasps",
+            "joint error (°)",
+            "pose error (mm)",
+            "held on the true object",
+            "paper joint (°)",
+            "paper pose (mm)",
+        ]);
+        let f = |v: f64, ci: f64| match (v.is_finite(), ci.is_finite()) {
+            (true, true) => format!("{v:.2} ± {ci:.2}"),
+            (true, false) => format!("{v:.2}"),
+            _ => "–".into(),
+        };
+        for method in self.graspit_methods() {
+            let mut rows: Vec<(String, Summary)> = self
+                .objects
+                .iter()
+                .filter(|o| self.graspit.contains_key(&(method, (*o).clone())))
+                .map(|o| (o.clone(), self.graspit_summary(method, Some(o))))
+                .collect();
+            rows.push(("**all**".into(), self.graspit_summary(method, None)));
+            for (object, s) in rows {
+                let paper = method.paper_graspit().filter(|_| object == "**all**");
+                t.push([
+                    method.name().to_string(),
+                    object,
+                    s.grasps.to_string(),
+                    f(s.joint_error_deg, s.joint_ci),
+                    f(s.pose_error_mm, s.pose_ci),
+                    if s.grasps > 0 {
+                        format!("{:.0} %", 100.0 * s.held as f64 / s.grasps as f64)
+                    } else {
+                        "–".into()
+                    },
+                    paper.map_or("".into(), |(j, _)| format!("{j:.2}")),
+                    paper.map_or("".into(), |(_, p)| format!("{p:.1}")),
+                ]);
+            }
+        }
+        t
+    }
+
+    fn success_table(&self) -> MarkdownTable {
+        let mut header = vec!["source".to_string(), "gripper".to_string()];
+        header.extend(self.objects.iter().cloned());
+        header.push("all (95 % CI)".into());
+        let mut t = MarkdownTable::new(header);
+        for source in self.success_sources() {
+            for gripper in &self.grippers {
+                let mut row = vec![source.name().to_string(), gripper.clone()];
+                for object in &self.objects {
+                    row.push(
+                        match self.success.get(&(source, gripper.clone(), object.clone())) {
+                            Some(c) if c.trials > 0 => {
+                                format!("{:.0} % ({}/{})", 100.0 * c.rate(), c.passed, c.trials)
+                            }
+                            _ => "–".into(),
+                        },
+                    );
+                }
+                let total = self.success_total(source, gripper);
+                let (lo, hi) = wilson_interval(total.passed, total.trials);
+                row.push(format!(
+                    "{:.1} % [{:.1}, {:.1}] ({}/{})",
+                    100.0 * total.rate(),
+                    100.0 * lo,
+                    100.0 * hi,
+                    total.passed,
+                    total.trials
+                ));
+                t.push(row);
+            }
+        }
+        t
+    }
+
+    /// Both tables with their headers and the paper's numbers.
+    pub fn markdown(&self) -> String {
+        let mut s = String::new();
+        if !self.graspit.is_empty() {
+            s.push_str(&format!(
+                "## GraspIt!-style errors ({} gripper, {} grasps planned per object over {} views)\n\n\
+                 Joint error: mean |Δq| of the driven joints between the grasp closed on the method's \
+                 mesh and on the true mesh (degrees; ± is the 95 % interval of the mean). Pose error: \
+                 difference of where the approach stopped (mm). The paper's numbers (GraspIt!, \
+                 Barrett hand, four YCB objects) are in the last columns of the **all** rows.\n\n",
+                self.graspit_gripper, self.grasps_per_object, self.views_per_object
+            ));
+            s.push_str(&self.graspit_table().render());
+            s.push('\n');
+        }
+        if !self.success.is_empty() {
+            s.push_str(&format!(
+                "## Grasp success with and without completion (top {} GPG grasps per view, {} views per object)\n\n\
+                 Full trials (approach, close, lift 10 cm, shake, hold) on the true object. A view \
+                 where a source yields fewer than {} grasps counts the missing ones as failures.\n\n",
+                self.top_per_view, self.views_per_object, self.top_per_view
+            ));
+            s.push_str(&self.success_table().render());
+            s.push_str(
+                "\nThe paper (real UR5 + Robotiq 3-finger, PointNetGPD, 10 trials per object):\n\n",
+            );
+            let mut t = MarkdownTable::new(["object", "without completion", "with TransSC"]);
+            for (o, a, b) in PAPER_SUCCESS {
+                t.push([
+                    o.to_string(),
+                    format!("{:.0} %", 100.0 * a),
+                    format!("{:.0} %", 100.0 * b),
+                ]);
+            }
+            s.push_str(&t.render());
+        }
+        s
+    }
+
+    fn graspit_csv(&self) -> String {
+        let mut s = String::from("method,object,grasps,joint_error_deg,pose_error_mm,held_rate\n");
+        for ((method, object), cell) in &self.graspit {
+            let sum = self.graspit_summary(*method, Some(object));
+            s.push_str(&format!(
+                "{},{},{},{},{},{}\n",
+                method.name(),
+                object,
+                sum.grasps,
+                sum.joint_error_deg,
+                sum.pose_error_mm,
+                if cell.records.is_empty() {
+                    f64::NAN
+                } else {
+                    sum.held as f64 / sum.grasps as f64
+                }
+            ));
+        }
+        s
+    }
+
+    fn success_csv(&self) -> String {
+        let mut s =
+            String::from("source,gripper,object,trials,passed,success_rate,ci95_low,ci95_high\n");
+        for ((source, gripper, object), c) in &self.success {
+            let (lo, hi) = wilson_interval(c.passed, c.trials);
+            s.push_str(&format!(
+                "{},{},{},{},{},{},{},{}\n",
+                source.name(),
+                gripper,
+                object,
+                c.trials,
+                c.passed,
+                c.rate(),
+                lo,
+                hi
+            ));
+        }
+        s
+    }
+}
+
+/// Series colours: partial grey, mirror orange, ours blue (canonical) / purple (camera),
+/// ground truth green; a second gripper gets the lighter shade.
+fn method_color(method: Method, light: bool) -> [u8; 3] {
+    let (dark, lighter) = match method {
+        Method::Partial => ([110, 110, 110], [180, 180, 180]),
+        Method::Mirror => ([230, 120, 20], [250, 190, 120]),
+        Method::OursCanonical => ([31, 119, 180], [140, 190, 230]),
+        Method::OursCamera => ([120, 60, 170], [190, 150, 220]),
+        Method::GroundTruth => ([44, 160, 44], [150, 220, 150]),
+    };
+    if light { lighter } else { dark }
+}
+
+/// Writes eval.json, the markdown and CSV tables and the two bar charts into `out`.
+pub fn write_report(report: &EvalReport, out: &Path) -> anyhow::Result<()> {
+    use anyhow::Context;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    write_text_atomically(
+        &out.join("eval.json"),
+        &serde_json::to_string_pretty(&report.to_json())?,
+    )?;
+    let mut md = String::from("# Grasp evaluation\n\n");
+    md.push_str(&report.markdown());
+    if !report.success.is_empty() {
+        let sources = report.success_sources();
+        let mut legend = Vec::new();
+        for s in &sources {
+            for (i, g) in report.grippers.iter().enumerate() {
+                legend.push(format!(
+                    "{} / {}{}",
+                    s.name(),
+                    g,
+                    if i > 0 { " (lighter)" } else { "" }
+                ));
+            }
+        }
+        md.push_str(&format!(
+            "\n![success](success.png)\n\nBars: success rate per object, then all objects; whiskers: 95 % \
+             Wilson interval; y from 0 to 100 %. Colour squares, left to right: {}.\n",
+            legend.join(", ")
+        ));
+        let mut colors = Vec::new();
+        for s in &sources {
+            for i in 0..report.grippers.len() {
+                colors.push(method_color(*s, i > 0));
+            }
+        }
+        let mut groups: Vec<Vec<Bar>> = Vec::new();
+        for object in report.objects.iter().map(Some).chain([None]) {
+            let mut bars = Vec::new();
+            for s in &sources {
+                for g in &report.grippers {
+                    let c = match object {
+                        Some(o) => report
+                            .success
+                            .get(&(*s, g.clone(), o.clone()))
+                            .cloned()
+                            .unwrap_or_default(),
+                        None => report.success_total(*s, g),
+                    };
+                    let interval = (c.trials > 0).then(|| wilson_interval(c.passed, c.trials));
+                    bars.push(Bar {
+                        value: c.rate(),
+                        interval,
+                    });
+                }
+            }
+            groups.push(bars);
+        }
+        write_bar_chart(&out.join("success.png"), &colors, &groups, 1.0)?;
+        write_text_atomically(&out.join("success.csv"), &report.success_csv())?;
+        write_text_atomically(&out.join("success.md"), &report.success_table().render())?;
+    }
+    if !report.graspit.is_empty() {
+        let methods = report.graspit_methods();
+        let colors: Vec<[u8; 3]> = methods.iter().map(|m| method_color(*m, false)).collect();
+        let summaries: Vec<Summary> = methods
+            .iter()
+            .map(|m| report.graspit_summary(*m, None))
+            .collect();
+        let bar = |v: f64, ci: f64| Bar {
+            value: v,
+            interval: ci.is_finite().then(|| ((v - ci).max(0.0), v + ci)),
+        };
+        // Two groups: joint error (°) and pose error (mm), on one axis.
+        let groups = vec![
+            summaries
+                .iter()
+                .map(|s| bar(s.joint_error_deg, s.joint_ci))
+                .collect::<Vec<_>>(),
+            summaries
+                .iter()
+                .map(|s| bar(s.pose_error_mm, s.pose_ci))
+                .collect(),
+        ];
+        let y_max = groups
+            .iter()
+            .flatten()
+            .filter_map(|b| b.interval.map(|(_, hi)| hi).or(Some(b.value)))
+            .filter(|v| v.is_finite())
+            .fold(1.0_f64, f64::max)
+            * 1.1;
+        write_bar_chart(&out.join("graspit_errors.png"), &colors, &groups, y_max)?;
+        let names: Vec<&str> = methods.iter().map(|m| m.name()).collect();
+        md.push_str(&format!(
+            "\n![graspit errors](graspit_errors.png)\n\nLeft group: joint error (°); right group: pose \
+             error (mm); y from 0 to {y_max:.1}; whiskers: 95 % interval of the mean. Colour squares, \
+             left to right: {}.\n",
+            names.join(", ")
+        ));
+        write_text_atomically(&out.join("graspit.csv"), &report.graspit_csv())?;
+        write_text_atomically(&out.join("graspit.md"), &report.graspit_table().render())?;
+    }
+    write_text_atomically(&out.join("report.md"), &md)?;
+    Ok(())
+}
