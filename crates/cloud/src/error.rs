@@ -81,6 +81,62 @@ pub enum CloudError {
     /// A parameter is out of its documented range.
     #[error("invalid {name}: {message}")]
     InvalidParameter { name: &'static str, message: String },
+    /// An MCAP file has no `sensor_msgs/msg/PointCloud2` channel with the requested topic.
+    /// `available` describes every topic of the file (`/name (type, N messages)`).
+    #[error(
+        "{}: no sensor_msgs/msg/PointCloud2 topic `{topic}`; topics in the file: {}",
+        path.display(),
+        if available.is_empty() { "none".to_owned() } else { available.join(", ") }
+    )]
+    TopicNotFound {
+        path: PathBuf,
+        topic: String,
+        available: Vec<String>,
+    },
+    /// A message index past the last message of a topic.
+    #[error(
+        "{}: topic `{topic}` has {count} messages, so there is no message {index} (0-based)",
+        path.display()
+    )]
+    MessageIndex {
+        path: PathBuf,
+        topic: String,
+        index: usize,
+        count: usize,
+    },
+    /// A ROS 2 message does not decode, or its point layout cannot be read. The file, topic
+    /// and 0-based message index are given when it came from an MCAP file; `byte` is the
+    /// offset in the message's CDR bytes (encapsulation header included) for decoding errors.
+    #[error("{}{message}", ros2_origin(path.as_deref(), topic.as_deref(), *index, *byte))]
+    Ros2Message {
+        path: Option<PathBuf>,
+        topic: Option<String>,
+        index: Option<usize>,
+        byte: Option<usize>,
+        message: String,
+    },
+}
+
+fn ros2_origin(
+    path: Option<&std::path::Path>,
+    topic: Option<&str>,
+    index: Option<usize>,
+    byte: Option<usize>,
+) -> String {
+    let mut s = String::new();
+    if let Some(p) = path {
+        s += &format!("{}: ", p.display());
+    }
+    match (topic, index) {
+        (Some(t), Some(i)) => s += &format!("topic `{t}` message {i}: "),
+        (Some(t), None) => s += &format!("topic `{t}`: "),
+        (None, Some(i)) => s += &format!("message {i}: "),
+        (None, None) => {}
+    }
+    if let Some(b) = byte {
+        s += &format!("byte {b}: ");
+    }
+    s
 }
 
 pub type Result<T, E = CloudError> = std::result::Result<T, E>;

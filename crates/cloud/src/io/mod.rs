@@ -23,6 +23,10 @@
 //! ...) expose the raw contents, e.g. [`pcd::PcdFile`] keeps width, height,
 //! viewpoint and the NaN points.
 //!
+//! ROS 2 bags: [`ros2`] reads and writes `sensor_msgs/msg/PointCloud2` messages in MCAP
+//! files ([`read_point_cloud2_mcap`], [`list_point_cloud2_topics`],
+//! [`write_point_cloud2_mcap`]); a bag holds many clouds, so it is not in the table above.
+//!
 //! Every writer replaces its file atomically ([`write_file_atomically`]).
 //! Every parser also works on bytes in memory (`parse_*`), so tests can feed
 //! them arbitrary input; none of them panics on bad input.
@@ -32,12 +36,16 @@ pub mod npy;
 pub mod obj;
 pub mod pcd;
 pub mod ply;
+pub mod ros2;
 pub mod stl;
 pub mod xyz;
 
 use std::path::Path;
 
 pub use atomic::write_file_atomically;
+pub use ros2::{
+    Ros2Header, Ros2Time, list_point_cloud2_topics, read_point_cloud2_mcap, write_point_cloud2_mcap,
+};
 
 use crate::error::{CloudError, Location, Result};
 use crate::mesh::TriangleMesh;
