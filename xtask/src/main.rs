@@ -7,6 +7,7 @@
 
 mod cmd_ablation;
 mod cmd_bench_completion;
+mod cmd_bench_pipeline;
 mod cmd_build_dataset;
 mod cmd_complete;
 mod cmd_dataset_stats;
@@ -43,6 +44,8 @@ struct Cli {
 enum Command {
     /// Time a TransSC training step and inference and measure peak memory (paper sizes).
     BenchCompletion(cmd_bench_completion::BenchCompletionArgs),
+    /// Time one partial cloud → completion → 1000 ranked grasps, per stage (goal ≤ 0.5 s).
+    BenchPipeline(cmd_bench_pipeline::BenchPipelineArgs),
     /// Build a dataset of partial/complete pairs from procedural, mesh-model or YCB-Video scenes.
     BuildDataset(cmd_build_dataset::BuildDatasetArgs),
     /// Summarise a built dataset (counts, occlusion, point quantiles) and draw PNG previews.
@@ -57,7 +60,7 @@ enum Command {
     Train(cmd_train::TrainArgs),
     /// Per-object EMD and CD of checkpoints on the test split, beside the Oracle.
     EvalCompletion(cmd_eval_completion::EvalArgs),
-    /// Complete a partial cloud file (metres) with a trained checkpoint.
+    /// Complete a partial cloud (file or ROS 2 MCAP bag, metres) with a trained checkpoint.
     Complete(cmd_complete::CompleteArgs),
     /// Train and evaluate the paper's encoder, seed or surface ablation.
     Ablation(cmd_ablation::AblationArgs),
@@ -75,6 +78,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::BenchCompletion(args) => cmd_bench_completion::run(args),
+        Command::BenchPipeline(args) => cmd_bench_pipeline::run(args),
         Command::BuildDataset(args) => cmd_build_dataset::run(args),
         Command::DatasetStats(args) => cmd_dataset_stats::run(args),
         Command::MergeDataset(args) => cmd_build_dataset::run_merge(args),

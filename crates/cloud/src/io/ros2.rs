@@ -412,3 +412,54 @@ fn scan(
     }
     Ok(scanned)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::cdr::CdrReader;
+    use super::*;
+
+    fn talker_bag() -> Option<std::path::PathBuf> {
+        let dir = std::env::var_os("TRANSSC_SHARED_DATA")
+            .map(std::path::PathBuf::from)
+            .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data").into());
+        let path = dir.join("formats/mcap/rosbag2/talker.mcap");
+        if path.is_file() {
+            Some(path)
+        } else if std::env::var_os("CI").is_some() {
+            panic!("{} is missing but CI is set", path.display());
+        } else {
+            eprintln!("skipping: {} not found", path.display());
+            None
+        }
+    }
+
+    /// The CDR reader on bytes a real rmw wrote: rcl_interfaces/msg/Log (Time, a u8, then
+    /// strings that must be re-aligned to 4) from the rosbag2 talker recording.
+    #[test]
+    fn decodes_real_rosout_messages() {
+        let Some(path) = talker_bag() else { return };
+        let (file, limit) = open(&path).unwrap();
+        let mut logs = Vec::new();
+        scan(file, limit, &path, |channel, data| {
+            if channel.topic == "/rosout" {
+                logs.push(data.to_vec());
+            }
+            ControlFlow::Continue(())
+        })
+        .unwrap();
+        assert_eq!(logs.len(), 10);
+        for (k, bytes) in logs.iter().enumerate() {
+            let mut r = CdrReader::new(bytes).unwrap();
+            let sec = r.i32("sec").unwrap();
+            let nanosec = r.u32("nanosec").unwrap();
+            assert!(sec > 1_500_000_000 && nanosec < 1_000_000_000);
+            assert_eq!(r.u8("level").unwrap(), 20, "INFO");
+            assert_eq!(r.string("name").unwrap(), "talker");
+            let msg = r.string("msg").unwrap();
+            assert_eq!(msg, format!("Publishing: 'Hello World: {}'", k + 1));
+            assert!(r.string("file").unwrap().ends_with(".cpp"));
+            assert!(!r.string("function").unwrap().is_empty());
+            assert!(r.u32("line").unwrap() > 0);
+        }
+    }
+}

@@ -1,0 +1,266 @@
+//! `cargo xtask complete` on ROS 2 MCAP bags and `cargo xtask bench-pipeline`, as a user runs
+//! them, with a tiny freshly initialised checkpoint (the numbers of an untrained network are
+//! meaningless, but the plumbing — topics, headers, frames, metres, JSON keys — is not).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use cloud::PointCloud;
+use cloud::io::ros2::{Ros2Header, Ros2Time, read_point_cloud2_mcap, write_point_cloud2_mcap};
+use cloud::nalgebra::Point3;
+use completion::{
+    CompletionNet, EncoderKind, InferenceSettings, ModelConfig, NetConfig, SeedKind, complete_cloud,
+};
+
+fn xtask() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+}
+
+fn ok(out: &Output) -> String {
+    assert!(
+        out.status.success(),
+        "stdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn failed(out: &Output) -> String {
+    assert!(!out.status.success(), "expected failure, got success");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// configs/tiny.toml's network, initialised from a seed and saved with identity settings.
+fn tiny_checkpoint(dir: &Path) -> PathBuf {
+    let mut model = ModelConfig::paper(EncoderKind::Tmlp, SeedKind::Flat);
+    model.encoder_widths.point = vec![8, 16];
+    model.encoder_widths.latent = 16;
+    model.encoder_widths.heads = 2;
+    model.encoder_widths.feed_forward = 16;
+    model.decoder.surfaces = 2;
+    model.decoder.widths = [16, 16, 8];
+    model.decoder.output_points = 32;
+    let net = CompletionNet::new(NetConfig::transsc(model), 7, nn::Par::Seq).unwrap();
+    let path = dir.join("tiny.safetensors");
+    net.save(&path, Some(InferenceSettings::identity(64).to_metadata()))
+        .unwrap();
+    path
+}
+
+/// A 6 × 4 cm patch of a curved surface 0.6 m in front of a camera (optical frame: z ahead).
+fn camera_partial(shift: f32) -> PointCloud {
+    let mut pts = Vec::new();
+    for i in 0..15 {
+        for j in 0..10 {
+            let (x, y) = (-0.03 + i as f32 * 0.004, -0.02 + j as f32 * 0.004);
+            pts.push(Point3::new(x + shift, y, 0.6 + 10.0 * x * x));
+        }
+    }
+    PointCloud::new(pts)
+}
+
+fn header(sec: i32) -> Ros2Header {
+    Ros2Header {
+        stamp: Ros2Time {
+            sec,
+            nanosec: 250_000_000,
+        },
+        frame_id: "camera_depth_optical_frame".into(),
+    }
+}
+
+#[test]
+fn complete_reads_a_bag_message_and_writes_the_completion_with_its_header() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = tiny_checkpoint(dir.path());
+    let bag = dir.path().join("bag.mcap");
+    let (first, second) = (camera_partial(0.0), camera_partial(0.05));
+    write_point_cloud2_mcap(
+        &bag,
+        "/camera/points",
+        &[(header(100), &first), (header(101), &second)],
+    )
+    .unwrap();
+
+    let out_mcap = dir.path().join("full.mcap");
+    let out_ply = dir.path().join("full.ply");
+    for out in [&out_mcap, &out_ply] {
+        ok(&xtask()
+            .arg("complete")
+            .arg("--checkpoint")
+            .arg(&ckpt)
+            .arg("--input")
+            .arg(&bag)
+            .args(["--topic", "/camera/points", "--message", "1", "--output"])
+            .arg(out)
+            .output()
+            .unwrap());
+    }
+    let (completed, h) = read_point_cloud2_mcap(&out_mcap, "/camera/points/completed", 0).unwrap();
+    assert_eq!(h, header(101), "the input message's stamp and frame");
+    assert_eq!(completed.len(), 32, "the network's output_points");
+    let (input_back, h) = read_point_cloud2_mcap(&out_mcap, "/camera/points", 0).unwrap();
+    assert_eq!((input_back, h), (second.clone(), header(101)));
+    // Same completion as the library call on the same cloud, in the same (camera) frame.
+    let (net, meta) = CompletionNet::load(&ckpt, nn::Par::Seq).unwrap();
+    let settings = InferenceSettings::from_metadata(&meta, &ckpt).unwrap();
+    let lib = complete_cloud(&net, &settings, &second, 0).unwrap();
+    let ply = cloud::io::read_point_cloud(&out_ply).unwrap();
+    for ((a, b), c) in lib
+        .points()
+        .iter()
+        .zip(completed.points())
+        .zip(ply.points())
+    {
+        assert!(
+            (a - b).norm() <= 1e-6 && (a - c).norm() <= 1e-6,
+            "{a:?} {b:?} {c:?}"
+        );
+    }
+    // Metres near the partial: within a few object sizes of its centre, not of the origin.
+    let centre = second.centroid().unwrap();
+    assert!(completed.points().iter().all(|p| (p - centre).norm() < 0.5));
+}
+
+#[test]
+fn complete_on_a_bag_explains_topics_and_message_indices() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = tiny_checkpoint(dir.path());
+    let bag = dir.path().join("bag.mcap");
+    write_point_cloud2_mcap(&bag, "/camera/points", &[(header(1), &camera_partial(0.0))]).unwrap();
+    let run = |extra: &[&str]| {
+        xtask()
+            .arg("complete")
+            .arg("--checkpoint")
+            .arg(&ckpt)
+            .arg("--input")
+            .arg(&bag)
+            .args(["--output", "/nonexistent/never-written.ply"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let err = failed(&run(&[]));
+    assert!(
+        err.contains("--topic") && err.contains("/camera/points (1 messages)"),
+        "{err}"
+    );
+    let err = failed(&run(&["--topic", "/points"]));
+    assert!(
+        err.contains("no sensor_msgs/msg/PointCloud2 topic `/points`"),
+        "{err}"
+    );
+    assert!(
+        err.contains("/camera/points (sensor_msgs/msg/PointCloud2"),
+        "{err}"
+    );
+    let err = failed(&run(&["--topic", "/camera/points", "--message", "3"]));
+    assert!(
+        err.contains("has 1 messages, so there is no message 3"),
+        "{err}"
+    );
+    assert!(err.contains("bag.mcap"), "{err}");
+
+    let help = ok(&xtask().args(["complete", "--help"]).output().unwrap());
+    assert!(
+        help.contains("--input bag.mcap --topic /camera/points"),
+        "{help}"
+    );
+}
+
+#[test]
+fn bench_pipeline_json_has_every_stage_and_a_consistent_total() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = tiny_checkpoint(dir.path());
+    let partial = dir.path().join("partial.ply");
+    cloud::io::write_point_cloud(&partial, &camera_partial(0.0)).unwrap();
+    let out = ok(&xtask()
+        .args([
+            "bench-pipeline",
+            "--json",
+            "--repeats",
+            "3",
+            "--warmup",
+            "0",
+        ])
+        .arg("--checkpoint")
+        .arg(&ckpt)
+        .arg("--input")
+        .arg(&partial)
+        .output()
+        .unwrap());
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    let stages = v["stages"].as_object().unwrap();
+    let names: Vec<&str> = stages.keys().map(String::as_str).collect();
+    assert_eq!(
+        names,
+        [
+            "completion_infer",
+            "gpg_proposal",
+            "load_normalise",
+            "ranking",
+            "scoring"
+        ]
+    );
+    let get = |s: &serde_json::Value, k: &str| s[k].as_f64().unwrap();
+    let mut min_sum = 0.0;
+    for s in stages.values() {
+        let (lo, mid, hi) = (get(s, "min_s"), get(s, "median_s"), get(s, "max_s"));
+        assert!(0.0 <= lo && lo <= mid && mid <= hi, "{s}");
+        min_sum += lo;
+    }
+    let total = &v["total"];
+    assert!(get(total, "min_s") <= get(total, "median_s"));
+    assert!(get(total, "median_s") <= get(total, "max_s"));
+    // Each run's total is the sum of its stages, so the fastest total is at least the sum of
+    // the fastest stages.
+    assert!(get(total, "min_s") >= min_sum * (1.0 - 1e-9), "{v}");
+    assert_eq!(v["threads"], 2);
+    assert_eq!(v["repeats"], 3);
+    assert_eq!(v["completed_points"], 32);
+    assert_eq!(v["partial_points"], 150);
+    assert!(v["grasps"].as_u64().unwrap() <= 1000);
+    assert_eq!(v["checkpoint"], ckpt.display().to_string());
+    assert_eq!(v["input"], partial.display().to_string());
+
+    // The procedural default input runs too, with the same keys.
+    let out = ok(&xtask()
+        .args([
+            "bench-pipeline",
+            "--json",
+            "--repeats",
+            "1",
+            "--warmup",
+            "0",
+        ])
+        .args(["--object", "box", "--checkpoint"])
+        .arg(&ckpt)
+        .output()
+        .unwrap());
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["input"], "procedural box (seed 0)");
+    assert!(v["partial_points"].as_u64().unwrap() > 20);
+}
+
+#[test]
+fn bench_pipeline_without_a_checkpoint_names_the_shipped_one() {
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/transsc-cpu.safetensors");
+    if shipped.exists() {
+        eprintln!(
+            "skipping: {} exists, so the default is valid",
+            shipped.display()
+        );
+        return;
+    }
+    let err = failed(
+        &xtask()
+            .args(["bench-pipeline", "--repeats", "1"])
+            .output()
+            .unwrap(),
+    );
+    assert!(
+        err.contains("models/transsc-cpu.safetensors") && err.contains("--checkpoint"),
+        "{err}"
+    );
+}
