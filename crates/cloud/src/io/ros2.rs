@@ -454,12 +454,18 @@ mod tests {
             let nanosec = r.u32("nanosec").unwrap();
             assert!(sec > 1_500_000_000 && nanosec < 1_000_000_000);
             assert_eq!(r.u8("level").unwrap(), 20, "INFO");
-            assert_eq!(r.string("name").unwrap(), "talker");
-            let msg = r.string("msg").unwrap();
-            assert_eq!(msg, format!("Publishing: 'Hello World: {}'", k + 1));
-            assert!(r.string("file").unwrap().ends_with(".cpp"));
-            assert!(!r.string("function").unwrap().is_empty());
-            assert!(r.u32("line").unwrap() > 0);
+            assert_eq!(r.string("name").unwrap(), "minimal_publisher");
+            assert_eq!(
+                r.string("msg").unwrap(),
+                format!("Publishing: 'Hello, world! {k}'")
+            );
+            assert!(
+                r.string("file")
+                    .unwrap()
+                    .ends_with("minimal_publisher/lambda.cpp")
+            );
+            assert_eq!(r.string("function").unwrap(), "operator()");
+            assert_eq!(r.u32("line").unwrap(), 38);
         }
     }
 }
