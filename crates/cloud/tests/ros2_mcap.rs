@@ -49,7 +49,8 @@ fn rosbag_dir() -> Option<std::path::PathBuf> {
 fn real_bags_list_the_topics_and_counts_rosbag2_recorded() {
     let Some(dir) = rosbag_dir() else { return };
     // (file, [(topic, type, messages)]) from talker_metadata.yaml / cdr_test_metadata.yaml.
-    let expected: &[(&str, &[(&str, &str, usize)])] = &[
+    type Topics = &'static [(&'static str, &'static str, usize)];
+    let expected: &[(&str, Topics)] = &[
         (
             "talker.mcap",
             &[
