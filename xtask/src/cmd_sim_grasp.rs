@@ -6,6 +6,14 @@
 //! GPG hand frame) or, without one, from the crate's small antipodal sampler.
 //! Each grasp is one trial of the `grasp_sim` protocol (approach from 20 cm,
 //! close, lift 10 cm, shake, hold).
+//!
+//! `--record OUT.mcap` also writes the trials for Foxglove: they then run
+//! one after another (not in parallel) on one continuous timeline of
+//! simulated time, trial `i + 1` starting 0.5 s after trial `i` ended, with
+//! the table, object and gripper meshes (`/sim/scene`), their poses at
+//! 60 Hz (`/tf`), each planned grasp (`/sim/grasp`) and each outcome
+//! (`/sim/trial`); see `grasp_sim::trial_record`. The reports are the same
+//! as without it. The JSON then gives each trial's `record_start_s`.
 
 use std::path::PathBuf;
 
@@ -15,8 +23,8 @@ use cloud::procedural::ProceduralObject;
 use grasp_proposal::Grasp;
 use grasp_proposal::json::{GraspRecord, read_grasps_json};
 use grasp_sim::{
-    AntipodalSampler, BuiltinGripper, GripperModel, ObjectOptions, SimObject, TrialConfig,
-    TrialReport, simulate_grasps,
+    AntipodalSampler, BuiltinGripper, GripperModel, McapRecorder, ObjectOptions, SimObject,
+    TrialConfig, TrialReport, simulate_grasps, simulate_grasps_recorded,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -26,7 +34,8 @@ use crate::output::MarkdownTable;
 #[derive(Args)]
 #[command(
     after_help = "Examples:\n  cargo xtask sim-grasp --procedural box --trials 50 --seed 1\n  \
-cargo xtask sim-grasp --mesh mug.obj --grasps grasps.json --gripper three-finger --json\n\n\
+cargo xtask sim-grasp --mesh mug.obj --grasps grasps.json --gripper three-finger --json\n  \
+cargo xtask sim-grasp --procedural box --trials 5 --record box.mcap   (open in Foxglove)\n\n\
 Lengths are metres. A trial passes when the object stays within 2 cm of where\n\
 the closed hand held it through the lift, shake and hold."
 )]
@@ -56,6 +65,13 @@ pub struct SimGraspArgs {
     /// Object density, kg/m³.
     #[arg(long, default_value_t = grasp_sim::object::DEFAULT_OBJECT_DENSITY_KG_M3)]
     density: f32,
+    /// Also record the trials (meshes and poses over simulated time) into
+    /// this MCAP file for Foxglove; trials then run one after another.
+    #[arg(long, value_name = "OUT.mcap")]
+    record: Option<PathBuf>,
+    /// Pose samples per second of simulated time in --record.
+    #[arg(long, default_value_t = 60.0, requires = "record")]
+    record_hz: f32,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     json: bool,
@@ -65,6 +81,9 @@ pub struct SimGraspArgs {
 struct TrialRecord {
     index: usize,
     grasp: GraspRecord,
+    /// Where the trial starts in the --record file, seconds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    record_start_s: Option<f64>,
     #[serde(flatten)]
     report: TrialReport,
 }
@@ -77,6 +96,9 @@ struct Output {
     trials: usize,
     passed: usize,
     success_rate: f64,
+    /// The --record file.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    recording: Option<PathBuf>,
     records: Vec<TrialRecord>,
 }
 
@@ -142,15 +164,43 @@ pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
         )
         .context("progress template")?,
     );
-    let reports = simulate_grasps(&object, &grasps, &gripper, &config, &|| bar.inc(1));
-    bar.finish_and_clear();
-    let mut out = Vec::with_capacity(reports.len());
-    for (i, (r, g)) in reports.into_iter().zip(records).enumerate() {
-        out.push(TrialRecord {
-            index: i,
-            grasp: g,
-            report: r.with_context(|| format!("trial {i}"))?,
-        });
+    let mut out = Vec::with_capacity(grasps.len());
+    match &args.record {
+        None => {
+            let reports = simulate_grasps(&object, &grasps, &gripper, &config, &|| bar.inc(1));
+            bar.finish_and_clear();
+            for (i, (r, g)) in reports.into_iter().zip(records).enumerate() {
+                out.push(TrialRecord {
+                    index: i,
+                    grasp: g,
+                    record_start_s: None,
+                    report: r.with_context(|| format!("trial {i}"))?,
+                });
+            }
+        }
+        Some(path) => {
+            let mut recorder = McapRecorder::create(path)?;
+            let trials = simulate_grasps_recorded(
+                &object,
+                &grasps,
+                &gripper,
+                &config,
+                &mut recorder,
+                args.record_hz,
+                &|| bar.inc(1),
+            )
+            .with_context(|| format!("recording the trials into {}", path.display()))?;
+            recorder.finish()?;
+            bar.finish_and_clear();
+            for (i, (t, g)) in trials.into_iter().zip(records).enumerate() {
+                out.push(TrialRecord {
+                    index: i,
+                    grasp: g,
+                    record_start_s: Some(t.start_ns as f64 * 1e-9),
+                    report: t.report,
+                });
+            }
+        }
     }
     let passed = out.iter().filter(|r| r.report.passed).count();
     let output = Output {
@@ -160,6 +210,7 @@ pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
         trials: out.len(),
         passed,
         success_rate: passed as f64 / out.len() as f64,
+        recording: args.record.clone(),
         records: out,
     };
     if args.json {
@@ -201,5 +252,8 @@ pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
         output.gripper,
         output.seed
     );
+    if let Some(path) = &output.recording {
+        println!("recording: {} (open in Foxglove)", path.display());
+    }
     Ok(())
 }

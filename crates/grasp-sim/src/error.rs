@@ -49,6 +49,9 @@ pub enum SimError {
         field: &'static str,
         message: String,
     },
+    /// Writing a recording failed (the MCAP writer's or the encoder's message).
+    #[error("{}: writing the MCAP recording: {message}", path.display())]
+    Recording { path: PathBuf, message: String },
     /// An error of the cloud crate (mesh I/O).
     #[error(transparent)]
     Cloud(#[from] cloud::CloudError),
@@ -59,6 +62,15 @@ impl SimError {
         SimError::InvalidInput {
             field,
             message: message.into(),
+        }
+    }
+}
+
+impl SimError {
+    pub(crate) fn recording(path: &std::path::Path, error: impl std::fmt::Display) -> SimError {
+        SimError::Recording {
+            path: path.to_path_buf(),
+            message: error.to_string(),
         }
     }
 }

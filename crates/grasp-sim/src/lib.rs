@@ -9,7 +9,9 @@
 //! a Robotiq 3F-like underactuated 3-finger gripper and a Barrett-like hand
 //! ship with the crate ([`BuiltinGripper`]); real URDFs with STL/OBJ meshes
 //! load too. Finger coupling (mimic joints, underactuation) is ours
-//! ([`coupling`]). Objects come from triangle meshes ([`object`]).
+//! ([`coupling`]). Objects come from triangle meshes ([`object`]). Trials
+//! and clouds can be recorded as MCAP files for Foxglove ([`record`],
+//! [`trial_record`]).
 //!
 //! Not for: proposing or scoring grasps (the `grasp-proposal` and
 //! `grasp-quality` crates), arm motion planning, visual meshes, or soft
@@ -25,17 +27,22 @@ pub mod error;
 pub mod gripper;
 pub mod object;
 pub mod package;
+pub mod record;
 pub mod sampler;
 pub mod scene;
 pub mod trial;
+pub mod trial_record;
 pub mod urdf;
 
-pub use batch::{simulate_grasps, trial_seed};
+pub use batch::{RecordedTrial, simulate_grasps, simulate_grasps_recorded, trial_seed};
 pub use error::{Result, SimError};
 pub use gripper::{BuiltinGripper, GripperModel, LoadReport};
 pub use object::{ObjectCollision, ObjectOptions, SimObject};
 pub use package::PackageMap;
+pub use record::McapRecorder;
 pub use sampler::AntipodalSampler;
 pub use trial::{
     FingerContacts, JointValue, TrialConfig, TrialOutcome, TrialPhase, TrialReport, simulate_grasp,
+    simulate_grasp_recorded,
 };
+pub use trial_record::TrialRecording;

@@ -12,6 +12,7 @@
 //! same trajectory.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::parry::query::{ShapeCastOptions, cast_shapes};
 use rapier3d::prelude::{
     ColliderBuilder, ColliderHandle, GenericJointBuilder, Group, ImpulseJointHandle,
     InteractionGroups, InteractionTestMode, JointAxesMask, JointAxis, MotorModel, PhysicsWorld,
@@ -40,6 +41,7 @@ const GRIPPER: Group = Group::GROUP_3;
 
 pub(crate) struct Scene {
     pub world: PhysicsWorld,
+    pub table_collider: ColliderHandle,
     pub object_body: RigidBodyHandle,
     pub object_collider: ColliderHandle,
     /// One per gripper body; index 0 is the kinematic root.
@@ -128,7 +130,7 @@ impl Scene {
         let groups = |member: Group, filter: Group| {
             InteractionGroups::new(member, filter, InteractionTestMode::And)
         };
-        world.insert(
+        let (_, table_collider) = world.insert(
             RigidBodyBuilder::fixed().translation(rapier3d::math::Vector::new(
                 0.0,
                 0.0,
@@ -221,6 +223,7 @@ impl Scene {
         }
         Scene {
             world,
+            table_collider,
             object_body,
             object_collider,
             bodies,
@@ -319,6 +322,64 @@ impl Scene {
             counts[body] += n as u32;
         }
         counts
+    }
+
+    /// How far the whole gripper can move along the unit world `direction`,
+    /// up to `max` metres, before any of its colliders comes within
+    /// `clearance` metres of the object or the table (0 when it already is,
+    /// or when parry cannot cast one of the shapes).
+    pub fn free_travel(&self, direction: &Vector3<f32>, max: f32, clearance: f32) -> f32 {
+        let colliders = &self.world.colliders;
+        let velocity = crate::convert::vec_to_rapier(direction);
+        let options = ShapeCastOptions {
+            max_time_of_impact: max,
+            target_distance: clearance,
+            stop_at_penetration: true,
+            compute_impact_geometry_on_penetration: false,
+        };
+        let mut free = max;
+        for &(c, _) in &self.colliders {
+            let Some(hand) = colliders.get(c) else {
+                return 0.0;
+            };
+            for other in [self.object_collider, self.table_collider] {
+                let Some(other) = colliders.get(other) else {
+                    return 0.0;
+                };
+                match cast_shapes(
+                    hand.position(),
+                    velocity,
+                    hand.shape(),
+                    other.position(),
+                    rapier3d::math::Vector::ZERO,
+                    other.shape(),
+                    options,
+                ) {
+                    Ok(Some(hit)) => free = free.min(hit.time_of_impact),
+                    Ok(None) => {}
+                    Err(_) => return 0.0,
+                }
+            }
+        }
+        free.max(0.0)
+    }
+
+    /// Moves every gripper body by `offset` (world, metres) at once, and
+    /// gives the finger bodies `velocity` (the root's, m/s): the state they
+    /// would have reached flying there with the root.
+    pub fn translate_gripper(&mut self, offset: &Vector3<f32>, velocity: &Vector3<f32>) {
+        let v = crate::convert::vec_to_rapier(velocity);
+        for (i, &h) in self.bodies.iter().enumerate() {
+            let Some(b) = self.world.bodies.get_mut(h) else {
+                continue;
+            };
+            let pose = Translation3::from(*offset) * pose_from_rapier(b.position());
+            b.set_position(pose_to_rapier(&pose), true);
+            if i > 0 {
+                b.set_linvel(v, true);
+                b.set_angvel(rapier3d::math::Vector::ZERO, true);
+            }
+        }
     }
 
     /// Whether any gripper collider touches the object or the table.

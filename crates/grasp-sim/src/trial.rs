@@ -9,7 +9,11 @@
 //!    [`TrialConfig::approach_distance_m`] (20 cm) back along its approach
 //!    axis, fully open, and moves along it at [`TrialConfig::approach_speed_m_s`]
 //!    until any gripper collider touches the object or the table, or it
-//!    reaches the grasp pose.
+//!    reaches the grasp pose. Its free flight, the stretch over which no
+//!    gripper collider can come within [`TrialConfig::approach_clearance_m`]
+//!    (1 cm) of the object or the table (cast along the approach), is
+//!    jumped in one move with the fingers given the hand's velocity, not
+//!    stepped: nothing can touch there, and it is up to a fifth of a trial.
 //! 2. **Close**: the closing command ramps 0 → 1 over [`TrialConfig::close_s`],
 //!    then holds for [`TrialConfig::close_hold_s`]; motors are force-limited
 //!    ([`crate::coupling`]). No finger touching the object ends the trial
@@ -40,7 +44,9 @@ use crate::coupling::{Coupling, joint_targets};
 use crate::error::{Result, SimError};
 use crate::gripper::GripperModel;
 use crate::object::SimObject;
+use crate::record::McapRecorder;
 use crate::scene::Scene;
+use crate::trial_record::{StepRecorder, TrialRecording};
 
 const CONTACT_HZ: f32 = 120.0;
 
@@ -60,6 +66,11 @@ pub struct TrialConfig {
     /// Start distance behind the grasp pose along the approach, metres.
     pub approach_distance_m: f32,
     pub approach_speed_m_s: f32,
+    /// The approach's free flight (the travel over which no gripper
+    /// collider can come within this many metres of the object or the
+    /// table, found by shape casting) is jumped in one go, at the approach
+    /// speed, instead of stepped; the rest is stepped. `None` steps all of it.
+    pub approach_clearance_m: Option<f32>,
     /// Ramp of the closing command from open to closed, seconds.
     pub close_s: f32,
     /// Time closed before lifting, seconds.
@@ -97,6 +108,7 @@ impl Default for TrialConfig {
             settle_s: 0.02,
             approach_distance_m: 0.20,
             approach_speed_m_s: 0.5,
+            approach_clearance_m: Some(0.01),
             close_s: 0.3,
             close_hold_s: 0.1,
             lift_m: 0.10,
@@ -171,6 +183,14 @@ impl TrialConfig {
                 return Err(SimError::invalid(field, format!("{v} must be ≥ 0")));
             }
         }
+        if let Some(c) = self.approach_clearance_m
+            && !(c.is_finite() && c > 0.0)
+        {
+            return Err(SimError::invalid(
+                "approach_clearance_m",
+                format!("{c} must be a distance > 0 m"),
+            ));
+        }
         if self.shake_count > 0 && self.shake_frequency_hz <= 0.0 {
             return Err(SimError::invalid(
                 "shake_frequency_hz",
@@ -178,6 +198,11 @@ impl TrialConfig {
             ));
         }
         Ok(())
+    }
+
+    /// Simulated time after `steps` steps, nanoseconds.
+    pub fn sim_time_ns(&self, steps: u32) -> u64 {
+        (steps as f64 * self.dt_s as f64 * 1e9).round() as u64
     }
 
     fn steps(&self, seconds: f32) -> u32 {
@@ -240,6 +265,9 @@ pub struct TrialReport {
     pub max_slip_m: f32,
     /// How far the hand travelled of the approach distance.
     pub approach_travel_m: f32,
+    /// How much of `approach_travel_m` was free flight jumped rather than
+    /// stepped ([`TrialConfig::approach_clearance_m`]).
+    pub approach_jumped_m: f32,
     /// Whether a contact stopped the approach before the grasp pose.
     pub approach_blocked: bool,
     /// Touching contact points per finger at the end of closing.
@@ -251,6 +279,7 @@ pub struct TrialReport {
     /// Height the object's centre of mass gained from the end of closing.
     pub object_lift_m: f32,
     pub final_joint_values: Vec<JointValue>,
+    /// Time steps of simulated time, jumped ones included.
     pub steps: u32,
 }
 
@@ -262,6 +291,8 @@ pub fn world_from_object(object: &SimObject) -> Isometry3<f32> {
 
 struct Run<'a> {
     scene: Scene,
+    /// Present only in recorded trials; it reads poses and never writes them.
+    recording: Option<StepRecorder<'a>>,
     gripper: &'a GripperModel,
     coupling: Coupling,
     command: f32,
@@ -291,6 +322,9 @@ impl Run<'_> {
         self.scene.set_joint_targets(&targets);
         self.scene.world.step();
         self.steps += 1;
+        if let Some(r) = &mut self.recording {
+            r.after_step(&self.scene, self.steps);
+        }
     }
 
     /// Updates the slip; false when the object is lost or poses are non-finite.
@@ -323,6 +357,31 @@ pub fn simulate_grasp(
     gripper: &GripperModel,
     config: &TrialConfig,
 ) -> Result<TrialReport> {
+    run_trial(object, grasp, gripper, config, None)
+}
+
+/// [`simulate_grasp`], recording the scene and the bodies' poses into
+/// `recorder` as [`crate::trial_record`] describes. The report is the one
+/// [`simulate_grasp`] gives: recording only reads the simulation.
+pub fn simulate_grasp_recorded(
+    object: &SimObject,
+    grasp: &Grasp,
+    gripper: &GripperModel,
+    config: &TrialConfig,
+    recorder: &mut McapRecorder,
+    recording: &TrialRecording,
+) -> Result<TrialReport> {
+    recording.validate()?;
+    run_trial(object, grasp, gripper, config, Some((recorder, recording)))
+}
+
+fn run_trial(
+    object: &SimObject,
+    grasp: &Grasp,
+    gripper: &GripperModel,
+    config: &TrialConfig,
+    record: Option<(&mut McapRecorder, &TrialRecording)>,
+) -> Result<TrialReport> {
     config.validate()?;
     let finite = grasp.pose.translation.vector.iter().all(|v| v.is_finite())
         && grasp.pose.rotation.coords.iter().all(|v| v.is_finite());
@@ -338,8 +397,24 @@ pub fn simulate_grasp(
     let q0 = joint_targets(gripper, 0.0);
     let start = at_travel(0.0);
     let scene = Scene::new(object, &world_from_object, gripper, &start, &q0, config);
+    let recording = match record {
+        Some((recorder, options)) => Some(StepRecorder::begin(
+            recorder,
+            options,
+            config,
+            &scene,
+            object,
+            gripper,
+            &Grasp {
+                pose: world_from_hand,
+                ..*grasp
+            },
+        )?),
+        None => None,
+    };
     let mut run = Run {
         scene,
+        recording,
         gripper,
         coupling: Coupling::new(gripper),
         command: 0.0,
@@ -358,7 +433,30 @@ pub fn simulate_grasp(
     let mut blocked = false;
     let approach_steps =
         (config.approach_distance_m / (config.approach_speed_m_s * config.dt_s)).ceil() as u32;
-    for k in 1..=approach_steps {
+    let step_m = config.approach_speed_m_s * config.dt_s;
+    let mut first = 1;
+    let mut jumped = 0.0;
+    if let Some(clearance) = config.approach_clearance_m {
+        let free = run
+            .scene
+            .free_travel(&approach, config.approach_distance_m, clearance);
+        // Whole steps only, so the stepped rest is on the same grid, and
+        // never the last one: the grasp pose is always stepped into.
+        let skip = ((free / step_m).floor() as u32).min(approach_steps.saturating_sub(1));
+        if skip > 0 {
+            let s = skip as f32 * step_m;
+            run.scene
+                .translate_gripper(&(approach * s), &(approach * config.approach_speed_m_s));
+            run.steps += skip;
+            travel = s;
+            jumped = s;
+            first = skip + 1;
+            if let Some(r) = &mut run.recording {
+                r.log_poses(&run.scene, run.steps);
+            }
+        }
+    }
+    for k in first..=approach_steps {
         let s =
             (k as f32 * config.approach_speed_m_s * config.dt_s).min(config.approach_distance_m);
         run.step(&at_travel(s));
@@ -421,13 +519,14 @@ pub fn simulate_grasp(
             value,
         })
         .collect();
-    Ok(TrialReport {
+    let report = TrialReport {
         passed: outcome == TrialOutcome::Held,
         outcome,
         phase_reached: phase,
         slip_m: run.slip,
         max_slip_m: run.max_slip,
         approach_travel_m: travel,
+        approach_jumped_m: jumped,
         approach_blocked: blocked,
         contacts,
         contact_count,
@@ -435,7 +534,11 @@ pub fn simulate_grasp(
         object_lift_m,
         final_joint_values,
         steps: run.steps,
-    })
+    };
+    if let Some(r) = run.recording.take() {
+        r.finish(&run.scene, run.steps, &report)?;
+    }
+    Ok(report)
 }
 
 fn lift_shake_hold(

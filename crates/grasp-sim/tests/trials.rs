@@ -167,3 +167,31 @@ fn bad_configuration_is_refused() {
     .to_string();
     assert!(e.contains("dt_s"), "{e}");
 }
+
+#[test]
+fn jumping_the_approach_free_flight_keeps_every_outcome() {
+    let hand = gripper(BuiltinGripper::ParallelJaw);
+    let stepped = TrialConfig {
+        approach_clearance_m: None,
+        ..TrialConfig::default()
+    };
+    let step_m = stepped.approach_speed_m_s * stepped.dt_s;
+    for (grasp, outcome) in [
+        (side_grasp(0.0, 0.0), TrialOutcome::Held),
+        (side_grasp(0.15, 0.0), TrialOutcome::NoContact),
+    ] {
+        let a = simulate_grasp(&test_box(0.2), &grasp, &hand, &stepped).unwrap();
+        let b = simulate_grasp(&test_box(0.2), &grasp, &hand, &TrialConfig::default()).unwrap();
+        assert_eq!((a.outcome, b.outcome), (outcome, outcome));
+        assert_eq!(a.approach_jumped_m, 0.0);
+        // Nothing within a finger's reach of the box for the first ~15 cm.
+        assert!(b.approach_jumped_m > 0.12, "{b:#?}");
+        assert_eq!(a.steps, b.steps);
+        assert!((a.approach_travel_m - b.approach_travel_m).abs() <= step_m);
+        assert_eq!(a.fingers_in_contact, b.fingers_in_contact);
+        assert!(
+            (a.object_lift_m - b.object_lift_m).abs() < 0.005,
+            "{a:#?} {b:#?}"
+        );
+    }
+}
