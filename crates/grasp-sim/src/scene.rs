@@ -12,7 +12,7 @@
 //! same trajectory.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use rapier3d::parry::query::{ShapeCastOptions, cast_shapes};
+use rapier3d::parry::query::{ShapeCastOptions, cast_shapes, distance};
 use rapier3d::prelude::{
     ColliderBuilder, ColliderHandle, GenericJointBuilder, Group, ImpulseJointHandle,
     InteractionGroups, InteractionTestMode, JointAxesMask, JointAxis, MotorModel, PhysicsWorld,
@@ -326,17 +326,13 @@ impl Scene {
 
     /// How far the whole gripper can move along the unit world `direction`,
     /// up to `max` metres, before any of its colliders comes within
-    /// `clearance` metres of the object or the table (0 when it already is,
-    /// or when parry cannot cast one of the shapes).
+    /// `clearance` metres of the object or the table, or within half its
+    /// present gap where that is under twice `clearance` (a finger 5 mm over
+    /// the table while the hand moves level with it). 0 when a collider
+    /// already touches, or when parry cannot cast or measure a pair.
     pub fn free_travel(&self, direction: &Vector3<f32>, max: f32, clearance: f32) -> f32 {
         let colliders = &self.world.colliders;
         let velocity = crate::convert::vec_to_rapier(direction);
-        let options = ShapeCastOptions {
-            max_time_of_impact: max,
-            target_distance: clearance,
-            stop_at_penetration: true,
-            compute_impact_geometry_on_penetration: false,
-        };
         let mut free = max;
         for &(c, _) in &self.colliders {
             let Some(hand) = colliders.get(c) else {
@@ -345,6 +341,24 @@ impl Scene {
             for other in [self.object_collider, self.table_collider] {
                 let Some(other) = colliders.get(other) else {
                     return 0.0;
+                };
+                let Ok(gap) = distance(
+                    hand.position(),
+                    hand.shape(),
+                    other.position(),
+                    other.shape(),
+                )
+                .map(|d| d.distance) else {
+                    return 0.0;
+                };
+                if gap <= TOUCH_DISTANCE_M {
+                    return 0.0;
+                }
+                let options = ShapeCastOptions {
+                    max_time_of_impact: max,
+                    target_distance: clearance.min(0.5 * gap),
+                    stop_at_penetration: true,
+                    compute_impact_geometry_on_penetration: false,
                 };
                 match cast_shapes(
                     hand.position(),

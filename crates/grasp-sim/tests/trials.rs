@@ -195,3 +195,20 @@ fn jumping_the_approach_free_flight_keeps_every_outcome() {
         );
     }
 }
+
+#[test]
+fn every_hand_jumps_its_free_flight_even_close_above_the_table() {
+    // Their lower fingers start within the 1 cm clearance of the table top
+    // and move level with it: a gap that does not close must not stop the jump.
+    for kind in [BuiltinGripper::ThreeFinger, BuiltinGripper::Barrett] {
+        let r = simulate_grasp(
+            &test_box(0.2),
+            &side_grasp(0.0, 0.01),
+            &gripper(kind),
+            &TrialConfig::default(),
+        )
+        .unwrap();
+        assert!(r.passed, "{kind:?} {r:#?}");
+        assert!(r.approach_jumped_m > 0.1, "{kind:?} {r:#?}");
+    }
+}
