@@ -1,0 +1,106 @@
+//! `eval-grasp` as a user runs it, on the smallest setting (one object, one view, a few
+//! grasps, no checkpoint): the files it promises exist and agree with each other, the
+//! numbers are in range, and bad flags are refused.
+
+use std::process::{Command, Output};
+
+fn xtask(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn smallest_run_writes_consistent_tables_json_and_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("eval");
+    let out = xtask(&[
+        "eval-grasp",
+        "--objects",
+        "can",
+        "--views",
+        "1",
+        "--grasps",
+        "4",
+        "--top",
+        "2",
+        "--grippers",
+        "parallel",
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let printed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(printed, written);
+    assert_eq!(written["objects"], serde_json::json!(["can"]));
+
+    // Without a checkpoint: partial, mirror and ground truth only.
+    let methods = written["graspit"]["methods"].as_object().unwrap();
+    let names: Vec<&str> = methods.keys().map(String::as_str).collect();
+    assert_eq!(names, ["ground-truth", "mirror", "partial"]);
+    for (name, m) in methods {
+        let all = &m["all"];
+        let grasps = all["grasps"].as_u64().unwrap();
+        assert!(grasps <= 4, "{name}: {grasps} grasps for --grasps 4");
+        if grasps > 0 {
+            let joint = all["joint_error_deg"].as_f64().unwrap();
+            let pose = all["pose_error_mm"].as_f64().unwrap();
+            assert!((0.0..=180.0).contains(&joint), "{name}: {joint}");
+            // The hand starts 200 mm back: it cannot stop further away than that.
+            assert!((0.0..=200.0).contains(&pose), "{name}: {pose}");
+        }
+    }
+    assert_eq!(
+        methods["partial"]["paper"]["joint_error_deg"].as_f64(),
+        Some(6.27)
+    );
+
+    let sources = written["success"]["sources"].as_object().unwrap();
+    assert!(sources.contains_key("partial") && sources.contains_key("ground-truth"));
+    for (name, s) in sources {
+        let all = &s["parallel"]["all"];
+        let (trials, passed) = (
+            all["trials"].as_u64().unwrap(),
+            all["passed"].as_u64().unwrap(),
+        );
+        assert_eq!(trials, 2, "{name}: --top 2 on one view");
+        assert!(passed <= trials);
+        let ci = all["ci95"].as_array().unwrap();
+        let (lo, hi) = (ci[0].as_f64().unwrap(), ci[1].as_f64().unwrap());
+        let rate = passed as f64 / trials as f64;
+        assert!(lo <= rate && rate <= hi && lo >= 0.0 && hi <= 1.0, "{name}");
+    }
+
+    // The CSV has one row per (source, gripper, object) and the markdown names them.
+    let csv = std::fs::read_to_string(out_dir.join("success.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + sources.len());
+    let report = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
+    assert!(report.contains("GraspIt!-style") && report.contains("ground-truth"));
+    for png in ["success.png", "graspit_errors.png"] {
+        let bytes = std::fs::read(out_dir.join(png)).unwrap();
+        let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+        let info = decoder.read_info().unwrap();
+        assert!(info.info().width > 100 && info.info().height > 100, "{png}");
+    }
+}
+
+#[test]
+fn bad_flags_are_refused_with_the_flag_named() {
+    let out = xtask(&["eval-grasp", "--objects", "teapot", "--views", "1"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("teapot"), "{err}");
+    let out = xtask(&["eval-grasp", "--views", "0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--views"));
+    let out = xtask(&["eval-grasp", "--experiments", "sideways"]);
+    assert!(!out.status.success());
+}
