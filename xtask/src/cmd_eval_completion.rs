@@ -164,6 +164,8 @@ pub fn evaluate_checkpoint(
     let (net, meta) = CompletionNet::load(path, Par::rayon(threads))
         .with_context(|| format!("loading checkpoint {}", path.display()))?;
     let settings = InferenceSettings::from_metadata(&meta, path)?;
+    // Fed as the checkpoint was trained; scored in the stored units either way.
+    let frame = completion::trained_in_estimated_frame(&meta).then_some(&settings);
     let (inp, outp) = (settings.input_points, net.output_points());
     let auction = metrics::AuctionEmd::new(epsilon)?;
     let mut sums = Sums::default();
@@ -171,19 +173,19 @@ pub fn evaluate_checkpoint(
     let batch = 8;
     let mut rendered = 0;
     for chunk in samples.chunks(batch) {
-        let (input, target) = crate::cmd_train::load_batch(reader, chunk, inp, outp)?;
+        let batch = crate::cmd_train::load_batch_in(reader, chunk, inp, outp, frame)?;
         // One generator per chunk start: scores do not depend on what was evaluated before.
         let mut rng = ChaCha8Rng::seed_from_u64(chunk[0] as u64);
-        let pred = net.infer(&input, chunk.len(), inp, &mut rng)?;
+        let pred = net.infer(&batch.input, chunk.len(), inp, &mut rng)?;
         for (b, &i) in chunk.iter().enumerate() {
-            let p = PointCloud::from_flat(&pred[b * outp * 3..(b + 1) * outp * 3])?;
-            let t = PointCloud::from_flat(&target[b * outp * 3..(b + 1) * outp * 3])?;
+            let p = batch.stored(&pred, b, outp)?;
+            let t = batch.stored(&batch.target, b, outp)?;
             let (emd, cd) = score_pair(&auction, p.points(), t.points())?;
             sums.add(&reader.samples()[i].object, emd, cd);
             if let Some((dir, name, count)) = renders
                 && rendered < count
             {
-                let x = PointCloud::from_flat(&input[b * inp * 3..(b + 1) * inp * 3])?;
+                let x = batch.stored(&batch.input, b, inp)?;
                 std::fs::create_dir_all(dir)
                     .with_context(|| format!("creating {}", dir.display()))?;
                 crate::plot::render_clouds(

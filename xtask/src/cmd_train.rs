@@ -161,7 +161,7 @@ fn train_in_pool(
     let log_path = out.join("log.jsonl");
     let adam_config = config.adam()?;
     let loss = config.loss()?;
-    let (mut net, mut adam, start, settings) = if resume {
+    let (mut net, mut adam, start, settings, estimated) = if resume {
         let (net, adam, meta) = CompletionNet::load_training(&ckpt, par, adam_config)
             .with_context(|| format!("--resume: loading {}", ckpt.display()))?;
         let stored: TrainConfig = meta
@@ -189,8 +189,9 @@ fn train_in_pool(
             .and_then(|s| s.parse().ok())
             .with_context(|| format!("{}: no readable `{STEP_KEY}`", ckpt.display()))?;
         let settings = InferenceSettings::from_metadata(&meta, &ckpt)?;
+        let estimated = completion::trained_in_estimated_frame(&meta);
         truncate_log(&log_path, step)?;
-        (net, adam, step, settings)
+        (net, adam, step, settings, estimated)
     } else {
         if ckpt.exists() {
             bail!(
@@ -204,8 +205,10 @@ fn train_in_pool(
         let settings = measure_normalisation(&mut reader, &train_set, config.model.input_points)?;
         std::fs::write(&log_path, b"")
             .with_context(|| format!("creating {}", log_path.display()))?;
-        (net, adam, 0, settings)
+        (net, adam, 0, settings, true)
     };
+    // New runs train in the frame inference will use; a run begun before that resumes as it began.
+    let frame = estimated.then_some(&settings);
     write_text_atomically(&out.join("config.toml"), &config.to_toml())?;
 
     let batch = config.batch;
@@ -234,6 +237,12 @@ fn train_in_pool(
     let (input_points, output_points) = (config.model.input_points, config.model.output_points);
     let save = |net: &CompletionNet, adam: &Adam, step: u64| -> anyhow::Result<()> {
         let mut meta = settings.to_metadata();
+        if estimated {
+            meta.insert(
+                completion::INPUT_FRAME_KEY.to_string(),
+                completion::INPUT_FRAME_ESTIMATED.to_string(),
+            );
+        }
         meta.extend(HashMap::from([
             (STEP_KEY.to_string(), step.to_string()),
             (EPOCH_KEY.to_string(), (step / steps_per_epoch).to_string()),
@@ -261,7 +270,8 @@ fn train_in_pool(
             .map(|k| order[k % order.len()])
             .collect();
         let began = Instant::now();
-        let (input, target) = load_batch(&mut reader, &indices, input_points, output_points)?;
+        let Batch { input, target, .. } =
+            load_batch_in(&mut reader, &indices, input_points, output_points, frame)?;
         let mut rng = ChaCha8Rng::seed_from_u64(step_seed(config.seed, step));
         let losses = net.train_step(
             &mut adam,
@@ -327,7 +337,7 @@ fn train_in_pool(
         let epoch_end = done % steps_per_epoch == 0;
         let interval = config.validation_interval > 0 && done % config.validation_interval == 0;
         if (epoch_end || interval) && !val_set.is_empty() {
-            let (emd, cd) = validate(&mut net, &mut reader, &val_set, config)?;
+            let (emd, cd) = validate(&mut net, &mut reader, &val_set, config, frame)?;
             writeln!(
                 log,
                 "{}",
@@ -373,21 +383,74 @@ pub fn load_batch(
     input_points: usize,
     output_points: usize,
 ) -> anyhow::Result<(Vec<f32>, Vec<f32>)> {
+    let batch = load_batch_in(reader, indices, input_points, output_points, None)?;
+    Ok((batch.input, batch.target))
+}
+
+/// A batch of pairs, flat `[b][n][3]`, and per sample the map from the stored units to the
+/// batch's frame (`None`: the stored frame).
+pub struct Batch {
+    pub input: Vec<f32>,
+    pub target: Vec<f32>,
+    pub frames: Vec<Option<UnitSphereNormalization>>,
+}
+
+impl Batch {
+    /// Sample `b` of a flat `[b][n][3]` buffer, back in the stored (normalised) units.
+    pub fn stored(&self, flat: &[f32], b: usize, n: usize) -> anyhow::Result<PointCloud> {
+        let cloud = PointCloud::from_flat(&flat[b * n * 3..(b + 1) * n * 3])?;
+        Ok(match &self.frames[b] {
+            Some(frame) => frame.undo(&cloud),
+            None => cloud,
+        })
+    }
+}
+
+/// The pairs `indices`, resampled to the network's sizes. `frame` `None`: as stored (each
+/// pair in its complete cloud's normalisation, the paper's protocol). `Some(settings)`: each
+/// pair moved by `settings.estimate` of its stored partial, the frame inference gives a
+/// partial (the checkpoints with `completion.input_frame = estimated`).
+pub fn load_batch_in(
+    reader: &mut DatasetReader,
+    indices: &[usize],
+    input_points: usize,
+    output_points: usize,
+    frame: Option<&InferenceSettings>,
+) -> anyhow::Result<Batch> {
     let mut input = Vec::with_capacity(indices.len() * input_points * 3);
     let mut target = Vec::with_capacity(indices.len() * output_points * 3);
+    let mut frames = Vec::with_capacity(indices.len());
     for &i in indices {
-        for (half, n, buf) in [
-            (Half::Partial, input_points, &mut input),
-            (Half::Complete, output_points, &mut target),
+        let partial = PointCloud::from_flat(&reader.read_cloud(i, Half::Partial)?)?;
+        let complete = PointCloud::from_flat(&reader.read_cloud(i, Half::Complete)?)?;
+        // Estimated on the whole partial before resampling, as `complete_cloud` does.
+        let normalisation = match frame {
+            Some(settings) => Some(
+                settings
+                    .estimate(partial.points())
+                    .with_context(|| format!("sample {i}: estimating its frame"))?,
+            ),
+            None => None,
+        };
+        for (cloud, n, buf) in [
+            (partial, input_points, &mut input),
+            (complete, output_points, &mut target),
         ] {
-            let flat = reader.read_cloud(i, half)?;
-            let cloud = PointCloud::from_flat(&flat)?;
             let cloud = resample_to_count(&cloud, n, i as u64)
                 .with_context(|| format!("resampling sample {i}"))?;
+            let cloud = match &normalisation {
+                Some(f) => f.apply(&cloud),
+                None => cloud,
+            };
             buf.extend(cloud.points().iter().flat_map(|p| p.coords.data.0[0]));
         }
+        frames.push(normalisation);
     }
-    Ok((input, target))
+    Ok(Batch {
+        input,
+        target,
+        frames,
+    })
 }
 
 /// Mean EMD (unsquared, the paper's) and CD-L2 of the network on `samples`, normalised units.
@@ -396,17 +459,19 @@ fn validate(
     reader: &mut DatasetReader,
     samples: &[usize],
     config: &TrainConfig,
+    frame: Option<&InferenceSettings>,
 ) -> anyhow::Result<(f64, f64)> {
     let auction = metrics::AuctionEmd::new(config.loss.epsilon)?;
     let (inp, outp) = (config.model.input_points, config.model.output_points);
     let mut rng = ChaCha8Rng::seed_from_u64(step_seed(config.seed, u64::MAX));
     let (mut emd, mut cd) = (0.0, 0.0);
     for chunk in samples.chunks(config.batch) {
-        let (input, target) = load_batch(reader, chunk, inp, outp)?;
-        let pred = net.forward(&input, chunk.len(), inp, Mode::Eval, &mut rng)?;
+        let batch = load_batch_in(reader, chunk, inp, outp, frame)?;
+        let pred = net.forward(&batch.input, chunk.len(), inp, Mode::Eval, &mut rng)?;
         for b in 0..chunk.len() {
-            let p = PointCloud::from_flat(&pred[b * outp * 3..(b + 1) * outp * 3])?;
-            let t = PointCloud::from_flat(&target[b * outp * 3..(b + 1) * outp * 3])?;
+            // Scored in the stored units whatever the frame, so runs compare.
+            let p = batch.stored(&pred, b, outp)?;
+            let t = batch.stored(&batch.target, b, outp)?;
             emd += auction.solve(p.points(), t.points())?.cost;
             cd += metrics::chamfer::chamfer_distance(p.points(), t.points())?.l2();
         }
@@ -415,9 +480,14 @@ fn validate(
     Ok((emd / n, cd / n))
 }
 
+/// Head-room on the estimated scale: the decoder's tanh keeps outputs in the unit cube, so
+/// a pair whose partial under-states its object's size must still fit. With 1.2 the
+/// complete cloud fills about 0.83 of the unit ball on average.
+const ESTIMATE_HEADROOM: f64 = 1.2;
+
 /// Measures, over up to [`NORMALISATION_SAMPLES`] training pairs spread over the split, the
-/// mean ratio and offset of the complete cloud's normalisation to the partial's (see
-/// `completion::InferenceSettings`).
+/// mean ratio (times [`ESTIMATE_HEADROOM`]) and offset of the complete cloud's normalisation
+/// to the partial's (see `completion::InferenceSettings`).
 fn measure_normalisation(
     reader: &mut DatasetReader,
     train_set: &[usize],
@@ -440,7 +510,7 @@ fn measure_normalisation(
     let n = take as f64;
     Ok(InferenceSettings {
         input_points,
-        scale_ratio: (ratio / n) as f32,
+        scale_ratio: (ESTIMATE_HEADROOM * ratio / n) as f32,
         center_offset: (offset / n).cast::<f32>(),
     })
 }

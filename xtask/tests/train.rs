@@ -505,3 +505,116 @@ fn ablation_trains_every_variant_and_prints_the_papers_numbers_beside_ours() {
         );
     }
 }
+
+#[test]
+fn export_model_keeps_the_weights_and_settings_drops_adam_and_refuses_resuming() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    ok(&train(&run, &["--max-steps", "3"]));
+    let ckpt = run.join("checkpoint.safetensors");
+    let model = dir.path().join("models").join("tiny.safetensors");
+    let out = xtask()
+        .args(["export-model", "--json", "--checkpoint"])
+        .arg(&ckpt)
+        .arg("--out")
+        .arg(&model)
+        .output()
+        .unwrap();
+    let printed: serde_json::Value = serde_json::from_str(&ok(&out)).unwrap();
+    assert_eq!(printed["training_step"], "3");
+    let (ckpt_len, model_len) = (
+        std::fs::metadata(&ckpt).unwrap().len(),
+        std::fs::metadata(&model).unwrap().len(),
+    );
+    assert_eq!(printed["bytes"].as_u64(), Some(model_len));
+    // Adam keeps two moments per weight: the export is about a third of the checkpoint.
+    assert!(
+        model_len * 2 < ckpt_len,
+        "model {model_len} B vs checkpoint {ckpt_len} B"
+    );
+
+    // Same network, same settings, same completion, bit for bit.
+    let (a, meta_a) = completion::CompletionNet::load(&ckpt, nn::Par::Seq).unwrap();
+    let (b, meta_b) = completion::CompletionNet::load(&model, nn::Par::Seq).unwrap();
+    assert_eq!(a.store().num_params(), b.store().num_params());
+    let sa = completion::InferenceSettings::from_metadata(&meta_a, &ckpt).unwrap();
+    let sb = completion::InferenceSettings::from_metadata(&meta_b, &model).unwrap();
+    assert_eq!(sa, sb);
+    assert_eq!(meta_b.get("train.step"), meta_a.get("train.step"));
+    assert_eq!(
+        meta_b.get("export.training_step").map(String::as_str),
+        Some("3")
+    );
+    assert!(!meta_b.contains_key("optimizer.step"));
+    let (points, _, _) = partial_in_metres();
+    let partial = cloud::PointCloud::new(
+        points
+            .iter()
+            .map(|p| nalgebra::Point3::new(p[0], p[1], p[2]))
+            .collect(),
+    );
+    let ca = completion::complete_cloud(&a, &sa, &partial, 7).unwrap();
+    let cb = completion::complete_cloud(&b, &sb, &partial, 7).unwrap();
+    assert_eq!(ca.points(), cb.points());
+
+    // It is not a training checkpoint: resuming from it fails naming the file.
+    let adam = nn::AdamConfig::default();
+    let err = completion::CompletionNet::load_training(&model, nn::Par::Seq, adam)
+        .err()
+        .expect("a weights-only file must not resume");
+    assert!(err.to_string().contains("tiny.safetensors"), "{err}");
+    // Writing over the checkpoint itself is refused.
+    let same = xtask()
+        .args(["export-model", "--checkpoint"])
+        .arg(&ckpt)
+        .arg("--out")
+        .arg(&ckpt)
+        .output()
+        .unwrap();
+    assert!(failed(&same).contains("checkpoint itself"));
+}
+
+#[test]
+fn batches_in_the_estimated_frame_are_the_stored_pairs_moved_as_inference_moves_a_partial() {
+    let mut reader = dataset::reader::DatasetReader::open(dataset()).unwrap();
+    let settings = completion::InferenceSettings {
+        input_points: 64,
+        scale_ratio: 1.5,
+        center_offset: nalgebra::Vector3::new(0.1, -0.05, 0.2),
+    };
+    let indices = [0usize, 1];
+    let stored = xtask::cmd_train::load_batch_in(&mut reader, &indices, 64, 32, None).unwrap();
+    let moved =
+        xtask::cmd_train::load_batch_in(&mut reader, &indices, 64, 32, Some(&settings)).unwrap();
+    for (b, &i) in indices.iter().enumerate() {
+        assert!(stored.frames[b].is_none());
+        let frame = moved.frames[b].as_ref().unwrap();
+        // The frame is the estimate on the whole stored partial, as `complete_cloud` takes it.
+        let partial = cloud::PointCloud::from_flat(
+            &reader
+                .read_cloud(i, dataset::reader::Half::Partial)
+                .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(*frame, settings.estimate(partial.points()).unwrap());
+        // Undoing it gives the stored batch back.
+        for (flat, n) in [(&moved.input, 64), (&moved.target, 32)] {
+            let back = moved.stored(flat, b, n).unwrap();
+            let same = if n == 64 {
+                stored.stored(&stored.input, b, n).unwrap()
+            } else {
+                stored.stored(&stored.target, b, n).unwrap()
+            };
+            for (p, q) in back.points().iter().zip(same.points()) {
+                assert!((p - q).norm() < 1e-5, "{p:?} vs {q:?}");
+            }
+        }
+    }
+    // A new run records that it trained in this frame, so evaluation feeds it the same way.
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    ok(&train(&run, &["--max-steps", "1"]));
+    let (_, meta) =
+        completion::CompletionNet::load(&run.join("checkpoint.safetensors"), nn::Par::Seq).unwrap();
+    assert!(completion::trained_in_estimated_frame(&meta), "{meta:?}");
+}

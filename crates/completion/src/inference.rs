@@ -12,6 +12,12 @@
 //! meaningful for camera-frame data (the unseen side lies away from the camera); for
 //! canonical-frame data it averages out near zero. A checkpoint without these keys uses the
 //! identity (fit on the partial).
+//!
+//! A network trained on pairs in the complete cloud's normalisation sees, at inference, a
+//! partial placed by this estimate instead, and the per-view error of the estimate moves and
+//! scales its output. So `xtask train` moves every training pair into the estimated frame of
+//! its partial too (recorded as [`INPUT_FRAME_KEY`] = `estimated`): training and inference
+//! then see the same inputs, and the network learns where the unseen side lies.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -32,6 +38,20 @@ pub const INPUT_POINTS_KEY: &str = "completion.input_points";
 pub const SCALE_RATIO_KEY: &str = "completion.scale_ratio";
 /// Metadata key: mean `(center_complete − center_partial) / scale_partial`, JSON `[x, y, z]`.
 pub const CENTER_OFFSET_KEY: &str = "completion.center_offset";
+/// Metadata key: the frame the network's inputs were in during training. `estimated`
+/// ([`INPUT_FRAME_ESTIMATED`]): each pair moved by [`InferenceSettings::estimate`] of its
+/// partial, exactly what inference does, so training and use see the same inputs. Absent:
+/// the complete cloud's own normalisation (the paper's protocol, and checkpoints written
+/// before this key), which inference can only approximate.
+pub const INPUT_FRAME_KEY: &str = "completion.input_frame";
+/// [`INPUT_FRAME_KEY`]'s value for inputs in the estimated frame.
+pub const INPUT_FRAME_ESTIMATED: &str = "estimated";
+
+/// Whether a checkpoint's network was trained on inputs in the estimated frame
+/// ([`INPUT_FRAME_KEY`]).
+pub fn trained_in_estimated_frame(metadata: &HashMap<String, String>) -> bool {
+    metadata.get(INPUT_FRAME_KEY).map(String::as_str) == Some(INPUT_FRAME_ESTIMATED)
+}
 
 /// How a partial cloud is prepared for the network.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -67,7 +67,8 @@ pub use encoder::{
 pub use error::{CompletionError, Result};
 pub use expansion::{ExpansionPenalty, expansion_penalty};
 pub use inference::{
-    CENTER_OFFSET_KEY, INPUT_POINTS_KEY, InferenceSettings, SCALE_RATIO_KEY, complete_cloud,
+    CENTER_OFFSET_KEY, INPUT_FRAME_ESTIMATED, INPUT_FRAME_KEY, INPUT_POINTS_KEY, InferenceSettings,
+    SCALE_RATIO_KEY, complete_cloud, trained_in_estimated_frame,
 };
 pub use loss::Loss;
 pub use mds::minimum_density_sampling;
