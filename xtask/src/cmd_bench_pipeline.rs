@@ -49,8 +49,8 @@ Stages, each timed in seconds (wall clock, --threads worker threads):\n  \
 load_normalise    read the partial (--input; the procedural partial is made once, untimed),\n                    \
 estimate the normalisation, resample to the network's input size\n  \
 completion_infer  CompletionNet::infer and the mapping back to metres\n  \
-gpg_proposal      GPG on the completed cloud, seeds enough for 1000 kept grasps (chosen once,\n                    \
-untimed; fewer are noted when the cloud cannot give 1000)\n  \
+gpg_proposal      GPG on the completed cloud, seeds (then hand orientations per seed) enough\n                    \
+for 1000 kept grasps (chosen once, untimed; fewer are noted when the cloud cannot give 1000)\n  \
 scoring           the analytic cloud scorer of `cargo xtask grasps` on every kept grasp\n  \
 ranking           best first, ties in GPG order\n\
 total is the sum per run. The median, min and max over --repeats runs (after --warmup) are\n\
@@ -98,6 +98,7 @@ struct Report {
     grasps: usize,
     grasps_wanted: usize,
     gpg_samples: usize,
+    gpg_orientations: usize,
     partial_points: usize,
     completed_points: usize,
     threads: usize,
@@ -113,7 +114,8 @@ pub struct PipelineRun {
     pub ranked: Vec<(Grasp, f32)>,
 }
 
-fn default_checkpoint() -> PathBuf {
+/// The shipped checkpoint, `models/transsc-cpu.safetensors` in the workspace.
+pub fn shipped_checkpoint() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("..")
         .join(SHIPPED_CHECKPOINT)
@@ -136,6 +138,13 @@ fn procedural_partial(object: ProceduralObject, seed: u64) -> anyhow::Result<Poi
     Ok(partial)
 }
 
+/// How much GPG searches: seed points and hand orientations per seed.
+#[derive(Clone, Copy, Debug)]
+struct GpgSize {
+    samples: usize,
+    orientations: usize,
+}
+
 struct Pipeline<'a> {
     net: &'a CompletionNet,
     settings: &'a InferenceSettings,
@@ -145,9 +154,10 @@ struct Pipeline<'a> {
 }
 
 impl Pipeline<'_> {
-    fn propose(&self, completed: &PointCloud, samples: usize) -> anyhow::Result<GraspProposals> {
+    fn propose(&self, completed: &PointCloud, gpg: GpgSize) -> anyhow::Result<GraspProposals> {
         let config = GpgConfig {
-            num_samples: samples,
+            num_samples: gpg.samples,
+            num_orientations: gpg.orientations,
             ..self.gpg.clone()
         };
         Ok(propose_gpg(completed, &self.hand, &config)?)
@@ -157,7 +167,7 @@ impl Pipeline<'_> {
     fn run(
         &self,
         load: &dyn Fn() -> anyhow::Result<PointCloud>,
-        samples: usize,
+        gpg: GpgSize,
     ) -> anyhow::Result<PipelineRun> {
         let mut seconds = [0.0; 5];
         let mut clock = Instant::now();
@@ -185,7 +195,7 @@ impl Pipeline<'_> {
         let completed = normalization.undo(&PointCloud::from_flat(&output)?);
         lap(1);
 
-        let mut proposals = self.propose(&completed, samples)?;
+        let mut proposals = self.propose(&completed, gpg)?;
         proposals.grasps.truncate(GRASPS_WANTED);
         lap(2);
 
@@ -215,19 +225,31 @@ impl Pipeline<'_> {
         })
     }
 
-    /// The fewest GPG seeds (doubling from the default) that keep `GRASPS_WANTED` grasps on
-    /// `completed`, or the most the cloud allows.
-    fn calibrate_samples(&self, completed: &PointCloud) -> anyhow::Result<usize> {
+    /// The fewest GPG seeds that keep `GRASPS_WANTED` grasps on `completed`; when every
+    /// point is a seed and that is still short (a 512-point completion), the hand
+    /// orientations per seed double (8, 16, 32) until it is not.
+    fn calibrate(&self, completed: &PointCloud) -> anyhow::Result<GpgSize> {
         let most = completed.len().max(1);
-        let mut samples = self.gpg.num_samples.clamp(1, most);
+        let mut gpg = GpgSize {
+            samples: self.gpg.num_samples.clamp(1, most),
+            orientations: self.gpg.num_orientations,
+        };
         loop {
-            let kept = self.propose(completed, samples)?.grasps.len();
-            if kept >= GRASPS_WANTED || samples >= most {
-                return Ok(samples);
+            let kept = self.propose(completed, gpg)?.grasps.len();
+            if kept >= GRASPS_WANTED {
+                return Ok(gpg);
             }
+            if gpg.samples >= most {
+                if gpg.orientations >= 4 * self.gpg.num_orientations {
+                    return Ok(gpg);
+                }
+                gpg.orientations *= 2;
+                continue;
+            }
+            let samples = gpg.samples;
             // Kept grasps grow about linearly with the seeds; aim a little past the goal.
             let scaled = samples as f64 * GRASPS_WANTED as f64 * 1.2 / kept.max(1) as f64;
-            samples = (scaled.ceil() as usize).clamp(samples + 1, most);
+            gpg.samples = (scaled.ceil() as usize).clamp(samples + 1, most);
         }
     }
 }
@@ -258,7 +280,7 @@ pub fn run(args: BenchPipelineArgs) -> anyhow::Result<()> {
     let checkpoint = match &args.checkpoint {
         Some(p) => p.clone(),
         None => {
-            let p = default_checkpoint();
+            let p = shipped_checkpoint();
             if !p.is_file() {
                 bail!(
                     "no --checkpoint given and the shipped checkpoint {SHIPPED_CHECKPOINT} is \
@@ -312,8 +334,12 @@ pub fn run(args: BenchPipelineArgs) -> anyhow::Result<()> {
     };
 
     let report = pool.install(|| -> anyhow::Result<Report> {
-        let first = pipeline.run(&*load, pipeline.gpg.num_samples)?;
-        let samples = pipeline.calibrate_samples(&first.completed)?;
+        let default = GpgSize {
+            samples: pipeline.gpg.num_samples,
+            orientations: pipeline.gpg.num_orientations,
+        };
+        let first = pipeline.run(&*load, default)?;
+        let gpg = pipeline.calibrate(&first.completed)?;
         let bar = ProgressBar::new((args.warmup + args.repeats) as u64).with_style(
             ProgressStyle::with_template("{msg} {bar:30} {pos}/{len} runs")
                 .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -321,7 +347,7 @@ pub fn run(args: BenchPipelineArgs) -> anyhow::Result<()> {
         bar.set_message("bench-pipeline");
         let mut runs = Vec::with_capacity(args.repeats);
         for k in 0..args.warmup + args.repeats {
-            let run = pipeline.run(&*load, samples)?;
+            let run = pipeline.run(&*load, gpg)?;
             if k >= args.warmup {
                 runs.push(run);
             }
@@ -341,7 +367,8 @@ pub fn run(args: BenchPipelineArgs) -> anyhow::Result<()> {
             goal_total_s: GOAL_S,
             grasps: last.ranked.len(),
             grasps_wanted: GRASPS_WANTED,
-            gpg_samples: samples,
+            gpg_samples: gpg.samples,
+            gpg_orientations: gpg.orientations,
             partial_points,
             completed_points: last.completed.len(),
             threads: args.threads,
@@ -370,12 +397,13 @@ pub fn run(args: BenchPipelineArgs) -> anyhow::Result<()> {
     t.push(row("total", &report.total));
     println!("{}", t.render());
     println!(
-        "{} → {} completed points → {} ranked grasps (GPG {} seeds), {} threads, {} runs; \
-         goal {GOAL_S} s total: {}",
+        "{} → {} completed points → {} ranked grasps (GPG {} seeds × {} orientations), {} threads, \
+         {} runs; goal {GOAL_S} s total: {}",
         report.input,
         report.completed_points,
         report.grasps,
         report.gpg_samples,
+        report.gpg_orientations,
         report.threads,
         report.repeats,
         if report.total.median_s <= GOAL_S {
@@ -387,8 +415,8 @@ pub fn run(args: BenchPipelineArgs) -> anyhow::Result<()> {
     if report.grasps < GRASPS_WANTED {
         println!(
             "note: GPG kept only {} grasps on the completed cloud ({} points) with every point \
-             as a seed",
-            report.grasps, report.completed_points
+             as a seed and {} orientations each",
+            report.grasps, report.completed_points, report.gpg_orientations
         );
     }
     Ok(())
@@ -427,7 +455,15 @@ mod tests {
             gpg: GpgConfig::default(),
             seed: 9,
         };
-        let run = pipeline.run(&|| Ok(partial.clone()), 32).unwrap();
+        let run = pipeline
+            .run(
+                &|| Ok(partial.clone()),
+                GpgSize {
+                    samples: 32,
+                    orientations: 8,
+                },
+            )
+            .unwrap();
         let expected = complete_cloud(&net, &settings, &partial, 9).unwrap();
         assert_eq!(run.completed, expected);
         assert!(run.ranked.len() <= GRASPS_WANTED);
