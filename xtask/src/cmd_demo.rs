@@ -1,218 +1,487 @@
-//! `cargo xtask demo`: the main job on the project's own procedural objects.
+//! `cargo xtask demo`: the main job end to end, on the project's procedural objects or on
+//! the meshes in `--models DIR`, with the shipped checkpoint.
 //!
-//! Today the pipeline is: a procedural object, a simulated single-view partial
-//! scan of it, and the metrics between the partial cloud and the complete shape,
-//! beside the "Oracle" floor (a second, independent sampling of the true surface),
-//! exactly the comparison a completion network has to win. Later stages
-//! (completion, grasps, simulation) join as their crates land.
+//! 1. **Dataset**: a small synthetic dataset (camera-frame pairs) of the chosen objects,
+//!    seeded apart from training (`--seed` feeds the scenes; training used seed 0), so its
+//!    views are held out. It is built under `OUT/dataset/<fingerprint>` and resumed if a run
+//!    with the same settings was killed.
+//! 2. **Completion**: the checkpoint completes every pair; EMD and CD per object against the
+//!    ground truth, beside the partial input itself and the Oracle (normalised units, as
+//!    `eval-completion`).
+//! 3. **Grasps**: for held-out single-object views (`dataset::views`), GPG grasps proposed on
+//!    the partial, the completed and the true cloud, ranked by the analytic score; the top K
+//!    of each run through full trials (approach from 20 cm, close, lift, shake, hold) on the
+//!    true object with the parallel-jaw and the 3-finger gripper. Success rates carry 95 %
+//!    Wilson intervals. The completion is also scored in metres on these views.
+//! 4. **Report**: `OUT/report.md` with tables and PNGs (renders, top grasps, success bars,
+//!    EMD/CD bars), `OUT/demo.json`, and `OUT/demo.mcap`: the clouds, grasps and the best
+//!    grasp's trial per source and gripper of every object's first view, for Foxglove.
+//!
+//! Frames: clouds and grasps of step 3 are in each view's rest frame (table top z = 0, z up,
+//! object over the origin), metres. Determinism: same flags and threads ⇒ same numbers.
 
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use clap::Args;
 use cloud::PointCloud;
-use cloud::procedural::ProceduralObject;
+use cloud::fps::farthest_point_down_sample;
+use completion::{CompletionNet, InferenceSettings};
+use dataset::build::{BuildConfig, Source, build_dataset};
+use dataset::pairs::{PairConfig, PairFrame};
+use dataset::reader::DatasetReader;
+use dataset::synthetic::{ObjectCatalog, SceneConfig, SensorModel};
+use dataset::views::{ViewConfig, render_object_views};
+use grasp_proposal::{Grasp, HandGeometry};
+use grasp_sim::{
+    BuiltinGripper, GripperModel, McapRecorder, TrialConfig, TrialRecording,
+    simulate_grasp_recorded, simulate_grasps,
+};
 use indicatif::{ProgressBar, ProgressStyle};
 use metrics::emd::AuctionEmd;
-use serde::Serialize;
+use nalgebra::Point3;
+use nn::Par;
 
-use crate::output::{MarkdownTable, write_text_atomically};
+use crate::cmd_bench_pipeline::shipped_checkpoint;
+use crate::cmd_eval_completion::{ObjectScores, Score, evaluate_checkpoint, evaluate_oracle};
+use crate::demo_report::{
+    CloudScores, DemoReport, GRIPPERS, SOURCES, SuccessRow, ViewScores, write_demo_report,
+};
+use crate::grasp_eval::{Completer, Method, RestView, ranked_gpg_grasps};
 
-#[derive(Args)]
-#[command(
-    after_help = "Example:\n  cargo xtask demo --objects mug,banana --seed 7\n\n\
-Writes DIR/<object>_{partial,complete}.ply, DIR/metrics.json and DIR/report.md\n\
-(default DIR: datasets/demo). Distances are metres; chamfer_l2 is m²."
-)]
+#[derive(Args, Clone)]
+#[command(after_help = "Examples:\n  \
+cargo xtask demo                              # procedural objects, shipped checkpoint\n  \
+cargo xtask demo --quick                      # the CI smoke version (2 objects, 1 view)\n  \
+cargo xtask demo --models ../shared/data/ycb --objects 003_cracker_box,006_mustard_bottle\n\n\
+Builds a small held-out dataset, completes it with the checkpoint, proposes and scores GPG\n\
+grasps on the partial, completed and true clouds of held-out views, runs the top K of each in\n\
+the simulator with the parallel-jaw and the 3-finger gripper, and writes OUT/report.md (tables,\n\
+PNG figures), OUT/demo.json and OUT/demo.mcap (open in Foxglove). Lengths in metres; EMD and\n\
+CD of the dataset table in normalised units (complete object in the unit ball).")]
 pub struct DemoArgs {
-    /// Comma-separated procedural objects (default: all of them).
-    #[arg(long, value_delimiter = ',')]
-    objects: Vec<ProceduralObject>,
-    /// Seed for shapes, views, noise and sampling; same seed ⇒ same outputs.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Points per cloud, as the paper (2048).
-    #[arg(long, default_value_t = 2048)]
-    points: usize,
-    /// Axial depth noise of the simulated sensor, metres (1σ).
-    #[arg(long, default_value_t = 0.002)]
-    depth_noise: f32,
-    /// Output folder.
-    #[arg(long, default_value = "datasets/demo")]
-    out: PathBuf,
-    /// Print the results as one JSON object instead of a table.
+    /// Completion checkpoint (default: the shipped models/transsc-cpu.safetensors).
     #[arg(long)]
-    json: bool,
+    pub checkpoint: Option<PathBuf>,
+    /// Objects: the meshes in DIR (one subdirectory per object, as `build-dataset --models`);
+    /// default the procedural families.
+    #[arg(long, value_name = "DIR")]
+    pub models: Option<PathBuf>,
+    /// Only these objects (comma-separated names; --quick defaults to the first two).
+    #[arg(long, value_delimiter = ',', value_name = "NAMES")]
+    pub objects: Vec<String>,
+    /// The smoke version: two objects, one scene, one view, the top 4 grasps.
+    #[arg(long)]
+    pub quick: bool,
+    /// Held-out grasp views per object (default 2; --quick 1).
+    #[arg(long)]
+    pub views: Option<usize>,
+    /// Top-ranked grasps tried per view, source and gripper (default 10; --quick 4).
+    #[arg(long)]
+    pub top: Option<usize>,
+    /// Scenes of the held-out dataset (default 4; --quick 1).
+    #[arg(long)]
+    pub scenes: Option<usize>,
+    /// Seeds scenes, views, completion and grasps (training used 0; keep this apart).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Worker threads.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Output directory.
+    #[arg(long, default_value = "datasets/demo")]
+    pub out: PathBuf,
+    /// Print the results as one JSON object (demo.json) instead of the summary.
+    #[arg(long)]
+    pub json: bool,
 }
 
-/// One object's measurements; all distances in metres (chamfer_l2 in m²).
-#[derive(Serialize, Clone)]
-struct ObjectResult {
-    object: String,
-    partial_points_raw: usize,
-    outliers_removed: usize,
-    /// Partial view vs the complete shape: what completion must improve.
-    partial: Scores,
-    /// Independent resampling of the true surface vs the complete shape: the floor.
-    oracle: Scores,
+/// The settings after the --quick defaults.
+struct Plan {
+    names: Vec<String>,
+    views: usize,
+    top: usize,
+    scenes: usize,
+    frames: u32,
 }
 
-#[derive(Serialize, Clone)]
-struct Scores {
-    chamfer_l2: f64,
-    chamfer_l1: f64,
-    emd: f64,
-    emd_exact_gap_bound: f64,
-    #[serde(rename = "fscore_0.01")]
-    fscore_001: f64,
+fn plan(args: &DemoArgs, catalog: &ObjectCatalog) -> anyhow::Result<Plan> {
+    let all: Vec<String> = catalog.entries().iter().map(|e| e.name.clone()).collect();
+    let names = if !args.objects.is_empty() {
+        catalog.select(&args.objects)?;
+        args.objects.clone()
+    } else if args.quick {
+        all.into_iter().take(2).collect()
+    } else {
+        all
+    };
+    let plan = Plan {
+        names,
+        views: args.views.unwrap_or(if args.quick { 1 } else { 2 }),
+        top: args.top.unwrap_or(if args.quick { 4 } else { 10 }),
+        scenes: args.scenes.unwrap_or(if args.quick { 1 } else { 4 }),
+        frames: if args.quick { 10 } else { 20 },
+    };
+    for (flag, v) in [
+        ("--views", plan.views),
+        ("--top", plan.top),
+        ("--scenes", plan.scenes),
+    ] {
+        if v == 0 {
+            bail!("{flag} must be at least 1");
+        }
+    }
+    if args.threads == 0 {
+        bail!("--threads must be at least 1");
+    }
+    Ok(plan)
+}
+
+fn bar(len: usize, what: &str) -> anyhow::Result<ProgressBar> {
+    Ok(ProgressBar::new(len as u64).with_style(
+        ProgressStyle::with_template(&format!(
+            "{{spinner}} demo: {what} [{{bar:20}}] {{pos}}/{{len}} {{msg}} {{elapsed}}"
+        ))
+        .context("progress template")?,
+    ))
+}
+
+/// FNV-1a of the settings that decide the dataset's bytes: a run with other settings gets its
+/// own directory instead of resuming someone else's shards.
+fn fingerprint(text: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
 }
 
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
-    let objects = if args.objects.is_empty() {
-        ProceduralObject::ALL.to_vec()
-    } else {
-        args.objects.clone()
-    };
-    anyhow::ensure!(args.points > 0, "--points must be positive");
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating output folder {}", args.out.display()))?;
-
-    let bar = ProgressBar::new(objects.len() as u64).with_style(
-        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
-            .expect("static progress template is valid"),
-    );
-    bar.set_prefix("demo");
-    let mut results = Vec::new();
-    for (k, object) in objects.iter().enumerate() {
-        bar.set_message(object.name());
-        let seed = args.seed.wrapping_mul(1_000_003).wrapping_add(k as u64);
-        results.push(
-            run_object(*object, seed, &args)
-                .with_context(|| format!("demo on procedural {}", object.name()))?,
-        );
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-
-    let json = serde_json::to_string_pretty(&serde_json::json!({
-        "seed": args.seed,
-        "points": args.points,
-        "units": {"chamfer_l2": "m^2", "chamfer_l1": "m", "emd": "m", "fscore_0.01": "1"},
-        "objects": results,
-    }))?;
-    write_text_atomically(&args.out.join("metrics.json"), &json)?;
-    let table = render_table(&results);
-    let report = format!(
-        "# transsc-rs demo\n\nSeed {}, {} points per cloud, depth noise σ = {} m.\n\
-         Partial: a simulated single-view scan; Oracle: an independent resampling of the\n\
-         true surface (the floor any completion can reach). Lower is better except F-score.\n\n{}",
-        args.seed, args.points, args.depth_noise, table
-    );
-    write_text_atomically(&args.out.join("report.md"), &report)?;
-
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.max(1))
+        .build()
+        .context("starting the worker threads")?;
+    let report = pool.install(|| demo(&args))?;
+    let files = write_demo_report(&report, &args.out)?;
     if args.json {
-        println!("{json}");
+        println!("{}", serde_json::to_string_pretty(&report.to_json(&files))?);
     } else {
-        print!("{table}");
-        eprintln!(
-            "wrote {} (clouds as <object>_partial.ply / <object>_complete.ply, metrics.json, report.md)",
-            args.out.display()
-        );
+        print!("{}", report.summary());
+        println!("\nreport: {}", args.out.join("report.md").display());
+        println!("figures: {}", args.out.join("figures").display());
+        println!("recording: {} (open in Foxglove)", report.mcap.display());
     }
     Ok(())
 }
 
-fn run_object(
-    object: ProceduralObject,
-    seed: u64,
-    args: &DemoArgs,
-) -> anyhow::Result<ObjectResult> {
-    let mesh = object.generate(seed);
-    // Ground truth as the paper: FPS of a dense uniform surface sampling.
-    let dense = cloud::sampling::sample_points_uniformly(&mesh, 16 * args.points, seed)?;
-    let complete = fps_subset(&dense, args.points)?;
-    let oracle_dense =
-        cloud::sampling::sample_points_uniformly(&mesh, 16 * args.points, seed ^ 0x5eed)?;
-    let oracle = fps_subset(&oracle_dense, args.points)?;
-
-    let aabb = mesh.aabb().context("procedural mesh has no vertices")?;
-    let mut view = cloud::partial_view::random_view_around(aabb, (0.5, 0.9), seed)?;
-    view.depth_noise_std_m = args.depth_noise;
-    let raw = cloud::partial_view::simulate_partial_view(&mesh, &view)?;
-    // The same radius outlier removal the dataset builder applies to every scan
-    // (the paper: "a certain radius is used to remove partial outliers").
-    let pair = dataset::pairs::PairConfig::default();
-    let (filtered, _) =
-        cloud::filters::remove_radius_outlier(&raw, pair.outlier_nb_points, pair.outlier_radius_m)?;
-    anyhow::ensure!(
-        !filtered.is_empty(),
-        "the simulated view saw no point of the object"
-    );
-    let partial = cloud::fps::resample_to_count(&filtered, args.points, seed)?;
-
-    save(
-        &args.out.join(format!("{}_partial.ply", object.name())),
-        &partial,
-    )?;
-    save(
-        &args.out.join(format!("{}_complete.ply", object.name())),
-        &complete,
-    )?;
-    Ok(ObjectResult {
-        object: object.name().to_string(),
-        partial_points_raw: raw.len(),
-        outliers_removed: raw.len() - filtered.len(),
-        partial: scores(&partial, &complete)?,
-        oracle: scores(&oracle, &complete)?,
-    })
-}
-
-fn fps_subset(c: &PointCloud, n: usize) -> anyhow::Result<PointCloud> {
-    let idx = cloud::fps::farthest_point_down_sample(c.points(), n)?;
-    Ok(c.select(&idx))
-}
-
-fn save(path: &Path, c: &PointCloud) -> anyhow::Result<()> {
-    cloud::io::write_point_cloud(path, c).with_context(|| format!("writing {}", path.display()))
-}
-
-fn scores(pred: &PointCloud, gt: &PointCloud) -> anyhow::Result<Scores> {
-    let cd = metrics::chamfer::chamfer_distance(pred.points(), gt.points())?;
-    let emd = AuctionEmd::default().solve(pred.points(), gt.points())?;
-    let f = metrics::fscore::fscore(pred.points(), gt.points(), 0.01)?;
-    Ok(Scores {
-        chamfer_l2: cd.l2(),
-        chamfer_l1: cd.l1(),
-        emd: emd.cost,
-        emd_exact_gap_bound: emd.gap_bound,
-        fscore_001: f.fscore,
-    })
-}
-
-fn render_table(results: &[ObjectResult]) -> String {
-    let mut t = MarkdownTable::new([
-        "object",
-        "scan pts",
-        "EMD partial (mm)",
-        "EMD oracle (mm)",
-        "CD-L2 partial (mm²)",
-        "CD-L2 oracle (mm²)",
-        "CD-L1 partial (mm)",
-        "F@1cm partial",
-        "F@1cm oracle",
-    ]);
-    for r in results {
-        t.push([
-            r.object.clone(),
-            r.partial_points_raw.to_string(),
-            format!("{:.2}", r.partial.emd * 1e3),
-            format!("{:.2}", r.oracle.emd * 1e3),
-            format!("{:.2}", r.partial.chamfer_l2 * 1e6),
-            format!("{:.3}", r.oracle.chamfer_l2 * 1e6),
-            format!("{:.2}", r.partial.chamfer_l1 * 1e3),
-            format!("{:.3}", r.partial.fscore_001),
-            format!("{:.3}", r.oracle.fscore_001),
-        ]);
+/// Runs every stage; the report is written by the caller.
+pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
+    let start = Instant::now();
+    let catalog = match &args.models {
+        Some(dir) => ObjectCatalog::load_dir(dir)
+            .with_context(|| format!("loading the models in {}", dir.display()))?,
+        None => ObjectCatalog::procedural(),
+    };
+    let plan = plan(args, &catalog)?;
+    let checkpoint = args.checkpoint.clone().unwrap_or_else(shipped_checkpoint);
+    if !checkpoint.is_file() {
+        bail!(
+            "checkpoint {} not found; give --checkpoint FILE (train one with `cargo xtask train`, \
+             see README)",
+            checkpoint.display()
+        );
     }
-    t.render()
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating output folder {}", args.out.display()))?;
+
+    let (net, meta) = CompletionNet::load(&checkpoint, Par::rayon(args.threads))
+        .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
+    let settings = InferenceSettings::from_metadata(&meta, &checkpoint)?;
+    let completer = Completer { net, settings };
+
+    let dataset_dir = build_heldout_dataset(args, &plan)?;
+    let sizes = (settings.input_points, completer.net.output_points());
+    let (completion_scores, mean_scale_m) =
+        score_completion(&dataset_dir, &checkpoint, args.threads, sizes)?;
+    let hand = HandGeometry::default();
+    let grippers: Vec<(&str, GripperModel)> = GRIPPERS
+        .iter()
+        .map(|&name| {
+            let kind = BuiltinGripper::from_name(name)
+                .with_context(|| format!("unknown gripper `{name}`"))?;
+            Ok((name, GripperModel::builtin(kind)?))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let trial = TrialConfig {
+        seed: args.seed,
+        ..TrialConfig::default()
+    };
+    let mcap = args.out.join("demo.mcap");
+    let mut recorder = McapRecorder::create(&mcap)?;
+    let mut clock_ns: u64 = 0;
+    let auction = AuctionEmd::new(1e-3)?;
+
+    let mut views_out = Vec::new();
+    let mut success = Vec::new();
+    let progress = bar(plan.names.len() * plan.views, "grasps")?;
+    for (o, name) in plan.names.iter().enumerate() {
+        progress.set_message(name.clone());
+        let views = render_object_views(
+            &catalog,
+            name,
+            plan.views,
+            &ViewConfig::default(),
+            args.seed ^ 0xDE30,
+        )
+        .with_context(|| format!("rendering views of {name}"))?;
+        for (v, view) in views.iter().enumerate() {
+            let rest = RestView::new(view)?;
+            let seed = args.seed ^ ((o as u64) << 32 | v as u64);
+            let mut clouds = Vec::new();
+            for method in SOURCES {
+                let points = rest
+                    .cloud(method, Some(&completer), seed)?
+                    .with_context(|| format!("{name} view {v}: {} gave no cloud", method.name()))?;
+                clouds.push(points);
+            }
+            let [partial, completed, truth] = [&clouds[0], &clouds[1], &clouds[2]];
+            let scores = ViewScores {
+                object: name.clone(),
+                view: v,
+                partial: cloud_scores(&auction, partial, truth, completer.net.output_points())?,
+                completed: cloud_scores(&auction, completed, truth, completer.net.output_points())?,
+            };
+            let record = v == 0;
+            if record {
+                let t = clock_ns;
+                let topics = ["/demo/partial", "/demo/completed", "/demo/ground_truth"];
+                for (topic, points) in topics.iter().zip(&clouds) {
+                    recorder.log_point_cloud(topic, t, points, "world")?;
+                }
+            }
+            let mut grasps_per_source: Vec<Vec<Grasp>> = Vec::new();
+            for (s, method) in SOURCES.iter().enumerate() {
+                let viewpoint = (*method == Method::Partial).then(|| rest.viewpoint());
+                let grasps = ranked_gpg_grasps(&clouds[s], viewpoint, &hand, plan.top, seed)
+                    .with_context(|| format!("{name} view {v}: grasps on {}", method.name()))?;
+                if record {
+                    let topic = format!("/demo/grasps/{}", method.name());
+                    recorder.log_grasps(&topic, clock_ns, &grasps, &hand, "world")?;
+                }
+                for (gripper_name, gripper) in &grippers {
+                    let reports = simulate_grasps(&rest.truth, &grasps, gripper, &trial, &|| {});
+                    let mut passed = 0;
+                    for r in reports {
+                        if r.with_context(|| format!("{name} view {v}: a trial"))?
+                            .passed
+                        {
+                            passed += 1;
+                        }
+                    }
+                    success.push(SuccessRow {
+                        object: name.clone(),
+                        view: v,
+                        source: *method,
+                        gripper: gripper_name.to_string(),
+                        grasps_found: grasps.len(),
+                        // A source without K grasps fails the missing trials: the robot had
+                        // nothing to try.
+                        trials: plan.top,
+                        passed,
+                    });
+                    if record && let Some(best) = grasps.first() {
+                        let recording = TrialRecording {
+                            start_ns: clock_ns,
+                            rate_hz: 30.0,
+                            label: format!("{name}: {} grasp, {gripper_name}", method.name()),
+                        };
+                        let config = TrialConfig {
+                            seed: grasp_sim::trial_seed(trial.seed, 0),
+                            ..trial
+                        };
+                        let report = simulate_grasp_recorded(
+                            &rest.truth,
+                            best,
+                            gripper,
+                            &config,
+                            &mut recorder,
+                            &recording,
+                        )?;
+                        clock_ns =
+                            recording.end_ns(&report, &config) + grasp_sim::batch::RECORDING_GAP_NS;
+                    }
+                }
+                grasps_per_source.push(grasps);
+            }
+            views_out.push((scores, clouds, grasps_per_source));
+            progress.inc(1);
+        }
+    }
+    progress.finish_and_clear();
+    let mcap = recorder.finish()?;
+    let (view_scores, view_figures): (Vec<_>, Vec<_>) =
+        views_out.into_iter().map(|(s, c, g)| (s, (c, g))).unzip();
+    Ok(DemoReport {
+        checkpoint,
+        models: args.models.clone(),
+        seed: args.seed,
+        quick: args.quick,
+        objects: plan.names,
+        views_per_object: plan.views,
+        top: plan.top,
+        dataset: dataset_dir,
+        completion: completion_scores,
+        mean_scale_m,
+        view_scores,
+        view_figures,
+        success,
+        hand,
+        mcap,
+        elapsed_s: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Builds (or resumes) the held-out dataset; returns its directory.
+fn build_heldout_dataset(args: &DemoArgs, plan: &Plan) -> anyhow::Result<PathBuf> {
+    let source = match &args.models {
+        Some(dir) => Source::Models { dir: dir.clone() },
+        None => Source::Procedural,
+    };
+    let key = format!(
+        "{source:?}|{:?}|{}|{}|{}",
+        plan.names, plan.scenes, plan.frames, args.seed
+    );
+    let dir = args.out.join("dataset").join(fingerprint(&key));
+    let config = BuildConfig {
+        out: dir.clone(),
+        source,
+        scenes: plan.scenes,
+        every: 5,
+        variants: vec![PairFrame::Camera],
+        seed: args.seed,
+        pair: PairConfig::default(),
+        scene: SceneConfig {
+            frames: plan.frames,
+            ..SceneConfig::default()
+        },
+        sensor: SensorModel::default(),
+        objects: plan.names.clone(),
+        jobs: args.threads,
+    };
+    let progress = bar(plan.scenes, "dataset")?;
+    let report = build_dataset(&config, &|| progress.inc(1))
+        .with_context(|| format!("building the held-out dataset in {}", dir.display()))?;
+    progress.finish_and_clear();
+    if report.samples == 0 {
+        bail!(
+            "the held-out dataset in {} has no pairs (objects never visible enough)",
+            dir.display()
+        );
+    }
+    Ok(dir)
+}
+
+/// Per-object EMD/CD of the partial input, the checkpoint and the Oracle on every pair of
+/// the held-out dataset (normalised units), and the mean normalisation scale (metres).
+fn score_completion(
+    dir: &Path,
+    checkpoint: &Path,
+    threads: usize,
+    sizes: (usize, usize),
+) -> anyhow::Result<(Vec<(String, ObjectScores)>, f64)> {
+    let mut reader = DatasetReader::open(dir)
+        .with_context(|| format!("opening the held-out dataset {}", dir.display()))?;
+    let samples: Vec<usize> = (0..reader.samples().len()).collect();
+    let mean_scale = samples
+        .iter()
+        .map(|&i| reader.samples()[i].scale as f64)
+        .sum::<f64>()
+        / samples.len().max(1) as f64;
+    let epsilon = 1e-3;
+    let ours = evaluate_checkpoint(
+        checkpoint,
+        &mut reader,
+        &samples,
+        epsilon,
+        threads,
+        None,
+        true,
+    )?;
+    let oracle = evaluate_oracle(&mut reader, &samples, epsilon)?;
+    let partial = score_partial_inputs(&mut reader, &samples, sizes, epsilon)?;
+    Ok((
+        vec![
+            ("Partial (input)".to_string(), partial),
+            ("Ours".to_string(), ours),
+            ("Oracle (resampled GT)".to_string(), oracle),
+        ],
+        mean_scale,
+    ))
+}
+
+/// The partial inputs themselves against the ground truth, at the network's sizes: what
+/// completion has to improve on.
+fn score_partial_inputs(
+    reader: &mut DatasetReader,
+    samples: &[usize],
+    (inp, outp): (usize, usize),
+    epsilon: f32,
+) -> anyhow::Result<ObjectScores> {
+    let auction = AuctionEmd::new(epsilon)?;
+    let mut sums: std::collections::BTreeMap<String, (f64, f64, usize)> = Default::default();
+    for chunk in samples.chunks(8) {
+        let (input, target) = crate::cmd_train::load_batch(reader, chunk, inp, outp)?;
+        for (b, &i) in chunk.iter().enumerate() {
+            let x = PointCloud::from_flat(&input[b * inp * 3..(b + 1) * inp * 3])?;
+            let t = PointCloud::from_flat(&target[b * outp * 3..(b + 1) * outp * 3])?;
+            // EMD needs equal sizes: resample the input to the target's.
+            let x = cloud::fps::resample_to_count(&x, outp, i as u64)?;
+            let emd = auction.solve(x.points(), t.points())?.cost;
+            let cd = metrics::chamfer::chamfer_distance(x.points(), t.points())?.l2();
+            let e = sums.entry(reader.samples()[i].object.clone()).or_default();
+            e.0 += emd;
+            e.1 += cd;
+            e.2 += 1;
+        }
+    }
+    Ok(sums
+        .into_iter()
+        .map(|(k, (e, c, n))| {
+            let nf = n.max(1) as f64;
+            (
+                k,
+                Score {
+                    emd: e / nf,
+                    cd: c / nf,
+                    n,
+                },
+            )
+        })
+        .collect())
+}
+
+/// EMD (m) and CD-L2 (m²) of `cloud` against `truth`, both FPS-sampled to `n` points.
+fn cloud_scores(
+    auction: &AuctionEmd,
+    cloud: &[Point3<f32>],
+    truth: &[Point3<f32>],
+    n: usize,
+) -> anyhow::Result<CloudScores> {
+    let sample = |points: &[Point3<f32>]| -> anyhow::Result<Vec<Point3<f32>>> {
+        if points.len() >= n {
+            let idx = farthest_point_down_sample(points, n)?;
+            Ok(idx.into_iter().map(|i| points[i]).collect())
+        } else {
+            let c = cloud::fps::resample_to_count(&PointCloud::new(points.to_vec()), n, 0)?;
+            Ok(c.points().to_vec())
+        }
+    };
+    let (a, b) = (sample(cloud)?, sample(truth)?);
+    let cd = metrics::chamfer::chamfer_distance(&a, &b)?;
+    Ok(CloudScores {
+        emd_m: auction.solve(&a, &b)?.cost,
+        chamfer_l2_m2: cd.l2(),
+    })
 }

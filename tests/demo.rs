@@ -1,0 +1,132 @@
+//! `cargo xtask demo --quick`, run in-process, and its outputs checked: the report and every
+//! figure it links, the MCAP read back, and the numbers in demo.json within what the
+//! pipeline can give (rates in [0, 1] inside their intervals, completion better than the
+//! partial input it started from and no better than the Oracle).
+
+use std::path::Path;
+
+use serde_json::Value;
+
+fn decode_png(path: &Path) -> (u32, u32, Vec<u8>) {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    (info.width, info.height, buf)
+}
+
+fn avg(scores: &Value, key: &str) -> f64 {
+    let objects = scores.as_object().unwrap();
+    objects
+        .values()
+        .map(|s| s[key].as_f64().unwrap())
+        .sum::<f64>()
+        / objects.len() as f64
+}
+
+#[test]
+fn the_quick_demo_writes_a_report_figures_and_a_readable_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    xtask::run_from_args([
+        "xtask",
+        "demo",
+        "--quick",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .unwrap();
+
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for heading in [
+        "## Completion on the held-out dataset",
+        "## Held-out views",
+        "## Grasp success with and without completion",
+    ] {
+        assert!(report.contains(heading), "report.md lacks {heading:?}");
+    }
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("demo.json")).unwrap()).unwrap();
+    let objects = json["objects"].as_array().unwrap();
+    assert_eq!(objects.len(), 2, "--quick runs two objects");
+
+    // Every figure is linked from the report, decodes, and is not blank.
+    let figures = json["files"]["figures"].as_array().unwrap();
+    assert!(figures.len() >= 2 + 3 * objects.len() + 2, "{figures:?}");
+    for f in figures {
+        let f = f.as_str().unwrap();
+        assert!(report.contains(f), "report.md does not link {f}");
+        let (w, h, bytes) = decode_png(&out.join(f));
+        assert!(w >= 100 && h >= 100, "{f}: {w}×{h}");
+        let first = &bytes[..3];
+        assert!(bytes.chunks(3).any(|px| px != first), "{f} is one colour");
+    }
+
+    // The recording reads back with the clouds, grasps and trials on their topics.
+    let bytes = std::fs::read(out.join("demo.mcap")).unwrap();
+    let mut topics = std::collections::BTreeMap::<String, usize>::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        *topics.entry(m.unwrap().channel.topic.clone()).or_default() += 1;
+    }
+    for t in [
+        "/demo/partial",
+        "/demo/completed",
+        "/demo/ground_truth",
+        "/demo/grasps/partial",
+        "/demo/grasps/ours-camera",
+        "/sim/scene",
+        "/tf",
+    ] {
+        assert!(
+            topics.get(t).copied().unwrap_or(0) >= objects.len().min(1),
+            "{t} missing from {topics:?}"
+        );
+    }
+
+    // Success: every rate inside its interval, intervals inside [0, 1]; trials = views × K.
+    let success = json["success"].as_array().unwrap();
+    assert_eq!(
+        success.len(),
+        (objects.len() + 1) * 3 * 2,
+        "objects+all × sources × grippers"
+    );
+    for s in success {
+        let (rate, lo, hi) = (
+            s["success_rate"].as_f64().unwrap(),
+            s["ci95"][0].as_f64().unwrap(),
+            s["ci95"][1].as_f64().unwrap(),
+        );
+        assert!(
+            (0.0..=1.0).contains(&rate) && lo <= rate && rate <= hi && hi <= 1.0,
+            "{s}"
+        );
+        let expected = if s["object"] == "all" { 2 * 4 } else { 4 };
+        assert_eq!(s["trials"].as_u64().unwrap(), expected, "{s}");
+    }
+
+    // Completion: better than its input, not better than a resampling of the truth.
+    let c = &json["completion_normalised"];
+    let (partial, ours, oracle) = (
+        &c["Partial (input)"],
+        &c["Ours"],
+        &c["Oracle (resampled GT)"],
+    );
+    for key in ["emd", "cd"] {
+        let (p, o, g) = (avg(partial, key), avg(ours, key), avg(oracle, key));
+        assert!(g.is_finite() && g > 0.0, "oracle {key} {g}");
+        assert!(
+            g < o && o < p,
+            "{key}: oracle {g} < ours {o} < partial {p} fails"
+        );
+    }
+    for v in json["view_scores"].as_array().unwrap() {
+        for side in ["partial", "completed"] {
+            let emd = v[side]["emd_m"].as_f64().unwrap();
+            assert!(emd > 0.0 && emd < 0.2, "{v}");
+        }
+    }
+}

@@ -1,0 +1,439 @@
+//! What `cargo xtask demo` measured and how it is shown: `report.md` with markdown tables and
+//! PNG figures under `figures/`, and `demo.json` (the same numbers, unscaled).
+//!
+//! Units: the dataset table is in normalised units (complete object in the unit ball; EMD is
+//! the mean unsquared matched distance, CD is CD-L2, the sum of both mean squared
+//! nearest-neighbour distances) and printed ×10² / ×10³ as the paper's Tables I–II; the view
+//! scores are metres (EMD, m) and square metres (CD-L2, m²). Success rates are passed / tried
+//! with 95 % Wilson score intervals.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use cloud::normalize::UnitSphereNormalization;
+use grasp_proposal::{Grasp, HandGeometry};
+use nalgebra::Point3;
+use serde::Serialize;
+use serde_json::{Value, json};
+
+use crate::cmd_eval_completion::{ObjectScores, render_tables};
+use crate::grasp_eval::{Method, wilson_interval};
+use crate::output::{MarkdownTable, write_text_atomically};
+use crate::plot::{Bar, render_clouds, write_bar_chart};
+use crate::plot_grasps::render_grasps;
+
+/// The grippers of the with/without-completion trials.
+pub const GRIPPERS: [&str; 2] = ["parallel", "three-finger"];
+/// Where grasps are proposed: without completion, with it, and on the truth (the ceiling).
+pub const SOURCES: [Method; 3] = [Method::Partial, Method::OursCamera, Method::GroundTruth];
+const SOURCE_COLORS: [[u8; 3]; 3] = [[150, 150, 150], [31, 119, 180], [44, 160, 44]];
+
+/// EMD (m) and CD-L2 (m²) of one cloud against the true shape.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct CloudScores {
+    pub emd_m: f64,
+    pub chamfer_l2_m2: f64,
+}
+
+/// The partial and the completed cloud of one held-out view, scored in metres.
+#[derive(Debug, Clone, Serialize)]
+pub struct ViewScores {
+    pub object: String,
+    pub view: usize,
+    pub partial: CloudScores,
+    pub completed: CloudScores,
+}
+
+/// Trials of one source's top grasps with one gripper on one view.
+#[derive(Debug, Clone, Serialize)]
+pub struct SuccessRow {
+    pub object: String,
+    pub view: usize,
+    pub source: Method,
+    pub gripper: String,
+    pub grasps_found: usize,
+    pub trials: usize,
+    pub passed: usize,
+}
+
+/// Clouds (partial, completed, truth; rest frame, metres) and ranked grasps per source.
+pub type ViewFigures = (Vec<Vec<Point3<f32>>>, Vec<Vec<Grasp>>);
+
+/// Everything the demo measured.
+pub struct DemoReport {
+    pub checkpoint: PathBuf,
+    pub models: Option<PathBuf>,
+    pub seed: u64,
+    pub quick: bool,
+    pub objects: Vec<String>,
+    pub views_per_object: usize,
+    pub top: usize,
+    pub dataset: PathBuf,
+    /// (row name, per-object scores), normalised units.
+    pub completion: Vec<(String, ObjectScores)>,
+    pub mean_scale_m: f64,
+    pub view_scores: Vec<ViewScores>,
+    pub view_figures: Vec<ViewFigures>,
+    pub success: Vec<SuccessRow>,
+    pub hand: HandGeometry,
+    pub mcap: PathBuf,
+    pub elapsed_s: f64,
+}
+
+/// Files written by [`write_demo_report`], relative to the output folder.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct DemoFiles {
+    pub report: String,
+    pub json: String,
+    pub mcap: String,
+    pub figures: Vec<String>,
+}
+
+/// Sum of trials and passes.
+#[derive(Debug, Clone, Copy, Default)]
+struct Tally {
+    trials: usize,
+    passed: usize,
+}
+
+impl Tally {
+    fn rate(self) -> f64 {
+        self.passed as f64 / self.trials.max(1) as f64
+    }
+    fn cell(self) -> String {
+        let (lo, hi) = wilson_interval(self.passed, self.trials);
+        format!(
+            "{}/{} = {:.0} % [{:.0}, {:.0}]",
+            self.passed,
+            self.trials,
+            100.0 * self.rate(),
+            100.0 * lo,
+            100.0 * hi
+        )
+    }
+    fn bar(self) -> Bar {
+        Bar {
+            value: self.rate(),
+            interval: Some(wilson_interval(self.passed, self.trials)),
+        }
+    }
+}
+
+/// A file-name-safe form of an object name.
+fn file_stem(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+impl DemoReport {
+    /// Trials summed over views: (object or `all`, source, gripper) → tally.
+    fn tallies(&self) -> BTreeMap<(String, Method, String), Tally> {
+        let mut out: BTreeMap<(String, Method, String), Tally> = BTreeMap::new();
+        for r in &self.success {
+            for object in [r.object.clone(), "all".to_string()] {
+                let t = out
+                    .entry((object, r.source, r.gripper.clone()))
+                    .or_default();
+                t.trials += r.trials;
+                t.passed += r.passed;
+            }
+        }
+        out
+    }
+
+    fn success_table(&self) -> String {
+        let tallies = self.tallies();
+        let mut header = vec!["object".to_string(), "gripper".to_string()];
+        header.extend(SOURCES.iter().map(|s| s.name().to_string()));
+        let mut table = MarkdownTable::new(header);
+        let mut objects = self.objects.clone();
+        objects.push("all".into());
+        for object in &objects {
+            for gripper in GRIPPERS {
+                let mut row = vec![object.clone(), gripper.to_string()];
+                for source in SOURCES {
+                    let t = tallies
+                        .get(&(object.clone(), source, gripper.to_string()))
+                        .copied()
+                        .unwrap_or_default();
+                    row.push(t.cell());
+                }
+                table.push(row);
+            }
+        }
+        table.render()
+    }
+
+    fn view_table(&self) -> String {
+        let mut table = MarkdownTable::new([
+            "object",
+            "view",
+            "partial EMD (mm)",
+            "completed EMD (mm)",
+            "partial CD-L2 (mm²)",
+            "completed CD-L2 (mm²)",
+        ]);
+        for v in &self.view_scores {
+            table.push([
+                v.object.clone(),
+                v.view.to_string(),
+                format!("{:.1}", v.partial.emd_m * 1e3),
+                format!("{:.1}", v.completed.emd_m * 1e3),
+                format!("{:.1}", v.partial.chamfer_l2_m2 * 1e6),
+                format!("{:.1}", v.completed.chamfer_l2_m2 * 1e6),
+            ]);
+        }
+        table.render()
+    }
+
+    /// The short summary printed to stdout.
+    pub fn summary(&self) -> String {
+        format!(
+            "demo: {} objects, {} views each, top {} grasps, {:.0} s\n\n\
+             Completion on the held-out dataset:\n\n{}\n\
+             Grasp success on the true objects (passed/tried, 95 % interval):\n\n{}",
+            self.objects.len(),
+            self.views_per_object,
+            self.top,
+            self.elapsed_s,
+            render_tables(&self.completion, self.mean_scale_m),
+            self.success_table()
+        )
+    }
+
+    /// `demo.json`: every number of the report, unscaled.
+    pub fn to_json(&self, files: &DemoFiles) -> Value {
+        let completion: BTreeMap<&str, &ObjectScores> = self
+            .completion
+            .iter()
+            .map(|(n, s)| (n.as_str(), s))
+            .collect();
+        let success: Vec<Value> = self
+            .tallies()
+            .into_iter()
+            .map(|((object, source, gripper), t)| {
+                let (lo, hi) = wilson_interval(t.passed, t.trials);
+                json!({
+                    "object": object,
+                    "source": source,
+                    "gripper": gripper,
+                    "trials": t.trials,
+                    "passed": t.passed,
+                    "success_rate": t.rate(),
+                    "ci95": [lo, hi],
+                })
+            })
+            .collect();
+        json!({
+            "checkpoint": self.checkpoint,
+            "models": self.models,
+            "seed": self.seed,
+            "quick": self.quick,
+            "objects": self.objects,
+            "views_per_object": self.views_per_object,
+            "top": self.top,
+            "dataset": self.dataset,
+            "completion_normalised": completion,
+            "mean_scale_m": self.mean_scale_m,
+            "view_scores": self.view_scores,
+            "success": success,
+            "success_per_view": self.success,
+            "elapsed_s": self.elapsed_s,
+            "files": files,
+        })
+    }
+}
+
+/// Writes `figures/*.png`, `report.md` and `demo.json` into `out`; returns what it wrote.
+pub fn write_demo_report(report: &DemoReport, out: &Path) -> anyhow::Result<DemoFiles> {
+    let fig_dir = out.join("figures");
+    std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
+    let mut files = DemoFiles {
+        report: "report.md".into(),
+        json: "demo.json".into(),
+        mcap: report
+            .mcap
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        figures: Vec::new(),
+    };
+    let mut md = String::new();
+    md.push_str("# transsc-rs demo\n\n");
+    md.push_str(&format!(
+        "Checkpoint `{}`; objects: {} ({}); seed {}; {} held-out views per object; top {} \
+         grasps per source and gripper; {:.0} s on this machine. Recording for Foxglove: \
+         `{}` (clouds on `/demo/*`, grasps on `/demo/grasps/*`, the best grasp's trial per \
+         source and gripper on `/sim/*` and `/tf`).\n\n",
+        report.checkpoint.display(),
+        report.objects.join(", "),
+        match &report.models {
+            Some(d) => format!("meshes in {}", d.display()),
+            None => "procedural".into(),
+        },
+        report.seed,
+        report.views_per_object,
+        report.top,
+        report.elapsed_s,
+        files.mcap,
+    ));
+
+    md.push_str("## Completion on the held-out dataset\n\n");
+    md.push_str(&format!(
+        "Every camera-frame pair of `{}` (scenes seeded apart from training).\n\n",
+        report.dataset.display()
+    ));
+    md.push_str(&render_tables(&report.completion, report.mean_scale_m));
+    md.push_str(
+        "The paper (Tables I–II, YCB objects, 2048 points): TransSC (flat) average EMD ×10² 5.9, \
+         CD ×10³ 1.88; Oracle 2.7 / 0.23. Ours are 512-point clouds of the cpu config on \
+         procedural or given objects, so compare the rows here with each other.\n\n",
+    );
+    let objects_with_scores: Vec<String> = report
+        .completion
+        .iter()
+        .flat_map(|(_, s)| s.keys().cloned())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    for (metric, pick, name) in [
+        (
+            "EMD",
+            (|s: &crate::cmd_eval_completion::Score| s.emd) as fn(&_) -> f64,
+            "emd",
+        ),
+        ("CD-L2", |s: &crate::cmd_eval_completion::Score| s.cd, "cd"),
+    ] {
+        let values: Vec<Vec<Bar>> = objects_with_scores
+            .iter()
+            .map(|o| {
+                report
+                    .completion
+                    .iter()
+                    .map(|(_, s)| Bar {
+                        value: s.get(o).map(pick).unwrap_or(f64::NAN),
+                        interval: None,
+                    })
+                    .collect()
+            })
+            .collect();
+        let y_max = values
+            .iter()
+            .flatten()
+            .map(|b| b.value)
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max)
+            * 1.1;
+        let file = format!("completion-{name}.png");
+        write_bar_chart(&fig_dir.join(&file), &SOURCE_COLORS, &values, y_max)?;
+        md.push_str(&format!(
+            "![{metric} per object](figures/{file})\n\n{metric} per object (normalised units), \
+             groups left to right: {}; bars: partial input (grey), ours (blue), Oracle (green).\n\n",
+            objects_with_scores.join(", "),
+        ));
+        files.figures.push(format!("figures/{file}"));
+    }
+
+    md.push_str("## Held-out views: partial, completed, ground truth\n\n");
+    md.push_str(
+        "Each object's first view in its rest frame, scaled into the unit ball of the true \
+         shape, seen from the front (x right, z up): partial (grey) | completed (blue) | \
+         ground truth (green).\n\n",
+    );
+    for (scores, (clouds, grasps)) in report.view_scores.iter().zip(&report.view_figures) {
+        if scores.view != 0 || clouds.len() != 3 {
+            continue;
+        }
+        let stem = file_stem(&scores.object);
+        let norm = UnitSphereNormalization::fit(&clouds[2])
+            .with_context(|| format!("normalising the clouds of {}", scores.object))?;
+        let normalised: Vec<Vec<Point3<f32>>> = clouds
+            .iter()
+            .map(|c| c.iter().map(|p| norm.apply_point(p)).collect())
+            .collect();
+        let refs: Vec<&[Point3<f32>]> = normalised.iter().map(|c| c.as_slice()).collect();
+        let file = format!("{stem}-clouds.png");
+        render_clouds(&fig_dir.join(&file), &refs, 256)?;
+        md.push_str(&format!(
+            "**{}**\n\n![{}](figures/{file})\n\n",
+            scores.object, scores.object
+        ));
+        files.figures.push(format!("figures/{file}"));
+        for (s, label) in [(0usize, "partial"), (1, "completed")] {
+            let file = format!("{stem}-grasps-{label}.png");
+            render_grasps(
+                &fig_dir.join(&file),
+                &clouds[s],
+                &grasps[s],
+                &report.hand,
+                256,
+            )?;
+            files.figures.push(format!("figures/{file}"));
+        }
+        md.push_str(&format!(
+            "Top {} grasps proposed on the partial cloud (left pair: front, top) and on the \
+             completed cloud (right pair); the best in red.\n\n\
+             ![grasps on the partial](figures/{stem}-grasps-partial.png) \
+             ![grasps on the completed](figures/{stem}-grasps-completed.png)\n\n",
+            report.top
+        ));
+    }
+    md.push_str(
+        "Completion scored in metres on every view (512 FPS points against 512 of the truth):\n\n",
+    );
+    md.push_str(&report.view_table());
+
+    md.push_str("\n## Grasp success with and without completion\n\n");
+    md.push_str(
+        "GPG grasps proposed on each source cloud, ranked by the analytic score; the top K run \
+         in the simulator on the true object (approach from 20 cm, close, lift, shake, hold). \
+         A source with fewer than K grasps fails the missing trials. Cells: passed/tried = \
+         rate [95 % Wilson interval].\n\n",
+    );
+    md.push_str(&report.success_table());
+    md.push_str(
+        "\nThe paper (Table VI, real UR5 + Robotiq 3-finger, six YCB objects, 10 tries each): \
+         PointNetGPD 71.67 % without completion, 83.33 % with TransSC.\n\n",
+    );
+    let tallies = report.tallies();
+    let mut groups = report.objects.clone();
+    groups.push("all".into());
+    for gripper in GRIPPERS {
+        let values: Vec<Vec<Bar>> = groups
+            .iter()
+            .map(|o| {
+                SOURCES
+                    .iter()
+                    .map(|&s| {
+                        tallies
+                            .get(&(o.clone(), s, gripper.to_string()))
+                            .copied()
+                            .unwrap_or_default()
+                            .bar()
+                    })
+                    .collect()
+            })
+            .collect();
+        let file = format!("success-{gripper}.png");
+        write_bar_chart(&fig_dir.join(&file), &SOURCE_COLORS, &values, 1.0)?;
+        md.push_str(&format!(
+            "![success, {gripper}](figures/{file})\n\nSuccess rate with the {gripper} gripper \
+             (0 to 1, whiskers: 95 % intervals), groups left to right: {}; bars: partial \
+             (grey), completed (blue), ground truth (green).\n\n",
+            groups.join(", ")
+        ));
+        files.figures.push(format!("figures/{file}"));
+    }
+    write_text_atomically(&out.join("report.md"), &md)?;
+    let json = serde_json::to_string_pretty(&report.to_json(&files))?;
+    write_text_atomically(&out.join("demo.json"), &json)?;
+    Ok(files)
+}
