@@ -47,6 +47,10 @@ pub struct AblationArgs {
     /// Evaluate only the first N test samples (0: all).
     #[arg(long, default_value_t = 0)]
     max_samples: usize,
+    /// Print one JSON object instead of the table: `{"study", "variants": {NAME: {OBJECT:
+    /// {"emd", "cd", "n"}} or null when skipped}}`, normalised units, unscaled.
+    #[arg(long)]
+    json: bool,
 }
 
 /// A paper value: (row label, EMD, CD) as printed (EMD ×10², CD ×10³).
@@ -188,7 +192,23 @@ pub fn run(args: AblationArgs) -> anyhow::Result<()> {
         })?;
         results.push((name, Some(scores)));
     }
-    print!("{}", render(args.study, &results));
+    if args.json {
+        let variants: serde_json::Map<String, serde_json::Value> = results
+            .iter()
+            .map(|(name, scores)| Ok((name.clone(), serde_json::to_value(scores)?)))
+            .collect::<anyhow::Result<_>>()?;
+        let study = match args.study {
+            Study::Encoder => "encoder",
+            Study::Seeds => "seeds",
+            Study::Surfaces => "surfaces",
+        };
+        println!(
+            "{}",
+            serde_json::json!({ "study": study, "variants": variants })
+        );
+    } else {
+        print!("{}", render(args.study, &results));
+    }
     Ok(())
 }
 

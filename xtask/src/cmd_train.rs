@@ -470,7 +470,7 @@ fn validate(
         let pred = net.forward(&batch.input, chunk.len(), inp, Mode::Eval, &mut rng)?;
         for b in 0..chunk.len() {
             // Scored in the stored units whatever the frame, so runs compare.
-            let p = batch.stored(&pred, b, outp)?;
+            let p = batch.stored(pred, b, outp)?;
             let t = batch.stored(&batch.target, b, outp)?;
             emd += auction.solve(p.points(), t.points())?.cost;
             cd += metrics::chamfer::chamfer_distance(p.points(), t.points())?.l2();

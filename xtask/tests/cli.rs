@@ -133,20 +133,21 @@ fn metrics_refuses_unequal_sizes_unless_resampled() {
 }
 
 #[test]
-fn demo_writes_its_outputs_and_is_deterministic() {
+fn demo_is_deterministic_and_names_a_missing_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
     let run = |sub: &str| {
         let out_dir = dir.path().join(sub);
         let out = xtask()
             .args([
                 "demo",
+                "--quick",
                 "--objects",
-                "mug,box",
-                "--points",
-                "512",
+                "box",
+                "--top",
+                "2",
                 "--json",
-                "--out",
             ])
+            .arg("--out")
             .arg(&out_dir)
             .output()
             .unwrap();
@@ -155,17 +156,23 @@ fn demo_writes_its_outputs_and_is_deterministic() {
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        (out.stdout, out_dir)
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        (v, out_dir)
     };
     let (first, d1) = run("one");
     let (second, d2) = run("two");
-    assert_eq!(first, second, "same seed must give the same numbers");
+    for key in [
+        "completion_normalised",
+        "view_scores",
+        "success",
+        "success_per_view",
+    ] {
+        assert_eq!(first[key], second[key], "{key} differs between runs");
+    }
     for f in [
-        "mug_partial.ply",
-        "mug_complete.ply",
-        "box_partial.ply",
-        "metrics.json",
-        "report.md",
+        "demo.mcap",
+        "figures/box-clouds.png",
+        "figures/box-grasps-completed.png",
     ] {
         assert_eq!(
             std::fs::read(d1.join(f)).unwrap(),
@@ -173,17 +180,18 @@ fn demo_writes_its_outputs_and_is_deterministic() {
             "{f} differs between runs"
         );
     }
-    let v: serde_json::Value = serde_json::from_slice(&first).unwrap();
-    for obj in v["objects"].as_array().unwrap() {
-        let partial = obj["partial"]["emd"].as_f64().unwrap();
-        let oracle = obj["oracle"]["emd"].as_f64().unwrap();
-        // A one-sided scan is far from the whole shape; a resampling of the true
-        // surface is close: that gap is what completion has to close.
-        assert!(partial > 2.0 * oracle, "{obj}");
-        assert!(oracle > 0.0 && oracle < 0.01, "{obj}");
-    }
-    let partial = cloud::io::read_point_cloud(&d1.join("mug_partial.ply")).unwrap();
-    assert_eq!(partial.len(), 512);
+
+    let missing = dir.path().join("no-such-model.safetensors");
+    let out = xtask()
+        .args(["demo", "--quick", "--checkpoint"])
+        .arg(&missing)
+        .arg("--out")
+        .arg(dir.path().join("three"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no-such-model.safetensors"), "{err}");
 }
 
 #[test]

@@ -504,6 +504,37 @@ fn ablation_trains_every_variant_and_prints_the_papers_numbers_beside_ours() {
                 .is_file()
         );
     }
+    // Rerun with --json: the variants resume (already trained) and the same scores come as JSON.
+    let json: serde_json::Value = serde_json::from_str(&ok(&xtask()
+        .args(["ablation", "seeds", "--max-steps", "1", "--json", "--data"])
+        .arg(dataset())
+        .arg("--config")
+        .arg(tiny_config())
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap()))
+    .unwrap();
+    assert_eq!(json["study"], "seeds");
+    for seed in ["flat", "spatial", "gauss", "zero"] {
+        let objects = json["variants"][seed].as_object().unwrap();
+        assert!(!objects.is_empty(), "{json}");
+        let avg_emd = objects
+            .values()
+            .map(|s| s["emd"].as_f64().unwrap())
+            .sum::<f64>()
+            / objects.len() as f64;
+        let row = out
+            .lines()
+            .find(|l| l.starts_with(&format!("| {seed} ")))
+            .unwrap();
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        let printed: f64 = cells[4].parse().unwrap();
+        assert!(
+            (avg_emd * 100.0 - printed).abs() < 0.006,
+            "{avg_emd} vs {row}"
+        );
+    }
 }
 
 #[test]
@@ -559,9 +590,10 @@ fn export_model_keeps_the_weights_and_settings_drops_adam_and_refuses_resuming()
 
     // It is not a training checkpoint: resuming from it fails naming the file.
     let adam = nn::AdamConfig::default();
-    let err = completion::CompletionNet::load_training(&model, nn::Par::Seq, adam)
-        .err()
-        .expect("a weights-only file must not resume");
+    let err = match completion::CompletionNet::load_training(&model, nn::Par::Seq, adam) {
+        Ok(_) => panic!("a weights-only file must not resume"),
+        Err(e) => e,
+    };
     assert!(err.to_string().contains("tiny.safetensors"), "{err}");
     // Writing over the checkpoint itself is refused.
     let same = xtask()
