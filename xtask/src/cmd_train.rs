@@ -481,20 +481,38 @@ fn validate(
 }
 
 /// Head-room on the estimated scale: the decoder's tanh keeps outputs in the unit cube, so
-/// a pair whose partial under-states its object's size must still fit. With 1.2 the
-/// complete cloud fills about 0.83 of the unit ball on average.
-const ESTIMATE_HEADROOM: f64 = 1.2;
+/// a pair whose partial under-states its object's size must still fit. With 1.25 on the
+/// median ratio the complete cloud of a typical view fills about 0.8 of the unit ball.
+const ESTIMATE_HEADROOM: f64 = 1.25;
+
+/// Median of `values` (the mean of the middle two for an even count); `None` when empty.
+fn median(mut values: Vec<f64>) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    Some(if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    })
+}
 
 /// Measures, over up to [`NORMALISATION_SAMPLES`] training pairs spread over the split, the
-/// mean ratio (times [`ESTIMATE_HEADROOM`]) and offset of the complete cloud's normalisation
-/// to the partial's (see `completion::InferenceSettings`).
+/// ratio and offset of the complete cloud's normalisation to the partial's (see
+/// `completion::InferenceSettings`): medians, not means, because a view that sees a sliver
+/// of its object has a ratio of 4–12 against a typical 1.0–1.3 and would pull a mean (1.5 on
+/// the procedural set) far from every ordinary view. The ratio carries
+/// [`ESTIMATE_HEADROOM`].
 fn measure_normalisation(
     reader: &mut DatasetReader,
     train_set: &[usize],
     input_points: usize,
 ) -> anyhow::Result<InferenceSettings> {
     let take = train_set.len().min(NORMALISATION_SAMPLES);
-    let (mut ratio, mut offset) = (0.0f64, Vector3::<f64>::zeros());
+    let mut ratios = Vec::with_capacity(take);
+    let mut offsets: [Vec<f64>; 3] = Default::default();
     for k in 0..take {
         let i = train_set[k * train_set.len() / take];
         let record = reader.samples()[i].clone();
@@ -504,14 +522,17 @@ fn measure_normalisation(
         let partial = PointCloud::from_flat(&flat)?;
         let fit = UnitSphereNormalization::fit(partial.points())
             .with_context(|| format!("sample {i} ({}): partial cloud", record.object))?;
-        ratio += 1.0 / fit.scale as f64;
-        offset -= fit.center.coords.cast::<f64>() / fit.scale as f64;
+        ratios.push(1.0 / fit.scale as f64);
+        for (axis, o) in offsets.iter_mut().enumerate() {
+            o.push(-(fit.center[axis] as f64) / fit.scale as f64);
+        }
     }
-    let n = take as f64;
+    let ratio = median(ratios).context("no training pair to measure the normalisation on")?;
+    let [x, y, z] = offsets.map(|o| median(o).unwrap_or(0.0));
     Ok(InferenceSettings {
         input_points,
-        scale_ratio: (ESTIMATE_HEADROOM * ratio / n) as f32,
-        center_offset: (offset / n).cast::<f32>(),
+        scale_ratio: (ESTIMATE_HEADROOM * ratio) as f32,
+        center_offset: Vector3::new(x, y, z).cast::<f32>(),
     })
 }
 

@@ -5,7 +5,7 @@
 //! cloud (`dataset::build`), which inference does not have. Fitting on the partial alone would
 //! blow a half-seen object up to the whole unit sphere, outside the training distribution. So
 //! training measures, over its training pairs, how the complete cloud's normalisation relates
-//! to the partial's: the mean scale ratio `scale_complete / scale_partial` and the mean offset
+//! to the partial's: the scale ratio `scale_complete / scale_partial` and the offset
 //! `(center_complete − center_partial) / scale_partial`. Both are stored in the checkpoint's
 //! metadata ([`InferenceSettings::to_metadata`]) and inference estimates the complete
 //! normalisation from the partial's with them ([`InferenceSettings::estimate`]). The offset is
@@ -34,9 +34,11 @@ use crate::net::CompletionNet;
 
 /// Metadata key: points fed to the network.
 pub const INPUT_POINTS_KEY: &str = "completion.input_points";
-/// Metadata key: mean `scale_complete / scale_partial` over the training pairs.
+/// Metadata key: `scale_complete / scale_partial` over the training pairs (`xtask train`
+/// stores the median times a head-room factor; older checkpoints the mean).
 pub const SCALE_RATIO_KEY: &str = "completion.scale_ratio";
-/// Metadata key: mean `(center_complete − center_partial) / scale_partial`, JSON `[x, y, z]`.
+/// Metadata key: `(center_complete − center_partial) / scale_partial` over the training pairs
+/// (median per axis; older checkpoints the mean), JSON `[x, y, z]`.
 pub const CENTER_OFFSET_KEY: &str = "completion.center_offset";
 /// Metadata key: the frame the network's inputs were in during training. `estimated`
 /// ([`INPUT_FRAME_ESTIMATED`]): each pair moved by [`InferenceSettings::estimate`] of its
