@@ -11,8 +11,10 @@
 //! 3. **Grasps**: for held-out single-object views (`dataset::views`), GPG grasps proposed on
 //!    the partial, the completed and the true cloud, ranked by the analytic score; the top K
 //!    of each run through full trials (approach from 20 cm, close, lift, shake, hold) on the
-//!    true object with the parallel-jaw and the 3-finger gripper. Success rates carry 95 %
-//!    Wilson intervals. The completion is also scored in metres on these views.
+//!    true object with the parallel-jaw and the 3-finger gripper. The completion is snapped
+//!    onto the partial first (`completion::snap_to_partial`: the seen surface says where the
+//!    object is better than the estimated normalisation). Success rates carry 95 % Wilson
+//!    intervals. The completion is also scored in metres on these views.
 //! 4. **Report**: `OUT/report.md` with tables and PNGs (renders, top grasps, success bars,
 //!    EMD/CD bars), `OUT/demo.json`, and `OUT/demo.mcap`: the clouds, grasps and the best
 //!    grasp's trial per source and gripper of every object's first view, for Foxglove.
@@ -27,7 +29,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use cloud::PointCloud;
 use cloud::fps::farthest_point_down_sample;
-use completion::{CompletionNet, InferenceSettings};
+use completion::{CompletionNet, InferenceSettings, complete_cloud_dense, snap_to_partial};
 use dataset::build::{BuildConfig, Source, build_dataset};
 use dataset::pairs::{PairConfig, PairFrame};
 use dataset::reader::DatasetReader;
@@ -239,13 +241,12 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
         for (v, view) in views.iter().enumerate() {
             let rest = RestView::new(view)?;
             let seed = args.seed ^ ((o as u64) << 32 | v as u64);
-            let mut clouds = Vec::new();
-            for method in SOURCES {
-                let points = rest
-                    .cloud(method, Some(&completer), seed)?
-                    .with_context(|| format!("{name} view {v}: {} gave no cloud", method.name()))?;
-                clouds.push(points);
-            }
+            let partial = rest.partial();
+            let truth = rest
+                .cloud(Method::GroundTruth, None, seed)?
+                .with_context(|| format!("{name} view {v}: no ground-truth points"))?;
+            let completed = complete_for_grasping(&rest, &completer, &partial, seed)?;
+            let clouds = vec![partial, completed, truth];
             let [partial, completed, truth] = [&clouds[0], &clouds[1], &clouds[2]];
             let scores = ViewScores {
                 object: name.clone(),
@@ -484,4 +485,40 @@ fn cloud_scores(
         emd_m: auction.solve(&a, &b)?.cost,
         chamfer_l2_m2: cd.l2(),
     })
+}
+
+/// The camera-frame completion of a view as grasping uses it (rest frame, metres): as many
+/// points as the partial (decoder passes joined, `complete_cloud_dense`), snapped onto the
+/// partial (the seen surface fixes where the object is better than the estimated
+/// normalisation did), points below the table top dropped.
+fn complete_for_grasping(
+    rest: &RestView,
+    completer: &Completer,
+    partial_rest: &[Point3<f32>],
+    seed: u64,
+) -> anyhow::Result<Vec<Point3<f32>>> {
+    let input = PointCloud::new(rest.view.partial_camera.clone());
+    let dense = complete_cloud_dense(
+        &completer.net,
+        &completer.settings,
+        &input,
+        seed,
+        rest.view.partial_camera.len(),
+    )?;
+    let in_rest = PointCloud::new(
+        dense
+            .points()
+            .iter()
+            .map(|p| rest.rest_from_camera * p)
+            .collect(),
+    );
+    let (snapped, _) = snap_to_partial(&in_rest, &PointCloud::new(partial_rest.to_vec()))?;
+    let kept: Vec<Point3<f32>> = snapped
+        .points()
+        .iter()
+        .filter(|p| p.z >= -0.002)
+        .copied()
+        .collect();
+    anyhow::ensure!(kept.len() >= 3, "the completion lies below the table");
+    Ok(kept)
 }

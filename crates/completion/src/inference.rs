@@ -183,6 +183,33 @@ pub fn complete_cloud(
     Ok(normalization.undo(&completed))
 }
 
+/// [`complete_cloud`] repeated with seeds `seed, seed + 1, …` and the outputs joined until
+/// there are at least `min_points` (metres). The manifold decoder maps random 2-D seeds onto
+/// its surfaces, so each pass samples the same predicted surfaces at new places: a denser
+/// cloud of one shape, for consumers that need point density (GPG's collision test treats
+/// points as 2 mm balls and lets fingers through the gaps of a sparse cloud).
+pub fn complete_cloud_dense(
+    net: &CompletionNet,
+    settings: &InferenceSettings,
+    partial: &PointCloud,
+    seed: u64,
+    min_points: usize,
+) -> Result<PointCloud> {
+    let mut points = Vec::with_capacity(min_points);
+    let mut k = 0;
+    loop {
+        let pass = complete_cloud(net, settings, partial, seed.wrapping_add(k))?;
+        if pass.is_empty() {
+            return Err(invalid("network", "the network produced no points"));
+        }
+        points.extend_from_slice(pass.points());
+        k += 1;
+        if points.len() >= min_points {
+            return Ok(PointCloud::new(points));
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

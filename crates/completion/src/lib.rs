@@ -36,6 +36,7 @@
 //! and parameters initialise from a seed, so the same seeds and thread count give the same
 //! bytes. Backward passes *add* into the store's gradients, as in `nn`.
 
+pub mod align;
 pub mod atlasnet;
 mod checkpoint;
 pub mod cmlp;
@@ -56,6 +57,7 @@ mod oracle;
 mod pointwise;
 pub mod residual;
 
+pub use align::{SnapReport, snap_to_partial};
 pub use atlasnet::{AtlasNet, AtlasNetEncoder};
 pub use checkpoint::{
     load_checkpoint, load_training_checkpoint, save_checkpoint, save_training_checkpoint,
@@ -68,7 +70,7 @@ pub use error::{CompletionError, Result};
 pub use expansion::{ExpansionPenalty, expansion_penalty};
 pub use inference::{
     CENTER_OFFSET_KEY, INPUT_FRAME_ESTIMATED, INPUT_FRAME_KEY, INPUT_POINTS_KEY, InferenceSettings,
-    SCALE_RATIO_KEY, complete_cloud, trained_in_estimated_frame,
+    SCALE_RATIO_KEY, complete_cloud, complete_cloud_dense, trained_in_estimated_frame,
 };
 pub use loss::Loss;
 pub use mds::minimum_density_sampling;
