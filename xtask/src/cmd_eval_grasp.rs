@@ -223,13 +223,14 @@ pub fn evaluate(args: &EvalGraspArgs) -> anyhow::Result<EvalReport> {
                     )
                     .with_context(|| format!("{name} view {v}, {}", method.name()))?;
                     for (gripper, (trials, passed)) in result.per_gripper {
+                        let found = result.grasps_per_gripper.get(&gripper).copied();
                         let cell = report
                             .success
                             .entry((method, gripper, name.clone()))
                             .or_default();
                         cell.trials += trials;
                         cell.passed += passed;
-                        cell.grasps_found += result.grasps;
+                        cell.grasps_found += found.unwrap_or(0);
                     }
                 }
             }

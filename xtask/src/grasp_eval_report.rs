@@ -1,7 +1,8 @@
 //! Tables, JSON and figures of `cargo xtask eval-grasp` (and the demo's grasp section).
 //!
-//! Conventions: joint errors in degrees (the driven revolute joints; a parallel jaw's
-//! prismatic joints in millimetres), pose errors in millimetres, success rates as fractions
+//! Conventions: joint errors in degrees over the driven revolute joints and, apart, in
+//! millimetres over the driven prismatic joints (a parallel jaw has only the latter), each
+//! absent (JSON null, `–`) where the gripper has no such joint; pose errors in millimetres, success rates as fractions
 //! in [0, 1] in JSON and percentages in tables, 95 % intervals by Wilson's score method.
 
 use std::collections::BTreeMap;
@@ -45,29 +46,32 @@ impl GraspItCell {
 
     fn summary(records: &[&GraspItRecord]) -> Summary {
         let n = records.len();
-        let mean = |f: &dyn Fn(&GraspItRecord) -> f64| {
-            if n == 0 {
-                f64::NAN
-            } else {
-                records.iter().map(|r| f(r)).sum::<f64>() / n as f64
+        // Mean and 95 % half interval (normal approximation) over the records that have
+        // the value: a joint error exists only for the joint kinds the gripper drives.
+        let stats = |f: &dyn Fn(&GraspItRecord) -> Option<f64>| {
+            let values: Vec<f64> = records.iter().filter_map(|r| f(r)).collect();
+            let k = values.len();
+            if k == 0 {
+                return (f64::NAN, f64::NAN);
             }
-        };
-        let half_ci = |f: &dyn Fn(&GraspItRecord) -> f64, m: f64| {
-            if n < 2 {
-                f64::NAN
-            } else {
-                let var = records.iter().map(|r| (f(r) - m).powi(2)).sum::<f64>() / (n - 1) as f64;
-                1.96 * (var / n as f64).sqrt()
+            let m = values.iter().sum::<f64>() / k as f64;
+            if k < 2 {
+                return (m, f64::NAN);
             }
+            let var = values.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (k - 1) as f64;
+            (m, 1.96 * (var / k as f64).sqrt())
         };
-        let joint = mean(&|r| r.joint_error_deg);
-        let pose = mean(&|r| r.pose_error_mm);
+        let (joint_error_deg, joint_ci) = stats(&|r| r.joint_error_deg);
+        let (joint_error_mm, joint_mm_ci) = stats(&|r| r.joint_error_mm);
+        let (pose_error_mm, pose_ci) = stats(&|r| Some(r.pose_error_mm));
         Summary {
             grasps: n,
-            joint_error_deg: joint,
-            joint_ci: half_ci(&|r| r.joint_error_deg, joint),
-            pose_error_mm: pose,
-            pose_ci: half_ci(&|r| r.pose_error_mm, pose),
+            joint_error_deg,
+            joint_ci,
+            joint_error_mm,
+            joint_mm_ci,
+            pose_error_mm,
+            pose_ci,
             held: records.iter().filter(|r| r.held).count(),
         }
     }
@@ -75,9 +79,13 @@ impl GraspItCell {
 
 struct Summary {
     grasps: usize,
+    /// Driven revolute joints, degrees; NaN when no record has one.
     joint_error_deg: f64,
     /// Half width of the 95 % interval of the mean (normal approximation).
     joint_ci: f64,
+    /// Driven prismatic joints, millimetres; NaN when no record has one.
+    joint_error_mm: f64,
+    joint_mm_ci: f64,
     pose_error_mm: f64,
     pose_ci: f64,
     held: usize,
@@ -90,6 +98,8 @@ impl Summary {
             "grasps": self.grasps,
             "joint_error_deg": num(self.joint_error_deg),
             "joint_error_ci95_half_deg": num(self.joint_ci),
+            "joint_error_mm": num(self.joint_error_mm),
+            "joint_error_ci95_half_mm": num(self.joint_mm_ci),
             "pose_error_mm": num(self.pose_error_mm),
             "pose_error_ci95_half_mm": num(self.pose_ci),
             "held": self.held,
@@ -228,7 +238,7 @@ impl EvalReport {
             "views_per_object": self.views_per_object,
             "seed": self.seed,
             "checkpoint": self.checkpoint,
-            "units": {"joint_error": "degrees (prismatic joints: mm)", "pose_error": "mm", "success_rate": "fraction"},
+            "units": {"joint_error": "degrees (driven revolute joints; null without any)", "joint_error_mm": "mm (driven prismatic joints; null without any)", "pose_error": "mm", "success_rate": "fraction"},
             "graspit": {"gripper": self.graspit_gripper, "grasps_per_object": self.grasps_per_object, "methods": graspit},
             "success": {"top_per_view": self.top_per_view, "grippers": self.grippers, "sources": success, "paper": paper_success},
         })
@@ -240,6 +250,7 @@ impl EvalReport {
             "object",
             "grasps",
             "joint error (°)",
+            "joint error (mm)",
             "pose error (mm)",
             "held on the true object",
             "paper joint (°)",
@@ -265,6 +276,7 @@ impl EvalReport {
                     object,
                     s.grasps.to_string(),
                     f(s.joint_error_deg, s.joint_ci),
+                    f(s.joint_error_mm, s.joint_mm_ci),
                     f(s.pose_error_mm, s.pose_ci),
                     if s.grasps > 0 {
                         format!("{:.0} %", 100.0 * s.held as f64 / s.grasps as f64)
@@ -353,15 +365,16 @@ impl EvalReport {
     }
 
     fn graspit_csv(&self) -> String {
-        let mut s = String::from("method,object,grasps,joint_error_deg,pose_error_mm,held_rate\n");
+        let mut s = String::from("method,object,grasps,joint_error_deg,joint_error_mm,pose_error_mm,held_rate\n");
         for ((method, object), cell) in &self.graspit {
             let sum = self.graspit_summary(*method, Some(object));
             s.push_str(&format!(
-                "{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{}\n",
                 method.name(),
                 object,
                 sum.grasps,
                 sum.joint_error_deg,
+                sum.joint_error_mm,
                 sum.pose_error_mm,
                 if cell.records.is_empty() {
                     f64::NAN
@@ -478,11 +491,21 @@ pub fn write_report(report: &EvalReport, out: &Path) -> anyhow::Result<()> {
             value: v,
             interval: ci.is_finite().then(|| ((v - ci).max(0.0), v + ci)),
         };
-        // Two groups: joint error (°) and pose error (mm), on one axis.
+        // Two groups: joint error and pose error (mm), on one axis. The joint error is in
+        // degrees, or in mm for a gripper that drives only prismatic joints.
+        let prismatic_only = summaries.iter().all(|s| !s.joint_error_deg.is_finite())
+            && summaries.iter().any(|s| s.joint_error_mm.is_finite());
+        let joint_unit = if prismatic_only { "mm" } else { "°" };
         let groups = vec![
             summaries
                 .iter()
-                .map(|s| bar(s.joint_error_deg, s.joint_ci))
+                .map(|s| {
+                    if prismatic_only {
+                        bar(s.joint_error_mm, s.joint_mm_ci)
+                    } else {
+                        bar(s.joint_error_deg, s.joint_ci)
+                    }
+                })
                 .collect::<Vec<_>>(),
             summaries
                 .iter()
@@ -499,9 +522,9 @@ pub fn write_report(report: &EvalReport, out: &Path) -> anyhow::Result<()> {
         write_bar_chart(&out.join("graspit_errors.png"), &colors, &groups, y_max)?;
         let names: Vec<&str> = methods.iter().map(|m| m.name()).collect();
         md.push_str(&format!(
-            "\n![graspit errors](graspit_errors.png)\n\nLeft group: joint error (°); right group: pose \
-             error (mm); y from 0 to {y_max:.1}; whiskers: 95 % interval of the mean. Colour squares, \
-             left to right: {}.\n",
+            "\n![graspit errors](graspit_errors.png)\n\nLeft group: joint error ({joint_unit}); right group: \
+             pose error (mm); y from 0 to {y_max:.1}; whiskers: 95 % interval of the mean. Colour \
+             squares, left to right: {}.\n",
             names.join(", ")
         ));
         write_text_atomically(&out.join("graspit.csv"), &report.graspit_csv())?;

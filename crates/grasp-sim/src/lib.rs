@@ -27,6 +27,7 @@ pub mod error;
 pub mod gripper;
 pub mod object;
 pub mod package;
+pub mod planning;
 pub mod record;
 pub mod sampler;
 pub mod scene;

@@ -1,0 +1,224 @@
+//! The parallel-jaw box model a grasp planner should assume for a gripper:
+//! [`GripperModel::planning_hand`].
+//!
+//! Planners (GPG, the antipodal sampler of `grasp-proposal`) and the
+//! analytic scorer see a hand as [`HandGeometry`]'s boxes in the GPG hand
+//! frame: a closing region `x ∈ [0, hand_depth]`, `|y| ≤ w/2`,
+//! `|z| ≤ hand_height/2` between two finger boxes of width `finger_width`.
+//! Planning for one gripper with another's boxes gives grasps the gripper
+//! cannot execute: the object lands on a finger base the planner did not
+//! know was there, or outside the reach of its fingertips. So each
+//! gripper's boxes are read off its own colliders, fully open (closing
+//! command 0, the pose every trial starts in):
+//!
+//! - `max_width` is twice the smallest distance from the hand's x–z plane
+//!   to any finger collider (the narrowest gap of the open hand, usually at
+//!   the finger bases of hands whose fingers splay outwards), so an object
+//!   that fits the planner's closing region fits between the open fingers;
+//! - `finger_width` reaches from there to the farthest finger collider
+//!   along ±y, `hand_height` spans every collider along z (palm included),
+//!   so a planner that keeps its boxes clear of the object keeps the real
+//!   fingers clear on the way in;
+//! - `hand_depth` is the reach along the approach of the *shortest* finger
+//!   (every finger reaches an object point the planner puts between them);
+//! - `min_width` is the gap left fully closed (0 where fingers meet or
+//!   cross), `force_limit_n` the effort of a prismatic finger joint;
+//!   `init_bite` is GPG's 1 cm, capped below the depth.
+//!
+//! Fingers are told apart by side: a finger whose open colliders lie on
+//! +y closes towards −y and vice versa. A gripper with no finger on one
+//! side cannot be modelled as two opposed jaws, and is refused. Metres.
+
+use grasp_proposal::HandGeometry;
+use nalgebra::Isometry3;
+
+use crate::convert::pose_to_rapier;
+use crate::coupling::joint_targets;
+use crate::error::{Result, SimError};
+use crate::gripper::GripperModel;
+use crate::scene::forward_kinematics;
+use crate::urdf::JointKind;
+
+/// GPG's initial bite, metres (its default `init_bite`).
+const INIT_BITE_M: f32 = 0.01;
+
+/// Axis-aligned bounds in the hand frame: `[min, max]` per axis.
+type Bounds = [[f32; 2]; 3];
+
+fn empty() -> Bounds {
+    [[f32::INFINITY, f32::NEG_INFINITY]; 3]
+}
+
+fn grow(b: &mut Bounds, o: &Bounds) {
+    for k in 0..3 {
+        b[k][0] = b[k][0].min(o[k][0]);
+        b[k][1] = b[k][1].max(o[k][1]);
+    }
+}
+
+impl GripperModel {
+    /// Bounds of each body's colliders in the hand frame at closing command `c`.
+    fn body_bounds(&self, c: f32) -> Vec<Bounds> {
+        let q = joint_targets(self, c);
+        let hand_from_root: Isometry3<f32> = self.root_from_hand.inverse();
+        let poses = forward_kinematics(self, &hand_from_root, &q);
+        self.bodies
+            .iter()
+            .zip(&poses)
+            .map(|(body, pose)| {
+                let mut b = empty();
+                for (local, shape) in &body.shapes {
+                    let aabb = shape.compute_aabb(&pose_to_rapier(&(pose * local)));
+                    let (lo, hi) = (aabb.mins, aabb.maxs);
+                    grow(
+                        &mut b,
+                        &[[lo.x, hi.x], [lo.y, hi.y], [lo.z, hi.z]],
+                    );
+                }
+                b
+            })
+            .collect()
+    }
+
+    /// Each finger's bounds (all its bodies) at closing command `c`.
+    fn finger_bounds(&self, c: f32) -> Vec<Bounds> {
+        let bodies = self.body_bounds(c);
+        let mut fingers = vec![empty(); self.fingers.len()];
+        for (body, b) in self.bodies.iter().zip(&bodies) {
+            if let Some(f) = body.finger {
+                grow(&mut fingers[f], b);
+            }
+        }
+        fingers
+    }
+
+    /// The box model of this gripper a planner should assume (module doc).
+    ///
+    /// Errors when a side of the closing axis has no finger, when the open
+    /// fingers leave no gap, or when the gripper has no collider on a finger.
+    pub fn planning_hand(&self) -> Result<HandGeometry> {
+        let invalid = |m: String| SimError::invalid("planning_hand", m);
+        let all = self.body_bounds(0.0);
+        let open = self.finger_bounds(0.0);
+        // Distance of a finger's inner face from the x–z plane, its outer
+        // face's, and its side.
+        let mut sides = (false, false);
+        let (mut inner, mut outer, mut depth) = (f32::INFINITY, 0.0f32, f32::INFINITY);
+        for (name, b) in self.fingers.iter().zip(&open) {
+            let [x, y, _] = b;
+            if !(y[0].is_finite() && y[1].is_finite()) {
+                return Err(invalid(format!("finger `{name}` has no collider")));
+            }
+            let (near, far) = if y[0] + y[1] >= 0.0 {
+                sides.0 = true;
+                (y[0], y[1])
+            } else {
+                sides.1 = true;
+                (-y[1], -y[0])
+            };
+            inner = inner.min(near);
+            outer = outer.max(far);
+            depth = depth.min(x[1]);
+        }
+        if !(sides.0 && sides.1) {
+            return Err(invalid(format!(
+                "`{}` has fingers on only one side of its closing axis (hand y): \
+                 it is not a pair of opposed jaws",
+                self.name
+            )));
+        }
+        if !(inner > 0.0 && depth > 0.0) {
+            return Err(invalid(format!(
+                "`{}` fully open leaves no gap between its fingers \
+                 (nearest finger {inner} m from the hand's x–z plane, reach {depth} m)",
+                self.name
+            )));
+        }
+        let half_height = all
+            .iter()
+            .flat_map(|b| [b[2][0].abs(), b[2][1].abs()])
+            .filter(|v| v.is_finite())
+            .fold(0.0f32, f32::max);
+        // Closed: the gap left between the two sides' nearest faces.
+        let closed = self.finger_bounds(1.0);
+        let mut gap = f32::INFINITY;
+        for (b_open, b) in open.iter().zip(&closed) {
+            let near = if b_open[1][0] + b_open[1][1] >= 0.0 {
+                b[1][0]
+            } else {
+                -b[1][1]
+            };
+            gap = gap.min(near);
+        }
+        let min_width = (2.0 * gap).max(0.0).min(0.5 * inner);
+        let prismatic = self
+            .joints
+            .iter()
+            .filter(|j| j.kind == JointKind::Prismatic && j.parent_body == 0)
+            .map(|j| j.effort)
+            .fold(None, |m: Option<f32>, e| Some(m.map_or(e, |m| m.min(e))));
+        let hand = HandGeometry {
+            min_width,
+            max_width: 2.0 * inner,
+            finger_width: outer - inner,
+            hand_depth: depth,
+            hand_height: 2.0 * half_height,
+            init_bite: INIT_BITE_M.min(0.5 * depth),
+            force_limit_n: prismatic,
+        };
+        hand.validate().map_err(|e| invalid(e.to_string()))?;
+        Ok(hand)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::BuiltinGripper;
+
+    fn hand(kind: BuiltinGripper) -> HandGeometry {
+        GripperModel::builtin(kind).unwrap().planning_hand().unwrap()
+    }
+
+    #[test]
+    fn the_parallel_jaw_gives_the_robotiq_boxes_it_was_built_from() {
+        // `urdf/parallel_jaw.urdf` is HandGeometry::ROBOTIQ_2F85 in boxes.
+        let h = hand(BuiltinGripper::ParallelJaw);
+        let r = HandGeometry::ROBOTIQ_2F85;
+        for (got, want) in [
+            (h.min_width, r.min_width),
+            (h.max_width, r.max_width),
+            (h.finger_width, r.finger_width),
+            (h.hand_depth, r.hand_depth),
+            (h.hand_height, r.hand_height),
+            (h.init_bite, r.init_bite),
+        ] {
+            assert!((got - want).abs() < 1e-5, "{h:?}");
+        }
+        assert_eq!(h.force_limit_n, Some(60.0));
+    }
+
+    #[test]
+    fn splayed_fingers_give_the_gap_at_their_bases() {
+        // three_finger.urdf: finger joints at y = ±0.045, links 0.02 thick,
+        // straight chains of 0.12 m opened 0.3 rad outwards.
+        let h = hand(BuiltinGripper::ThreeFinger);
+        assert!((h.max_width - 2.0 * (0.045 - 0.01)).abs() < 1e-4, "{h:?}");
+        let tip_outer = 0.045 + 0.12 * 0.3f32.sin() + 0.01 * 0.3f32.cos();
+        assert!((h.max_width / 2.0 + h.finger_width - tip_outer).abs() < 1e-3, "{h:?}");
+        let reach = 0.12 * 0.3f32.cos() + 0.01 * 0.3f32.sin();
+        assert!((h.hand_depth - reach).abs() < 1e-3, "{h:?}");
+        // The palm (0.09 m along z) is the tallest part.
+        assert!((h.hand_height - 0.09).abs() < 1e-4, "{h:?}");
+        assert_eq!(h.force_limit_n, None);
+    }
+
+    #[test]
+    fn a_gripper_with_fingers_on_one_side_is_refused() {
+        let mut g = GripperModel::builtin(BuiltinGripper::ParallelJaw).unwrap();
+        // The hand frame 0.1 m towards −y of the palm: both fingers lie on its +y side.
+        g.root_from_hand = Isometry3::translation(0.0, -0.1, 0.0);
+        let e = g.planning_hand().unwrap_err().to_string();
+        assert!(e.contains("one side"), "{e}");
+    }
+}
