@@ -21,6 +21,9 @@
 //!   and on the true cloud, ranked by the analytic cloud score; the top K of
 //!   each run through the full trial on the true object with each gripper.
 //!
+//! Every planner plans for the gripper that executes: its hand boxes are the
+//! gripper's own ([`planning_hand`]), not one hand for all.
+//!
 //! Grasps whose hand would pass through the table at the grasp or where a
 //! trial starts (20 cm back) are dropped before ranking, for every method.
 
@@ -216,18 +219,31 @@ fn top_k(grasps: Vec<Grasp>, scores: &[f32], k: usize) -> Vec<Grasp> {
     order.into_iter().take(k).map(|i| grasps[i]).collect()
 }
 
-/// What every experiment shares: the hand the planners assume, the trial
-/// protocol and the seed of the planners and trials.
+/// What every experiment shares: the hand the planners fall back on, the
+/// trial protocol and the seed of the planners and trials.
 pub struct Protocol<'a> {
+    /// The hand planned for when a gripper gives no box model of its own
+    /// ([`planning_hand`]); every shipped gripper gives one.
     pub hand: &'a HandGeometry,
     pub trial: TrialConfig,
     pub seed: u64,
 }
 
+/// The hand to plan `gripper`'s grasps for: its own box model
+/// ([`GripperModel::planning_hand`], read off its open colliders), else
+/// `fallback`. Grasps planned for another hand's boxes put the object where
+/// this gripper has a finger base, or beyond its fingertips.
+pub fn planning_hand(gripper: &GripperModel, fallback: &HandGeometry) -> HandGeometry {
+    gripper.planning_hand().unwrap_or(*fallback)
+}
+
 /// One planned-and-executed grasp of the GraspIt!-style experiment.
 #[derive(Debug, Clone, Serialize)]
 pub struct GraspItRecord {
-    pub joint_error_deg: f64,
+    /// Mean |Δq| of the driven revolute joints, degrees (`None`: the gripper has none).
+    pub joint_error_deg: Option<f64>,
+    /// Mean |Δq| of the driven prismatic joints, millimetres (`None`: the gripper has none).
+    pub joint_error_mm: Option<f64>,
     pub pose_error_mm: f64,
     /// The full trial of the executed grasp on the true object passed.
     pub held: bool,
@@ -291,7 +307,8 @@ pub fn graspit_view(
     gripper: &GripperModel,
     grasps: usize,
 ) -> anyhow::Result<GraspItView> {
-    let (hand, trial, seed) = (protocol.hand, &protocol.trial, protocol.seed);
+    let (trial, seed) = (&protocol.trial, protocol.seed);
+    let hand = &planning_hand(gripper, protocol.hand);
     let mesh = match alpha_hull_mesh(points, &AlphaHullConfig::default()) {
         Ok((mesh, _)) => mesh,
         Err(e) => {
@@ -347,7 +364,8 @@ pub fn graspit_view(
         let (e, f) = (e?, f?);
         let (deg, mm) = joint_errors(gripper, p, &e);
         records.push(GraspItRecord {
-            joint_error_deg: deg.or(mm).unwrap_or(0.0),
+            joint_error_deg: deg,
+            joint_error_mm: mm,
             pose_error_mm: ((p.approach_travel_m - e.approach_travel_m).abs() as f64) * 1e3,
             held: f.passed,
         });
@@ -373,6 +391,10 @@ pub fn ranked_gpg_grasps(
             None => NormalOrientation::AwayFromCentroid,
         },
         num_samples: 200,
+        // Closing headings every 22.5° about the normal: on the flat faces of a box GPG's
+        // own frame gives one random heading per seed, and a box fits between the fingers
+        // only across its narrow side.
+        normal_rotations: 8,
         seed,
         ..GpgConfig::default()
     };
@@ -391,11 +413,16 @@ pub fn ranked_gpg_grasps(
 pub struct SuccessView {
     /// Gripper name → (trials, passed).
     pub per_gripper: BTreeMap<String, (usize, usize)>,
-    /// Grasps that reached the trials (fewer than K when GPG found fewer).
+    /// Gripper name → grasps planned for it that reached the trials (fewer
+    /// than K when GPG found fewer).
+    pub grasps_per_gripper: BTreeMap<String, usize>,
+    /// The fewest grasps any gripper got.
     pub grasps: usize,
 }
 
-/// The with/without-completion experiment of one source cloud on one view.
+/// The with/without-completion experiment of one source cloud on one view:
+/// for each gripper, GPG grasps planned on `points` for that gripper's hand
+/// ([`planning_hand`]), the top `k` run on the true object.
 pub fn success_view(
     rest: &RestView,
     points: &[Point3<f32>],
@@ -404,12 +431,10 @@ pub fn success_view(
     grippers: &[(String, GripperModel)],
     k: usize,
 ) -> anyhow::Result<SuccessView> {
-    let grasps = ranked_gpg_grasps(points, viewpoint, protocol.hand, k, protocol.seed)?;
-    let mut out = SuccessView {
-        grasps: grasps.len(),
-        ..SuccessView::default()
-    };
+    let mut out = SuccessView::default();
     for (name, gripper) in grippers {
+        let hand = planning_hand(gripper, protocol.hand);
+        let grasps = ranked_gpg_grasps(points, viewpoint, &hand, k, protocol.seed)?;
         let reports = simulate_grasps(&rest.truth, &grasps, gripper, &protocol.trial, &|| {});
         let mut passed = 0;
         for r in reports {
@@ -419,7 +444,9 @@ pub fn success_view(
         }
         // A source that yields no grasp fails its K trials: the robot had nothing to try.
         out.per_gripper.insert(name.clone(), (k, passed));
+        out.grasps_per_gripper.insert(name.clone(), grasps.len());
     }
+    out.grasps = out.grasps_per_gripper.values().copied().min().unwrap_or(0);
     Ok(out)
 }
 
@@ -456,6 +483,59 @@ mod tests {
         assert_eq!(lo, 0.0);
         assert!((hi - 0.2775).abs() < 5e-4, "{hi}");
         assert_eq!(wilson_interval(0, 0), (0.0, 1.0));
+    }
+
+    /// Diagnostics: every top ground-truth GPG grasp of one procedural view, per gripper.
+    #[test]
+    #[ignore]
+    fn diagnose_ground_truth_trials() {
+        use dataset::synthetic::ObjectCatalog;
+        use dataset::views::{ViewConfig, render_object_views};
+        let object = std::env::var("DIAG_OBJECT").unwrap_or("box".into());
+        let seed: u64 = std::env::var("DIAG_SEED").map(|s| s.parse().unwrap()).unwrap_or(0);
+        let catalog = ObjectCatalog::procedural();
+        let views = render_object_views(&catalog, &object, 1, &ViewConfig::default(), seed).unwrap();
+        let rest = RestView::new(&views[0]).unwrap();
+        let points = rest.cloud(Method::GroundTruth, None, seed).unwrap().unwrap();
+        eprintln!("truth {:?} points {}", rest.truth, points.len());
+        let vs = rest.view.mesh.vertices();
+        let ext: Vec<f32> = (0..3)
+            .map(|k| vs.iter().map(|p| p[k]).fold(f32::MIN, f32::max) - vs.iter().map(|p| p[k]).fold(f32::MAX, f32::min))
+            .collect();
+        eprintln!("object-frame extents {ext:?} rest_from_object {:?}", rest.rest_from_object.rotation.euler_angles());
+        for kind in [grasp_sim::BuiltinGripper::ParallelJaw, grasp_sim::BuiltinGripper::ThreeFinger] {
+            let gripper = GripperModel::builtin(kind).unwrap();
+            let hand = if std::env::var("DIAG_ROBOTIQ").is_ok() {
+                HandGeometry::default()
+            } else {
+                planning_hand(&gripper, &HandGeometry::default())
+            };
+            eprintln!("{kind:?} hand {hand:?}");
+            let grasps = ranked_gpg_grasps(&points, None, &hand, 10, seed).unwrap();
+            let prepared = CloudForQuality::new(&points).unwrap();
+            let qc = grasp_quality::QualityConfig::default();
+            for g in &grasps {
+                let q = grasp_quality::evaluate_grasp_on_cloud(&prepared, g, &hand, &Default::default(), &qc).unwrap();
+                eprintln!("label {:?} q {:?}", q.label_score, q);
+            }
+            let config = TrialConfig { seed, ..TrialConfig::default() };
+            let reports = simulate_grasps(&rest.truth, &grasps, &gripper, &config, &|| {});
+            let mut passed = 0;
+            for (g, r) in grasps.iter().zip(reports) {
+                let r = r.unwrap();
+                passed += r.passed as usize;
+                let a = g.approach();
+                let c = g.closing();
+                eprintln!(
+                    "{:?} {:?}/{:?} travel {:.3} blocked {} fingers {} contacts {} slip {:.3} lift {:.3} | bottom [{:.3} {:.3} {:.3}] appr [{:.2} {:.2} {:.2}] close [{:.2} {:.2} {:.2}] w {:.3} q {:?}",
+                    kind, r.outcome, r.phase_reached, r.approach_travel_m, r.approach_blocked,
+                    r.fingers_in_contact, r.contact_count, r.max_slip_m, r.object_lift_m,
+                    g.bottom().x, g.bottom().y, g.bottom().z, a.x, a.y, a.z, c.x, c.y, c.z, g.width,
+                    r.final_joint_values.iter().map(|j| (j.value * 1000.0).round() / 1000.0).collect::<Vec<_>>()
+                );
+            }
+            eprintln!("{kind:?}: {passed}/{}", grasps.len());
+        }
     }
 
     #[test]

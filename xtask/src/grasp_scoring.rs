@@ -46,13 +46,27 @@ pub fn score(
     }
 }
 
-/// PointNetGPD's label score `μ + 0.01·ε` is lower-better and absent without closure; turn
-/// it into a higher-better score in [0, 1]: 0 without closure, else
-/// `1 − score / (μ_max + 0.01)` with μ_max the widest friction step.
+/// Weight of Ferrari–Canny ε (clamped to [0, 1]) in the ranking: below the smallest gap
+/// between PointNetGPD's friction steps (0.05), so the friction a grasp needs ranks first
+/// and ε only orders grasps that need the same.
+const RANK_EPSILON_WEIGHT: f64 = 0.04;
+
+/// A higher-better score in [0, 1] from the analytic quality: 0 without closure, else
+/// `1 − (μ + w·(1 − ε)) / (μ_max + w)` with μ the lowest friction step in closure, ε the
+/// Ferrari–Canny margin there (clamped to [0, 1]), w = [`RANK_EPSILON_WEIGHT`] and μ_max
+/// the widest step. Less friction needed ranks higher, and among grasps that need the same
+/// μ a larger ε does. PointNetGPD's label `μ + 0.01·ε` is not used for ranking: its ε term
+/// *raises* a lower-better score (a quirk its classes keep, see `grasp_quality::label`), so
+/// ranking by it put the grasps of least wrench margin first, on a box the pinches at its
+/// far end where gravity's torque turns it out of the fingers.
 fn analytic_score(q: &grasp_quality::GraspQuality, mu_max: f64) -> f32 {
-    match q.label_score {
-        Some(s) => (1.0 - s / (mu_max + 0.01)).clamp(0.0, 1.0) as f32,
-        None => 0.0,
+    match q.force_closure_mu {
+        Some(mu) if q.label_score.is_some() => {
+            let eps = q.ferrari_canny.clamp(0.0, 1.0);
+            let penalty = mu as f64 + RANK_EPSILON_WEIGHT * (1.0 - eps);
+            (1.0 - penalty / (mu_max + RANK_EPSILON_WEIGHT)).clamp(0.0, 1.0) as f32
+        }
+        _ => 0.0,
     }
 }
 

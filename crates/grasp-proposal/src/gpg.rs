@@ -10,7 +10,9 @@
 //!    [`GpgConfig::normal_orientation`], at the points the frames need;
 //! 4. at each seed, GPG's local frame from the normals within
 //!    [`GpgConfig::frame_radius`] (`no_normal` when none has one);
-//! 5. for each of [`GpgConfig::num_orientations`] hand orientations, rotating
+//! 5. for each of [`GpgConfig::normal_rotations`] turns of that frame about
+//!    its normal (1 by default: GPG's frame alone) and each of
+//!    [`GpgConfig::num_orientations`] hand orientations, rotating
 //!    the hand about the curvature axis over [−π/2, π/2) (GPG's
 //!    `LinSpaced(n + 1, −π/2, π/2)` without its last angle, which repeats the
 //!    first with the fingers swapped): approach = −normal rotated, closing =
@@ -85,6 +87,14 @@ pub struct GpgConfig {
     pub num_samples: usize,
     /// Hand orientations per seed over [−π/2, π/2). Default 8 (GPG's).
     pub num_orientations: usize,
+    /// Turns of the seed's local frame about its normal, over [0, π), each
+    /// followed by the `num_orientations` sweep (GPD's `hand_axes` with the
+    /// normal added to the curvature axis). On a flat face the curvature
+    /// axis is whatever the PCA of near-identical normals gives, so with 1
+    /// (GPG's only frame, the default) the closing direction takes a random
+    /// heading there and rarely lines up across a box; more turns try
+    /// headings every π/n.
+    pub normal_rotations: usize,
     /// Offsets of the opened hand along the closing direction. Default 10 (GPG's).
     pub num_finger_placements: usize,
     /// Step of the deepening along the approach, at least
@@ -115,6 +125,7 @@ impl Default for GpgConfig {
             frame_radius: 0.01,
             num_samples: 100,
             num_orientations: 8,
+            normal_rotations: 1,
             num_finger_placements: 10,
             deepen_step: 0.005,
             min_points_between_fingers: 10,
@@ -167,6 +178,7 @@ impl GpgConfig {
         for (field, v) in [
             ("num_samples", self.num_samples),
             ("num_orientations", self.num_orientations),
+            ("normal_rotations", self.normal_rotations),
             ("num_finger_placements", self.num_finger_placements),
             (
                 "min_points_between_fingers",
@@ -223,7 +235,7 @@ pub fn propose_gpg(
         None => cloud.points().to_vec(),
     };
     let mut out = GraspProposals::default();
-    let planned = config.num_samples * config.num_orientations;
+    let planned = config.num_samples * config.num_orientations * config.normal_rotations;
     if points.len() < config.min_cloud_points {
         out.reject(Filter::TooFewPointsInCloud, planned);
         return Ok(out);
@@ -320,9 +332,10 @@ impl<'a> HandSearch<'a> {
         normals: &[Option<Vector3<f32>>],
     ) -> Result<GraspProposals> {
         let mut out = GraspProposals::default();
-        let Some(frame) = frames::local_frame(sample, tree, normals, self.config.frame_radius)
+        let turns = self.config.normal_rotations;
+        let Some(seed_frame) = frames::local_frame(sample, tree, normals, self.config.frame_radius)
         else {
-            out.reject(Filter::NoNormal, self.angles.len());
+            out.reject(Filter::NoNormal, self.angles.len() * turns);
             return Ok(out);
         };
         let near: Vec<Vector3<f32>> = tree
@@ -332,8 +345,25 @@ impl<'a> HandSearch<'a> {
             .map(|p| p - sample)
             .collect();
         let mut slab = Vec::with_capacity(near.len());
+        for turn in 0..turns {
+            let frame = turned_about_normal(&seed_frame, PI * turn as f32 / turns as f32);
+            self.sweep(&frame, sample, &near, &mut slab, &mut out)?;
+        }
+        Ok(out)
+    }
+
+    /// Step 5 onwards for one local frame: the `num_orientations` hands about
+    /// its curvature axis.
+    fn sweep(
+        &self,
+        frame: &LocalFrame,
+        sample: Point3<f32>,
+        near: &[Vector3<f32>],
+        slab: &mut Vec<Vector3<f32>>,
+        out: &mut GraspProposals,
+    ) -> Result<()> {
         for &angle in &self.angles {
-            let (approach, closing) = hand_axes(&frame, angle);
+            let (approach, closing) = hand_axes(frame, angle);
             let z_axis = approach.cross(&closing);
             let half_height = 0.5 * self.hand.hand_height + self.config.collision_margin;
             slab.clear();
@@ -358,7 +388,7 @@ impl<'a> HandSearch<'a> {
                 Err(filter) => out.reject(filter, 1),
             }
         }
-        Ok(out)
+        Ok(())
     }
 
     /// Steps 6–9 of the module doc for one orientation; `slab` holds the
@@ -438,6 +468,22 @@ impl<'a> HandSearch<'a> {
     }
 }
 
+/// `frame` turned by `angle` about its normal (right-handed), the binormal
+/// kept equal to curvature_axis × normal.
+fn turned_about_normal(frame: &LocalFrame, angle: f32) -> LocalFrame {
+    if angle == 0.0 {
+        return *frame;
+    }
+    let (s, c) = angle.sin_cos();
+    // About n, the right-handed turn takes the curvature axis a towards n × a = −binormal.
+    let curvature_axis = frame.curvature_axis * c - frame.binormal * s;
+    LocalFrame {
+        curvature_axis,
+        binormal: curvature_axis.cross(&frame.normal),
+        ..*frame
+    }
+}
+
 /// Approach and closing directions of the hand rotated by `angle` about the
 /// frame's curvature axis (GPG's `frame · rot_binormal · rot_z(angle)`).
 fn hand_axes(frame: &LocalFrame, angle: f32) -> (Vector3<f32>, Vector3<f32>) {
@@ -465,6 +511,23 @@ mod tests {
             assert!((a.cross(&c) + frame.curvature_axis).norm() < 1e-6);
             assert!((a.dot(&-frame.normal) - angle.cos()).abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn turning_about_the_normal_keeps_the_frame_orthonormal() {
+        let frame = LocalFrame {
+            sample: Point3::origin(),
+            normal: Vector3::z(),
+            binormal: Vector3::x().cross(&Vector3::z()),
+            curvature_axis: Vector3::x(),
+        };
+        let quarter = turned_about_normal(&frame, PI / 2.0);
+        // A right-handed quarter turn about z takes x to y.
+        assert!((quarter.curvature_axis - Vector3::y()).norm() < 1e-6);
+        assert!((quarter.binormal - quarter.curvature_axis.cross(&Vector3::z())).norm() < 1e-6);
+        assert_eq!(quarter.normal, frame.normal);
+        let (a, c) = hand_axes(&quarter, 0.0);
+        assert!((a + Vector3::z()).norm() < 1e-6 && c.dot(&Vector3::x()).abs() > 0.999);
     }
 
     #[test]

@@ -199,18 +199,26 @@ mod tests {
     }
 
     #[test]
-    fn splayed_fingers_give_the_gap_at_their_bases() {
-        // three_finger.urdf: finger joints at y = ±0.045, links 0.02 thick,
-        // straight chains of 0.12 m opened 0.3 rad outwards.
+    fn revolute_hands_give_their_open_fingers_boxes() {
+        // three_finger.urdf: finger joints at |y| = 0.065, links 0.02 thick and 0.025 tall
+        // (the outer two centred at z = ±0.03), straight chains of 0.12 m open along x; the
+        // palm is 0.09 m tall.
         let h = hand(BuiltinGripper::ThreeFinger);
-        assert!((h.max_width - 2.0 * (0.045 - 0.01)).abs() < 1e-4, "{h:?}");
-        let tip_outer = 0.045 + 0.12 * 0.3f32.sin() + 0.01 * 0.3f32.cos();
-        assert!((h.max_width / 2.0 + h.finger_width - tip_outer).abs() < 1e-3, "{h:?}");
-        let reach = 0.12 * 0.3f32.cos() + 0.01 * 0.3f32.sin();
-        assert!((h.hand_depth - reach).abs() < 1e-3, "{h:?}");
-        // The palm (0.09 m along z) is the tallest part.
-        assert!((h.hand_height - 0.09).abs() < 1e-4, "{h:?}");
+        let want = [0.11, 0.02, 0.12, 0.09];
+        let got = [h.max_width, h.finger_width, h.hand_depth, h.hand_height];
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-4, "{h:?}");
+        }
         assert_eq!(h.force_limit_n, None);
+        // Closed, the fingers cross: no gap is left.
+        assert_eq!(h.min_width, 0.0);
+        // barrett.urdf: flexion joints at |y| = 0.075, links 0.07 + 0.056 m.
+        let h = hand(BuiltinGripper::Barrett);
+        let want = [0.13, 0.02, 0.126, 0.09];
+        let got = [h.max_width, h.finger_width, h.hand_depth, h.hand_height];
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-4, "{h:?}");
+        }
     }
 
     #[test]
