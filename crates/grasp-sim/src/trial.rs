@@ -55,7 +55,12 @@ const CONTACT_HZ: f32 = 120.0;
 pub struct TrialConfig {
     /// Integration step, seconds (≤ 1/240).
     pub dt_s: f32,
-    /// Rapier solver iterations per step.
+    /// Rapier solver iterations per step. 16 by default: at 8 the joint
+    /// chains of the revolute hands (phalanges of 30–80 g between a
+    /// kinematic palm and an object ten times heavier) do not converge, the
+    /// joints are pushed up to 0.5 rad past their limits and the fingers
+    /// fold back under the load (3-finger grasps of GPG on a mug held 2 of 10
+    /// at 8 iterations, 6 of 10 at 16).
     pub solver_iterations: usize,
     /// Stiffness of rapier's soft contacts between moving bodies (its
     /// default is 30 Hz, under which a light finger pressing with tens of
@@ -103,7 +108,7 @@ impl Default for TrialConfig {
     fn default() -> Self {
         TrialConfig {
             dt_s: 1.0 / 240.0,
-            solver_iterations: 8,
+            solver_iterations: 16,
             contact_natural_frequency_hz: CONTACT_HZ,
             settle_s: 0.02,
             approach_distance_m: 0.20,
