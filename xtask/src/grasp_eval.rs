@@ -183,13 +183,17 @@ impl<'a> RestView<'a> {
     }
 }
 
-/// Trials of the GraspIt! protocol: approach and close, nothing after.
+/// Trials of the GraspIt! protocol: approach and close on a static object, nothing after.
+/// Static because GraspIt! closes on a fixed body: a dynamic α-hull shell of a partial view
+/// weighs a few grams, and the first finger to touch it knocked it away before a second could
+/// (most partial and mirror plans then touched with one finger and were dropped).
 pub fn close_only(config: &TrialConfig) -> TrialConfig {
     TrialConfig {
         lift_m: 0.0,
         lift_s: 0.0,
         shake_count: 0,
         hold_s: 0.0,
+        fix_object: true,
         ..*config
     }
 }
@@ -327,8 +331,13 @@ pub fn graspit_view(
             });
         }
     };
+    // Most contact pairs of a mesh admit no collision-free hand (contacts deep inside a long
+    // object, hand through the table, α-hull normals outside the cone of the ray's exit), so
+    // ten surface points and four contact axes in each cone per grasp wanted: at 2 points per
+    // grasp and the normal alone, views of a mug planned no grasp at all.
     let config = AntipodalConfig {
-        num_samples: (4 * grasps).max(50),
+        num_samples: (10 * grasps).max(200),
+        num_cone_samples: 4,
         seed,
         ..AntipodalConfig::default()
     };
@@ -485,56 +494,40 @@ mod tests {
         assert_eq!(wilson_interval(0, 0), (0.0, 1.0));
     }
 
-    /// Diagnostics: every top ground-truth GPG grasp of one procedural view, per gripper.
+    /// The with/without-completion protocol on its easiest input: GPG grasps planned on the
+    /// true cloud of a procedural box (0.14 × 0.064 × 0.125 m, lying on its side in this
+    /// view) for each gripper, the top ten run on the true box. A box whose narrow side fits
+    /// both hands must be held by most of them; before the grippers got their own planning
+    /// hands and the ranking its sign right, at most one of the ten held with either.
     #[test]
-    #[ignore]
-    fn diagnose_ground_truth_trials() {
+    fn ground_truth_grasps_on_a_procedural_box_mostly_hold() {
         use dataset::synthetic::ObjectCatalog;
         use dataset::views::{ViewConfig, render_object_views};
-        let object = std::env::var("DIAG_OBJECT").unwrap_or("box".into());
-        let seed: u64 = std::env::var("DIAG_SEED").map(|s| s.parse().unwrap()).unwrap_or(0);
         let catalog = ObjectCatalog::procedural();
-        let views = render_object_views(&catalog, &object, 1, &ViewConfig::default(), seed).unwrap();
+        let views = render_object_views(&catalog, "box", 1, &ViewConfig::default(), 1).unwrap();
         let rest = RestView::new(&views[0]).unwrap();
-        let points = rest.cloud(Method::GroundTruth, None, seed).unwrap().unwrap();
-        eprintln!("truth {:?} points {}", rest.truth, points.len());
-        let vs = rest.view.mesh.vertices();
-        let ext: Vec<f32> = (0..3)
-            .map(|k| vs.iter().map(|p| p[k]).fold(f32::MIN, f32::max) - vs.iter().map(|p| p[k]).fold(f32::MAX, f32::min))
-            .collect();
-        eprintln!("object-frame extents {ext:?} rest_from_object {:?}", rest.rest_from_object.rotation.euler_angles());
-        for kind in [grasp_sim::BuiltinGripper::ParallelJaw, grasp_sim::BuiltinGripper::ThreeFinger] {
-            let gripper = GripperModel::builtin(kind).unwrap();
-            let hand = if std::env::var("DIAG_ROBOTIQ").is_ok() {
-                HandGeometry::default()
-            } else {
-                planning_hand(&gripper, &HandGeometry::default())
-            };
-            eprintln!("{kind:?} hand {hand:?}");
-            let grasps = ranked_gpg_grasps(&points, None, &hand, 10, seed).unwrap();
-            let prepared = CloudForQuality::new(&points).unwrap();
-            let qc = grasp_quality::QualityConfig::default();
-            for g in &grasps {
-                let q = grasp_quality::evaluate_grasp_on_cloud(&prepared, g, &hand, &Default::default(), &qc).unwrap();
-                eprintln!("label {:?} q {:?}", q.label_score, q);
-            }
-            let config = TrialConfig { seed, ..TrialConfig::default() };
-            let reports = simulate_grasps(&rest.truth, &grasps, &gripper, &config, &|| {});
-            let mut passed = 0;
-            for (g, r) in grasps.iter().zip(reports) {
-                let r = r.unwrap();
-                passed += r.passed as usize;
-                let a = g.approach();
-                let c = g.closing();
-                eprintln!(
-                    "{:?} {:?}/{:?} travel {:.3} blocked {} fingers {} contacts {} slip {:.3} lift {:.3} | bottom [{:.3} {:.3} {:.3}] appr [{:.2} {:.2} {:.2}] close [{:.2} {:.2} {:.2}] w {:.3} q {:?}",
-                    kind, r.outcome, r.phase_reached, r.approach_travel_m, r.approach_blocked,
-                    r.fingers_in_contact, r.contact_count, r.max_slip_m, r.object_lift_m,
-                    g.bottom().x, g.bottom().y, g.bottom().z, a.x, a.y, a.z, c.x, c.y, c.z, g.width,
-                    r.final_joint_values.iter().map(|j| (j.value * 1000.0).round() / 1000.0).collect::<Vec<_>>()
-                );
-            }
-            eprintln!("{kind:?}: {passed}/{}", grasps.len());
+        let points = rest.cloud(Method::GroundTruth, None, 1).unwrap().unwrap();
+        let grippers: Vec<(String, GripperModel)> = [
+            grasp_sim::BuiltinGripper::ParallelJaw,
+            grasp_sim::BuiltinGripper::ThreeFinger,
+        ]
+        .into_iter()
+        .map(|k| (k.name().to_string(), GripperModel::builtin(k).unwrap()))
+        .collect();
+        let hand = HandGeometry::default();
+        let protocol = Protocol {
+            hand: &hand,
+            trial: TrialConfig {
+                seed: 1,
+                ..TrialConfig::default()
+            },
+            seed: 1,
+        };
+        let view = success_view(&rest, &points, None, &protocol, &grippers, 10).unwrap();
+        for (name, &(trials, passed)) in &view.per_gripper {
+            assert_eq!(trials, 10);
+            assert_eq!(view.grasps_per_gripper[name], 10, "{name}");
+            assert!(passed >= 7, "{name}: {passed}/10 held");
         }
     }
 

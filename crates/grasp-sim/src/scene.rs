@@ -14,6 +14,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::parry::query::{ShapeCastOptions, cast_shapes, distance};
 use rapier3d::prelude::{
+    ActiveCollisionTypes,
     ColliderBuilder, ColliderHandle, GenericJointBuilder, Group, ImpulseJointHandle,
     InteractionGroups, InteractionTestMode, JointAxesMask, JointAxis, MotorModel, PhysicsWorld,
     RigidBodyBuilder, RigidBodyHandle,
@@ -145,11 +146,23 @@ impl Scene {
             .collision_groups(groups(TABLE, OBJECT | GRIPPER)),
         );
         let (object_body, object_collider) = world.insert(
-            RigidBodyBuilder::dynamic().pose(pose_to_rapier(world_from_object)),
+            if config.fix_object {
+                RigidBodyBuilder::fixed()
+            } else {
+                RigidBodyBuilder::dynamic()
+            }
+            .pose(pose_to_rapier(world_from_object)),
             ColliderBuilder::new(object.shape.clone())
                 .density(object.density_kg_m3)
                 .friction(config.object_friction)
-                .collision_groups(groups(OBJECT, TABLE | GRIPPER)),
+                .collision_groups(groups(OBJECT, TABLE | GRIPPER))
+                // A fixed object must still stop the (kinematic) palm's approach: rapier
+                // skips kinematic–fixed pairs unless asked.
+                .active_collision_types(if config.fix_object {
+                    ActiveCollisionTypes::default() | ActiveCollisionTypes::KINEMATIC_FIXED
+                } else {
+                    ActiveCollisionTypes::default()
+                }),
         );
 
         let poses = forward_kinematics(gripper, world_from_root, q0);

@@ -100,6 +100,11 @@ pub struct TrialConfig {
     /// Position-motor gains of revolute joints: N·m/rad and N·m·s/rad.
     pub revolute_stiffness_nm_rad: f32,
     pub revolute_damping_nm_s_rad: f32,
+    /// Holds the object still where it stands, as GraspIt! closes a hand on
+    /// a static body: fingers stop where they meet its surface instead of
+    /// pushing it away. For closing-only trials (no lift); a fixed object
+    /// cannot be lifted.
+    pub fix_object: bool,
     /// Draws the shake directions.
     pub seed: u64,
 }
@@ -131,6 +136,7 @@ impl Default for TrialConfig {
             prismatic_damping_n_s_m: 50.0,
             revolute_stiffness_nm_rad: 20.0,
             revolute_damping_nm_s_rad: 0.2,
+            fix_object: false,
             seed: 0,
         }
     }
@@ -194,6 +200,12 @@ impl TrialConfig {
             return Err(SimError::invalid(
                 "approach_clearance_m",
                 format!("{c} must be a distance > 0 m"),
+            ));
+        }
+        if self.fix_object && (self.lift_m > 0.0 || self.shake_count > 0) {
+            return Err(SimError::invalid(
+                "fix_object",
+                "a fixed object cannot be lifted or shaken: set lift_m = 0 and shake_count = 0",
             ));
         }
         if self.shake_count > 0 && self.shake_frequency_hz <= 0.0 {

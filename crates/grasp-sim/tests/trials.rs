@@ -212,3 +212,43 @@ fn every_hand_jumps_its_free_flight_even_close_above_the_table() {
         assert!(r.approach_jumped_m > 0.1, "{kind:?} {r:#?}");
     }
 }
+
+#[test]
+fn a_fixed_object_stops_the_fingers_where_they_meet_it() {
+    // A 5 g box: dynamic, the closing fingers shove it about; fixed, as GraspIt! closes on a
+    // static body, both fingers stop on its faces and it stays where it stood.
+    let config = TrialConfig {
+        lift_m: 0.0,
+        lift_s: 0.0,
+        shake_count: 0,
+        hold_s: 0.0,
+        fix_object: true,
+        ..TrialConfig::default()
+    };
+    let r = simulate_grasp(
+        &test_box(0.005),
+        &side_grasp(0.01, 0.0),
+        &gripper(BuiltinGripper::ParallelJaw),
+        &config,
+    )
+    .unwrap();
+    assert_eq!(r.fingers_in_contact, 2, "{r:#?}");
+    assert!(r.object_lift_m.abs() < 1e-6, "{r:#?}");
+    // The box 1 cm off the hand's centre: both fingers stop on its faces, 5 cm apart less
+    // the contacts' sinking into a body that cannot give way (under 1 cm), not closed.
+    let opening = 0.085 - r.final_joint_values.iter().map(|j| j.value).sum::<f32>();
+    assert!((0.04..0.062).contains(&opening), "{opening} {r:#?}");
+    let lifted = TrialConfig {
+        lift_m: 0.1,
+        ..config
+    };
+    let e = simulate_grasp(
+        &test_box(0.005),
+        &side_grasp(0.0, 0.0),
+        &gripper(BuiltinGripper::ParallelJaw),
+        &lifted,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("fix_object"), "{e}");
+}
