@@ -365,7 +365,9 @@ impl EvalReport {
     }
 
     fn graspit_csv(&self) -> String {
-        let mut s = String::from("method,object,grasps,joint_error_deg,joint_error_mm,pose_error_mm,held_rate\n");
+        let mut s = String::from(
+            "method,object,grasps,joint_error_deg,joint_error_mm,pose_error_mm,held_rate\n",
+        );
         for ((method, object), cell) in &self.graspit {
             let sum = self.graspit_summary(*method, Some(object));
             s.push_str(&format!(

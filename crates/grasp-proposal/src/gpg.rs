@@ -372,7 +372,7 @@ impl<'a> HandSearch<'a> {
                     .map(|d| Vector3::new(d.dot(&approach), d.dot(&closing), d.dot(&z_axis)))
                     .filter(|q| q.z.abs() <= half_height),
             );
-            match self.place(&slab) {
+            match self.place(slab) {
                 Ok(p) => {
                     let bottom = sample + approach * p.bottom_x + closing * p.center_y;
                     let grasp = Grasp::from_axes(bottom, approach, closing, p.width)?;

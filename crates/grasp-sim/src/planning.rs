@@ -70,10 +70,7 @@ impl GripperModel {
                 for (local, shape) in &body.shapes {
                     let aabb = shape.compute_aabb(&pose_to_rapier(&(pose * local)));
                     let (lo, hi) = (aabb.mins, aabb.maxs);
-                    grow(
-                        &mut b,
-                        &[[lo.x, hi.x], [lo.y, hi.y], [lo.z, hi.z]],
-                    );
+                    grow(&mut b, &[[lo.x, hi.x], [lo.y, hi.y], [lo.z, hi.z]]);
                 }
                 b
             })
@@ -177,7 +174,10 @@ mod tests {
     use crate::BuiltinGripper;
 
     fn hand(kind: BuiltinGripper) -> HandGeometry {
-        GripperModel::builtin(kind).unwrap().planning_hand().unwrap()
+        GripperModel::builtin(kind)
+            .unwrap()
+            .planning_hand()
+            .unwrap()
     }
 
     #[test]

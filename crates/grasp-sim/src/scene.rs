@@ -14,10 +14,9 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::parry::query::{ShapeCastOptions, cast_shapes, distance};
 use rapier3d::prelude::{
-    ActiveCollisionTypes,
-    ColliderBuilder, ColliderHandle, GenericJointBuilder, Group, ImpulseJointHandle,
-    InteractionGroups, InteractionTestMode, JointAxesMask, JointAxis, MotorModel, PhysicsWorld,
-    RigidBodyBuilder, RigidBodyHandle,
+    ActiveCollisionTypes, ColliderBuilder, ColliderHandle, GenericJointBuilder, Group,
+    ImpulseJointHandle, InteractionGroups, InteractionTestMode, JointAxesMask, JointAxis,
+    MotorModel, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle,
 };
 
 use crate::convert::{pose_from_rapier, pose_to_rapier};
