@@ -53,7 +53,11 @@ fn smallest_run_writes_consistent_tables_json_and_figures() {
         if grasps > 0 {
             let joint = all["joint_error_deg"].as_f64().unwrap();
             // The default GraspIt! gripper (Barrett) drives revolute joints only: no mm error.
-            assert!(all["joint_error_mm"].is_null(), "{name}: {}", all["joint_error_mm"]);
+            assert!(
+                all["joint_error_mm"].is_null(),
+                "{name}: {}",
+                all["joint_error_mm"]
+            );
             let pose = all["pose_error_mm"].as_f64().unwrap();
             assert!((0.0..=180.0).contains(&joint), "{name}: {joint}");
             // The hand starts 200 mm back: it cannot stop further away than that.
