@@ -21,6 +21,9 @@
 //!   and on the true cloud, ranked by the analytic cloud score; the top K of
 //!   each run through the full trial on the true object with each gripper.
 //!
+//! Every planner plans for the gripper that executes: its hand boxes are the
+//! gripper's own ([`planning_hand`]), not one hand for all.
+//!
 //! Grasps whose hand would pass through the table at the grasp or where a
 //! trial starts (20 cm back) are dropped before ranking, for every method.
 
@@ -180,13 +183,17 @@ impl<'a> RestView<'a> {
     }
 }
 
-/// Trials of the GraspIt! protocol: approach and close, nothing after.
+/// Trials of the GraspIt! protocol: approach and close on a static object, nothing after.
+/// Static because GraspIt! closes on a fixed body: a dynamic α-hull shell of a partial view
+/// weighs a few grams, and the first finger to touch it knocked it away before a second could
+/// (most partial and mirror plans then touched with one finger and were dropped).
 pub fn close_only(config: &TrialConfig) -> TrialConfig {
     TrialConfig {
         lift_m: 0.0,
         lift_s: 0.0,
         shake_count: 0,
         hold_s: 0.0,
+        fix_object: true,
         ..*config
     }
 }
@@ -216,18 +223,31 @@ fn top_k(grasps: Vec<Grasp>, scores: &[f32], k: usize) -> Vec<Grasp> {
     order.into_iter().take(k).map(|i| grasps[i]).collect()
 }
 
-/// What every experiment shares: the hand the planners assume, the trial
-/// protocol and the seed of the planners and trials.
+/// What every experiment shares: the hand the planners fall back on, the
+/// trial protocol and the seed of the planners and trials.
 pub struct Protocol<'a> {
+    /// The hand planned for when a gripper gives no box model of its own
+    /// ([`planning_hand`]); every shipped gripper gives one.
     pub hand: &'a HandGeometry,
     pub trial: TrialConfig,
     pub seed: u64,
 }
 
+/// The hand to plan `gripper`'s grasps for: its own box model
+/// ([`GripperModel::planning_hand`], read off its open colliders), else
+/// `fallback`. Grasps planned for another hand's boxes put the object where
+/// this gripper has a finger base, or beyond its fingertips.
+pub fn planning_hand(gripper: &GripperModel, fallback: &HandGeometry) -> HandGeometry {
+    gripper.planning_hand().unwrap_or(*fallback)
+}
+
 /// One planned-and-executed grasp of the GraspIt!-style experiment.
 #[derive(Debug, Clone, Serialize)]
 pub struct GraspItRecord {
-    pub joint_error_deg: f64,
+    /// Mean |Δq| of the driven revolute joints, degrees (`None`: the gripper has none).
+    pub joint_error_deg: Option<f64>,
+    /// Mean |Δq| of the driven prismatic joints, millimetres (`None`: the gripper has none).
+    pub joint_error_mm: Option<f64>,
     pub pose_error_mm: f64,
     /// The full trial of the executed grasp on the true object passed.
     pub held: bool,
@@ -291,7 +311,8 @@ pub fn graspit_view(
     gripper: &GripperModel,
     grasps: usize,
 ) -> anyhow::Result<GraspItView> {
-    let (hand, trial, seed) = (protocol.hand, &protocol.trial, protocol.seed);
+    let (trial, seed) = (&protocol.trial, protocol.seed);
+    let hand = &planning_hand(gripper, protocol.hand);
     let mesh = match alpha_hull_mesh(points, &AlphaHullConfig::default()) {
         Ok((mesh, _)) => mesh,
         Err(e) => {
@@ -310,8 +331,13 @@ pub fn graspit_view(
             });
         }
     };
+    // Most contact pairs of a mesh admit no collision-free hand (contacts deep inside a long
+    // object, hand through the table, α-hull normals outside the cone of the ray's exit), so
+    // ten surface points and four contact axes in each cone per grasp wanted: at 2 points per
+    // grasp and the normal alone, views of a mug planned no grasp at all.
     let config = AntipodalConfig {
-        num_samples: (4 * grasps).max(50),
+        num_samples: (10 * grasps).max(200),
+        num_cone_samples: 4,
         seed,
         ..AntipodalConfig::default()
     };
@@ -347,7 +373,8 @@ pub fn graspit_view(
         let (e, f) = (e?, f?);
         let (deg, mm) = joint_errors(gripper, p, &e);
         records.push(GraspItRecord {
-            joint_error_deg: deg.or(mm).unwrap_or(0.0),
+            joint_error_deg: deg,
+            joint_error_mm: mm,
             pose_error_mm: ((p.approach_travel_m - e.approach_travel_m).abs() as f64) * 1e3,
             held: f.passed,
         });
@@ -373,6 +400,10 @@ pub fn ranked_gpg_grasps(
             None => NormalOrientation::AwayFromCentroid,
         },
         num_samples: 200,
+        // Closing headings every 22.5° about the normal: on the flat faces of a box GPG's
+        // own frame gives one random heading per seed, and a box fits between the fingers
+        // only across its narrow side.
+        normal_rotations: 8,
         seed,
         ..GpgConfig::default()
     };
@@ -391,11 +422,16 @@ pub fn ranked_gpg_grasps(
 pub struct SuccessView {
     /// Gripper name → (trials, passed).
     pub per_gripper: BTreeMap<String, (usize, usize)>,
-    /// Grasps that reached the trials (fewer than K when GPG found fewer).
+    /// Gripper name → grasps planned for it that reached the trials (fewer
+    /// than K when GPG found fewer).
+    pub grasps_per_gripper: BTreeMap<String, usize>,
+    /// The fewest grasps any gripper got.
     pub grasps: usize,
 }
 
-/// The with/without-completion experiment of one source cloud on one view.
+/// The with/without-completion experiment of one source cloud on one view:
+/// for each gripper, GPG grasps planned on `points` for that gripper's hand
+/// ([`planning_hand`]), the top `k` run on the true object.
 pub fn success_view(
     rest: &RestView,
     points: &[Point3<f32>],
@@ -404,12 +440,10 @@ pub fn success_view(
     grippers: &[(String, GripperModel)],
     k: usize,
 ) -> anyhow::Result<SuccessView> {
-    let grasps = ranked_gpg_grasps(points, viewpoint, protocol.hand, k, protocol.seed)?;
-    let mut out = SuccessView {
-        grasps: grasps.len(),
-        ..SuccessView::default()
-    };
+    let mut out = SuccessView::default();
     for (name, gripper) in grippers {
+        let hand = planning_hand(gripper, protocol.hand);
+        let grasps = ranked_gpg_grasps(points, viewpoint, &hand, k, protocol.seed)?;
         let reports = simulate_grasps(&rest.truth, &grasps, gripper, &protocol.trial, &|| {});
         let mut passed = 0;
         for r in reports {
@@ -419,7 +453,9 @@ pub fn success_view(
         }
         // A source that yields no grasp fails its K trials: the robot had nothing to try.
         out.per_gripper.insert(name.clone(), (k, passed));
+        out.grasps_per_gripper.insert(name.clone(), grasps.len());
     }
+    out.grasps = out.grasps_per_gripper.values().copied().min().unwrap_or(0);
     Ok(out)
 }
 
@@ -456,6 +492,43 @@ mod tests {
         assert_eq!(lo, 0.0);
         assert!((hi - 0.2775).abs() < 5e-4, "{hi}");
         assert_eq!(wilson_interval(0, 0), (0.0, 1.0));
+    }
+
+    /// The with/without-completion protocol on its easiest input: GPG grasps planned on the
+    /// true cloud of a procedural box (0.14 × 0.064 × 0.125 m, lying on its side in this
+    /// view) for each gripper, the top ten run on the true box. A box whose narrow side fits
+    /// both hands must be held by most of them; before the grippers got their own planning
+    /// hands and the ranking its sign right, at most one of the ten held with either.
+    #[test]
+    fn ground_truth_grasps_on_a_procedural_box_mostly_hold() {
+        use dataset::synthetic::ObjectCatalog;
+        use dataset::views::{ViewConfig, render_object_views};
+        let catalog = ObjectCatalog::procedural();
+        let views = render_object_views(&catalog, "box", 1, &ViewConfig::default(), 1).unwrap();
+        let rest = RestView::new(&views[0]).unwrap();
+        let points = rest.cloud(Method::GroundTruth, None, 1).unwrap().unwrap();
+        let grippers: Vec<(String, GripperModel)> = [
+            grasp_sim::BuiltinGripper::ParallelJaw,
+            grasp_sim::BuiltinGripper::ThreeFinger,
+        ]
+        .into_iter()
+        .map(|k| (k.name().to_string(), GripperModel::builtin(k).unwrap()))
+        .collect();
+        let hand = HandGeometry::default();
+        let protocol = Protocol {
+            hand: &hand,
+            trial: TrialConfig {
+                seed: 1,
+                ..TrialConfig::default()
+            },
+            seed: 1,
+        };
+        let view = success_view(&rest, &points, None, &protocol, &grippers, 10).unwrap();
+        for (name, &(trials, passed)) in &view.per_gripper {
+            assert_eq!(trials, 10);
+            assert_eq!(view.grasps_per_gripper[name], 10, "{name}");
+            assert!(passed >= 7, "{name}: {passed}/10 held");
+        }
     }
 
     #[test]

@@ -55,7 +55,12 @@ const CONTACT_HZ: f32 = 120.0;
 pub struct TrialConfig {
     /// Integration step, seconds (≤ 1/240).
     pub dt_s: f32,
-    /// Rapier solver iterations per step.
+    /// Rapier solver iterations per step. 16 by default: at 8 the joint
+    /// chains of the revolute hands (phalanges of 30–80 g between a
+    /// kinematic palm and an object ten times heavier) do not converge, the
+    /// joints are pushed up to 0.5 rad past their limits and the fingers
+    /// fold back under the load (3-finger grasps of GPG on a mug held 2 of 10
+    /// at 8 iterations, 6 of 10 at 16).
     pub solver_iterations: usize,
     /// Stiffness of rapier's soft contacts between moving bodies (its
     /// default is 30 Hz, under which a light finger pressing with tens of
@@ -95,6 +100,11 @@ pub struct TrialConfig {
     /// Position-motor gains of revolute joints: N·m/rad and N·m·s/rad.
     pub revolute_stiffness_nm_rad: f32,
     pub revolute_damping_nm_s_rad: f32,
+    /// Holds the object still where it stands, as GraspIt! closes a hand on
+    /// a static body: fingers stop where they meet its surface instead of
+    /// pushing it away. For closing-only trials (no lift); a fixed object
+    /// cannot be lifted.
+    pub fix_object: bool,
     /// Draws the shake directions.
     pub seed: u64,
 }
@@ -103,7 +113,7 @@ impl Default for TrialConfig {
     fn default() -> Self {
         TrialConfig {
             dt_s: 1.0 / 240.0,
-            solver_iterations: 8,
+            solver_iterations: 16,
             contact_natural_frequency_hz: CONTACT_HZ,
             settle_s: 0.02,
             approach_distance_m: 0.20,
@@ -126,6 +136,7 @@ impl Default for TrialConfig {
             prismatic_damping_n_s_m: 50.0,
             revolute_stiffness_nm_rad: 20.0,
             revolute_damping_nm_s_rad: 0.2,
+            fix_object: false,
             seed: 0,
         }
     }
@@ -189,6 +200,12 @@ impl TrialConfig {
             return Err(SimError::invalid(
                 "approach_clearance_m",
                 format!("{c} must be a distance > 0 m"),
+            ));
+        }
+        if self.fix_object && (self.lift_m > 0.0 || self.shake_count > 0) {
+            return Err(SimError::invalid(
+                "fix_object",
+                "a fixed object cannot be lifted or shaken: set lift_m = 0 and shake_count = 0",
             ));
         }
         if self.shake_count > 0 && self.shake_frequency_hz <= 0.0 {
