@@ -76,8 +76,8 @@ fn the_quick_demo_writes_a_report_figures_and_a_readable_recording() {
         "/demo/partial",
         "/demo/completed",
         "/demo/ground_truth",
-        "/demo/grasps/partial",
-        "/demo/grasps/ours-camera",
+        "/demo/grasps/partial/parallel",
+        "/demo/grasps/ours-camera/three-finger",
         "/sim/scene",
         "/tf",
     ] {

@@ -29,7 +29,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use cloud::PointCloud;
 use cloud::fps::farthest_point_down_sample;
-use completion::{CompletionNet, InferenceSettings, complete_cloud_dense, snap_to_partial};
+use completion::{CompletionNet, InferenceSettings};
 use dataset::build::{BuildConfig, Source, build_dataset};
 use dataset::pairs::{PairConfig, PairFrame};
 use dataset::reader::DatasetReader;
@@ -50,13 +50,13 @@ use crate::cmd_eval_completion::{ObjectScores, Score, evaluate_checkpoint, evalu
 use crate::demo_report::{
     CloudScores, DemoReport, GRIPPERS, SOURCES, SuccessRow, ViewScores, write_demo_report,
 };
-use crate::grasp_eval::{Completer, Method, RestView, ranked_gpg_grasps};
+use crate::grasp_eval::{Completer, Method, RestView, planning_hand, ranked_gpg_grasps};
 
 #[derive(Args, Clone)]
 #[command(after_help = "Examples:\n  \
 cargo xtask demo                              # procedural objects, shipped checkpoint\n  \
 cargo xtask demo --quick                      # the CI smoke version (2 objects, 1 view)\n  \
-cargo xtask demo --models ../shared/data/ycb --objects 003_cracker_box,006_mustard_bottle\n\n\
+cargo xtask demo --models ../shared/data/ycb --objects 004_sugar_box,006_mustard_bottle\n\n\
 Builds a small held-out dataset, completes it with the checkpoint, proposes and scores GPG\n\
 grasps on the partial, completed and true clouds of held-out views, runs the top K of each in\n\
 the simulator with the parallel-jaw and the 3-finger gripper, and writes OUT/report.md (tables,\n\
@@ -241,12 +241,13 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
         for (v, view) in views.iter().enumerate() {
             let rest = RestView::new(view)?;
             let seed = args.seed ^ ((o as u64) << 32 | v as u64);
-            let partial = rest.partial();
-            let truth = rest
-                .cloud(Method::GroundTruth, None, seed)?
-                .with_context(|| format!("{name} view {v}: no ground-truth points"))?;
-            let completed = complete_for_grasping(&rest, &completer, &partial, seed)?;
-            let clouds = vec![partial, completed, truth];
+            let mut clouds = Vec::new();
+            for method in SOURCES {
+                let points = rest
+                    .cloud(method, Some(&completer), seed)?
+                    .with_context(|| format!("{name} view {v}: {} gave no cloud", method.name()))?;
+                clouds.push(points);
+            }
             let [partial, completed, truth] = [&clouds[0], &clouds[1], &clouds[2]];
             let scores = ViewScores {
                 object: name.clone(),
@@ -262,16 +263,24 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
                     recorder.log_point_cloud(topic, t, points, "world")?;
                 }
             }
+            // Figures show the parallel jaw's grasps (the first gripper).
             let mut grasps_per_source: Vec<Vec<Grasp>> = Vec::new();
             for (s, method) in SOURCES.iter().enumerate() {
                 let viewpoint = (*method == Method::Partial).then(|| rest.viewpoint());
-                let grasps = ranked_gpg_grasps(&clouds[s], viewpoint, &hand, plan.top, seed)
-                    .with_context(|| format!("{name} view {v}: grasps on {}", method.name()))?;
-                if record {
-                    let topic = format!("/demo/grasps/{}", method.name());
-                    recorder.log_grasps(&topic, clock_ns, &grasps, &hand, "world")?;
-                }
-                for (gripper_name, gripper) in &grippers {
+                for (g, (gripper_name, gripper)) in grippers.iter().enumerate() {
+                    // Each gripper plans for its own open fingers.
+                    let hand_g = planning_hand(gripper, &hand);
+                    let grasps = ranked_gpg_grasps(&clouds[s], viewpoint, &hand_g, plan.top, seed)
+                        .with_context(|| {
+                            format!(
+                                "{name} view {v}: {gripper_name} grasps on {}",
+                                method.name()
+                            )
+                        })?;
+                    if record {
+                        let topic = format!("/demo/grasps/{}/{gripper_name}", method.name());
+                        recorder.log_grasps(&topic, clock_ns, &grasps, &hand_g, "world")?;
+                    }
                     let reports = simulate_grasps(&rest.truth, &grasps, gripper, &trial, &|| {});
                     let mut passed = 0;
                     for r in reports {
@@ -313,8 +322,10 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
                         clock_ns =
                             recording.end_ns(&report, &config) + grasp_sim::batch::RECORDING_GAP_NS;
                     }
+                    if g == 0 {
+                        grasps_per_source.push(grasps);
+                    }
                 }
-                grasps_per_source.push(grasps);
             }
             views_out.push((scores, clouds, grasps_per_source));
             progress.inc(1);
@@ -338,7 +349,7 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
         view_scores,
         view_figures,
         success,
-        hand,
+        hand: planning_hand(&grippers[0].1, &hand),
         mcap,
         elapsed_s: start.elapsed().as_secs_f64(),
     })
@@ -485,40 +496,4 @@ fn cloud_scores(
         emd_m: auction.solve(&a, &b)?.cost,
         chamfer_l2_m2: cd.l2(),
     })
-}
-
-/// The camera-frame completion of a view as grasping uses it (rest frame, metres): as many
-/// points as the partial (decoder passes joined, `complete_cloud_dense`), snapped onto the
-/// partial (the seen surface fixes where the object is better than the estimated
-/// normalisation did), points below the table top dropped.
-fn complete_for_grasping(
-    rest: &RestView,
-    completer: &Completer,
-    partial_rest: &[Point3<f32>],
-    seed: u64,
-) -> anyhow::Result<Vec<Point3<f32>>> {
-    let input = PointCloud::new(rest.view.partial_camera.clone());
-    let dense = complete_cloud_dense(
-        &completer.net,
-        &completer.settings,
-        &input,
-        seed,
-        rest.view.partial_camera.len(),
-    )?;
-    let in_rest = PointCloud::new(
-        dense
-            .points()
-            .iter()
-            .map(|p| rest.rest_from_camera * p)
-            .collect(),
-    );
-    let (snapped, _) = snap_to_partial(&in_rest, &PointCloud::new(partial_rest.to_vec()))?;
-    let kept: Vec<Point3<f32>> = snapped
-        .points()
-        .iter()
-        .filter(|p| p.z >= -0.002)
-        .copied()
-        .collect();
-    anyhow::ensure!(kept.len() >= 3, "the completion lies below the table");
-    Ok(kept)
 }

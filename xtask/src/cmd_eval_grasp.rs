@@ -25,7 +25,7 @@ use crate::grasp_eval_report::{EvalReport, write_report};
 #[derive(Args, Clone)]
 #[command(after_help = "Examples:\n  \
 cargo xtask eval-grasp --checkpoint models/transsc-cpu.safetensors --views 2 --out datasets/eval-grasp\n  \
-cargo xtask eval-grasp --models ../shared/data/ycb --objects 003_cracker_box,006_mustard_bottle --checkpoint CKPT\n\n\
+cargo xtask eval-grasp --models ../shared/data/ycb --objects 004_sugar_box,006_mustard_bottle --checkpoint CKPT\n\n\
 GraspIt!-style (the paper's Table V): each method's cloud is meshed (alpha hull), antipodal\n\
 grasps are planned on the mesh, and each is closed (approach + close, no lift) on that mesh and\n\
 on the true one; joint error = mean |dq| of the driven joints (degrees), pose error = |d| of\n\

@@ -271,7 +271,7 @@ pub fn write_demo_report(report: &DemoReport, out: &Path) -> anyhow::Result<Demo
     md.push_str(&format!(
         "Checkpoint `{}`; objects: {} ({}); seed {}; {} held-out views per object; top {} \
          grasps per source and gripper; {:.0} s on this machine. Recording for Foxglove: \
-         `{}` (clouds on `/demo/*`, grasps on `/demo/grasps/*`, the best grasp's trial per \
+         `{}` (clouds on `/demo/*`, grasps on `/demo/grasps/<source>/<gripper>`, the best grasp's trial per \
          source and gripper on `/sim/*` and `/tf`).\n\n",
         report.checkpoint.display(),
         report.objects.join(", "),
@@ -379,8 +379,8 @@ pub fn write_demo_report(report: &DemoReport, out: &Path) -> anyhow::Result<Demo
             files.figures.push(format!("figures/{file}"));
         }
         md.push_str(&format!(
-            "Top {} grasps proposed on the partial cloud (left pair: front, top) and on the \
-             completed cloud (right pair); the best in red.\n\n\
+            "Top {} parallel-jaw grasps proposed on the partial cloud (left pair: front, top) \
+             and on the completed cloud (right pair); the best in red.\n\n\
              ![grasps on the partial](figures/{stem}-grasps-partial.png) \
              ![grasps on the completed](figures/{stem}-grasps-completed.png)\n\n",
             report.top

@@ -32,7 +32,9 @@ use std::collections::BTreeMap;
 use anyhow::Context;
 use cloud::PointCloud;
 use cloud::reconstruction::{AlphaHullConfig, alpha_hull_mesh};
-use completion::{CompletionNet, InferenceSettings, complete_cloud, mirror_completion};
+use completion::{
+    CompletionNet, InferenceSettings, complete_cloud_dense, mirror_completion, snap_to_partial,
+};
 use dataset::views::ObjectView;
 use grasp_proposal::collision::hand_clears_plane;
 use grasp_proposal::{
@@ -167,12 +169,21 @@ impl<'a> RestView<'a> {
                 } else {
                     (self.view.partial_camera.clone(), self.rest_from_camera)
                 };
-                let completed = complete_cloud(&c.net, &c.settings, &PointCloud::new(input), seed)?;
-                completed
-                    .points()
-                    .iter()
-                    .map(|p| rest_from_input * p)
-                    .collect()
+                // As dense as the partial (decoder passes joined), then snapped onto the seen
+                // points: GPG's collision test needs density, and the seen surface fixes
+                // where the object is better than the estimated normalisation did.
+                let n = input.len();
+                let completed =
+                    complete_cloud_dense(&c.net, &c.settings, &PointCloud::new(input), seed, n)?;
+                let in_rest = PointCloud::new(
+                    completed
+                        .points()
+                        .iter()
+                        .map(|p| rest_from_input * p)
+                        .collect(),
+                );
+                let (snapped, _) = snap_to_partial(&in_rest, &PointCloud::new(self.partial()))?;
+                snapped.points().to_vec()
             }
         };
         let kept: Vec<Point3<f32>> = points
