@@ -479,7 +479,8 @@ pub fn wilson_interval(passed: usize, trials: usize) -> (f64, f64) {
     let denom = 1.0 + z * z / n;
     let centre = (p + z * z / (2.0 * n)) / denom;
     let half = z * ((p * (1.0 - p) / n) + z * z / (4.0 * n * n)).sqrt() / denom;
-    ((centre - half).max(0.0), (centre + half).min(1.0))
+    // The interval always holds p̂; at 0/n and n/n rounding alone would put p̂ a hair outside.
+    ((centre - half).clamp(0.0, p), (centre + half).clamp(p, 1.0))
 }
 
 #[cfg(test)]
@@ -503,6 +504,15 @@ mod tests {
         assert_eq!(lo, 0.0);
         assert!((hi - 0.2775).abs() < 5e-4, "{hi}");
         assert_eq!(wilson_interval(0, 0), (0.0, 1.0));
+        for n in 1..=200 {
+            assert_eq!(wilson_interval(n, n).1, 1.0, "{n}/{n}");
+            assert_eq!(wilson_interval(0, n).0, 0.0, "0/{n}");
+            for k in 0..=n {
+                let (lo, hi) = wilson_interval(k, n);
+                let p = k as f64 / n as f64;
+                assert!(lo <= p && p <= hi, "{k}/{n}: {lo} {p} {hi}");
+            }
+        }
     }
 
     /// The with/without-completion protocol on its easiest input: GPG grasps planned on the
