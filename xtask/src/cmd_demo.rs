@@ -46,7 +46,7 @@ use nalgebra::Point3;
 use nn::Par;
 
 use crate::cmd_bench_pipeline::shipped_checkpoint;
-use crate::cmd_eval_completion::{ObjectScores, Score, evaluate_checkpoint, evaluate_oracle};
+use crate::cmd_eval_completion::{ObjectScores, Sums, evaluate_checkpoint, evaluate_oracle};
 use crate::demo_report::{
     CloudScores, DemoReport, GRIPPERS, SOURCES, SuccessRow, ViewScores, write_demo_report,
 };
@@ -442,7 +442,7 @@ fn score_partial_inputs(
     epsilon: f32,
 ) -> anyhow::Result<ObjectScores> {
     let auction = AuctionEmd::new(epsilon)?;
-    let mut sums: std::collections::BTreeMap<String, (f64, f64, usize)> = Default::default();
+    let mut sums = Sums::default();
     for chunk in samples.chunks(8) {
         let (input, target) = crate::cmd_train::load_batch(reader, chunk, inp, outp)?;
         for (b, &i) in chunk.iter().enumerate() {
@@ -452,26 +452,10 @@ fn score_partial_inputs(
             let x = cloud::fps::resample_to_count(&x, outp, i as u64)?;
             let emd = auction.solve(x.points(), t.points())?.cost;
             let cd = metrics::chamfer::chamfer_distance(x.points(), t.points())?.l2();
-            let e = sums.entry(reader.samples()[i].object.clone()).or_default();
-            e.0 += emd;
-            e.1 += cd;
-            e.2 += 1;
+            sums.add(&reader.samples()[i].object, emd, cd);
         }
     }
-    Ok(sums
-        .into_iter()
-        .map(|(k, (e, c, n))| {
-            let nf = n.max(1) as f64;
-            (
-                k,
-                Score {
-                    emd: e / nf,
-                    cd: c / nf,
-                    n,
-                },
-            )
-        })
-        .collect())
+    Ok(sums.means())
 }
 
 /// EMD (m) and CD-L2 (m²) of `cloud` against `truth`, both FPS-sampled to `n` points.

@@ -87,18 +87,19 @@ pub struct Score {
 
 pub type ObjectScores = BTreeMap<String, Score>;
 
+/// Running per-object sums of EMD and CD; [`Sums::means`] gives the table's cells.
 #[derive(Default)]
-struct Sums(BTreeMap<String, (f64, f64, usize)>);
+pub struct Sums(BTreeMap<String, (f64, f64, usize)>);
 
 impl Sums {
-    fn add(&mut self, object: &str, emd: f64, cd: f64) {
+    pub fn add(&mut self, object: &str, emd: f64, cd: f64) {
         let e = self.0.entry(object.to_string()).or_default();
         e.0 += emd;
         e.1 += cd;
         e.2 += 1;
     }
 
-    fn means(self) -> ObjectScores {
+    pub fn means(self) -> ObjectScores {
         self.0
             .into_iter()
             .map(|(k, (e, c, n))| {
