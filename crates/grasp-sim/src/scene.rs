@@ -110,6 +110,16 @@ impl Scene {
         world.integration_parameters.dt = config.dt_s;
         world.integration_parameters.length_unit = RAPIER_LENGTH_UNIT_M;
         world.integration_parameters.num_solver_iterations = config.solver_iterations;
+        world.integration_parameters.num_internal_pgs_iterations = config.pgs_iterations;
+        world.integration_parameters.friction_in_bias_pass = config.friction_in_bias_pass;
+        // Rapier keeps a pair's contact points when the pair moved less than
+        // this since its last narrow-phase update; its default (5 mm at our
+        // length unit) left a finger pressed on a fixed box reading as
+        // untouched (stale `dist`), so the coupling never saw it stop.
+        // 0.25 mm is a quarter of `TOUCH_DISTANCE_M`.
+        world
+            .integration_parameters
+            .normalized_contact_recycle_distance = 0.25 * TOUCH_DISTANCE_M / RAPIER_LENGTH_UNIT_M;
         // Nothing moves fast enough to tunnel (the hand at most 0.5 m/s, 2.1 mm
         // a step, against centimetre-thick bodies), so CCD would only cost time.
         world.integration_parameters.max_ccd_substeps = 0;
@@ -406,6 +416,22 @@ impl Scene {
                 b.set_angvel(rapier3d::math::Vector::ZERO, true);
             }
         }
+    }
+
+    /// Whether any gripper collider has a contact point (within rapier's
+    /// prediction distance, so one step ahead) with the object or the table.
+    pub fn gripper_near_anything(&self) -> bool {
+        self.colliders.iter().any(|&(c, _)| {
+            self.world
+                .narrow_phase
+                .contact_pairs_with(c)
+                .any(|pair| pair.manifolds().iter().any(|m| !m.points.is_empty()))
+        })
+    }
+
+    /// Solver iterations of the next step.
+    pub fn set_solver_iterations(&mut self, iterations: usize) {
+        self.world.integration_parameters.num_solver_iterations = iterations;
     }
 
     /// Whether any gripper collider touches the object or the table.

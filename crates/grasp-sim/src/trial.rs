@@ -55,13 +55,31 @@ const CONTACT_HZ: f32 = 120.0;
 pub struct TrialConfig {
     /// Integration step, seconds (≤ 1/240).
     pub dt_s: f32,
-    /// Rapier solver iterations per step. 16 by default: at 8 the joint
-    /// chains of the revolute hands (phalanges of 30–80 g between a
-    /// kinematic palm and an object ten times heavier) do not converge, the
-    /// joints are pushed up to 0.5 rad past their limits and the fingers
-    /// fold back under the load (3-finger grasps of GPG on a mug held 2 of 10
-    /// at 8 iterations, 6 of 10 at 16).
+    /// Rapier solver iterations (substeps) per step, each running
+    /// [`Self::pgs_iterations`] Gauss–Seidel sweeps. Measured against a
+    /// 32 × 1 run on 360 sampled trials (box, mug, bottle, can; all three
+    /// grippers, seed 3), with friction in the bias pass: 4 × 3 agrees on
+    /// 333 pass/fail verdicts, 8 × 1 on 336, 16 × 1 on 343, 4 × 2 on 324,
+    /// 4 × 1 on 305; a parallel-jaw trial takes 15 ms at 4 × 3 against
+    /// 19 ms at 8 × 1. The joints are re-linearised once a substep, and that
+    /// (not the contact sweeps) is most of rapier's cost here.
     pub solver_iterations: usize,
+    /// Gauss–Seidel sweeps within each substep (rapier's
+    /// `num_internal_pgs_iterations`).
+    pub pgs_iterations: usize,
+    /// Solve friction in rapier's biased (penetration-correcting) pass too,
+    /// not only in the relax pass. Rapier leaves it off for tall stacks; a
+    /// grasp is the opposite case, an object held only by friction against
+    /// fingers that press into it. Without it the verdicts never settle
+    /// (169 and 204 of the 360 trials above pass at 16 and 32 substeps)
+    /// because the held object slides while the fingers' penetration is
+    /// corrected.
+    pub friction_in_bias_pass: bool,
+    /// Substeps of a step that starts with no gripper collider near (within
+    /// rapier's prediction distance of) the object or the table: the
+    /// approach, the fingers closing through air, where only the joint
+    /// motors are solved.
+    pub free_motion_iterations: usize,
     /// Stiffness of rapier's soft contacts between moving bodies (its
     /// default is 30 Hz, under which a light finger pressing with tens of
     /// newtons sinks centimetres into the object).
@@ -113,7 +131,10 @@ impl Default for TrialConfig {
     fn default() -> Self {
         TrialConfig {
             dt_s: 1.0 / 240.0,
-            solver_iterations: 16,
+            solver_iterations: 4,
+            pgs_iterations: 3,
+            friction_in_bias_pass: true,
+            free_motion_iterations: 2,
             contact_natural_frequency_hz: CONTACT_HZ,
             settle_s: 0.02,
             approach_distance_m: 0.20,
@@ -156,6 +177,15 @@ impl TrialConfig {
         }
         if self.solver_iterations == 0 {
             return Err(SimError::invalid("solver_iterations", "must be at least 1"));
+        }
+        if self.pgs_iterations == 0 {
+            return Err(SimError::invalid("pgs_iterations", "must be at least 1"));
+        }
+        if self.free_motion_iterations == 0 {
+            return Err(SimError::invalid(
+                "free_motion_iterations",
+                "must be at least 1",
+            ));
         }
         let positive = [
             ("approach_speed_m_s", self.approach_speed_m_s),
@@ -311,6 +341,8 @@ struct Run<'a> {
     /// Present only in recorded trials; it reads poses and never writes them.
     recording: Option<StepRecorder<'a>>,
     gripper: &'a GripperModel,
+    solver_iterations: usize,
+    free_motion_iterations: usize,
     coupling: Coupling,
     command: f32,
     steps: u32,
@@ -337,6 +369,12 @@ impl Run<'_> {
             .coupling
             .targets(self.gripper, self.command, &current, &touches);
         self.scene.set_joint_targets(&targets);
+        let iterations = if self.scene.gripper_near_anything() {
+            self.solver_iterations
+        } else {
+            self.free_motion_iterations
+        };
+        self.scene.set_solver_iterations(iterations);
         self.scene.world.step();
         self.steps += 1;
         if let Some(r) = &mut self.recording {
@@ -433,6 +471,8 @@ fn run_trial(
         scene,
         recording,
         gripper,
+        solver_iterations: config.solver_iterations,
+        free_motion_iterations: config.free_motion_iterations,
         coupling: Coupling::new(gripper),
         command: 0.0,
         steps: 0,
