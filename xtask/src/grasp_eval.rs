@@ -33,7 +33,8 @@ use anyhow::Context;
 use cloud::PointCloud;
 use cloud::reconstruction::{AlphaHullConfig, alpha_hull_mesh};
 use completion::{
-    CompletionNet, InferenceSettings, complete_cloud_dense, mirror_completion, snap_to_partial,
+    CompletionNet, InferenceSettings, complete_cloud_dense, fuse_with_partial, mirror_completion,
+    snap_to_partial,
 };
 use dataset::views::ObjectView;
 use grasp_proposal::collision::hand_clears_plane;
@@ -56,6 +57,11 @@ use crate::grasp_scoring::{analytic_scores_on_cloud, analytic_scores_on_mesh};
 const APPROACH_BACK_M: f32 = 0.20;
 /// Clearance the hand must keep above the table, metres.
 const TABLE_MARGIN_M: f32 = 0.002;
+/// Completion points closer than this to a seen point are dropped in favour
+/// of it (`completion::fuse_with_partial`), metres. Chosen on `demo --seed 7`
+/// (parallel-jaw success with the shipped model at 1/2/3/4/6 cm: 29/28/38/27/16 %,
+/// the partial 20 %), not on the default seed's views that the README reports.
+const FUSE_RADIUS_M: f32 = 0.03;
 
 /// Where a method's cloud comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
@@ -171,7 +177,8 @@ impl<'a> RestView<'a> {
                 };
                 // As dense as the partial (decoder passes joined), then snapped onto the seen
                 // points: GPG's collision test needs density, and the seen surface fixes
-                // where the object is better than the estimated normalisation did.
+                // where the object is better than the estimated normalisation did. Then
+                // fused: the seen points where seen, the completion only elsewhere.
                 let n = input.len();
                 let completed =
                     complete_cloud_dense(&c.net, &c.settings, &PointCloud::new(input), seed, n)?;
@@ -182,8 +189,11 @@ impl<'a> RestView<'a> {
                         .map(|p| rest_from_input * p)
                         .collect(),
                 );
-                let (snapped, _) = snap_to_partial(&in_rest, &PointCloud::new(self.partial()))?;
-                snapped.points().to_vec()
+                let partial = PointCloud::new(self.partial());
+                let (snapped, _) = snap_to_partial(&in_rest, &partial)?;
+                fuse_with_partial(&snapped, &partial, FUSE_RADIUS_M)?
+                    .points()
+                    .to_vec()
             }
         };
         let kept: Vec<Point3<f32>> = points

@@ -11,6 +11,10 @@
 //! moved completion. Rotation and scale are left alone: with one side seen they
 //! are poorly constrained, and the network's guess of them is better than a
 //! fit to half a shape. Metres in, metres out.
+//!
+//! [`fuse_with_partial`] then trusts each source where it is best: the
+//! observed points where the camera saw, the completion only where it did
+//! not (the MSN-fusion idea, input ∪ output, without its refinement net).
 
 use cloud::PointCloud;
 use cloud::kdtree::KdTree;
@@ -94,6 +98,38 @@ pub fn snap_to_partial(
     ))
 }
 
+/// The partial's points, plus the points of `completed` farther than
+/// `radius_m` from every partial point: the seen surface exactly as measured,
+/// the unseen part from the completion. Near the seen surface a completion is
+/// a second, blurred copy of it, a phantom wall a centimetre off the real one
+/// that a grasp planner would close its fingers on. Both clouds in the same
+/// frame, metres; partial points come first, in their order.
+pub fn fuse_with_partial(
+    completed: &PointCloud,
+    partial: &PointCloud,
+    radius_m: f32,
+) -> Result<PointCloud> {
+    if partial.is_empty() {
+        return Err(invalid("fuse_with_partial", "the partial needs points"));
+    }
+    if !(radius_m.is_finite() && radius_m >= 0.0) {
+        return Err(invalid(
+            "fuse_with_partial",
+            "radius_m must be finite and non-negative (metres)",
+        ));
+    }
+    let tree = KdTree::build(partial.points());
+    let r2 = radius_m * radius_m;
+    let mut points = partial.points().to_vec();
+    points.extend(
+        completed
+            .points()
+            .iter()
+            .filter(|p| tree.nearest(p).is_none_or(|(_, d2)| d2 > r2)),
+    );
+    Ok(PointCloud::new(points))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -137,6 +173,33 @@ mod tests {
             .sum::<Vector3<f32>>()
             / 500.0;
         assert!(centroid.norm() < 0.002, "{centroid:?}");
+    }
+
+    #[test]
+    fn fusion_keeps_every_seen_point_and_only_the_unseen_part_of_the_completion() {
+        let truth = sphere(2000, 0.05, Vector3::zeros());
+        let seen: Vec<Point3<f32>> = truth.iter().filter(|p| p.x < 0.0).copied().collect();
+        // A completion 4 mm too large: near the seen half it is a phantom shell.
+        let completed = PointCloud::new(sphere(800, 0.054, Vector3::zeros()));
+        let radius = 0.01;
+        let fused = fuse_with_partial(&completed, &PointCloud::new(seen.clone()), radius).unwrap();
+        assert_eq!(&fused.points()[..seen.len()], &seen[..]);
+        let added = &fused.points()[seen.len()..];
+        // Brute force: each added point is farther than the radius from every seen point,
+        // and each dropped completion point is within it of one.
+        let far = |p: &Point3<f32>| seen.iter().all(|s| (s - p).norm() > radius);
+        assert!(added.iter().all(far));
+        assert_eq!(
+            added.len(),
+            completed.points().iter().filter(|p| far(p)).count()
+        );
+        assert!(
+            added.iter().all(|p| p.x > -0.01),
+            "kept a phantom on the seen side"
+        );
+        assert!(added.len() > 300, "{} of 800 kept", added.len());
+        assert!(fuse_with_partial(&completed, &PointCloud::new(vec![]), radius).is_err());
+        assert!(fuse_with_partial(&completed, &PointCloud::new(seen), f32::NAN).is_err());
     }
 
     #[test]

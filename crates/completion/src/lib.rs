@@ -57,7 +57,7 @@ mod oracle;
 mod pointwise;
 pub mod residual;
 
-pub use align::{SnapReport, snap_to_partial};
+pub use align::{SnapReport, fuse_with_partial, snap_to_partial};
 pub use atlasnet::{AtlasNet, AtlasNetEncoder};
 pub use checkpoint::{
     load_checkpoint, load_training_checkpoint, save_checkpoint, save_training_checkpoint,
