@@ -39,8 +39,8 @@ use completion::{
 use dataset::views::ObjectView;
 use grasp_proposal::collision::hand_clears_plane;
 use grasp_proposal::{
-    AntipodalConfig, GpgConfig, Grasp, HandGeometry, NormalOrientation, propose_antipodal,
-    propose_gpg,
+    AntipodalConfig, GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane,
+    propose_antipodal, propose_gpg,
 };
 use grasp_quality::{CloudForQuality, ObjectForQuality};
 use grasp_sim::gripper::JointDrive;
@@ -356,15 +356,23 @@ pub fn graspit_view(
     // object, hand through the table, α-hull normals outside the cone of the ray's exit), so
     // ten surface points and four contact axes in each cone per grasp wanted: at 2 points per
     // grasp and the normal alone, views of a mug planned no grasp at all.
+    // The planner's table is where the method's mesh rests; the sampler keeps the hand
+    // above it while it searches approaches and depths (as GraspIt! plans with the table
+    // in the world), instead of most grasps being dropped afterwards.
+    let table_z = planned_object.aabb_min.z;
     let config = AntipodalConfig {
         num_samples: (10 * grasps).max(200),
         num_cone_samples: 4,
         seed,
+        support: Some(SupportPlane {
+            point_m: [0.0, 0.0, table_z],
+            up: [0.0, 0.0, 1.0],
+            approach_back_m: APPROACH_BACK_M,
+            margin_m: TABLE_MARGIN_M,
+        }),
         ..AntipodalConfig::default()
     };
     let proposals = propose_antipodal(&mesh, hand, &config)?;
-    // The planner's table is where the method's mesh rests.
-    let table_z = planned_object.aabb_min.z;
     let candidates = above_table(proposals.grasps, hand, table_z);
     if candidates.is_empty() {
         return Ok(GraspItView {

@@ -20,7 +20,12 @@
 //!   seeded phase), the hand centred on the contacts with its fingertips
 //!   `init_bite` past them intersects the mesh (exact box–triangle tests);
 //!   otherwise it is deepened in [`AntipodalConfig::deepen_step`] steps while it
-//!   stays clear, at most until the palm reaches the contacts.
+//!   stays clear, at most until the palm reaches the contacts. With a
+//!   [`AntipodalConfig::support`] plane (the table the object stands on), a
+//!   hand that comes within its margin of the plane, at the grasp or on the
+//!   straight approach from `approach_back_m` behind it, collides as well, so
+//!   the deepening stops above the table and another approach about the axis
+//!   gets its turn instead of every grasp being filtered out afterwards.
 //!
 //! The grasp's closing axis points from the sampled contact to the opposite
 //! one; its width is the contact distance plus
@@ -45,7 +50,7 @@ use serde::{Deserialize, Serialize};
 use cloud::TriangleMesh;
 use cloud::parry_interop::{point_from_parry, point_to_parry, vector_to_parry};
 
-use crate::collision::HandBoxes;
+use crate::collision::{HandBoxes, hand_clears_plane};
 use crate::error::{GraspError, Result};
 use crate::gpg::MIN_DEEPEN_STEP_M;
 use crate::grasp::Grasp;
@@ -78,6 +83,22 @@ pub struct AntipodalConfig {
     /// Seed of the ChaCha8 streams (surface points; cone directions and
     /// approach phases). Default 0.
     pub seed: u64,
+    /// A plane the hand must stay above (module doc). Default none.
+    pub support: Option<SupportPlane>,
+}
+
+/// A plane the hand may not reach: a table top in the mesh's frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupportPlane {
+    /// A point on the plane, metres.
+    pub point_m: [f32; 3],
+    /// The side the hand must stay on (need not be unit length).
+    pub up: [f32; 3],
+    /// Checked also this far back along the approach, where a trial starts, metres.
+    pub approach_back_m: f32,
+    /// Least distance every hand box corner keeps from the plane, metres.
+    pub margin_m: f32,
 }
 
 impl Default for AntipodalConfig {
@@ -90,6 +111,7 @@ impl Default for AntipodalConfig {
             deepen_step: 0.005,
             width_clearance: 0.005,
             seed: 0,
+            support: None,
         }
     }
 }
@@ -134,6 +156,26 @@ impl AntipodalConfig {
                 "a finite length > 0 m",
                 self.width_clearance.to_string(),
             );
+        }
+        if let Some(plane) = &self.support {
+            let finite = plane.point_m.iter().chain(&plane.up).all(|v| v.is_finite());
+            if !finite || Vector3::from(plane.up).norm() < 1e-9 {
+                return bad(
+                    "support",
+                    "a finite point and a non-zero up direction",
+                    format!("{plane:?}"),
+                );
+            }
+            if !(plane.approach_back_m.is_finite()
+                && plane.approach_back_m >= 0.0
+                && plane.margin_m.is_finite())
+            {
+                return bad(
+                    "support",
+                    "approach_back_m >= 0 and a finite margin_m (metres)",
+                    format!("{plane:?}"),
+                );
+            }
         }
         Ok(())
     }
@@ -318,6 +360,20 @@ impl Context<'_> {
     }
 
     fn collides(&self, grasp: &Grasp) -> bool {
+        if let Some(plane) = &self.config.support {
+            let up = Vector3::from(plane.up).normalize();
+            let clear = hand_clears_plane(
+                grasp,
+                self.hand,
+                &Point3::from(plane.point_m),
+                &up,
+                plane.approach_back_m,
+                plane.margin_m,
+            );
+            if !clear {
+                return true;
+            }
+        }
         let boxes = HandBoxes::new(self.hand, grasp.width);
         let q = grasp.pose.rotation.quaternion();
         let rotation = Rotation::from_xyzw(q.i, q.j, q.k, q.w);

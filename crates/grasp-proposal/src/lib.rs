@@ -26,7 +26,7 @@ pub mod hand;
 pub mod json;
 pub mod proposals;
 
-pub use antipodal::{AntipodalConfig, propose_antipodal};
+pub use antipodal::{AntipodalConfig, SupportPlane, propose_antipodal};
 pub use collision::HandBoxes;
 pub use error::{GraspError, Result};
 pub use frames::NormalOrientation;

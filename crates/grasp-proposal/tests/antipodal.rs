@@ -185,3 +185,65 @@ fn same_seed_same_grasps_and_bad_input_errors() {
     let flat = TriangleMesh::new(vec![Point3::origin(); 3], vec![[0, 1, 2]]).unwrap();
     assert!(propose_antipodal(&flat, &hand, &config).is_err());
 }
+
+#[test]
+fn a_support_plane_keeps_every_hand_above_the_table_and_plans_more_than_filtering_after() {
+    // A squat 6 × 4 × 10 cm box lying on its side (4 cm tall): most approaches from the side
+    // put a finger through the table, so filtering them afterwards leaves few grasps.
+    let mesh = box_mesh().transformed(&cloud::nalgebra::Isometry3::rotation(
+        Vector3::x() * std::f32::consts::FRAC_PI_2,
+    ));
+    let (lo, _) = mesh.aabb().unwrap();
+    let hand = HandGeometry::default();
+    let plane = grasp_proposal::SupportPlane {
+        point_m: [0.0, 0.0, lo.z],
+        up: [0.0, 0.0, 2.0],
+        approach_back_m: 0.2,
+        margin_m: 0.002,
+    };
+    let base = AntipodalConfig {
+        num_samples: 150,
+        seed: 2,
+        ..AntipodalConfig::default()
+    };
+    let clears = |g: &grasp_proposal::Grasp| {
+        grasp_proposal::collision::hand_clears_plane(
+            g,
+            &hand,
+            &Point3::new(0.0, 0.0, lo.z),
+            &Vector3::z(),
+            0.2,
+            0.002,
+        )
+    };
+    let free = propose_antipodal(&mesh, &hand, &base).unwrap();
+    let filtered_after = free.grasps.iter().filter(|g| clears(g)).count();
+    let supported = propose_antipodal(
+        &mesh,
+        &hand,
+        &AntipodalConfig {
+            support: Some(plane),
+            ..base.clone()
+        },
+    )
+    .unwrap();
+    assert!(supported.grasps.iter().all(clears));
+    assert!(
+        supported.grasps.len() > filtered_after,
+        "{} with the plane, {filtered_after} filtered afterwards",
+        supported.grasps.len()
+    );
+    let rejected: usize = supported.rejected.values().sum();
+    assert_eq!(supported.candidates, supported.grasps.len() + rejected);
+    let bad = AntipodalConfig {
+        support: Some(grasp_proposal::SupportPlane {
+            up: [0.0; 3],
+            ..plane
+        }),
+        ..base
+    };
+    let e = propose_antipodal(&mesh, &hand, &bad)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("support"), "{e}");
+}
