@@ -116,9 +116,10 @@ pub struct PipelineRun {
 
 /// The shipped checkpoint, `models/transsc-cpu.safetensors` in the workspace.
 pub fn shipped_checkpoint() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join(SHIPPED_CHECKPOINT)
+    // The workspace root is xtask's parent; joining ".." instead put `xtask/..` into every
+    // path the reports print.
+    let xtask = Path::new(env!("CARGO_MANIFEST_DIR"));
+    xtask.parent().unwrap_or(xtask).join(SHIPPED_CHECKPOINT)
 }
 
 /// The procedural partial the demo makes: one simulated view, radius outliers removed.

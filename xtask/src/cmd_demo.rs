@@ -37,8 +37,8 @@ use dataset::synthetic::{ObjectCatalog, SceneConfig, SensorModel};
 use dataset::views::{ViewConfig, render_object_views};
 use grasp_proposal::{Grasp, HandGeometry};
 use grasp_sim::{
-    BuiltinGripper, GripperModel, McapRecorder, TrialConfig, TrialRecording,
-    simulate_grasp_recorded, simulate_grasps,
+    GripperModel, McapRecorder, TrialConfig, TrialRecording, simulate_grasp_recorded,
+    simulate_grasps,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use metrics::emd::AuctionEmd;
@@ -46,11 +46,13 @@ use nalgebra::Point3;
 use nn::Par;
 
 use crate::cmd_bench_pipeline::shipped_checkpoint;
-use crate::cmd_eval_completion::{ObjectScores, Sums, evaluate_checkpoint, evaluate_oracle};
+use crate::cmd_eval_completion::{LoadedNet, ObjectScores, Sums, evaluate_net, evaluate_oracle};
 use crate::demo_report::{
     CloudScores, DemoReport, GRIPPERS, SOURCES, SuccessRow, ViewScores, write_demo_report,
 };
-use crate::grasp_eval::{Completer, Method, RestView, planning_hand, ranked_gpg_grasps};
+use crate::grasp_eval::{
+    Completer, Method, RestView, builtin_gripper, planning_hand, ranked_gpg_grasps,
+};
 
 #[derive(Args, Clone)]
 #[command(after_help = "Examples:\n  \
@@ -201,20 +203,17 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
     let (net, meta) = CompletionNet::load(&checkpoint, Par::rayon(args.threads))
         .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
     let settings = InferenceSettings::from_metadata(&meta, &checkpoint)?;
+    let estimated_frame = completion::trained_in_estimated_frame(&meta);
     let completer = Completer { net, settings };
 
     let dataset_dir = build_heldout_dataset(args, &plan)?;
     let sizes = (settings.input_points, completer.net.output_points());
     let (completion_scores, mean_scale_m) =
-        score_completion(&dataset_dir, &checkpoint, args.threads, sizes)?;
+        score_completion(&dataset_dir, &completer, estimated_frame, sizes)?;
     let hand = HandGeometry::default();
     let grippers: Vec<(&str, GripperModel)> = GRIPPERS
         .iter()
-        .map(|&name| {
-            let kind = BuiltinGripper::from_name(name)
-                .with_context(|| format!("unknown gripper `{name}`"))?;
-            Ok((name, GripperModel::builtin(kind)?))
-        })
+        .map(|&name| Ok((name, builtin_gripper(name)?)))
         .collect::<anyhow::Result<_>>()?;
     let trial = TrialConfig {
         seed: args.seed,
@@ -399,8 +398,8 @@ fn build_heldout_dataset(args: &DemoArgs, plan: &Plan) -> anyhow::Result<PathBuf
 /// the held-out dataset (normalised units), and the mean normalisation scale (metres).
 fn score_completion(
     dir: &Path,
-    checkpoint: &Path,
-    threads: usize,
+    completer: &Completer,
+    estimated_frame: bool,
     sizes: (usize, usize),
 ) -> anyhow::Result<(Vec<(String, ObjectScores)>, f64)> {
     let mut reader = DatasetReader::open(dir)
@@ -412,15 +411,13 @@ fn score_completion(
         .sum::<f64>()
         / samples.len().max(1) as f64;
     let epsilon = 1e-3;
-    let ours = evaluate_checkpoint(
-        checkpoint,
-        &mut reader,
-        &samples,
-        epsilon,
-        threads,
-        None,
-        true,
-    )?;
+    let loaded = LoadedNet {
+        net: &completer.net,
+        settings: &completer.settings,
+        estimated_frame,
+        label: "completion",
+    };
+    let ours = evaluate_net(&loaded, &mut reader, &samples, epsilon, None, true)?;
     let oracle = evaluate_oracle(&mut reader, &samples, epsilon)?;
     let partial = score_partial_inputs(&mut reader, &samples, sizes, epsilon)?;
     Ok((

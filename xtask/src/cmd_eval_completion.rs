@@ -165,12 +165,43 @@ pub fn evaluate_checkpoint(
     let (net, meta) = CompletionNet::load(path, Par::rayon(threads))
         .with_context(|| format!("loading checkpoint {}", path.display()))?;
     let settings = InferenceSettings::from_metadata(&meta, path)?;
+    let estimated_frame = completion::trained_in_estimated_frame(&meta);
+    let label = path.display().to_string();
+    let loaded = LoadedNet {
+        net: &net,
+        settings: &settings,
+        estimated_frame,
+        label: &label,
+    };
+    evaluate_net(&loaded, reader, samples, epsilon, renders, show_progress)
+}
+
+/// A network already loaded from a checkpoint, with what its metadata says.
+pub struct LoadedNet<'a> {
+    pub net: &'a CompletionNet,
+    pub settings: &'a InferenceSettings,
+    /// `completion::trained_in_estimated_frame` of the checkpoint.
+    pub estimated_frame: bool,
+    /// Shown on the progress bar.
+    pub label: &'a str,
+}
+
+/// [`evaluate_checkpoint`] for a network already in memory.
+pub fn evaluate_net(
+    loaded: &LoadedNet,
+    reader: &mut DatasetReader,
+    samples: &[usize],
+    epsilon: f32,
+    renders: Option<(&Path, &str, usize)>,
+    show_progress: bool,
+) -> anyhow::Result<ObjectScores> {
+    let (net, settings) = (loaded.net, loaded.settings);
     // Fed as the checkpoint was trained; scored in the stored units either way.
-    let frame = completion::trained_in_estimated_frame(&meta).then_some(&settings);
+    let frame = loaded.estimated_frame.then_some(settings);
     let (inp, outp) = (settings.input_points, net.output_points());
     let auction = metrics::AuctionEmd::new(epsilon)?;
     let mut sums = Sums::default();
-    let bar = progress(samples.len(), &path.display().to_string(), show_progress);
+    let bar = progress(samples.len(), loaded.label, show_progress);
     let batch = 8;
     let mut rendered = 0;
     for chunk in samples.chunks(batch) {

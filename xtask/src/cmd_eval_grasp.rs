@@ -13,12 +13,13 @@ use completion::{CompletionNet, InferenceSettings};
 use dataset::synthetic::ObjectCatalog;
 use dataset::views::{ViewConfig, render_object_views};
 use grasp_proposal::HandGeometry;
-use grasp_sim::{BuiltinGripper, GripperModel, TrialConfig};
+use grasp_sim::{GripperModel, TrialConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 use nn::Par;
 
 use crate::grasp_eval::{
-    Completer, GraspItView, Method, Protocol, RestView, SuccessView, graspit_view, success_view,
+    Completer, GraspItView, Method, Protocol, RestView, SuccessView, builtin_gripper, graspit_view,
+    success_view,
 };
 use crate::grasp_eval_report::{EvalReport, write_report};
 
@@ -76,12 +77,6 @@ pub struct EvalGraspArgs {
     /// Print the report as one JSON object instead of tables.
     #[arg(long)]
     pub json: bool,
-}
-
-fn gripper(name: &str) -> anyhow::Result<GripperModel> {
-    let kind =
-        BuiltinGripper::from_name(name).with_context(|| format!("unknown gripper `{name}`"))?;
-    Ok(GripperModel::builtin(kind)?)
 }
 
 pub fn run(args: EvalGraspArgs) -> anyhow::Result<()> {
@@ -142,11 +137,11 @@ pub fn evaluate(args: &EvalGraspArgs) -> anyhow::Result<EvalReport> {
         },
         seed: args.seed,
     };
-    let graspit_gripper = gripper(&args.graspit_gripper)?;
+    let graspit_gripper = builtin_gripper(&args.graspit_gripper)?;
     let success_grippers: Vec<(String, GripperModel)> = args
         .grippers
         .iter()
-        .map(|n| Ok((n.clone(), gripper(n)?)))
+        .map(|n| Ok((n.clone(), builtin_gripper(n)?)))
         .collect::<anyhow::Result<_>>()?;
     let mut methods = vec![Method::Partial, Method::Mirror];
     if completer.is_some() {

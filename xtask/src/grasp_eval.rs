@@ -46,7 +46,8 @@ use grasp_quality::{CloudForQuality, ObjectForQuality};
 use grasp_sim::gripper::JointDrive;
 use grasp_sim::urdf::JointKind;
 use grasp_sim::{
-    GripperModel, ObjectOptions, SimObject, TrialConfig, TrialReport, simulate_grasps,
+    BuiltinGripper, GripperModel, ObjectOptions, SimObject, TrialConfig, TrialReport,
+    simulate_grasps,
 };
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use serde::Serialize;
@@ -217,6 +218,13 @@ pub fn close_only(config: &TrialConfig) -> TrialConfig {
         fix_object: true,
         ..*config
     }
+}
+
+/// The shipped gripper called `name` (`parallel`, `three-finger`, `barrett`).
+pub fn builtin_gripper(name: &str) -> anyhow::Result<GripperModel> {
+    let kind =
+        BuiltinGripper::from_name(name).with_context(|| format!("unknown gripper `{name}`"))?;
+    Ok(GripperModel::builtin(kind)?)
 }
 
 /// The grasps that keep the hand above the table top at height `table_z`.
