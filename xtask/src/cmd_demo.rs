@@ -36,10 +36,7 @@ use dataset::reader::DatasetReader;
 use dataset::synthetic::{ObjectCatalog, SceneConfig, SensorModel};
 use dataset::views::{ViewConfig, render_object_views};
 use grasp_proposal::{Grasp, HandGeometry};
-use grasp_sim::{
-    GripperModel, McapRecorder, TrialConfig, TrialRecording, simulate_grasp_recorded,
-    simulate_grasps,
-};
+use grasp_sim::{GripperModel, McapRecorder, TrialConfig, TrialRecording, simulate_grasp_recorded};
 use indicatif::{ProgressBar, ProgressStyle};
 use metrics::emd::AuctionEmd;
 use nalgebra::Point3;
@@ -51,7 +48,7 @@ use crate::demo_report::{
     CloudScores, DemoReport, GRIPPERS, SOURCES, SuccessRow, ViewScores, write_demo_report,
 };
 use crate::grasp_eval::{
-    Completer, Method, RestView, builtin_gripper, planning_hand, ranked_gpg_grasps,
+    Completer, GripperTrials, Method, RestView, builtin_gripper, planning_hand, try_gpg_grasps,
 };
 
 #[derive(Args, Clone)]
@@ -268,26 +265,22 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
                 let viewpoint = (*method == Method::Partial).then(|| rest.viewpoint());
                 for (g, (gripper_name, gripper)) in grippers.iter().enumerate() {
                     // Each gripper plans for its own open fingers.
-                    let hand_g = planning_hand(gripper, &hand);
-                    let grasps = ranked_gpg_grasps(&clouds[s], viewpoint, &hand_g, plan.top, seed)
-                        .with_context(|| {
-                            format!(
-                                "{name} view {v}: {gripper_name} grasps on {}",
-                                method.name()
-                            )
-                        })?;
+                    let GripperTrials {
+                        hand: hand_g,
+                        grasps,
+                        passed,
+                    } = try_gpg_grasps(
+                        &rest, &clouds[s], viewpoint, &hand, gripper, &trial, plan.top, seed,
+                    )
+                    .with_context(|| {
+                        format!(
+                            "{name} view {v}: {gripper_name} grasps on {}",
+                            method.name()
+                        )
+                    })?;
                     if record {
                         let topic = format!("/demo/grasps/{}/{gripper_name}", method.name());
                         recorder.log_grasps(&topic, clock_ns, &grasps, &hand_g, "world")?;
-                    }
-                    let reports = simulate_grasps(&rest.truth, &grasps, gripper, &trial, &|| {});
-                    let mut passed = 0;
-                    for r in reports {
-                        if r.with_context(|| format!("{name} view {v}: a trial"))?
-                            .passed
-                        {
-                            passed += 1;
-                        }
                     }
                     success.push(SuccessRow {
                         object: name.clone(),

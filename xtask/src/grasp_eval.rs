@@ -466,9 +466,46 @@ pub struct SuccessView {
     pub grasps: usize,
 }
 
+/// One gripper's share of the with/without-completion experiment: the grasps
+/// planned for its hand and how many held.
+pub struct GripperTrials {
+    /// The box model GPG planned with ([`planning_hand`]).
+    pub hand: HandGeometry,
+    /// Best first; fewer than K when GPG found fewer.
+    pub grasps: Vec<Grasp>,
+    pub passed: usize,
+}
+
+/// GPG grasps planned on `points` for `gripper`'s own hand, the top `k` run
+/// with `trial` on the true object of `rest`.
+#[allow(clippy::too_many_arguments)]
+pub fn try_gpg_grasps(
+    rest: &RestView,
+    points: &[Point3<f32>],
+    viewpoint: Option<Point3<f32>>,
+    base_hand: &HandGeometry,
+    gripper: &GripperModel,
+    trial: &TrialConfig,
+    k: usize,
+    seed: u64,
+) -> anyhow::Result<GripperTrials> {
+    let hand = planning_hand(gripper, base_hand);
+    let grasps = ranked_gpg_grasps(points, viewpoint, &hand, k, seed)?;
+    let mut passed = 0;
+    for r in simulate_grasps(&rest.truth, &grasps, gripper, trial, &|| {}) {
+        if r.context("a trial")?.passed {
+            passed += 1;
+        }
+    }
+    Ok(GripperTrials {
+        hand,
+        grasps,
+        passed,
+    })
+}
+
 /// The with/without-completion experiment of one source cloud on one view:
-/// for each gripper, GPG grasps planned on `points` for that gripper's hand
-/// ([`planning_hand`]), the top `k` run on the true object.
+/// [`try_gpg_grasps`] for each gripper.
 pub fn success_view(
     rest: &RestView,
     points: &[Point3<f32>],
@@ -479,18 +516,19 @@ pub fn success_view(
 ) -> anyhow::Result<SuccessView> {
     let mut out = SuccessView::default();
     for (name, gripper) in grippers {
-        let hand = planning_hand(gripper, protocol.hand);
-        let grasps = ranked_gpg_grasps(points, viewpoint, &hand, k, protocol.seed)?;
-        let reports = simulate_grasps(&rest.truth, &grasps, gripper, &protocol.trial, &|| {});
-        let mut passed = 0;
-        for r in reports {
-            if r?.passed {
-                passed += 1;
-            }
-        }
+        let t = try_gpg_grasps(
+            rest,
+            points,
+            viewpoint,
+            protocol.hand,
+            gripper,
+            &protocol.trial,
+            k,
+            protocol.seed,
+        )?;
         // A source that yields no grasp fails its K trials: the robot had nothing to try.
-        out.per_gripper.insert(name.clone(), (k, passed));
-        out.grasps_per_gripper.insert(name.clone(), grasps.len());
+        out.per_gripper.insert(name.clone(), (k, t.passed));
+        out.grasps_per_gripper.insert(name.clone(), t.grasps.len());
     }
     out.grasps = out.grasps_per_gripper.values().copied().min().unwrap_or(0);
     Ok(out)
