@@ -8,8 +8,9 @@
 //! never sees half a recording, and a failed or dropped recorder leaves
 //! whatever was at the path before untouched. It streams rather than
 //! buffering the recording in memory (a long batch of trials is many
-//! megabytes of poses), so it does not go through
-//! `cloud::io::write_file_atomically`, whose writer is a closure.
+//! megabytes of poses), so it holds a `cloud::io::TempFileBeside` (the
+//! temporary file of `cloud::io::write_file_atomically`, whose writer is a
+//! closure) for the whole recording.
 //!
 //! Times are nanoseconds on the recording's own timeline (the simulation's
 //! clock for trials, see [`crate::trial_record`]); a message's MCAP log and
@@ -22,10 +23,9 @@
 
 use std::collections::HashMap;
 use std::collections::hash_map::Entry;
-use std::fs::{File, OpenOptions};
+use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use foxglove::Encode;
 use foxglove::schemas::{
@@ -37,6 +37,8 @@ use grasp_proposal::{Grasp, HandGeometry};
 use nalgebra::{Isometry3, Point3};
 use parry3d::shape::Shape;
 
+use cloud::io::TempFileBeside;
+
 use crate::error::{Result, SimError};
 
 /// An MCAP file being written (see the module doc).
@@ -45,7 +47,7 @@ pub struct McapRecorder {
     /// Declared before `temp`: dropped first, so an unfinished writer's
     /// last flush goes into the temporary file before it is removed.
     writer: Option<mcap::Writer<BufWriter<File>>>,
-    temp: TempFile,
+    temp: TempFileBeside,
     /// Topic → MCAP channel id and the schema name it was opened with.
     channels: HashMap<String, (u16, String)>,
     sequences: HashMap<u16, u32>,
@@ -68,7 +70,7 @@ impl McapRecorder {
     /// writable.
     pub fn create(path: impl AsRef<Path>) -> Result<McapRecorder> {
         let path = path.as_ref().to_path_buf();
-        let (file, temp) = TempFile::beside(&path)?;
+        let (file, temp) = temp_beside(&path)?;
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile("")
@@ -273,7 +275,10 @@ impl McapRecorder {
             source,
         })?;
         drop(file);
-        self.temp.rename_to(&path)?;
+        self.temp.persist(&path).map_err(|source| SimError::Io {
+            path: path.clone(),
+            source,
+        })?;
         Ok(path)
     }
 }
@@ -414,71 +419,24 @@ fn to_point(p: &Point3<f32>) -> foxglove::schemas::Point3 {
     }
 }
 
-/// A temporary file beside its target, removed on drop unless renamed.
-struct TempFile {
-    path: Option<PathBuf>,
-}
-
-impl TempFile {
-    fn beside(target: &Path) -> Result<(File, TempFile)> {
-        static COUNTER: AtomicU64 = AtomicU64::new(0);
-        let io_error = |source| SimError::Io {
-            path: target.to_path_buf(),
-            source,
-        };
-        let name = target.file_name().ok_or_else(|| {
-            io_error(std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                "the path has no file name",
-            ))
-        })?;
-        let dir = match target.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        if !dir.is_dir() {
-            return Err(io_error(std::io::Error::new(
-                std::io::ErrorKind::NotFound,
-                format!("directory {} does not exist", dir.display()),
-            )));
-        }
-        let mut last = None;
-        for _ in 0..64 {
-            let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-            let mut temp_name = std::ffi::OsString::from(".");
-            temp_name.push(name);
-            temp_name.push(format!(".{}.{n}.tmp", std::process::id()));
-            let temp = dir.join(temp_name);
-            match OpenOptions::new().write(true).create_new(true).open(&temp) {
-                Ok(file) => return Ok((file, TempFile { path: Some(temp) })),
-                // A stale file of a crashed run: try the next name.
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => last = Some(e),
-                Err(e) => return Err(io_error(e)),
-            }
-        }
-        Err(io_error(last.unwrap_or_else(|| {
-            std::io::Error::other("no free temporary file name")
-        })))
+/// A temporary file beside `target`, removed on drop unless persisted;
+/// refuses a missing directory up front, naming it.
+fn temp_beside(target: &Path) -> Result<(File, TempFileBeside)> {
+    let io_error = |source| SimError::Io {
+        path: target.to_path_buf(),
+        source,
+    };
+    let dir = match target.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !dir.is_dir() {
+        return Err(io_error(std::io::Error::new(
+            std::io::ErrorKind::NotFound,
+            format!("directory {} does not exist", dir.display()),
+        )));
     }
-
-    fn rename_to(&mut self, target: &Path) -> Result<()> {
-        if let Some(temp) = &self.path {
-            std::fs::rename(temp, target).map_err(|source| SimError::Io {
-                path: target.to_path_buf(),
-                source,
-            })?;
-            self.path = None;
-        }
-        Ok(())
-    }
-}
-
-impl Drop for TempFile {
-    fn drop(&mut self) {
-        if let Some(p) = self.path.take() {
-            let _ = std::fs::remove_file(p);
-        }
-    }
+    TempFileBeside::create(target).map_err(io_error)
 }
 
 #[cfg(test)]

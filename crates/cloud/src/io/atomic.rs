@@ -45,31 +45,68 @@ pub fn write_file_atomically(
 /// Creates `.<name>.<pid>.<n>.tmp` beside `path`, retrying on name clashes
 /// (another process, or a stale file from a crash).
 fn create_temp_beside(path: &Path) -> Result<(File, PathBuf)> {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let name = path.file_name().ok_or_else(|| {
-        CloudError::io(
-            path,
-            io::Error::new(io::ErrorKind::InvalidInput, "path has no file name"),
-        )
-    })?;
-    let dir = parent_dir(path);
-    let mut last_err = None;
-    for _ in 0..64 {
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let mut temp_name = std::ffi::OsString::from(".");
-        temp_name.push(name);
-        temp_name.push(format!(".{}.{n}.tmp", std::process::id()));
-        let temp = dir.join(temp_name);
-        match OpenOptions::new().write(true).create_new(true).open(&temp) {
-            Ok(f) => return Ok((f, temp)),
-            Err(e) if e.kind() == io::ErrorKind::AlreadyExists => last_err = Some(e),
-            Err(e) => return Err(CloudError::io(path, e)),
+    let (file, mut temp) = TempFileBeside::create(path).map_err(|e| CloudError::io(path, e))?;
+    let temp_path = temp.path.take().unwrap_or_default();
+    Ok((file, temp_path))
+}
+
+/// A temporary file beside its target for writers that stream into it
+/// themselves (an MCAP writer that owns its `File`); removed on drop unless
+/// [`TempFileBeside::persist`] renamed it over the target. Same naming and
+/// clash rules as [`write_file_atomically`]; errors are plain `io::Error`s
+/// for the caller to name the file in its own error type.
+#[derive(Debug)]
+pub struct TempFileBeside {
+    path: Option<PathBuf>,
+}
+
+impl TempFileBeside {
+    /// Creates `.<name>.<pid>.<n>.tmp` in `target`'s directory.
+    pub fn create(target: &Path) -> io::Result<(File, TempFileBeside)> {
+        static COUNTER: AtomicU64 = AtomicU64::new(0);
+        let name = target
+            .file_name()
+            .ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "path has no file name"))?;
+        let dir = parent_dir(target);
+        let mut last_err = None;
+        for _ in 0..64 {
+            let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+            let mut temp_name = std::ffi::OsString::from(".");
+            temp_name.push(name);
+            temp_name.push(format!(".{}.{n}.tmp", std::process::id()));
+            let temp = dir.join(temp_name);
+            match OpenOptions::new().write(true).create_new(true).open(&temp) {
+                Ok(f) => return Ok((f, TempFileBeside { path: Some(temp) })),
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => last_err = Some(e),
+                Err(e) => return Err(e),
+            }
+        }
+        Err(last_err.unwrap_or_else(|| io::Error::other("could not create a temporary file")))
+    }
+
+    /// Where the temporary file is (empty once persisted).
+    pub fn path(&self) -> &Path {
+        self.path.as_deref().unwrap_or(Path::new(""))
+    }
+
+    /// Renames the temporary file over `target` (the caller has flushed and
+    /// synced it) and syncs the directory.
+    pub fn persist(mut self, target: &Path) -> io::Result<()> {
+        if let Some(temp) = &self.path {
+            fs::rename(temp, target)?;
+            self.path = None;
+            sync_parent_dir(target);
+        }
+        Ok(())
+    }
+}
+
+impl Drop for TempFileBeside {
+    fn drop(&mut self) {
+        if let Some(p) = self.path.take() {
+            let _ = fs::remove_file(p);
         }
     }
-    Err(CloudError::io(
-        path,
-        last_err.unwrap_or_else(|| io::Error::other("could not create a temporary file")),
-    ))
 }
 
 fn parent_dir(path: &Path) -> &Path {
@@ -113,6 +150,27 @@ impl Drop for RemoveOnDrop {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_streamed_temp_file_replaces_its_target_when_persisted_and_vanishes_when_dropped() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("rec.mcap");
+        fs::write(&target, b"old").unwrap();
+        let (mut f, temp) = TempFileBeside::create(&target).unwrap();
+        assert_eq!(temp.path().parent(), Some(dir.path()));
+        f.write_all(b"new").unwrap();
+        drop(f);
+        temp.persist(&target).unwrap();
+        assert_eq!(fs::read(&target).unwrap(), b"new");
+        let (_, temp) = TempFileBeside::create(&target).unwrap();
+        let temp_path = temp.path().to_path_buf();
+        assert!(temp_path.exists());
+        drop(temp);
+        assert!(!temp_path.exists());
+        assert_eq!(fs::read(&target).unwrap(), b"new");
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
+        assert!(TempFileBeside::create(Path::new("/")).is_err());
+    }
 
     #[test]
     fn replaces_file_and_leaves_no_temp() {

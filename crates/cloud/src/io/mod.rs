@@ -42,7 +42,7 @@ pub mod xyz;
 
 use std::path::Path;
 
-pub use atomic::write_file_atomically;
+pub use atomic::{TempFileBeside, write_file_atomically};
 pub use ros2::{
     Ros2Header, Ros2Time, list_point_cloud2_topics, read_point_cloud2_mcap, write_point_cloud2_mcap,
 };
