@@ -6,8 +6,11 @@
 //! [`AntipodalConfig::num_cone_samples`] directions inside the friction cone
 //! about its inward normal (the first exactly −normal, the others uniform in
 //! the cone), a ray is cast through the object (parry3d) to the surface where
-//! it leaves; that is the opposite contact. Filters, counted as in
-//! [`crate::proposals`]:
+//! it leaves; that is the opposite contact. Where the line leaves the object
+//! for good farther on (through a hollow body: the near wall's inside first,
+//! the far wall's outside last), that last exit is a second opposite contact,
+//! with candidates of its own: the grasp around a whole mug, not only across
+//! its wall. Filters, counted as in [`crate::proposals`]:
 //! - `no_opposite_contact`: the ray leaves through nothing (an open mesh, or a
 //!   normal pointing inwards);
 //! - `outside_friction_cone`: the contact axis makes more than atan μ with the
@@ -60,6 +63,10 @@ use crate::proposals::{Filter, GraspOrigin, GraspProposals};
 /// The ray starts this far inside the surface so that it cannot hit its own
 /// triangle; objects thinner than this are not graspable by this sampler.
 const RAY_START_OFFSET_M: f32 = 1e-5;
+
+/// The last exit along a contact line counts as a second opposite contact
+/// when it lies at least this far beyond the first (metres): a wall between.
+const MIN_SECOND_EXIT_M: f32 = 1e-3;
 
 /// The antipodal sampler's settings. Lengths in metres, angles in radians.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -284,51 +291,81 @@ impl Context<'_> {
                 out.reject(Filter::NoOppositeContact, per_pair);
                 continue;
             };
-            let q = point_from_parry(ray.point_at(hit.time_of_impact));
-            let triangle = hit.subshape as usize;
-            if triangle >= self.mesh.triangles().len() {
-                out.reject(Filter::NoOppositeContact, per_pair);
-                continue;
-            }
-            let n_q = self.mesh.triangle_normal(triangle) * self.outward;
-            let distance = (q - p).norm();
-            let Some(axis) = (q - p).try_normalize(1e-12) else {
-                out.reject(Filter::NoOppositeContact, per_pair);
-                continue;
-            };
-            if axis.dot(&-seed.normal) < self.cos_cone || axis.dot(&n_q) < self.cos_cone {
-                out.reject(Filter::OutsideFrictionCone, per_pair);
-                continue;
-            }
-            if distance > self.hand.max_width {
-                out.reject(Filter::TooWide, per_pair);
-                continue;
-            }
-            if distance < self.hand.min_width {
-                out.reject(Filter::TooNarrow, per_pair);
-                continue;
-            }
-            let width = (distance + self.config.width_clearance).min(self.hand.max_width);
-            let center = nalgebra::center(&p, &q);
-            let e1 = any_perpendicular(&axis);
-            let e2 = axis.cross(&e1);
-            for k in 0..per_pair {
-                let phi = seed.phase + TAU * k as f32 / per_pair as f32;
-                let approach = e1 * phi.cos() + e2 * phi.sin();
-                match self.deepest_clear(center, approach, axis, width)? {
-                    Some(grasp) => out.keep(
-                        grasp,
-                        GraspOrigin {
-                            sample: p,
-                            contacts: Some([p, q]),
-                            points_between_fingers: 0,
-                        },
-                    ),
-                    None => out.reject(Filter::Collision, 1),
+            let first = point_from_parry(ray.point_at(hit.time_of_impact));
+            self.at_pair(seed, dir, first, hit.subshape as usize, &mut out)?;
+            // Through a hollow body (a mug, a bowl) the first exit is the inside of the
+            // near wall; the last, where the line leaves the object for good, gives the
+            // grasp around the whole body. Cast back from beyond the mesh to find it.
+            let far = origin + dir * self.ray_range;
+            let back = Ray::new(point_to_parry(&far), vector_to_parry(&-dir));
+            if let Some(hit) =
+                self.trimesh
+                    .cast_local_ray_and_get_normal(&back, self.ray_range, false)
+            {
+                let last = point_from_parry(back.point_at(hit.time_of_impact));
+                if (last - first).dot(&dir) > MIN_SECOND_EXIT_M {
+                    self.at_pair(seed, dir, last, hit.subshape as usize, &mut out)?;
                 }
             }
         }
         Ok(out)
+    }
+
+    /// The candidates of the contact pair (seed point, `q` on `triangle`) along
+    /// `dir`: the friction, width and collision filters of the module doc.
+    fn at_pair(
+        &self,
+        seed: &SeedDraw,
+        dir: Vector3<f32>,
+        q: Point3<f32>,
+        triangle: usize,
+        out: &mut GraspProposals,
+    ) -> Result<()> {
+        let per_pair = self.config.num_approaches;
+        let p = seed.point;
+        if triangle >= self.mesh.triangles().len() {
+            out.reject(Filter::NoOppositeContact, per_pair);
+            return Ok(());
+        }
+        let n_q = self.mesh.triangle_normal(triangle) * self.outward;
+        let distance = (q - p).norm();
+        let Some(axis) = (q - p).try_normalize(1e-12) else {
+            out.reject(Filter::NoOppositeContact, per_pair);
+            return Ok(());
+        };
+        debug_assert!(axis.dot(&dir) > 0.0);
+        if axis.dot(&-seed.normal) < self.cos_cone || axis.dot(&n_q) < self.cos_cone {
+            out.reject(Filter::OutsideFrictionCone, per_pair);
+            return Ok(());
+        }
+        if distance > self.hand.max_width {
+            out.reject(Filter::TooWide, per_pair);
+            return Ok(());
+        }
+        if distance < self.hand.min_width {
+            out.reject(Filter::TooNarrow, per_pair);
+            return Ok(());
+        }
+        let width = (distance + self.config.width_clearance).min(self.hand.max_width);
+        let center = nalgebra::center(&p, &q);
+        let e1 = any_perpendicular(&axis);
+        let e2 = axis.cross(&e1);
+        for k in 0..per_pair {
+            let phi = seed.phase + TAU * k as f32 / per_pair as f32;
+            let approach = e1 * phi.cos() + e2 * phi.sin();
+            match self.deepest_clear(center, approach, axis, width)? {
+                Some(grasp) => out.keep(
+                    grasp,
+                    GraspOrigin {
+                        sample: p,
+                        contacts: Some([p, q]),
+                        points_between_fingers: 0,
+                    },
+                ),
+                None => out.reject(Filter::Collision, 1),
+            }
+        }
+        Ok(())
     }
 
     /// The deepest collision-free hand with the contact midpoint between the

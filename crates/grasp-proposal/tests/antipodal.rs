@@ -247,3 +247,44 @@ fn a_support_plane_keeps_every_hand_above_the_table_and_plans_more_than_filterin
         .to_string();
     assert!(e.contains("support"), "{e}");
 }
+
+#[test]
+fn a_hollow_mug_gets_grasps_around_its_body_not_only_across_its_wall() {
+    use cloud::procedural::ProceduralObject;
+    // The first seed whose mug fits the 8.5 cm hand with room to spare.
+    let params = (0..)
+        .map(|s| ProceduralObject::Mug.sample_params(s))
+        .find(|p| matches!(p, cloud::procedural::ObjectParams::Mug(m) if m.outer_radius < 0.039))
+        .unwrap();
+    let cloud::procedural::ObjectParams::Mug(mug) = &params else {
+        unreachable!()
+    };
+    let mesh = generate_with(&params).unwrap();
+    let hand = HandGeometry::default();
+    let config = AntipodalConfig {
+        num_samples: 300,
+        seed: 9,
+        ..AntipodalConfig::default()
+    };
+    let out = propose_antipodal(&mesh, &hand, &config).unwrap();
+    let rejected: usize = out.rejected.values().sum();
+    assert_eq!(out.candidates, out.grasps.len() + rejected);
+    // Around the body: both contacts on the outer wall (radius from the axis), above the
+    // bottom, on opposite sides of the axis, as far apart as the diameter allows.
+    let radial = |p: &Point3<f32>| (p.x * p.x + p.y * p.y).sqrt();
+    let around = out
+        .origins
+        .iter()
+        .filter(|o| {
+            let [p, q] = o.contacts.unwrap();
+            let outer = |p: &Point3<f32>| (radial(p) - mug.outer_radius).abs() < 2e-3;
+            let mid_height = |p: &Point3<f32>| p.z > mug.bottom_thickness + 0.005;
+            outer(&p)
+                && outer(&q)
+                && mid_height(&p)
+                && mid_height(&q)
+                && (q - p).norm() > 1.6 * mug.outer_radius
+        })
+        .count();
+    assert!(around > 0, "no grasp around the body: {:?}", out.rejected);
+}
