@@ -3,7 +3,9 @@
 //! The object is a mesh file or a procedural object; the grasps come from a
 //! JSON file (`{"grasps": [{"position": [x, y, z], "rotation": [w, x, y, z],
 //! "width": w, "score": s}]}`, object frame, metres, position = palm centre,
-//! GPG hand frame) or, without one, from the crate's small antipodal sampler.
+//! GPG hand frame) or, without one, from `grasp_proposal`'s antipodal sampler,
+//! planned for the gripper's own hand (`GripperModel::planning_hand`) above
+//! the table.
 //! Each grasp is one trial of the `grasp_sim` protocol (approach from 20 cm,
 //! close, lift 10 cm, shake, hold).
 //!
@@ -20,11 +22,11 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use clap::Args;
 use cloud::procedural::ProceduralObject;
-use grasp_proposal::Grasp;
 use grasp_proposal::json::{GraspRecord, read_grasps_json};
+use grasp_proposal::{AntipodalConfig, Grasp, SupportPlane, propose_antipodal};
 use grasp_sim::{
-    AntipodalSampler, BuiltinGripper, GripperModel, McapRecorder, ObjectOptions, SimObject,
-    TrialConfig, TrialReport, simulate_grasps, simulate_grasps_recorded,
+    BuiltinGripper, GripperModel, McapRecorder, ObjectOptions, SimObject, TrialConfig, TrialReport,
+    simulate_grasps, simulate_grasps_recorded,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -140,7 +142,7 @@ pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
         }
         None => {
             let n = args.trials.unwrap_or(20);
-            let grasps = AntipodalSampler::default().sample(&mesh, n, args.seed)?;
+            let grasps = sample_grasps(&mesh, &object, &gripper, n, args.seed)?;
             (
                 grasps
                     .iter()
@@ -256,4 +258,36 @@ pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
         println!("recording: {} (open in Foxglove)", path.display());
     }
     Ok(())
+}
+
+/// `n` antipodal grasps on `mesh` for `gripper`'s hand, spread evenly over
+/// the sampler's output (it lists each contact pair's approaches together,
+/// so the first `n` would cover only a few pairs). The sampler keeps the hand
+/// above the table the object stands on, from the grasp back to where the
+/// trial's approach starts.
+fn sample_grasps(
+    mesh: &cloud::TriangleMesh,
+    object: &SimObject,
+    gripper: &GripperModel,
+    n: usize,
+    seed: u64,
+) -> anyhow::Result<Vec<Grasp>> {
+    let hand = gripper.planning_hand().unwrap_or_default();
+    let config = AntipodalConfig {
+        num_samples: (10 * n).max(200),
+        num_cone_samples: 2,
+        seed,
+        support: Some(SupportPlane {
+            point_m: [0.0, 0.0, object.aabb_min.z],
+            up: [0.0, 0.0, 1.0],
+            approach_back_m: TrialConfig::default().approach_distance_m,
+            margin_m: 0.002,
+        }),
+        ..AntipodalConfig::default()
+    };
+    let found = propose_antipodal(mesh, &hand, &config).context("sampling antipodal grasps")?;
+    let m = found.grasps.len();
+    Ok((0..n.min(m))
+        .map(|i| found.grasps[i * m / n.min(m)])
+        .collect())
 }

@@ -254,3 +254,46 @@ fn metrics_on_millimetre_scale_files_still_solves_with_a_coarser_epsilon() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("use epsilon >="));
 }
+
+#[test]
+fn sim_grasp_json_has_the_documented_keys_repeats_and_names_a_bad_grasp_field() {
+    let run = |extra: &[&str]| {
+        let mut args = vec!["sim-grasp", "--procedural", "box", "--trials", "3", "--json"];
+        args.extend_from_slice(extra);
+        xtask().args(&args).output().unwrap()
+    };
+    let out = run(&["--seed", "0"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let trials = v["trials"].as_u64().unwrap();
+    let passed = v["passed"].as_u64().unwrap();
+    assert_eq!(trials, 3);
+    let records = v["records"].as_array().unwrap();
+    assert_eq!(records.len(), 3);
+    assert_eq!(
+        records.iter().filter(|r| r["passed"] == true).count() as u64,
+        passed
+    );
+    let rate = v["success_rate"].as_f64().unwrap();
+    assert!((rate - passed as f64 / 3.0).abs() < 1e-9, "{v}");
+    // Sampled for the gripper's own hand above the table: on a plain box most hold.
+    assert!(passed >= 2, "{v}");
+    assert_eq!(run(&["--seed", "0"]).stdout, out.stdout, "same seed, same bytes");
+
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("grasps.json");
+    std::fs::write(
+        &bad,
+        r#"{"grasps": [{"position": [0, 0, 0.05], "rotation": [1, 0, 0, 0], "width": 0.05},
+                       {"position": [0, 0], "rotation": [1, 0, 0, 0], "width": 0.05}]}"#,
+    )
+    .unwrap();
+    let out = run(&["--grasps", bad.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("grasps.json") && err.contains("grasps[1]"), "{err}");
+}

@@ -29,7 +29,6 @@ pub mod object;
 pub mod package;
 pub mod planning;
 pub mod record;
-pub mod sampler;
 pub mod scene;
 pub mod trial;
 pub mod trial_record;
@@ -41,7 +40,6 @@ pub use gripper::{BuiltinGripper, GripperModel, LoadReport};
 pub use object::{ObjectCollision, ObjectOptions, SimObject};
 pub use package::PackageMap;
 pub use record::McapRecorder;
-pub use sampler::AntipodalSampler;
 pub use trial::{
     FingerContacts, JointValue, TrialConfig, TrialOutcome, TrialPhase, TrialReport, simulate_grasp,
     simulate_grasp_recorded,
