@@ -258,7 +258,14 @@ fn metrics_on_millimetre_scale_files_still_solves_with_a_coarser_epsilon() {
 #[test]
 fn sim_grasp_json_has_the_documented_keys_repeats_and_names_a_bad_grasp_field() {
     let run = |extra: &[&str]| {
-        let mut args = vec!["sim-grasp", "--procedural", "box", "--trials", "3", "--json"];
+        let mut args = vec![
+            "sim-grasp",
+            "--procedural",
+            "box",
+            "--trials",
+            "3",
+            "--json",
+        ];
         args.extend_from_slice(extra);
         xtask().args(&args).output().unwrap()
     };
@@ -282,7 +289,11 @@ fn sim_grasp_json_has_the_documented_keys_repeats_and_names_a_bad_grasp_field() 
     assert!((rate - passed as f64 / 3.0).abs() < 1e-9, "{v}");
     // Sampled for the gripper's own hand above the table: on a plain box most hold.
     assert!(passed >= 2, "{v}");
-    assert_eq!(run(&["--seed", "0"]).stdout, out.stdout, "same seed, same bytes");
+    assert_eq!(
+        run(&["--seed", "0"]).stdout,
+        out.stdout,
+        "same seed, same bytes"
+    );
 
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("grasps.json");
@@ -295,5 +306,8 @@ fn sim_grasp_json_has_the_documented_keys_repeats_and_names_a_bad_grasp_field() 
     let out = run(&["--grasps", bad.to_str().unwrap()]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("grasps.json") && err.contains("grasps[1]"), "{err}");
+    assert!(
+        err.contains("grasps.json") && err.contains("grasps[1]"),
+        "{err}"
+    );
 }
