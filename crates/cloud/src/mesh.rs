@@ -105,6 +105,41 @@ impl TriangleMesh {
             .sum()
     }
 
+    /// The edges used by exactly one triangle, as vertex-index pairs (lower
+    /// index first, sorted), with vertices at the same position counted as one
+    /// (OBJ files split vertices at texture seams). Empty for a watertight
+    /// mesh; an edge used by more than two triangles (non-manifold) is not open.
+    pub fn open_edges(&self) -> Vec<[u32; 2]> {
+        let mut first_at: std::collections::HashMap<[u32; 3], u32> =
+            std::collections::HashMap::with_capacity(self.vertices.len());
+        let welded: Vec<u32> = self
+            .vertices
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                *first_at
+                    .entry(p.coords.map(f32::to_bits).into())
+                    .or_insert(i as u32)
+            })
+            .collect();
+        let mut uses: std::collections::HashMap<[u32; 2], u32> = std::collections::HashMap::new();
+        for t in &self.triangles {
+            for k in 0..3 {
+                let (a, b) = (welded[t[k] as usize], welded[t[(k + 1) % 3] as usize]);
+                if a != b {
+                    *uses.entry([a.min(b), a.max(b)]).or_default() += 1;
+                }
+            }
+        }
+        let mut open: Vec<[u32; 2]> = uses
+            .into_iter()
+            .filter(|&(_, n)| n == 1)
+            .map(|(e, _)| e)
+            .collect();
+        open.sort_unstable();
+        open
+    }
+
     /// Axis-aligned bounds `(min, max)` of the vertices, or `None` when there are none.
     pub fn aabb(&self) -> Option<(Point3<f32>, Point3<f32>)> {
         aabb(&self.vertices)
@@ -149,6 +184,26 @@ impl TriangleMesh {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn open_edges_weld_split_vertices_and_find_a_hole() {
+        // Every triangle with its own three vertices, as an OBJ split at seams: still closed.
+        let cube = TriangleMesh::cuboid([0.1, 0.2, 0.3]).unwrap();
+        let split: Vec<Point3<f32>> = (0..cube.triangles().len())
+            .flat_map(|t| cube.triangle(t))
+            .collect();
+        let tris: Vec<[u32; 3]> = (0..cube.triangles().len() as u32)
+            .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
+            .collect();
+        let mut seams = TriangleMesh::new(split, tris).unwrap();
+        assert!(cube.open_edges().is_empty());
+        assert!(seams.open_edges().is_empty());
+        // One triangle fewer: its three edges are open (brute force: each used once).
+        let (v, mut t) = std::mem::take(&mut seams).into_parts();
+        t.pop();
+        let holed = TriangleMesh::new(v, t).unwrap();
+        assert_eq!(holed.open_edges().len(), 3);
+    }
 
     #[test]
     fn cuboid_is_closed_outward_and_centred() {

@@ -111,6 +111,24 @@ impl SimObject {
                 points.len()
             )));
         }
+        // A surface with holes encloses no definite volume, so neither the convexity test
+        // nor the mass below would mean anything.
+        let open = mesh.open_edges();
+        if let Some(&[a, b]) = open.first() {
+            let (pa, pb) = (mesh.vertices()[a as usize], mesh.vertices()[b as usize]);
+            return Err(SimError::InvalidObject(format!(
+                "the mesh is not watertight: {} edges belong to one triangle only, e.g. the \
+                 edge between vertices {a} ({:.4}, {:.4}, {:.4}) and {b} ({:.4}, {:.4}, {:.4}) m; \
+                 a simulated object needs a closed surface",
+                open.len(),
+                pa.x,
+                pa.y,
+                pa.z,
+                pb.x,
+                pb.y,
+                pb.z
+            )));
+        }
         let collision = match options.collision {
             ObjectCollision::Auto => {
                 if mesh.signed_volume().abs() >= CONVEX_VOLUME_RATIO * hull_volume {

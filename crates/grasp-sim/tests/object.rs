@@ -65,4 +65,20 @@ fn empty_flat_and_bad_density_are_errors() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("density_kg_m3"), "{e}");
+    // A box with its top face removed: open, named as such with an edge of the hole.
+    let (v, mut t) = box_mesh([0.05; 3]).into_parts();
+    let top: Vec<usize> = (0..t.len())
+        .filter(|&i| t[i].iter().all(|&k| v[k as usize].z > 0.0))
+        .collect();
+    assert_eq!(top.len(), 2);
+    for i in top.into_iter().rev() {
+        t.remove(i);
+    }
+    let open = cloud::TriangleMesh::new(v, t).unwrap();
+    assert_eq!(open.open_edges().len(), 4);
+    let e = SimObject::from_mesh(&open, &ObjectOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not watertight") && e.contains("4 edges"), "{e}");
+    assert!(box_mesh([0.05; 3]).open_edges().is_empty());
 }
