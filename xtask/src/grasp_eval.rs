@@ -380,8 +380,8 @@ pub fn graspit_view(
         }),
         ..AntipodalConfig::default()
     };
-    let proposals = propose_antipodal(&mesh, hand, &config)?;
-    let candidates = above_table(proposals.grasps, hand, table_z);
+    // Every grasp the sampler returns clears the support plane.
+    let candidates = propose_antipodal(&mesh, hand, &config)?.grasps;
     if candidates.is_empty() {
         return Ok(GraspItView {
             failed: Some("no antipodal grasp above the table".into()),

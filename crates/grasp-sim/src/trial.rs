@@ -59,9 +59,10 @@ pub struct TrialConfig {
     /// [`Self::pgs_iterations`] Gauss–Seidel sweeps. Measured against a
     /// 32 × 1 run on 360 sampled trials (box, mug, bottle, can; all three
     /// grippers, seed 3), with friction in the bias pass: 4 × 3 agrees on
-    /// 333 pass/fail verdicts, 8 × 1 on 336, 16 × 1 on 343, 4 × 2 on 324,
-    /// 4 × 1 on 305; a parallel-jaw trial takes 15 ms at 4 × 3 against
-    /// 19 ms at 8 × 1. The joints are re-linearised once a substep, and that
+    /// 333 pass/fail verdicts (331 with 2 substeps in free motion, the
+    /// default), 8 × 1 on 336, 16 × 1 on 343, 4 × 2 on 324, 4 × 1 on 305;
+    /// a parallel-jaw trial took 15 ms at 4 × 3 against 19 ms at 8 × 1
+    /// (docs/PERFORMANCE.md, session 6). The joints are re-linearised once a substep, and that
     /// (not the contact sweeps) is most of rapier's cost here.
     pub solver_iterations: usize,
     /// Gauss–Seidel sweeps within each substep (rapier's
