@@ -8,10 +8,13 @@
 //! probabilities from them — bit-identical to the forward ones, since the same products and the
 //! same element-wise kernel run again.
 
+use crate::attention_kernels::{HeadKernels, Rows, add_transposed, padded_stride, transpose_into};
 use crate::error::{NnError, Result, check_len, check_nonzero};
 use crate::gemm::{Op, gemm};
 use crate::par::chunks3_mut;
-use crate::simd::{softmax_rows, softmax_rows_backward, softmax_rows_recompute};
+use crate::simd::{
+    exp_rows_given_max, softmax_rows, softmax_rows_backward, softmax_rows_recompute,
+};
 use faer::Par;
 
 /// Per-query softmax statistics kept by [`attention_forward`], `[batch·heads, points]` each.
@@ -98,12 +101,40 @@ pub fn attention_forward(
                 &k[base..base + n * dh],
                 &v[base..base + n * dh],
             );
-            let mut s = vec![0.0f32; chunk * n];
+            let kernels = HeadKernels::new(dh);
+            let ld = if kernels.is_some() {
+                padded_stride(n)
+            } else {
+                n
+            };
+            let mut s = vec![0.0f32; chunk * ld];
+            let mut kt = Vec::new();
+            if kernels.is_some() {
+                kt.resize(dh * ld, 0.0);
+                transpose_into(&mut kt, ld, k_t, n, dh);
+            }
             let mut run = || -> Result<()> {
                 for i0 in (0..n).step_by(chunk) {
                     let rows = chunk.min(n - i0);
-                    let s = &mut s[..rows * n];
+                    let s = &mut s[..rows * ld];
                     let q_c = &q_t[i0 * dh..(i0 + rows) * dh];
+                    let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
+                    let (rm, ri) = (&mut rm_t[i0..i0 + rows], &mut ri_t[i0..i0 + rows]);
+                    if let Some(kern) = kernels {
+                        // The score kernel finds the row maxima; the exponentials weight the
+                        // values unnormalised and the `d_head`-wide output rows are divided
+                        // instead of the `points`-wide probability rows.
+                        rm.fill(f32::NEG_INFINITY);
+                        let (s_rows, kt_rows) =
+                            (Rows::new(&mut *s, n, ld), Rows::new(&kt[..], n, ld));
+                        kern.scores(s_rows, q_c, kt_rows, scale, Some(&mut *rm));
+                        exp_rows_given_max(s, n, ld, rm, ri);
+                        kern.weighted_values(o_c, Rows::new(&*s, n, ld), v_t, 1.0, false);
+                        for (row, &r) in o_c.chunks_exact_mut(dh).zip(&*ri) {
+                            row.iter_mut().for_each(|x| *x *= r);
+                        }
+                        continue;
+                    }
                     gemm(
                         s,
                         q_c,
@@ -115,8 +146,7 @@ pub fn attention_forward(
                         false,
                         Par::Seq,
                     )?;
-                    softmax_rows(s, n, &mut rm_t[i0..i0 + rows], &mut ri_t[i0..i0 + rows]);
-                    let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
+                    softmax_rows(s, n, n, rm, ri);
                     gemm(
                         o_c,
                         s,
@@ -211,17 +241,31 @@ pub fn attention_backward(
         let (o_t, do_t) = (&o[span.clone()], &d_o[span]);
         let rm = &stats.row_max[t * n..(t + 1) * n];
         let ri = &stats.row_inv_sum[t * n..(t + 1) * n];
-        let mut p = vec![0.0f32; chunk * n];
-        let mut dp = vec![0.0f32; chunk * n];
+        let kernels = HeadKernels::new(dh);
+        let ld = if kernels.is_some() {
+            padded_stride(n)
+        } else {
+            n
+        };
+        let mut p = vec![0.0f32; chunk * ld];
+        let mut dp = vec![0.0f32; chunk * ld];
         let mut delta = vec![0.0f32; chunk];
         // dKᵀ and dVᵀ, `[d_head, points]`: as `dh × n` products of depth `rows` they run
         // markedly faster than `n × dh` ones; transposed into dk/dv once at the end.
-        let mut dkt = vec![0.0f32; dh * n];
-        let mut dvt = vec![0.0f32; dh * n];
+        let mut dkt = vec![0.0f32; dh * ld];
+        let mut dvt = vec![0.0f32; dh * ld];
+        let (mut kt, mut vt) = (Vec::new(), Vec::new());
+        if kernels.is_some() {
+            kt.resize(dh * ld, 0.0);
+            vt.resize(dh * ld, 0.0);
+            transpose_into(&mut kt, ld, k_t, n, dh);
+            transpose_into(&mut vt, ld, v_t, n, dh);
+        }
         let mut run = || -> Result<()> {
             for i0 in (0..n).step_by(chunk) {
                 let rows = chunk.min(n - i0);
-                let (p, dp, delta) = (&mut p[..rows * n], &mut dp[..rows * n], &mut delta[..rows]);
+                let (p, dp) = (&mut p[..rows * ld], &mut dp[..rows * ld]);
+                let delta = &mut delta[..rows];
                 let rs = i0 * dh..(i0 + rows) * dh;
                 let (q_c, do_c) = (&q_t[rs.clone()], &do_t[rs.clone()]);
                 // δ_i = Σ_j P_ij dP_ij = dO_i · O_i.
@@ -229,6 +273,32 @@ pub fn attention_backward(
                     let a = &do_c[r * dh..(r + 1) * dh];
                     let b = &o_t[(i0 + r) * dh..(i0 + r + 1) * dh];
                     *d = a.iter().zip(b).map(|(x, y)| x * y).sum();
+                }
+                if let Some(kern) = kernels {
+                    let (rm, ri) = (&rm[i0..i0 + rows], &ri[i0..i0 + rows]);
+                    kern.scores(
+                        Rows::new(&mut *p, n, ld),
+                        q_c,
+                        Rows::new(&kt[..], n, ld),
+                        scale,
+                        None,
+                    );
+                    softmax_rows_recompute(p, n, ld, rm, ri);
+                    let pr = Rows::new(&*p, n, ld);
+                    kern.transposed_times(Rows::new(&mut dvt[..], n, ld), do_c, pr, 1.0);
+                    kern.scores(
+                        Rows::new(&mut *dp, n, ld),
+                        do_c,
+                        Rows::new(&vt[..], n, ld),
+                        1.0,
+                        None,
+                    );
+                    softmax_rows_backward(dp, p, n, ld, delta);
+                    let dpr = Rows::new(&*dp, n, ld);
+                    kern.weighted_values(&mut dq_t[rs], dpr, k_t, scale, true);
+                    let dpr = Rows::new(&*dp, n, ld);
+                    kern.transposed_times(Rows::new(&mut dkt[..], n, ld), q_c, dpr, scale);
+                    continue;
                 }
                 gemm(
                     p,
@@ -241,7 +311,7 @@ pub fn attention_backward(
                     false,
                     Par::Seq,
                 )?;
-                softmax_rows_recompute(p, n, &rm[i0..i0 + rows], &ri[i0..i0 + rows]);
+                softmax_rows_recompute(p, n, n, &rm[i0..i0 + rows], &ri[i0..i0 + rows]);
                 gemm(
                     &mut dvt,
                     do_c,
@@ -264,7 +334,7 @@ pub fn attention_backward(
                     false,
                     Par::Seq,
                 )?;
-                softmax_rows_backward(dp, p, n, delta);
+                softmax_rows_backward(dp, p, n, n, delta);
                 let dq_c = &mut dq_t[rs];
                 gemm(
                     dq_c,
@@ -289,12 +359,8 @@ pub fn attention_backward(
                     Par::Seq,
                 )?;
             }
-            for j in 0..n {
-                for c in 0..dh {
-                    dk_t[j * dh + c] += dkt[c * n + j];
-                    dv_t[j * dh + c] += dvt[c * n + j];
-                }
-            }
+            add_transposed(dk_t, &dkt, ld, n, dh);
+            add_transposed(dv_t, &dvt, ld, n, dh);
             Ok(())
         };
         record(&result, run());

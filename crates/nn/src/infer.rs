@@ -20,6 +20,7 @@
 //! to float rounding (the fold reassociates `(W·x + b − μ)·α` as `W·x·α + (b − μ)·α`).
 
 use crate::attention::{merge_heads, record, split_heads, take};
+use crate::attention_kernels::{HeadKernels, Rows, padded_stride, transpose_into};
 use crate::error::{NnError, Result, check_len, check_nonzero};
 use crate::gemm::{Op, gemm};
 use crate::params::ParamStore;
@@ -395,12 +396,38 @@ pub fn attention_infer(
             &k[base..base + n * dh],
             &v[base..base + n * dh],
         );
-        let mut s = vec![0.0f32; chunk * n];
+        let kernels = HeadKernels::new(dh);
+        let ld = if kernels.is_some() {
+            padded_stride(n)
+        } else {
+            n
+        };
+        let mut s = vec![0.0f32; chunk * ld];
         let mut inv = vec![0.0f32; chunk];
+        let mut row_max = vec![0.0f32; chunk];
+        let mut kt = Vec::new();
+        if kernels.is_some() {
+            kt.resize(dh * ld, 0.0);
+            transpose_into(&mut kt, ld, k_t, n, dh);
+        }
         let mut run = || -> Result<()> {
             for i0 in (0..n).step_by(chunk) {
                 let rows = chunk.min(n - i0);
-                let s = &mut s[..rows * n];
+                let s = &mut s[..rows * ld];
+                if let Some(kern) = kernels {
+                    let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
+                    let q_c = &q_t[i0 * dh..(i0 + rows) * dh];
+                    let mx = &mut row_max[..rows];
+                    mx.fill(f32::NEG_INFINITY);
+                    let (s_rows, kt_rows) = (Rows::new(&mut *s, n, ld), Rows::new(&kt[..], n, ld));
+                    kern.scores(s_rows, q_c, kt_rows, scale, Some(&mut *mx));
+                    crate::simd::exp_rows_given_max(s, n, ld, mx, &mut inv[..rows]);
+                    kern.weighted_values(o_c, Rows::new(&*s, n, ld), v_t, 1.0, false);
+                    for (row, &r) in o_c.chunks_exact_mut(dh).zip(&inv[..rows]) {
+                        row.iter_mut().for_each(|x| *x *= r);
+                    }
+                    continue;
+                }
                 gemm(
                     s,
                     &q_t[i0 * dh..(i0 + rows) * dh],
@@ -412,7 +439,7 @@ pub fn attention_infer(
                     false,
                     Par::Seq,
                 )?;
-                crate::simd::softmax_rows_unnormalized(s, n, &mut inv[..rows]);
+                crate::simd::softmax_rows_unnormalized(s, n, n, &mut inv[..rows]);
                 let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
                 gemm(
                     o_c,

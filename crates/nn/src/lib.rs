@@ -39,6 +39,7 @@
 mod activation;
 mod adam;
 pub mod attention;
+mod attention_kernels;
 mod batch_norm;
 mod combine;
 mod error;

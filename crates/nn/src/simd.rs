@@ -114,10 +114,11 @@ fn exp_shifted_sum(row: &mut [f32], m: f32) -> f32 {
 }
 
 multiversion! {
-    /// Row-wise softmax of `s` (`[rows, n]`, in place), recording each row's maximum and the
+    /// Row-wise softmax of `s` (`rows` rows of `n` floats, `ld` apart, in place), recording each row's maximum and the
     /// reciprocal of its sum of exponentials so that the backward pass can recompute it.
-    pub(crate) fn softmax_rows(s: &mut [f32], n: usize, row_max: &mut [f32], row_inv_sum: &mut [f32]) {
-        for ((row, m_out), inv_out) in s.chunks_exact_mut(n).zip(row_max.iter_mut()).zip(row_inv_sum.iter_mut()) {
+    pub(crate) fn softmax_rows(s: &mut [f32], n: usize, ld: usize, row_max: &mut [f32], row_inv_sum: &mut [f32]) {
+        for ((row, m_out), inv_out) in s.chunks_mut(ld).zip(row_max.iter_mut()).zip(row_inv_sum.iter_mut()) {
+            let row = &mut row[..n];
             let m = max_of(row);
             let inv = 1.0 / exp_shifted_sum(row, m);
             for v in row.iter_mut() {
@@ -133,8 +134,9 @@ multiversion! {
     /// The numerators of a row-wise softmax: `s ← exp(s − max)` in place, `row_inv_sum ←
     /// 1/Σ exp(s − max)`, the division left to the caller (inference scales the `d_head`-wide
     /// output rows instead of the `n`-wide probability rows: one pass over `s` fewer).
-    pub(crate) fn softmax_rows_unnormalized(s: &mut [f32], n: usize, row_inv_sum: &mut [f32]) {
-        for (row, inv_out) in s.chunks_exact_mut(n).zip(row_inv_sum.iter_mut()) {
+    pub(crate) fn softmax_rows_unnormalized(s: &mut [f32], n: usize, ld: usize, row_inv_sum: &mut [f32]) {
+        for (row, inv_out) in s.chunks_mut(ld).zip(row_inv_sum.iter_mut()) {
+            let row = &mut row[..n];
             let m = max_of(row);
             *inv_out = 1.0 / exp_shifted_sum(row, m);
         }
@@ -142,11 +144,21 @@ multiversion! {
 }
 
 multiversion! {
+    /// The numerators of a row-wise softmax whose row maxima are already known:
+    /// `s ← exp(s − row_max)` in place, `row_inv_sum ← 1/Σ exp(s − row_max)`.
+    pub(crate) fn exp_rows_given_max(s: &mut [f32], n: usize, ld: usize, row_max: &[f32], row_inv_sum: &mut [f32]) {
+        for ((row, &m), inv_out) in s.chunks_mut(ld).zip(row_max).zip(row_inv_sum.iter_mut()) {
+            *inv_out = 1.0 / exp_shifted_sum(&mut row[..n], m);
+        }
+    }
+}
+
+multiversion! {
     /// Recomputes the softmax of `s` (`[rows, n]`, in place) from the recorded statistics,
     /// bit-identical to [`softmax_rows`].
-    pub(crate) fn softmax_rows_recompute(s: &mut [f32], n: usize, row_max: &[f32], row_inv_sum: &[f32]) {
-        for ((row, &m), &inv) in s.chunks_exact_mut(n).zip(row_max).zip(row_inv_sum) {
-            for v in row.iter_mut() {
+    pub(crate) fn softmax_rows_recompute(s: &mut [f32], n: usize, ld: usize, row_max: &[f32], row_inv_sum: &[f32]) {
+        for ((row, &m), &inv) in s.chunks_mut(ld).zip(row_max).zip(row_inv_sum) {
+            for v in row[..n].iter_mut() {
                 *v = exp(*v - m) * inv;
             }
         }
@@ -156,9 +168,9 @@ multiversion! {
 multiversion! {
     /// Softmax backward: `dp ← p ∘ (dp − δ)` row-wise, where `δ_i = Σ_j p_ij dp_ij`
     /// is given as `row_dot` (computed from the output as `Σ dO ∘ O`).
-    pub(crate) fn softmax_rows_backward(dp: &mut [f32], p: &[f32], n: usize, row_dot: &[f32]) {
-        for ((g, pr), &d) in dp.chunks_exact_mut(n).zip(p.chunks_exact(n)).zip(row_dot) {
-            for (gv, &pv) in g.iter_mut().zip(pr) {
+    pub(crate) fn softmax_rows_backward(dp: &mut [f32], p: &[f32], n: usize, ld: usize, row_dot: &[f32]) {
+        for ((g, pr), &d) in dp.chunks_mut(ld).zip(p.chunks(ld)).zip(row_dot) {
+            for (gv, &pv) in g[..n].iter_mut().zip(&pr[..n]) {
                 *gv = pv * (*gv - d);
             }
         }
@@ -194,7 +206,7 @@ mod tests {
             .collect();
         let mut s = s0.clone();
         let (mut m, mut inv) = (vec![0.0; rows], vec![0.0; rows]);
-        softmax_rows(&mut s, n, &mut m, &mut inv);
+        softmax_rows(&mut s, n, n, &mut m, &mut inv);
         for r in 0..rows {
             let row = &s0[r * n..(r + 1) * n];
             let mx = row.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b as f64));
@@ -205,7 +217,7 @@ mod tests {
             }
         }
         let mut again = s0.clone();
-        softmax_rows_recompute(&mut again, n, &m, &inv);
+        softmax_rows_recompute(&mut again, n, n, &m, &inv);
         assert_eq!(
             again.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
             s.iter().map(|v| v.to_bits()).collect::<Vec<_>>()

@@ -1,0 +1,654 @@
+//! The three matrix-product shapes inside attention, for heads 16 or 32 channels wide, as
+//! AVX-512 register-tiled loops.
+//!
+//! Why not faer: with `d_head` = 16 the score product `q·kᵀ` has depth 16 and the value
+//! product `p·v` has 16 output columns. faer tiles the first with its depth too short to
+//! amortise packing and the second with its 16×4 micro-kernel, whose four accumulators leave
+//! the FMA units waiting on latency; measured together they ran at about 30 % of the core's
+//! peak. Here a head row is exactly one (or two) 512-bit registers, so each shape gets a tile of
+//! 16 independent accumulators that stays in registers for the whole depth and needs no packing.
+//!
+//! Each kernel is sequential and sums in a fixed order, so results depend only on the inputs,
+//! never on threads; the forward and the backward pass call the same score kernel and so
+//! recompute identical probabilities. [`HeadKernels::new`] returns `None` (and callers use faer)
+//! on CPUs without AVX-512 or for other head widths.
+
+#[cfg(target_arch = "x86_64")]
+use std::arch::x86_64::*;
+
+/// The AVX-512 attention products for one head width (`16 · vectors` channels).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct HeadKernels {
+    vectors: usize,
+}
+
+impl HeadKernels {
+    /// Kernels for `d_head` channels, when this CPU has AVX-512 and `d_head` is 16 or 32.
+    pub(crate) fn new(d_head: usize) -> Option<Self> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if (d_head == 16 || d_head == 32) && std::arch::is_x86_feature_detected!("avx512f") {
+                return Some(HeadKernels {
+                    vectors: d_head / 16,
+                });
+            }
+        }
+        let _ = d_head;
+        None
+    }
+
+    fn d_head(self) -> usize {
+        16 * self.vectors
+    }
+
+    /// `s[rows, n] = alpha · a[rows, d_head] · bt[d_head, n]` (`bt` is the right operand
+    /// transposed, so each of its rows is `n` contiguous keys). `s` and `bt` are [`Rows`].
+    ///
+    /// With `row_max`, each row's maximum over its `n` scores is also folded into
+    /// `row_max[row]` (start it at −∞); NaN scores are skipped.
+    pub(crate) fn scores(
+        self,
+        s: Rows<&mut [f32]>,
+        a: &[f32],
+        bt: Rows<&[f32]>,
+        alpha: f32,
+        row_max: Option<&mut [f32]>,
+    ) {
+        let dh = self.d_head();
+        let (rows, n) = (s.rows(), s.n);
+        assert!(a.len() == rows * dh && bt.rows() == dh && bt.n == n);
+        let row_max = match row_max {
+            Some(m) => {
+                assert!(m.len() == rows);
+                m.as_mut_ptr()
+            }
+            None => std::ptr::null_mut(),
+        };
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `new` checked AVX-512F; the shapes were asserted above (and by `Rows`) and
+        // every access below stays inside them.
+        unsafe {
+            let (sp, ap, bp) = (s.data.as_mut_ptr(), a.as_ptr(), bt.data.as_ptr());
+            let sh = Shape {
+                n,
+                lda: s.ld,
+                ldb: bt.ld,
+            };
+            match self.vectors {
+                1 => scores_avx512::<16>(sp, ap, bp, rows, sh, alpha, row_max),
+                _ => scores_avx512::<32>(sp, ap, bp, rows, sh, alpha, row_max),
+            }
+        }
+    }
+
+    /// `c[rows, d_head] = alpha · p[rows, n] · v[n, d_head]`, or `c += …` when `accumulate`.
+    pub(crate) fn weighted_values(
+        self,
+        c: &mut [f32],
+        p: Rows<&[f32]>,
+        v: &[f32],
+        alpha: f32,
+        accumulate: bool,
+    ) {
+        let dh = self.d_head();
+        let (rows, n) = (p.rows(), p.n);
+        assert!(c.len() == rows * dh && v.len() == n * dh);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as in `scores`.
+        unsafe {
+            let (c, v, ld) = (c.as_mut_ptr(), v.as_ptr(), p.ld);
+            let p = p.data.as_ptr();
+            match self.vectors {
+                1 => weighted_values_avx512::<1>(c, p, v, rows, n, ld, alpha, accumulate),
+                _ => weighted_values_avx512::<2>(c, p, v, rows, n, ld, alpha, accumulate),
+            }
+        }
+    }
+
+    /// `c[d_head, n] += alpha · a[rows, d_head]ᵀ · p[rows, n]`.
+    pub(crate) fn transposed_times(
+        self,
+        c: Rows<&mut [f32]>,
+        a: &[f32],
+        p: Rows<&[f32]>,
+        alpha: f32,
+    ) {
+        let dh = self.d_head();
+        let (rows, n) = (p.rows(), p.n);
+        assert!(c.rows() == dh && c.n == n && a.len() == rows * dh);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as in `scores`.
+        unsafe {
+            let sh = Shape {
+                n,
+                lda: c.ld,
+                ldb: p.ld,
+            };
+            let (cp, ap, pp) = (c.data.as_mut_ptr(), a.as_ptr(), p.data.as_ptr());
+            transposed_times_avx512(cp, ap, pp, rows, sh, dh, alpha)
+        }
+    }
+}
+
+/// Row stride of the scratch matrices the kernels read and write: rows of `n` floats padded so
+/// that consecutive rows do not start a multiple of 4 KiB apart. At 2048 points an unpadded row
+/// is 8 KiB, so the 16 rows of a transposed head, or the rows of a score tile, all fall in one
+/// L1 set and evict each other.
+pub(crate) fn padded_stride(n: usize) -> usize {
+    n.div_ceil(16) * 16 + 16
+}
+
+/// A row-major matrix of `n` columns whose rows start `ld` floats apart (`ld ≥ n`).
+#[derive(Debug)]
+pub(crate) struct Rows<S> {
+    pub(crate) data: S,
+    pub(crate) n: usize,
+    pub(crate) ld: usize,
+}
+
+impl<S: AsRef<[f32]>> Rows<S> {
+    /// Wraps `data` as rows `ld` apart; it must hold whole rows (the last may stop at `n`).
+    pub(crate) fn new(data: S, n: usize, ld: usize) -> Self {
+        let len = data.as_ref().len();
+        assert!(n >= 1 && ld >= n && (len % ld == 0 || len % ld == n));
+        Rows { data, n, ld }
+    }
+
+    pub(crate) fn rows(&self) -> usize {
+        self.data.as_ref().len().div_ceil(self.ld)
+    }
+}
+
+/// Columns and the two operands' row strides.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct Shape {
+    n: usize,
+    lda: usize,
+    ldb: usize,
+}
+
+/// `dst[d, n] = src[n, d]ᵀ`, `dst`'s rows `ld` apart.
+pub(crate) fn transpose_into(dst: &mut [f32], ld: usize, src: &[f32], n: usize, d: usize) {
+    for (j, row) in src.chunks_exact(d).take(n).enumerate() {
+        for (c, &x) in row.iter().enumerate() {
+            dst[c * ld + j] = x;
+        }
+    }
+}
+
+/// `dst[n, d] += src[d, n]ᵀ`, `src`'s rows `ld` apart.
+pub(crate) fn add_transposed(dst: &mut [f32], src: &[f32], ld: usize, n: usize, d: usize) {
+    for (j, row) in dst.chunks_exact_mut(d).take(n).enumerate() {
+        for (c, x) in row.iter_mut().enumerate() {
+            *x += src[c * ld + j];
+        }
+    }
+}
+
+/// Lanes of the last, partial vector of a row `len` long starting at a multiple of 16.
+#[cfg(target_arch = "x86_64")]
+fn tail_mask(len: usize) -> __mmask16 {
+    if len >= 16 {
+        0xffff
+    } else {
+        ((1u32 << len) - 1) as __mmask16
+    }
+}
+
+/// One `R`-row by `16·T`-key tile of the score product (`T` full vectors, or a masked last one
+/// when `mask` is partial).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn scores_tile<const DH: usize, const R: usize, const T: usize>(
+    s: *mut f32,
+    a: *const f32,
+    bt: *const f32,
+    sh: Shape,
+    i: usize,
+    j: usize,
+    alpha: __m512,
+    mask: __mmask16,
+    row_max: *mut f32,
+) {
+    // SAFETY (whole body): the caller guarantees rows i..i+R and keys j..j+16·T (the last
+    // vector limited to `mask`) lie inside `s`, `a` and `bt`, and rows i..i+R inside
+    // `row_max` unless it is null.
+    unsafe {
+        let mut acc = [[_mm512_setzero_ps(); T]; R];
+        for c in 0..DH {
+            let mut b = [_mm512_setzero_ps(); T];
+            for (t, b) in b.iter_mut().enumerate() {
+                let m = if t + 1 == T { mask } else { 0xffff };
+                *b = _mm512_maskz_loadu_ps(m, bt.add(c * sh.ldb + j + 16 * t));
+            }
+            for (r, acc) in acc.iter_mut().enumerate() {
+                let x = _mm512_set1_ps(*a.add((i + r) * DH + c));
+                for t in 0..T {
+                    acc[t] = _mm512_fmadd_ps(x, b[t], acc[t]);
+                }
+            }
+        }
+        for (r, acc) in acc.iter().enumerate() {
+            let mut mx = _mm512_set1_ps(f32::NEG_INFINITY);
+            for (t, &v) in acc.iter().enumerate() {
+                let m = if t + 1 == T { mask } else { 0xffff };
+                let dst = s.add((i + r) * sh.lda + j + 16 * t);
+                let v = _mm512_mul_ps(v, alpha);
+                _mm512_mask_storeu_ps(dst, m, v);
+                // vmaxps returns its second operand when either is NaN: NaNs are skipped, as
+                // in `simd::max_of`, and surface later through `exp`.
+                mx = _mm512_mask_max_ps(mx, m, v, mx);
+            }
+            if !row_max.is_null() {
+                let (old, new) = (*row_max.add(i + r), _mm512_reduce_max_ps(mx));
+                *row_max.add(i + r) = if new > old { new } else { old };
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn scores_rows<const DH: usize, const R: usize>(
+    s: *mut f32,
+    a: *const f32,
+    bt: *const f32,
+    sh: Shape,
+    i: usize,
+    (j0, j1): (usize, usize),
+    alpha: __m512,
+    row_max: *mut f32,
+) {
+    // SAFETY: rows i..i+R exist (caller); the key loop stays below j1 ≤ n.
+    unsafe {
+        let mut j = j0;
+        while j + 64 <= j1 {
+            scores_tile::<DH, R, 4>(s, a, bt, sh, i, j, alpha, 0xffff, row_max);
+            j += 64;
+        }
+        while j < j1 {
+            let m = tail_mask(j1 - j);
+            scores_tile::<DH, R, 1>(s, a, bt, sh, i, j, alpha, m, row_max);
+            j += 16;
+        }
+    }
+}
+
+/// Keys per block of the score and value products: the block's slice of the transposed keys
+/// or of the values (16 KiB) stays in L1 while every row of the chunk passes over it.
+#[cfg(target_arch = "x86_64")]
+fn key_block(d_head: usize) -> usize {
+    (4096 / d_head).max(64)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn scores_avx512<const DH: usize>(
+    s: *mut f32,
+    a: *const f32,
+    bt: *const f32,
+    rows: usize,
+    sh: Shape,
+    alpha: f32,
+    row_max: *mut f32,
+) {
+    let alpha = _mm512_set1_ps(alpha);
+    let kb = key_block(DH);
+    // SAFETY: `scores` checked the lengths; each call covers rows inside 0..rows and keys
+    // inside 0..n.
+    unsafe {
+        for j0 in (0..sh.n).step_by(kb) {
+            let keys = (j0, (j0 + kb).min(sh.n));
+            let mut i = 0;
+            while i + 4 <= rows {
+                scores_rows::<DH, 4>(s, a, bt, sh, i, keys, alpha, row_max);
+                i += 4;
+            }
+            while i < rows {
+                scores_rows::<DH, 1>(s, a, bt, sh, i, keys, alpha, row_max);
+                i += 1;
+            }
+        }
+    }
+}
+
+/// `R` rows of the value product. With one vector per head row, even and odd keys go to
+/// separate accumulators so that enough independent FMA chains are in flight.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn weighted_values_rows<const V: usize, const R: usize>(
+    c: *mut f32,
+    p: *const f32,
+    v: *const f32,
+    (j0, j1, ld): (usize, usize, usize),
+    i: usize,
+    alpha: __m512,
+    accumulate: bool,
+) {
+    let dh = 16 * V;
+    // SAFETY: rows i..i+R of `c` and `p` exist (caller), keys stay below j1 ≤ n.
+    unsafe {
+        let mut even = [[_mm512_setzero_ps(); V]; R];
+        let mut odd = [[_mm512_setzero_ps(); V]; R];
+        let mut j = j0;
+        while j + 2 <= j1 {
+            for (parity, acc) in [(0, &mut even), (1, &mut odd)] {
+                let jj = j + parity;
+                let mut vv = [_mm512_setzero_ps(); V];
+                for (t, x) in vv.iter_mut().enumerate() {
+                    *x = _mm512_loadu_ps(v.add(jj * dh + 16 * t));
+                }
+                for (r, acc) in acc.iter_mut().enumerate() {
+                    let w = _mm512_set1_ps(*p.add((i + r) * ld + jj));
+                    for t in 0..V {
+                        acc[t] = _mm512_fmadd_ps(w, vv[t], acc[t]);
+                    }
+                }
+            }
+            j += 2;
+        }
+        if j < j1 {
+            for (r, acc) in even.iter_mut().enumerate() {
+                let w = _mm512_set1_ps(*p.add((i + r) * ld + j));
+                for (t, acc) in acc.iter_mut().enumerate() {
+                    *acc = _mm512_fmadd_ps(w, _mm512_loadu_ps(v.add(j * dh + 16 * t)), *acc);
+                }
+            }
+        }
+        for r in 0..R {
+            for t in 0..V {
+                let dst = c.add((i + r) * dh + 16 * t);
+                let mut x = _mm512_mul_ps(_mm512_add_ps(even[r][t], odd[r][t]), alpha);
+                if accumulate {
+                    x = _mm512_add_ps(_mm512_loadu_ps(dst), x);
+                }
+                _mm512_storeu_ps(dst, x);
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn weighted_values_avx512<const V: usize>(
+    c: *mut f32,
+    p: *const f32,
+    v: *const f32,
+    rows: usize,
+    n: usize,
+    ld: usize,
+    alpha: f32,
+    accumulate: bool,
+) {
+    let alpha = _mm512_set1_ps(alpha);
+    let kb = key_block(16 * V);
+    // SAFETY: `weighted_values` checked the lengths; each call covers rows inside 0..rows and
+    // keys inside 0..n.
+    unsafe {
+        for j0 in (0..n).step_by(kb) {
+            let keys = (j0, (j0 + kb).min(n), ld);
+            // Later key blocks add to what the first one stored.
+            let add = accumulate || j0 > 0;
+            let mut i = 0;
+            if V == 1 {
+                while i + 8 <= rows {
+                    weighted_values_rows::<V, 8>(c, p, v, keys, i, alpha, add);
+                    i += 8;
+                }
+            } else {
+                while i + 4 <= rows {
+                    weighted_values_rows::<V, 4>(c, p, v, keys, i, alpha, add);
+                    i += 4;
+                }
+            }
+            while i < rows {
+                weighted_values_rows::<V, 1>(c, p, v, keys, i, alpha, add);
+                i += 1;
+            }
+        }
+    }
+}
+
+/// Four channels by `16·T` keys of `aᵀ·p`, summed over all rows, added into `c`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn transposed_times_tile<const T: usize>(
+    c: *mut f32,
+    a: *const f32,
+    p: *const f32,
+    rows: usize,
+    sh: Shape,
+    dh: usize,
+    ch: usize,
+    j: usize,
+    alpha: __m512,
+    mask: __mmask16,
+) {
+    // SAFETY: channels ch..ch+4 < dh and keys j..j+16·T (last vector masked) are inside the
+    // buffers (caller).
+    unsafe {
+        let mut acc = [[_mm512_setzero_ps(); T]; 4];
+        for i in 0..rows {
+            let mut b = [_mm512_setzero_ps(); T];
+            for (t, b) in b.iter_mut().enumerate() {
+                let m = if t + 1 == T { mask } else { 0xffff };
+                *b = _mm512_maskz_loadu_ps(m, p.add(i * sh.ldb + j + 16 * t));
+            }
+            for (q, acc) in acc.iter_mut().enumerate() {
+                let x = _mm512_set1_ps(*a.add(i * dh + ch + q));
+                for t in 0..T {
+                    acc[t] = _mm512_fmadd_ps(x, b[t], acc[t]);
+                }
+            }
+        }
+        for (q, acc) in acc.iter().enumerate() {
+            for (t, &x) in acc.iter().enumerate() {
+                let m = if t + 1 == T { mask } else { 0xffff };
+                let dst = c.add((ch + q) * sh.lda + j + 16 * t);
+                let old = _mm512_maskz_loadu_ps(m, dst);
+                _mm512_mask_storeu_ps(dst, m, _mm512_fmadd_ps(x, alpha, old));
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn transposed_times_avx512(
+    c: *mut f32,
+    a: *const f32,
+    p: *const f32,
+    rows: usize,
+    sh: Shape,
+    dh: usize,
+    alpha: f32,
+) {
+    let alpha = _mm512_set1_ps(alpha);
+    let n = sh.n;
+    // SAFETY: `transposed_times` checked the lengths; dh is a multiple of 4.
+    unsafe {
+        let mut j = 0;
+        while j + 64 <= n {
+            for ch in (0..dh).step_by(4) {
+                transposed_times_tile::<4>(c, a, p, rows, sh, dh, ch, j, alpha, 0xffff);
+            }
+            j += 64;
+        }
+        while j < n {
+            for ch in (0..dh).step_by(4) {
+                let m = tail_mask(n - j);
+                transposed_times_tile::<1>(c, a, p, rows, sh, dh, ch, j, alpha, m);
+            }
+            j += 16;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn values(len: usize, seed: u32) -> Vec<f32> {
+        (0..len as u32)
+            .map(|i| ((i.wrapping_mul(2_654_435_761) ^ seed) % 2001) as f32 / 1000.0 - 1.0)
+            .collect()
+    }
+
+    /// `init + alpha · a·b` of shape `[m, n]` and depth `k` in f64, with `a(i, l)` and
+    /// `b(l, j)` given as closures; also each element's `|init| + Σ|alpha·a·b|`, the scale of
+    /// its rounding error.
+    fn reference(
+        (m, n, k): (usize, usize, usize),
+        a: impl Fn(usize, usize) -> f32,
+        b: impl Fn(usize, usize) -> f32,
+        alpha: f32,
+        init: &[f32],
+    ) -> (Vec<f64>, Vec<f64>) {
+        let (mut val, mut mag) = (vec![0.0; m * n], vec![0.0; m * n]);
+        for i in 0..m {
+            for j in 0..n {
+                let c0 = init.get(i * n + j).copied().unwrap_or(0.0) as f64;
+                let (mut s, mut t) = (c0, c0.abs());
+                for l in 0..k {
+                    let x = alpha as f64 * a(i, l) as f64 * b(l, j) as f64;
+                    s += x;
+                    t += x.abs();
+                }
+                val[i * n + j] = s;
+                mag[i * n + j] = t;
+            }
+        }
+        (val, mag)
+    }
+
+    /// An f32 sum of `k` terms is typically off by about `√k·ε·Σ|terms|`.
+    fn assert_close(got: &[f32], (want, mag): &(Vec<f64>, Vec<f64>), k: usize, what: &str) {
+        let bound = 4.0 * ((k + 1) as f64).sqrt() * f32::EPSILON as f64;
+        for (i, (&g, (&w, &m))) in got.iter().zip(want.iter().zip(mag)).enumerate() {
+            assert!(
+                (g as f64 - w).abs() <= bound * m,
+                "{what}[{i}]: {g} against {w} (Σ|terms| {m})"
+            );
+        }
+    }
+
+    /// `m[rows, n]` copied into rows `ld` apart (padding filled with NaN, which must never be
+    /// read).
+    fn padded(m: &[f32], n: usize, ld: usize) -> Vec<f32> {
+        let mut out = vec![f32::NAN; m.len() / n * ld];
+        for (dst, src) in out.chunks_exact_mut(ld).zip(m.chunks_exact(n)) {
+            dst[..n].copy_from_slice(src);
+        }
+        out
+    }
+
+    fn compact(m: &[f32], n: usize, ld: usize) -> Vec<f32> {
+        m.chunks_exact(ld).flat_map(|r| r[..n].to_vec()).collect()
+    }
+
+    /// Every kernel against an f64 product, for both widths, padded and unpadded strides, and
+    /// row and key counts that leave partial tiles and partial vectors.
+    #[test]
+    fn kernels_match_f64_products() {
+        for dh in [16, 32] {
+            let Some(k) = HeadKernels::new(dh) else {
+                eprintln!("no AVX-512 here: the kernels are not used, nothing to compare");
+                return;
+            };
+            for (rows, n) in [(64, 128), (13, 77), (1, 5), (9, 64), (5, 16), (8, 2048)] {
+                for ld in [n, padded_stride(n)] {
+                    let a = values(rows * dh, 1);
+                    let bt = values(dh * n, 2);
+                    let p = values(rows * n, 3);
+                    let v = values(n * dh, 4);
+                    let (bt_pad, p_pad) = (padded(&bt, n, ld), padded(&p, n, ld));
+
+                    let mut got = padded(&vec![0.0; rows * n], n, ld);
+                    let want = reference(
+                        (rows, n, dh),
+                        |i, l| a[i * dh + l],
+                        |l, j| bt[l * n + j],
+                        0.25,
+                        &[],
+                    );
+                    let (s_rows, bt_rows) = (
+                        Rows::new(&mut got[..], n, ld),
+                        Rows::new(&bt_pad[..], n, ld),
+                    );
+                    let mut mx = vec![f32::NEG_INFINITY; rows];
+                    k.scores(s_rows, &a, bt_rows, 0.25, Some(&mut mx));
+                    let got = compact(&got, n, ld);
+                    assert_close(&got, &want, dh, "scores");
+                    for (r, &m) in mx.iter().enumerate() {
+                        let row = &got[r * n..(r + 1) * n];
+                        assert_eq!(m, row.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b)));
+                    }
+
+                    for accumulate in [false, true] {
+                        let mut got = values(rows * dh, 5);
+                        let init = if accumulate { got.clone() } else { Vec::new() };
+                        let want = reference(
+                            (rows, dh, n),
+                            |i, l| p[i * n + l],
+                            |l, j| v[l * dh + j],
+                            0.5,
+                            &init,
+                        );
+                        k.weighted_values(
+                            &mut got,
+                            Rows::new(&p_pad[..], n, ld),
+                            &v,
+                            0.5,
+                            accumulate,
+                        );
+                        assert_close(&got, &want, n, "weighted_values");
+                    }
+
+                    let c0 = values(dh * n, 6);
+                    let mut got = padded(&c0, n, ld);
+                    let want = reference(
+                        (dh, n, rows),
+                        |i, l| a[l * dh + i],
+                        |l, j| p[l * n + j],
+                        2.0,
+                        &c0,
+                    );
+                    let (c_rows, p_rows) =
+                        (Rows::new(&mut got[..], n, ld), Rows::new(&p_pad[..], n, ld));
+                    k.transposed_times(c_rows, &a, p_rows, 2.0);
+                    assert_close(&compact(&got, n, ld), &want, rows, "transposed_times");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn other_widths_fall_back() {
+        for dh in [1, 8, 24, 48, 64] {
+            assert_eq!(HeadKernels::new(dh), None);
+        }
+    }
+
+    #[test]
+    fn transpose_round_trips() {
+        let (n, d) = (7, 3);
+        let src = values(n * d, 9);
+        let ld = padded_stride(n);
+        let mut t = vec![0.0; d * ld];
+        transpose_into(&mut t, ld, &src, n, d);
+        assert_eq!(t[2 * ld + 5], src[5 * d + 2]);
+        let mut back = vec![1.0; n * d];
+        add_transposed(&mut back, &t, ld, n, d);
+        let want: Vec<f32> = src.iter().map(|x| x + 1.0).collect();
+        assert_eq!(back, want);
+    }
+}
