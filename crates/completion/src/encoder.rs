@@ -28,6 +28,7 @@ use crate::error::{CompletionError, Result, check_shape};
 use crate::frozen::{ChainScratch, pool_chain, run_chain};
 use crate::mhsa_block::{BlockScratch, MhsaBlock};
 use crate::pointwise::{Activation, PointwiseStack, StackSpec};
+use crate::pooled_head::PooledHead;
 use nn::{Mode, Par, ParamStore};
 use rand::Rng;
 use rayon::prelude::*;
@@ -248,8 +249,7 @@ impl PointNetEncoder {
 pub struct TmlpEncoder {
     front: PointwiseStack,
     block: MhsaBlock,
-    head: PointwiseStack,
-    pool: MaxPool,
+    head: PooledHead,
     shape: Option<(usize, usize)>,
 }
 
@@ -289,30 +289,18 @@ impl TmlpEncoder {
             widths.feed_forward,
             widths.dropout,
         )?;
-        let mut head = PointwiseStack::new(
-            store,
-            StackSpec {
-                prefix: "encoder",
-                first_index: w.len(),
-                widths: &[d, widths.latent],
-                last_bn: true,
-                last_act: Activation::Relu,
-            },
-        )?;
-        // The latent-wide layer's scratch is live at the memory peak anyway.
-        head.keep_backward_scratch();
+        let head = PooledHead::new(store, "encoder", w.len(), d, widths.latent)?;
         Ok(TmlpEncoder {
             front,
             block,
             head,
-            pool: MaxPool::default(),
             shape: None,
         })
     }
 
     /// Latent width.
     pub fn latent(&self) -> usize {
-        self.head.c_out()
+        self.head.latent()
     }
 
     /// `input [batch, points, 3]` → latent `[batch, latent]`; dropout masks come from `rng`.
@@ -333,13 +321,11 @@ impl TmlpEncoder {
         self.front.forward(store, input, rows, mode, par)?;
         self.block
             .forward(store, self.front.output(), batch, points, mode, rng, par)?;
-        self.head
-            .forward_borrowed(store, &self.block.out, rows, mode, par)?;
-        let c = self.latent();
-        self.pool
-            .forward(self.head.output(), batch, points, c, par)?;
+        let latent = self
+            .head
+            .forward(store, &self.block.out, batch, points, mode, par)?;
         self.shape = Some((batch, points));
-        Ok(&self.pool.latent)
+        Ok(latent)
     }
 
     /// The evaluation-mode latent of `input [batch, points, 3]`, keeping nothing. Clouds run
@@ -356,7 +342,7 @@ impl TmlpEncoder {
     ) -> Result<Vec<f32>> {
         check_input(input, batch, points)?;
         let front = self.front.frozen(store)?;
-        let head = self.head.frozen(store)?;
+        let head = vec![self.head.frozen(store)?];
         let cloud = |scratch: &mut (ChainScratch, BlockScratch),
                      b: usize,
                      inner: Par|
@@ -393,17 +379,15 @@ impl TmlpEncoder {
         check_shape("d_latent", d_latent.len(), batch * c, || {
             format!("[batch={batch}, latent={c}]")
         })?;
-        self.pool.backward(d_latent, batch, points, c)?;
         let d = self.front.c_out();
         let mut d_block_out = vec![0.0; batch * points * d];
-        self.head.backward_borrowed(
+        self.head.backward(
             store,
             &self.block.out,
-            &self.pool.dx,
+            d_latent,
             Some(&mut d_block_out),
             par,
         )?;
-        self.pool.release_grad(points, c);
         let mut d_front_out = vec![0.0; batch * points * d];
         self.block
             .backward(store, &d_block_out, &mut d_front_out, par)?;

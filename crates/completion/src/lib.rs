@@ -55,6 +55,7 @@ pub mod msn;
 mod net;
 mod oracle;
 mod pointwise;
+mod pooled_head;
 pub mod residual;
 
 pub use align::{SnapReport, fuse_with_partial, snap_to_partial};

@@ -46,11 +46,14 @@ fn check(encoder: EncoderKind, seed: SeedKind) {
             let orig = model.store.values()[i];
             // The network is piecewise smooth (ReLU, max-pool): a step that straddles a kink
             // gives a wrong difference quotient, and an f32 forward pass limits how small the
-            // step can be. So the entry passes if the quotient agrees at one of three steps; a
-            // wrong backward disagrees at all of them.
+            // step can be. So the entry passes if the quotient agrees at one of four steps; a
+            // wrong backward disagrees at all of them. The largest step is for entries whose
+            // true gradient is 0 (a bias just before a batch norm): there the quotient is the
+            // objective's f32 noise (measured up to 6e-6) over the step, 0.003 at a 1e-3 step,
+            // right at the tolerance below.
             let mut best = f64::INFINITY;
             let mut numerics = Vec::new();
-            for eps in [1e-3f32, 3e-4, 1e-4] {
+            for eps in [3e-3f32, 1e-3, 3e-4, 1e-4] {
                 model.store.values_mut()[i] = orig + eps;
                 let up = objective(&mut model, &input, &r, 77);
                 model.store.values_mut()[i] = orig - eps;
