@@ -116,7 +116,7 @@ fn exp_shifted_sum(row: &mut [f32], m: f32) -> f32 {
 multiversion! {
     /// Row-wise softmax of `s` (`rows` rows of `n` floats, `ld` apart, in place), recording each row's maximum and the
     /// reciprocal of its sum of exponentials so that the backward pass can recompute it.
-    pub(crate) fn softmax_rows(s: &mut [f32], n: usize, ld: usize, row_max: &mut [f32], row_inv_sum: &mut [f32]) {
+    fn softmax_rows_portable(s: &mut [f32], n: usize, ld: usize, row_max: &mut [f32], row_inv_sum: &mut [f32]) {
         for ((row, m_out), inv_out) in s.chunks_mut(ld).zip(row_max.iter_mut()).zip(row_inv_sum.iter_mut()) {
             let row = &mut row[..n];
             let m = max_of(row);
@@ -134,7 +134,7 @@ multiversion! {
     /// The numerators of a row-wise softmax: `s ← exp(s − max)` in place, `row_inv_sum ←
     /// 1/Σ exp(s − max)`, the division left to the caller (inference scales the `d_head`-wide
     /// output rows instead of the `n`-wide probability rows: one pass over `s` fewer).
-    pub(crate) fn softmax_rows_unnormalized(s: &mut [f32], n: usize, ld: usize, row_inv_sum: &mut [f32]) {
+    fn softmax_rows_unnormalized_portable(s: &mut [f32], n: usize, ld: usize, row_inv_sum: &mut [f32]) {
         for (row, inv_out) in s.chunks_mut(ld).zip(row_inv_sum.iter_mut()) {
             let row = &mut row[..n];
             let m = max_of(row);
@@ -146,7 +146,7 @@ multiversion! {
 multiversion! {
     /// The numerators of a row-wise softmax whose row maxima are already known:
     /// `s ← exp(s − row_max)` in place, `row_inv_sum ← 1/Σ exp(s − row_max)`.
-    pub(crate) fn exp_rows_given_max(s: &mut [f32], n: usize, ld: usize, row_max: &[f32], row_inv_sum: &mut [f32]) {
+    fn exp_rows_given_max_portable(s: &mut [f32], n: usize, ld: usize, row_max: &[f32], row_inv_sum: &mut [f32]) {
         for ((row, &m), inv_out) in s.chunks_mut(ld).zip(row_max).zip(row_inv_sum.iter_mut()) {
             *inv_out = 1.0 / exp_shifted_sum(&mut row[..n], m);
         }
@@ -156,7 +156,7 @@ multiversion! {
 multiversion! {
     /// Recomputes the softmax of `s` (`[rows, n]`, in place) from the recorded statistics,
     /// bit-identical to [`softmax_rows`].
-    pub(crate) fn softmax_rows_recompute(s: &mut [f32], n: usize, ld: usize, row_max: &[f32], row_inv_sum: &[f32]) {
+    fn softmax_rows_recompute_portable(s: &mut [f32], n: usize, ld: usize, row_max: &[f32], row_inv_sum: &[f32]) {
         for ((row, &m), &inv) in s.chunks_mut(ld).zip(row_max).zip(row_inv_sum) {
             for v in row[..n].iter_mut() {
                 *v = exp(*v - m) * inv;
@@ -173,6 +173,269 @@ multiversion! {
             for (gv, &pv) in g[..n].iter_mut().zip(&pr[..n]) {
                 *gv = pv * (*gv - d);
             }
+        }
+    }
+}
+
+/// Whether the AVX-512 softmax kernels run on this CPU. Every softmax function below makes the
+/// same choice, so a forward pass and its recomputation always use the same `exp`.
+#[cfg(target_arch = "x86_64")]
+fn avx512() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+}
+
+/// Row-wise softmax of `s` (`rows` rows of `n` floats, `ld` apart, in place), recording each
+/// row's maximum and the reciprocal of its sum of exponentials so that the backward pass can
+/// recompute it.
+pub(crate) fn softmax_rows(
+    s: &mut [f32],
+    n: usize,
+    ld: usize,
+    row_max: &mut [f32],
+    row_inv_sum: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if avx512() {
+        // SAFETY: AVX-512F is present.
+        return unsafe { avx512::softmax_rows(s, n, ld, row_max, row_inv_sum) };
+    }
+    softmax_rows_portable(s, n, ld, row_max, row_inv_sum)
+}
+
+/// The numerators of a row-wise softmax: `s ← exp(s − max)` in place, `row_inv_sum ←
+/// 1/Σ exp(s − max)`, the division left to the caller.
+pub(crate) fn softmax_rows_unnormalized(
+    s: &mut [f32],
+    n: usize,
+    ld: usize,
+    row_inv_sum: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if avx512() {
+        // SAFETY: AVX-512F is present.
+        return unsafe { avx512::softmax_rows_unnormalized(s, n, ld, row_inv_sum) };
+    }
+    softmax_rows_unnormalized_portable(s, n, ld, row_inv_sum)
+}
+
+/// [`softmax_rows_unnormalized`] with the row maxima already known.
+pub(crate) fn exp_rows_given_max(
+    s: &mut [f32],
+    n: usize,
+    ld: usize,
+    row_max: &[f32],
+    row_inv_sum: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if avx512() {
+        // SAFETY: AVX-512F is present.
+        return unsafe { avx512::exp_rows_given_max(s, n, ld, row_max, row_inv_sum) };
+    }
+    exp_rows_given_max_portable(s, n, ld, row_max, row_inv_sum)
+}
+
+/// Recomputes the softmax of `s` from the recorded statistics, bit-identical to
+/// [`softmax_rows`] (and to [`exp_rows_given_max`]'s numerators times the inverse sum).
+pub(crate) fn softmax_rows_recompute(
+    s: &mut [f32],
+    n: usize,
+    ld: usize,
+    row_max: &[f32],
+    row_inv_sum: &[f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if avx512() {
+        // SAFETY: AVX-512F is present.
+        return unsafe { avx512::softmax_rows_recompute(s, n, ld, row_max, row_inv_sum) };
+    }
+    softmax_rows_recompute_portable(s, n, ld, row_max, row_inv_sum)
+}
+
+/// The softmax kernels on 16-lane registers, partial last vectors masked, with an `exp` built
+/// from `vrndscaleps` and `vscalefps` (about three quarters of the portable one's operations,
+/// the same reduction and polynomial).
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    fn tail(len: usize) -> __mmask16 {
+        ((1u32 << len) - 1) as __mmask16
+    }
+
+    /// `e^x` in each lane for the softmax's `x = s − max ≤ 0`, to about 2 ulp; NaN stays NaN
+    /// and `x < −87` gives `e^−87`, as the portable [`super::exp`].
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(super) fn exp16(x: __m512) -> __m512 {
+        // vmaxps returns its second operand when either is NaN: the clamp keeps NaNs.
+        let x = _mm512_max_ps(_mm512_set1_ps(-87.0), x);
+        let n = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(
+            _mm512_mul_ps(x, _mm512_set1_ps(std::f32::consts::LOG2_E)),
+        );
+        let f = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693_359_4), x);
+        let f = _mm512_fnmadd_ps(n, _mm512_set1_ps(-2.121_944_4e-4), f);
+        let mut p = _mm512_set1_ps(1.987_569_2e-4);
+        for c in [
+            1.398_199_9e-3,
+            8.333_452e-3,
+            4.166_579_6e-2,
+            1.666_666_5e-1,
+            0.5,
+        ] {
+            p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(c));
+        }
+        let e = _mm512_add_ps(
+            _mm512_fmadd_ps(p, _mm512_mul_ps(f, f), f),
+            _mm512_set1_ps(1.0),
+        );
+        _mm512_scalef_ps(e, n)
+    }
+
+    /// `row ← exp(row − m)`, returning the sum.
+    #[target_feature(enable = "avx512f")]
+    unsafe fn exp_shifted_sum(row: &mut [f32], m: f32) -> f32 {
+        let mv = _mm512_set1_ps(m);
+        let mut acc = _mm512_setzero_ps();
+        let mut chunks = row.chunks_exact_mut(16);
+        for c in &mut chunks {
+            // SAFETY: `c` is 16 floats.
+            unsafe {
+                let e = exp16(_mm512_sub_ps(_mm512_loadu_ps(c.as_ptr()), mv));
+                _mm512_storeu_ps(c.as_mut_ptr(), e);
+                acc = _mm512_add_ps(acc, e);
+            }
+        }
+        let rest = chunks.into_remainder();
+        if !rest.is_empty() {
+            let k = tail(rest.len());
+            // SAFETY: the mask covers exactly the `rest.len() < 16` floats.
+            unsafe {
+                let x = _mm512_maskz_loadu_ps(k, rest.as_ptr());
+                let e = exp16(_mm512_sub_ps(x, mv));
+                _mm512_mask_storeu_ps(rest.as_mut_ptr(), k, e);
+                acc = _mm512_mask_add_ps(acc, k, acc, e);
+            }
+        }
+        _mm512_reduce_add_ps(acc)
+    }
+
+    /// Largest element, NaNs skipped (they surface through `exp`).
+    #[target_feature(enable = "avx512f")]
+    unsafe fn max_of(row: &[f32]) -> f32 {
+        let mut acc = _mm512_set1_ps(f32::NEG_INFINITY);
+        let mut chunks = row.chunks_exact(16);
+        for c in &mut chunks {
+            // SAFETY: `c` is 16 floats.
+            acc = _mm512_max_ps(unsafe { _mm512_loadu_ps(c.as_ptr()) }, acc);
+        }
+        let rest = chunks.remainder();
+        if !rest.is_empty() {
+            let k = tail(rest.len());
+            // SAFETY: the mask covers exactly the remaining floats.
+            let x = unsafe { _mm512_maskz_loadu_ps(k, rest.as_ptr()) };
+            acc = _mm512_mask_max_ps(acc, k, x, acc);
+        }
+        _mm512_reduce_max_ps(acc)
+    }
+
+    /// `row ← exp(row − m)·inv`.
+    #[target_feature(enable = "avx512f")]
+    unsafe fn exp_scaled(row: &mut [f32], m: f32, inv: f32) {
+        let (mv, iv) = (_mm512_set1_ps(m), _mm512_set1_ps(inv));
+        let mut chunks = row.chunks_exact_mut(16);
+        for c in &mut chunks {
+            // SAFETY: `c` is 16 floats.
+            unsafe {
+                let e = exp16(_mm512_sub_ps(_mm512_loadu_ps(c.as_ptr()), mv));
+                _mm512_storeu_ps(c.as_mut_ptr(), _mm512_mul_ps(e, iv));
+            }
+        }
+        let rest = chunks.into_remainder();
+        if !rest.is_empty() {
+            let k = tail(rest.len());
+            // SAFETY: the mask covers exactly the remaining floats.
+            unsafe {
+                let e = exp16(_mm512_sub_ps(_mm512_maskz_loadu_ps(k, rest.as_ptr()), mv));
+                _mm512_mask_storeu_ps(rest.as_mut_ptr(), k, _mm512_mul_ps(e, iv));
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn softmax_rows(
+        s: &mut [f32],
+        n: usize,
+        ld: usize,
+        row_max: &mut [f32],
+        row_inv_sum: &mut [f32],
+    ) {
+        for ((row, m_out), inv_out) in s
+            .chunks_mut(ld)
+            .zip(row_max.iter_mut())
+            .zip(row_inv_sum.iter_mut())
+        {
+            let row = &mut row[..n];
+            // SAFETY: AVX-512F is present (this function's contract).
+            unsafe {
+                let m = max_of(row);
+                let inv = 1.0 / exp_shifted_sum(row, m);
+                scale(row, inv);
+                *m_out = m;
+                *inv_out = inv;
+            }
+        }
+    }
+
+    /// `row ← row·inv` (the normalisation after [`exp_shifted_sum`]).
+    #[target_feature(enable = "avx512f")]
+    unsafe fn scale(row: &mut [f32], inv: f32) {
+        for v in row.iter_mut() {
+            *v *= inv;
+        }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn softmax_rows_unnormalized(
+        s: &mut [f32],
+        n: usize,
+        ld: usize,
+        row_inv_sum: &mut [f32],
+    ) {
+        for (row, inv_out) in s.chunks_mut(ld).zip(row_inv_sum.iter_mut()) {
+            let row = &mut row[..n];
+            // SAFETY: AVX-512F is present (this function's contract).
+            unsafe {
+                let m = max_of(row);
+                *inv_out = 1.0 / exp_shifted_sum(row, m);
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn exp_rows_given_max(
+        s: &mut [f32],
+        n: usize,
+        ld: usize,
+        row_max: &[f32],
+        row_inv_sum: &mut [f32],
+    ) {
+        for ((row, &m), inv_out) in s.chunks_mut(ld).zip(row_max).zip(row_inv_sum.iter_mut()) {
+            // SAFETY: AVX-512F is present (this function's contract).
+            *inv_out = 1.0 / unsafe { exp_shifted_sum(&mut row[..n], m) };
+        }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn softmax_rows_recompute(
+        s: &mut [f32],
+        n: usize,
+        ld: usize,
+        row_max: &[f32],
+        row_inv_sum: &[f32],
+    ) {
+        for ((row, &m), &inv) in s.chunks_mut(ld).zip(row_max).zip(row_inv_sum) {
+            // SAFETY: AVX-512F is present (this function's contract).
+            unsafe { exp_scaled(&mut row[..n], m, inv) };
         }
     }
 }
@@ -195,6 +458,67 @@ mod tests {
         assert_eq!(exp(0.0), 1.0);
         assert!(exp(f32::NAN).is_nan());
         assert!(exp(f32::NEG_INFINITY) < 2e-38);
+    }
+
+    /// The AVX-512 `exp` over the softmax's range, against f64, and its ends.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn vector_exp_is_accurate_over_the_softmax_range() {
+        use std::arch::x86_64::*;
+        if !avx512() {
+            eprintln!("no AVX-512 here: the vector exp is not used");
+            return;
+        }
+        let run = |xs: &[f32; 16]| -> [f32; 16] {
+            let mut out = [0.0f32; 16];
+            // SAFETY: AVX-512F is present; both arrays are 16 floats.
+            unsafe {
+                #[target_feature(enable = "avx512f")]
+                unsafe fn go(xs: &[f32; 16], out: &mut [f32; 16]) {
+                    // SAFETY: 16 floats each.
+                    unsafe {
+                        _mm512_storeu_ps(
+                            out.as_mut_ptr(),
+                            avx512::exp16(_mm512_loadu_ps(xs.as_ptr())),
+                        )
+                    }
+                }
+                go(xs, &mut out);
+            }
+            out
+        };
+        let mut worst = 0.0f64;
+        let mut x = -87.0f32;
+        while x <= 0.0 {
+            let xs: [f32; 16] = std::array::from_fn(|i| (x + i as f32 * 0.000_37).min(0.0));
+            for (&xi, &got) in xs.iter().zip(&run(&xs)) {
+                let want = (xi as f64).exp();
+                worst = worst.max(((got as f64 - want) / want).abs());
+            }
+            x += 0.0173;
+        }
+        assert!(worst < 4e-7, "worst relative error {worst}");
+        let ends = run(&[
+            0.0,
+            f32::NAN,
+            f32::NEG_INFINITY,
+            -1e30,
+            -87.0,
+            -0.5,
+            -1.0,
+            -2.0,
+            -3.0,
+            -4.0,
+            -5.0,
+            -6.0,
+            -7.0,
+            -8.0,
+            -9.0,
+            -10.0,
+        ]);
+        assert_eq!(ends[0], 1.0);
+        assert!(ends[1].is_nan());
+        assert!(ends[2] > 0.0 && ends[2] < 2e-38 && ends[3] == ends[2]);
     }
 
     #[test]
