@@ -7,6 +7,10 @@
 //! score maximum and the reciprocal of its exponential sum, and the backward pass recomputes the
 //! probabilities from them — bit-identical to the forward ones, since the same products and the
 //! same element-wise kernel run again.
+//!
+//! The products run on the crate's register-tiled AVX-512 kernels for 16- and 32-channel
+//! heads (the keys and values transposed once per pair, score rows padded off 4 KiB multiples)
+//! and through faer otherwise.
 
 use crate::attention_kernels::{HeadKernels, Rows, add_transposed, padded_stride, transpose_into};
 use crate::error::{NnError, Result, check_len, check_nonzero};

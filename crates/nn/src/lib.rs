@@ -16,9 +16,11 @@
 //! the concatenation (the latent's product once per cloud, not once per point), with the same
 //! parameters as the equivalent [`Linear`].
 //!
-//! Speed: matrix products go through faer (AVX2/AVX-512 kernels chosen at run time); the
-//! attention softmax uses the crate's own vector kernels, also dispatched at run time. Attention
-//! never stores a `points × points` matrix: see [`attention`].
+//! Speed: matrix products go through faer (AVX2/AVX-512 kernels chosen at run time), except
+//! attention's own products at 16- and 32-channel heads, which have register-tiled AVX-512
+//! kernels (faer's tiles suit neither a depth of 16 nor 16 output columns); the attention
+//! softmax uses the crate's own vector kernels, also dispatched at run time. Attention never
+//! stores a `points × points` matrix: see [`attention`].
 //!
 //! What it is not for: point-cloud I/O and geometry (`transsc-cloud`), datasets, metrics and
 //! losses (`transsc-metrics`), and the completion models themselves, which are assembled from

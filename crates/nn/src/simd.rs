@@ -2,10 +2,14 @@
 //! softmax), compiled for AVX-512 and AVX2+FMA as well as the baseline target and chosen at
 //! run time, since a portable build only gets SSE2.
 //!
-//! The kernels are plain loops the compiler vectorises; they use only correctly rounded
-//! operations (add, multiply, fused multiply-add via `mul_add`, compare, integer bit tricks),
-//! so a value computed by the vector body and by the scalar tail is the same bit pattern, and
-//! recomputing a softmax in the backward pass reproduces the forward pass exactly.
+//! The portable kernels are plain loops the compiler vectorises; they use only correctly
+//! rounded operations (add, multiply, fused multiply-add via `mul_add`, compare, integer bit
+//! tricks), so a value computed by the vector body and by the scalar tail is the same bit
+//! pattern. Where AVX-512 is present the softmax kernels instead run on explicit 16-lane
+//! registers (partial vectors masked) with an `exp` built on `vrndscaleps`/`vscalefps`, which
+//! needs about a quarter fewer operations than the portable bit tricks. Every softmax function
+//! makes the same choice on a given CPU, so recomputing a softmax in the backward pass
+//! reproduces the forward pass exactly either way.
 
 /// Defines a function three times (AVX-512, AVX2+FMA, baseline) and dispatches on the CPU.
 /// Helpers the body calls must be `#[inline(always)]` so they are compiled with its features.
