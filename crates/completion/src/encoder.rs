@@ -102,62 +102,15 @@ pub(crate) fn check_input(input: &[f32], batch: usize, points: usize) -> Result<
     Ok(())
 }
 
-/// Max-pool over points with its argmax, and the pooled latent.
-#[derive(Clone, Debug, Default)]
-struct MaxPool {
-    argmax: Vec<u32>,
-    latent: Vec<f32>,
-    /// The input's gradient `[batch, points, c]`, kept from step to step: it is live at the
-    /// step's memory peak anyway, and at the paper's sizes (64 MiB at batch 8) a fresh one
-    /// is an mmap whose every page faults in. Nonzero only at the argmax positions, which
-    /// [`release_grad`](Self::release_grad) zeroes again, so no pass clears it.
-    dx: Vec<f32>,
-    /// Whether `dx` may hold nonzeros (a backward pass not followed by `release_grad`).
-    dx_dirty: bool,
-}
-
-impl MaxPool {
-    fn forward(
-        &mut self,
-        x: &[f32],
-        batch: usize,
-        points: usize,
-        c: usize,
-        par: Par,
-    ) -> Result<()> {
-        self.latent.resize(batch * c, 0.0);
-        nn::max_pool_points_forward(&mut self.latent, &mut self.argmax, x, batch, points, c, par)?;
-        Ok(())
-    }
-
-    /// Writes the input's gradient into [`dx`](Self::dx).
-    fn backward(&mut self, d_latent: &[f32], batch: usize, points: usize, c: usize) -> Result<()> {
-        if self.dx_dirty {
-            self.dx.fill(0.0);
-        }
-        self.dx.resize(batch * points * c, 0.0);
-        self.dx_dirty = true;
-        nn::max_pool_points_backward(&mut self.dx, d_latent, &self.argmax, batch, points, c)?;
-        Ok(())
-    }
-
-    /// Zeroes the entries of `dx` the last backward pass wrote, once it has been consumed.
-    fn release_grad(&mut self, points: usize, c: usize) {
-        for (i, &n) in self.argmax.iter().enumerate() {
-            let (b, ch) = (i / c, i % c);
-            if let Some(v) = self.dx.get_mut((b * points + n as usize) * c + ch) {
-                *v = 0.0;
-            }
-        }
-        self.dx_dirty = false;
-    }
-}
-
-/// PointNet-style point-wise MLP encoder with a max-pool (the paper's "MLP").
+/// PointNet-style point-wise MLP encoder with a max-pool (the paper's "MLP"). The latent-wide
+/// last layer and the pool train as one [`PooledHead`].
 #[derive(Clone, Debug)]
 pub struct PointNetEncoder {
-    stack: PointwiseStack,
-    pool: MaxPool,
+    /// `3 → point…`, absent when `point` is empty.
+    front: Option<PointwiseStack>,
+    head: PooledHead,
+    /// The input, kept for the head's backward pass when there is no front stack.
+    input: Vec<f32>,
     shape: Option<(usize, usize)>,
 }
 
@@ -166,29 +119,33 @@ impl PointNetEncoder {
     pub fn new(store: &mut ParamStore, widths: &EncoderWidths) -> Result<Self> {
         let mut w = vec![3];
         w.extend_from_slice(&widths.point);
-        w.push(widths.latent);
-        let mut stack = PointwiseStack::new(
-            store,
-            StackSpec {
-                prefix: "encoder",
-                first_index: 1,
-                widths: &w,
-                last_bn: true,
-                last_act: Activation::Relu,
-            },
-        )?;
-        // The latent-wide layer's scratch is live at the memory peak anyway.
-        stack.keep_backward_scratch();
+        let front = if w.len() > 1 {
+            Some(PointwiseStack::new(
+                store,
+                StackSpec {
+                    prefix: "encoder",
+                    first_index: 1,
+                    widths: &w,
+                    last_bn: true,
+                    last_act: Activation::Relu,
+                },
+            )?)
+        } else {
+            None
+        };
+        let c_in = *w.last().unwrap_or(&3);
+        let head = PooledHead::new(store, "encoder", w.len(), c_in, widths.latent)?;
         Ok(PointNetEncoder {
-            stack,
-            pool: MaxPool::default(),
+            front,
+            head,
+            input: Vec::new(),
             shape: None,
         })
     }
 
     /// Latent width.
     pub fn latent(&self) -> usize {
-        self.stack.c_out()
+        self.head.latent()
     }
 
     /// `input [batch, points, 3]` → latent `[batch, latent]`.
@@ -203,13 +160,20 @@ impl PointNetEncoder {
     ) -> Result<&[f32]> {
         check_input(input, batch, points)?;
         self.shape = None;
-        self.stack
-            .forward(store, input, batch * points, mode, par)?;
-        let c = self.latent();
-        self.pool
-            .forward(self.stack.output(), batch, points, c, par)?;
+        let x = match &mut self.front {
+            Some(front) => {
+                front.forward(store, input, batch * points, mode, par)?;
+                front.output()
+            }
+            None => {
+                self.input.clear();
+                self.input.extend_from_slice(input);
+                &self.input
+            }
+        };
+        let latent = self.head.forward(store, x, batch, points, mode, par)?;
         self.shape = Some((batch, points));
-        Ok(&self.pool.latent)
+        Ok(latent)
     }
 
     /// The evaluation-mode latent of `input [batch, points, 3]`, keeping nothing: batch norm
@@ -224,7 +188,11 @@ impl PointNetEncoder {
         par: Par,
     ) -> Result<Vec<f32>> {
         check_input(input, batch, points)?;
-        let layers = self.stack.frozen(store)?;
+        let mut layers = match &self.front {
+            Some(front) => front.frozen(store)?,
+            None => Vec::new(),
+        };
+        layers.push(self.head.frozen(store)?);
         pool_chain(&layers, layers.len() - 1, input, batch, points, par)
     }
 
@@ -237,10 +205,15 @@ impl PointNetEncoder {
         check_shape("d_latent", d_latent.len(), batch * c, || {
             format!("[batch={batch}, latent={c}]")
         })?;
-        self.pool.backward(d_latent, batch, points, c)?;
-        self.stack.backward(store, &self.pool.dx, None, par)?;
-        self.pool.release_grad(points, c);
-        Ok(())
+        match &mut self.front {
+            Some(front) => {
+                let mut d_front = vec![0.0; batch * points * front.c_out()];
+                self.head
+                    .backward(store, front.output(), d_latent, Some(&mut d_front), par)?;
+                front.backward(store, &d_front, None, par)
+            }
+            None => self.head.backward(store, &self.input, d_latent, None, par),
+        }
     }
 }
 

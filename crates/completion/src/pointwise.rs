@@ -184,9 +184,6 @@ pub(crate) struct PointwiseStack {
     d_a: Vec<f32>,
     /// The batch norms' activation-gradient scratch.
     d_act: Vec<f32>,
-    /// Whether the backward scratch outlives a backward pass (see
-    /// [`keep_backward_scratch`](Self::keep_backward_scratch)).
-    keep_scratch: bool,
 }
 
 /// How the layers of a stack are registered.
@@ -254,17 +251,7 @@ impl PointwiseStack {
             d_z: Vec::new(),
             d_a: Vec::new(),
             d_act: Vec::new(),
-            keep_scratch: false,
         })
-    }
-
-    /// Keeps the backward pass's gradient scratch from one step to the next instead of
-    /// freeing it. For a stack whose scratch is live at the step's memory peak anyway (an
-    /// encoder's latent-wide head, backpropagated while every forward cache is alive), this
-    /// costs no peak memory and saves re-faulting buffers above glibc's 32 MiB mmap
-    /// threshold on every step (64 MiB each at batch 8, 2048 points, 1024 channels).
-    pub(crate) fn keep_backward_scratch(&mut self) {
-        self.keep_scratch = true;
     }
 
     /// The layers in inference form, borrowing their weights from `store`.
@@ -433,14 +420,11 @@ impl PointwiseStack {
                     .backward(store, x, &self.d_z, d_input.take(), rows, par)?;
             }
         }
-        // Gradient scratch is not kept between steps unless asked: the forward caches of
-        // every layer are live again by the next backward, and these would only add to
-        // that peak.
-        if !self.keep_scratch {
-            self.d_z = Vec::new();
-            self.d_a = Vec::new();
-            self.d_act = Vec::new();
-        }
+        // Gradient scratch is not kept between steps: the forward caches of every layer are
+        // live again by the next backward, and these would only add to that peak.
+        self.d_z = Vec::new();
+        self.d_a = Vec::new();
+        self.d_act = Vec::new();
         Ok(())
     }
 }
