@@ -23,7 +23,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use cloud::procedural::ProceduralObject;
 use grasp_proposal::json::{GraspRecord, read_grasps_json};
-use grasp_proposal::{AntipodalConfig, Grasp, SupportPlane, propose_antipodal};
+use grasp_proposal::{AntipodalConfig, Grasp, propose_antipodal};
 use grasp_sim::{
     BuiltinGripper, GripperModel, McapRecorder, ObjectOptions, SimObject, TrialConfig, TrialReport,
     simulate_grasps, simulate_grasps_recorded,
@@ -277,12 +277,10 @@ fn sample_grasps(
         num_samples: (10 * n).max(200),
         num_cone_samples: 2,
         seed,
-        support: Some(SupportPlane {
-            point_m: [0.0, 0.0, object.aabb_min.z],
-            up: [0.0, 0.0, 1.0],
-            approach_back_m: TrialConfig::default().approach_distance_m,
-            margin_m: 0.002,
-        }),
+        support: Some(crate::grasp_eval::table_plane(
+            object.aabb_min.z,
+            TrialConfig::default().approach_distance_m,
+        )),
         ..AntipodalConfig::default()
     };
     let found = propose_antipodal(mesh, &hand, &config).context("sampling antipodal grasps")?;

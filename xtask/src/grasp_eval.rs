@@ -58,6 +58,17 @@ use crate::grasp_scoring::{analytic_scores_on_cloud, analytic_scores_on_mesh};
 const APPROACH_BACK_M: f32 = 0.20;
 /// Clearance the hand must keep above the table, metres.
 const TABLE_MARGIN_M: f32 = 0.002;
+/// The table top at height `z_m` (z up) as the antipodal sampler's support plane: the hand
+/// keeps [`TABLE_MARGIN_M`] above it over its last `approach_back_m` of approach.
+pub(crate) fn table_plane(z_m: f32, approach_back_m: f32) -> SupportPlane {
+    SupportPlane {
+        point_m: [0.0, 0.0, z_m],
+        up: [0.0, 0.0, 1.0],
+        approach_back_m,
+        margin_m: TABLE_MARGIN_M,
+    }
+}
+
 /// Completion points closer than this to a seen point are dropped in favour
 /// of it (`completion::fuse_with_partial`), metres. Chosen on `demo --seed 7`
 /// (parallel-jaw success with the shipped model at 1/2/3/4/6 cm: 29/28/38/27/16 %,
@@ -372,12 +383,7 @@ pub fn graspit_view(
         num_samples: (10 * grasps).max(200),
         num_cone_samples: 4,
         seed,
-        support: Some(SupportPlane {
-            point_m: [0.0, 0.0, table_z],
-            up: [0.0, 0.0, 1.0],
-            approach_back_m: APPROACH_BACK_M,
-            margin_m: TABLE_MARGIN_M,
-        }),
+        support: Some(table_plane(table_z, APPROACH_BACK_M)),
         ..AntipodalConfig::default()
     };
     // Every grasp the sampler returns clears the support plane.

@@ -117,8 +117,10 @@ impl TriangleMesh {
             .iter()
             .enumerate()
             .map(|(i, p)| {
+                // `+ 0.0` turns −0.0 into 0.0: a seam vertex and its twin must weld even
+                // when one was written with the sign of zero flipped.
                 *first_at
-                    .entry(p.coords.map(f32::to_bits).into())
+                    .entry(p.coords.map(|c| (c + 0.0).to_bits()).into())
                     .or_insert(i as u32)
             })
             .collect();
@@ -203,6 +205,28 @@ mod tests {
         t.pop();
         let holed = TriangleMesh::new(v, t).unwrap();
         assert_eq!(holed.open_edges().len(), 3);
+    }
+
+    #[test]
+    fn open_edges_weld_across_the_sign_of_zero() {
+        // A closed tetrahedron split at seams, with one copy of the origin written as −0.0.
+        let corners = [
+            [0.0f32, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ];
+        let faces = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]];
+        let mut verts = Vec::new();
+        for f in faces {
+            for c in f {
+                verts.push(Point3::from(corners[c]));
+            }
+        }
+        verts[3] = Point3::new(-0.0, 0.0, -0.0);
+        let tris: Vec<[u32; 3]> = (0..4u32).map(|t| [3 * t, 3 * t + 1, 3 * t + 2]).collect();
+        let m = TriangleMesh::new(verts, tris).unwrap();
+        assert!(m.open_edges().is_empty(), "{:?}", m.open_edges());
     }
 
     #[test]
