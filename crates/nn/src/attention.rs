@@ -111,64 +111,87 @@ pub fn attention_forward(
             } else {
                 n
             };
-            let mut s = vec![0.0f32; chunk * ld];
-            let mut kt = Vec::new();
-            if kernels.is_some() {
-                kt.resize(dh * ld, 0.0);
-                transpose_into(&mut kt, ld, k_t, n, dh);
-            }
-            let mut run = || -> Result<()> {
-                for i0 in (0..n).step_by(chunk) {
-                    let rows = chunk.min(n - i0);
-                    let s = &mut s[..rows * ld];
-                    let q_c = &q_t[i0 * dh..(i0 + rows) * dh];
-                    let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
-                    let (rm, ri) = (&mut rm_t[i0..i0 + rows], &mut ri_t[i0..i0 + rows]);
-                    if let Some(kern) = kernels {
-                        // The score kernel finds the row maxima; the exponentials weight the
-                        // values unnormalised and the `d_head`-wide output rows are divided
-                        // instead of the `points`-wide probability rows.
-                        rm.fill(f32::NEG_INFINITY);
-                        let (s_rows, kt_rows) =
-                            (Rows::new(&mut *s, n, ld), Rows::new(&kt[..], n, ld));
-                        kern.scores(s_rows, q_c, kt_rows, scale, Some(&mut *rm));
-                        exp_rows_given_max(s, n, ld, rm, ri);
-                        kern.weighted_values(o_c, Rows::new(&*s, n, ld), v_t, 1.0, false);
-                        for (row, &r) in o_c.chunks_exact_mut(dh).zip(&*ri) {
-                            row.iter_mut().for_each(|x| *x *= r);
-                        }
-                        continue;
-                    }
-                    gemm(
-                        s,
-                        q_c,
-                        Op::N,
-                        k_t,
-                        Op::T,
-                        (rows, n, dh),
-                        scale,
-                        false,
-                        Par::Seq,
-                    )?;
-                    softmax_rows(s, n, n, rm, ri);
-                    gemm(
-                        o_c,
-                        s,
-                        Op::N,
-                        v_t,
-                        Op::N,
-                        (rows, dh, n),
-                        1.0,
-                        false,
-                        Par::Seq,
-                    )?;
+            let kt_len = if kernels.is_some() { dh * ld } else { 0 };
+            with_scratch(chunk * ld + kt_len, kernels.is_none(), |buf| {
+                let (s, kt) = buf.split_at_mut(chunk * ld);
+                if kernels.is_some() {
+                    transpose_into(kt, ld, k_t, (n, dh), scale);
                 }
-                Ok(())
-            };
-            record(&result, run());
+                let mut run = || -> Result<()> {
+                    for i0 in (0..n).step_by(chunk) {
+                        let rows = chunk.min(n - i0);
+                        let s = &mut s[..rows * ld];
+                        let q_c = &q_t[i0 * dh..(i0 + rows) * dh];
+                        let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
+                        let (rm, ri) = (&mut rm_t[i0..i0 + rows], &mut ri_t[i0..i0 + rows]);
+                        if let Some(kern) = kernels {
+                            // The score kernel finds the row maxima; the exponentials weight the
+                            // values unnormalised and the `d_head`-wide output rows are divided
+                            // instead of the `points`-wide probability rows.
+                            rm.fill(f32::NEG_INFINITY);
+                            let (s_rows, kt_rows) =
+                                (Rows::new(&mut *s, n, ld), Rows::new(&*kt, n, ld));
+                            kern.scores(s_rows, q_c, kt_rows, Some(&mut *rm));
+                            exp_rows_given_max(s, n, ld, rm, ri);
+                            kern.weighted_values(o_c, Rows::new(&*s, n, ld), v_t, 1.0, false);
+                            for (row, &r) in o_c.chunks_exact_mut(dh).zip(&*ri) {
+                                row.iter_mut().for_each(|x| *x *= r);
+                            }
+                            continue;
+                        }
+                        gemm(
+                            s,
+                            q_c,
+                            Op::N,
+                            k_t,
+                            Op::T,
+                            (rows, n, dh),
+                            scale,
+                            false,
+                            Par::Seq,
+                        )?;
+                        softmax_rows(s, n, n, rm, ri);
+                        gemm(
+                            o_c,
+                            s,
+                            Op::N,
+                            v_t,
+                            Op::N,
+                            (rows, dh, n),
+                            1.0,
+                            false,
+                            Par::Seq,
+                        )?;
+                    }
+                    Ok(())
+                };
+                record(&result, run());
+            });
         },
     );
     take(result)
+}
+
+thread_local! {
+    /// Each thread's attention scratch, reused from one (cloud, head) pair to the next.
+    static SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` on `len` floats of this thread's scratch. Their contents are whatever an earlier
+/// pair left unless `zeroed`: the kernel paths write every element they read (a fresh zeroed
+/// buffer per pair cost tens of MiB of memset and page faults a pass), and faer's path asks for
+/// zeros.
+pub(crate) fn with_scratch<R>(len: usize, zeroed: bool, f: impl FnOnce(&mut [f32]) -> R) -> R {
+    let mut buf = SCRATCH.with(|c| c.take());
+    if buf.len() < len {
+        buf.resize(len, 0.0);
+    }
+    if zeroed {
+        buf[..len].fill(0.0);
+    }
+    let r = f(&mut buf[..len]);
+    SCRATCH.with(|c| *c.borrow_mut() = buf);
+    r
 }
 
 /// Keeps the first error a parallel task reports.
@@ -251,123 +274,121 @@ pub fn attention_backward(
         } else {
             n
         };
-        let mut p = vec![0.0f32; chunk * ld];
-        let mut dp = vec![0.0f32; chunk * ld];
-        let mut delta = vec![0.0f32; chunk];
-        // dKᵀ and dVᵀ, `[d_head, points]`: as `dh × n` products of depth `rows` they run
-        // markedly faster than `n × dh` ones; transposed into dk/dv once at the end.
-        let mut dkt = vec![0.0f32; dh * ld];
-        let mut dvt = vec![0.0f32; dh * ld];
-        let (mut kt, mut vt) = (Vec::new(), Vec::new());
-        if kernels.is_some() {
-            kt.resize(dh * ld, 0.0);
-            vt.resize(dh * ld, 0.0);
-            transpose_into(&mut kt, ld, k_t, n, dh);
-            transpose_into(&mut vt, ld, v_t, n, dh);
-        }
-        let mut run = || -> Result<()> {
-            for i0 in (0..n).step_by(chunk) {
-                let rows = chunk.min(n - i0);
-                let (p, dp) = (&mut p[..rows * ld], &mut dp[..rows * ld]);
-                let delta = &mut delta[..rows];
-                let rs = i0 * dh..(i0 + rows) * dh;
-                let (q_c, do_c) = (&q_t[rs.clone()], &do_t[rs.clone()]);
-                // δ_i = Σ_j P_ij dP_ij = dO_i · O_i.
-                for (r, d) in delta.iter_mut().enumerate() {
-                    let a = &do_c[r * dh..(r + 1) * dh];
-                    let b = &o_t[(i0 + r) * dh..(i0 + r + 1) * dh];
-                    *d = a.iter().zip(b).map(|(x, y)| x * y).sum();
-                }
-                if let Some(kern) = kernels {
-                    let (rm, ri) = (&rm[i0..i0 + rows], &ri[i0..i0 + rows]);
-                    kern.scores(
-                        Rows::new(&mut *p, n, ld),
-                        q_c,
-                        Rows::new(&kt[..], n, ld),
-                        scale,
-                        None,
-                    );
-                    softmax_rows_recompute(p, n, ld, rm, ri);
-                    let pr = Rows::new(&*p, n, ld);
-                    kern.transposed_times(Rows::new(&mut dvt[..], n, ld), do_c, pr, 1.0);
-                    kern.scores(
-                        Rows::new(&mut *dp, n, ld),
-                        do_c,
-                        Rows::new(&vt[..], n, ld),
-                        1.0,
-                        None,
-                    );
-                    softmax_rows_backward(dp, p, n, ld, delta);
-                    let dpr = Rows::new(&*dp, n, ld);
-                    kern.weighted_values(&mut dq_t[rs], dpr, k_t, scale, true);
-                    let dpr = Rows::new(&*dp, n, ld);
-                    kern.transposed_times(Rows::new(&mut dkt[..], n, ld), q_c, dpr, scale);
-                    continue;
-                }
-                gemm(
-                    p,
-                    q_c,
-                    Op::N,
-                    k_t,
-                    Op::T,
-                    (rows, n, dh),
-                    scale,
-                    false,
-                    Par::Seq,
-                )?;
-                softmax_rows_recompute(p, n, n, &rm[i0..i0 + rows], &ri[i0..i0 + rows]);
-                gemm(
-                    &mut dvt,
-                    do_c,
-                    Op::T,
-                    p,
-                    Op::N,
-                    (dh, n, rows),
-                    1.0,
-                    true,
-                    Par::Seq,
-                )?;
-                gemm(
-                    dp,
-                    do_c,
-                    Op::N,
-                    v_t,
-                    Op::T,
-                    (rows, n, dh),
-                    1.0,
-                    false,
-                    Par::Seq,
-                )?;
-                softmax_rows_backward(dp, p, n, n, delta);
-                let dq_c = &mut dq_t[rs];
-                gemm(
-                    dq_c,
-                    dp,
-                    Op::N,
-                    k_t,
-                    Op::N,
-                    (rows, dh, n),
-                    scale,
-                    true,
-                    Par::Seq,
-                )?;
-                gemm(
-                    &mut dkt,
-                    q_c,
-                    Op::T,
-                    dp,
-                    Op::N,
-                    (dh, n, rows),
-                    scale,
-                    true,
-                    Par::Seq,
-                )?;
+        let t_len = if kernels.is_some() { dh * ld } else { 0 };
+        let len = 2 * chunk * ld + chunk + 2 * dh * ld + 2 * t_len;
+        with_scratch(len, kernels.is_none(), |buf| {
+            let (p, rest) = buf.split_at_mut(chunk * ld);
+            let (dp, rest) = rest.split_at_mut(chunk * ld);
+            let (delta, rest) = rest.split_at_mut(chunk);
+            // dKᵀ and dVᵀ, `[d_head, points]`: as `dh × n` products of depth `rows` they run
+            // markedly faster than `n × dh` ones; transposed into dk/dv once at the end. They
+            // accumulate, so they start at zero.
+            let (dkt, rest) = rest.split_at_mut(dh * ld);
+            let (dvt, rest) = rest.split_at_mut(dh * ld);
+            dkt.fill(0.0);
+            dvt.fill(0.0);
+            let (kt, vt) = rest.split_at_mut(t_len);
+            if kernels.is_some() {
+                transpose_into(kt, ld, k_t, (n, dh), scale);
+                transpose_into(vt, ld, v_t, (n, dh), 1.0);
             }
-            add_transposed(dk_t, &dkt, ld, n, dh);
-            add_transposed(dv_t, &dvt, ld, n, dh);
-            Ok(())
-        };
-        record(&result, run());
+            let mut run = || -> Result<()> {
+                for i0 in (0..n).step_by(chunk) {
+                    let rows = chunk.min(n - i0);
+                    let (p, dp) = (&mut p[..rows * ld], &mut dp[..rows * ld]);
+                    let delta = &mut delta[..rows];
+                    let rs = i0 * dh..(i0 + rows) * dh;
+                    let (q_c, do_c) = (&q_t[rs.clone()], &do_t[rs.clone()]);
+                    // δ_i = Σ_j P_ij dP_ij = dO_i · O_i.
+                    for (r, d) in delta.iter_mut().enumerate() {
+                        let a = &do_c[r * dh..(r + 1) * dh];
+                        let b = &o_t[(i0 + r) * dh..(i0 + r + 1) * dh];
+                        *d = a.iter().zip(b).map(|(x, y)| x * y).sum();
+                    }
+                    if let Some(kern) = kernels {
+                        let (rm, ri) = (&rm[i0..i0 + rows], &ri[i0..i0 + rows]);
+                        kern.scores(Rows::new(&mut *p, n, ld), q_c, Rows::new(&*kt, n, ld), None);
+                        softmax_rows_recompute(p, n, ld, rm, ri);
+                        let pr = Rows::new(&*p, n, ld);
+                        kern.transposed_times(Rows::new(&mut *dvt, n, ld), do_c, pr, 1.0);
+                        kern.scores(
+                            Rows::new(&mut *dp, n, ld),
+                            do_c,
+                            Rows::new(&*vt, n, ld),
+                            None,
+                        );
+                        softmax_rows_backward(dp, p, n, ld, delta);
+                        let dpr = Rows::new(&*dp, n, ld);
+                        kern.weighted_values(&mut dq_t[rs], dpr, k_t, scale, true);
+                        let dpr = Rows::new(&*dp, n, ld);
+                        kern.transposed_times(Rows::new(&mut *dkt, n, ld), q_c, dpr, scale);
+                        continue;
+                    }
+                    gemm(
+                        p,
+                        q_c,
+                        Op::N,
+                        k_t,
+                        Op::T,
+                        (rows, n, dh),
+                        scale,
+                        false,
+                        Par::Seq,
+                    )?;
+                    softmax_rows_recompute(p, n, n, &rm[i0..i0 + rows], &ri[i0..i0 + rows]);
+                    gemm(
+                        &mut *dvt,
+                        do_c,
+                        Op::T,
+                        p,
+                        Op::N,
+                        (dh, n, rows),
+                        1.0,
+                        true,
+                        Par::Seq,
+                    )?;
+                    gemm(
+                        dp,
+                        do_c,
+                        Op::N,
+                        v_t,
+                        Op::T,
+                        (rows, n, dh),
+                        1.0,
+                        false,
+                        Par::Seq,
+                    )?;
+                    softmax_rows_backward(dp, p, n, n, delta);
+                    let dq_c = &mut dq_t[rs];
+                    gemm(
+                        dq_c,
+                        dp,
+                        Op::N,
+                        k_t,
+                        Op::N,
+                        (rows, dh, n),
+                        scale,
+                        true,
+                        Par::Seq,
+                    )?;
+                    gemm(
+                        &mut *dkt,
+                        q_c,
+                        Op::T,
+                        dp,
+                        Op::N,
+                        (dh, n, rows),
+                        scale,
+                        true,
+                        Par::Seq,
+                    )?;
+                }
+                add_transposed(dk_t, dkt, ld, n, dh);
+                add_transposed(dv_t, dvt, ld, n, dh);
+                Ok(())
+            };
+            record(&result, run());
+        });
     };
     chunks3_mut(par, dq, n * dh, dk, n * dh, dv, n * dh, task);
     take(result)

@@ -41,8 +41,9 @@ impl HeadKernels {
         16 * self.vectors
     }
 
-    /// `s[rows, n] = alpha · a[rows, d_head] · bt[d_head, n]` (`bt` is the right operand
-    /// transposed, so each of its rows is `n` contiguous keys). `s` and `bt` are [`Rows`].
+    /// `s[rows, n] = a[rows, d_head] · bt[d_head, n]` (`bt` is the right operand transposed,
+    /// so each of its rows is `n` contiguous keys; callers fold a scale into it when they
+    /// transpose). `s` and `bt` are [`Rows`].
     ///
     /// With `row_max`, each row's maximum over its `n` scores is also folded into
     /// `row_max[row]` (start it at −∞); NaN scores are skipped.
@@ -51,19 +52,14 @@ impl HeadKernels {
         s: Rows<&mut [f32]>,
         a: &[f32],
         bt: Rows<&[f32]>,
-        alpha: f32,
         row_max: Option<&mut [f32]>,
     ) {
         let dh = self.d_head();
         let (rows, n) = (s.rows(), s.n);
         assert!(a.len() == rows * dh && bt.rows() == dh && bt.n == n);
-        let row_max = match row_max {
-            Some(m) => {
-                assert!(m.len() == rows);
-                m.as_mut_ptr()
-            }
-            None => std::ptr::null_mut(),
-        };
+        if let Some(m) = &row_max {
+            assert!(m.len() == rows);
+        }
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `new` checked AVX-512F; the shapes were asserted above (and by `Rows`) and
         // every access below stays inside them.
@@ -75,8 +71,8 @@ impl HeadKernels {
                 ldb: bt.ld,
             };
             match self.vectors {
-                1 => scores_avx512::<16>(sp, ap, bp, rows, sh, alpha, row_max),
-                _ => scores_avx512::<32>(sp, ap, bp, rows, sh, alpha, row_max),
+                1 => scores_avx512::<16>(sp, ap, bp, rows, sh, row_max),
+                _ => scores_avx512::<32>(sp, ap, bp, rows, sh, row_max),
             }
         }
     }
@@ -168,11 +164,17 @@ struct Shape {
     ldb: usize,
 }
 
-/// `dst[d, n] = src[n, d]ᵀ`, `dst`'s rows `ld` apart.
-pub(crate) fn transpose_into(dst: &mut [f32], ld: usize, src: &[f32], n: usize, d: usize) {
+/// `dst[d, n] = scale · src[n, d]ᵀ`, `dst`'s rows `ld` apart.
+pub(crate) fn transpose_into(
+    dst: &mut [f32],
+    ld: usize,
+    src: &[f32],
+    (n, d): (usize, usize),
+    scale: f32,
+) {
     for (j, row) in src.chunks_exact(d).take(n).enumerate() {
         for (c, &x) in row.iter().enumerate() {
-            dst[c * ld + j] = x;
+            dst[c * ld + j] = x * scale;
         }
     }
 }
@@ -209,13 +211,12 @@ unsafe fn scores_tile<const DH: usize, const R: usize, const T: usize>(
     sh: Shape,
     i: usize,
     j: usize,
-    alpha: __m512,
     mask: __mmask16,
     row_max: *mut f32,
 ) {
     // SAFETY (whole body): the caller guarantees rows i..i+R and keys j..j+16·T (the last
-    // vector limited to `mask`) lie inside `s`, `a` and `bt`, and rows i..i+R inside
-    // `row_max` unless it is null.
+    // vector limited to `mask`) lie inside `s`, `a` and `bt`, and rows i..i+R of 16 lanes
+    // each inside `row_max` unless it is null.
     unsafe {
         let mut acc = [[_mm512_setzero_ps(); T]; R];
         for c in 0..DH {
@@ -232,19 +233,21 @@ unsafe fn scores_tile<const DH: usize, const R: usize, const T: usize>(
             }
         }
         for (r, acc) in acc.iter().enumerate() {
-            let mut mx = _mm512_set1_ps(f32::NEG_INFINITY);
             for (t, &v) in acc.iter().enumerate() {
                 let m = if t + 1 == T { mask } else { 0xffff };
-                let dst = s.add((i + r) * sh.lda + j + 16 * t);
-                let v = _mm512_mul_ps(v, alpha);
-                _mm512_mask_storeu_ps(dst, m, v);
-                // vmaxps returns its second operand when either is NaN: NaNs are skipped, as
-                // in `simd::max_of`, and surface later through `exp`.
-                mx = _mm512_mask_max_ps(mx, m, v, mx);
+                _mm512_mask_storeu_ps(s.add((i + r) * sh.lda + j + 16 * t), m, v);
             }
             if !row_max.is_null() {
-                let (old, new) = (*row_max.add(i + r), _mm512_reduce_max_ps(mx));
-                *row_max.add(i + r) = if new > old { new } else { old };
+                // Lane-wise maxima per row, reduced once at the end: vmaxps returns its second
+                // operand when either is NaN, so NaNs are skipped, as in `simd::max_of`, and
+                // surface later through `exp`.
+                let lanes = row_max.add(16 * (i + r));
+                let mut mx = _mm512_loadu_ps(lanes);
+                for (t, &v) in acc.iter().enumerate() {
+                    let m = if t + 1 == T { mask } else { 0xffff };
+                    mx = _mm512_mask_max_ps(mx, m, v, mx);
+                }
+                _mm512_storeu_ps(lanes, mx);
             }
         }
     }
@@ -260,19 +263,18 @@ unsafe fn scores_rows<const DH: usize, const R: usize>(
     sh: Shape,
     i: usize,
     (j0, j1): (usize, usize),
-    alpha: __m512,
     row_max: *mut f32,
 ) {
     // SAFETY: rows i..i+R exist (caller); the key loop stays below j1 ≤ n.
     unsafe {
         let mut j = j0;
         while j + 64 <= j1 {
-            scores_tile::<DH, R, 4>(s, a, bt, sh, i, j, alpha, 0xffff, row_max);
+            scores_tile::<DH, R, 4>(s, a, bt, sh, i, j, 0xffff, row_max);
             j += 64;
         }
         while j < j1 {
             let m = tail_mask(j1 - j);
-            scores_tile::<DH, R, 1>(s, a, bt, sh, i, j, alpha, m, row_max);
+            scores_tile::<DH, R, 1>(s, a, bt, sh, i, j, m, row_max);
             j += 16;
         }
     }
@@ -293,24 +295,37 @@ unsafe fn scores_avx512<const DH: usize>(
     bt: *const f32,
     rows: usize,
     sh: Shape,
-    alpha: f32,
-    row_max: *mut f32,
+    row_max: Option<&mut [f32]>,
 ) {
-    let alpha = _mm512_set1_ps(alpha);
     let kb = key_block(DH);
+    let mut lanes = match row_max {
+        Some(_) => vec![f32::NEG_INFINITY; 16 * rows],
+        None => Vec::new(),
+    };
+    let lp = if lanes.is_empty() {
+        std::ptr::null_mut()
+    } else {
+        lanes.as_mut_ptr()
+    };
     // SAFETY: `scores` checked the lengths; each call covers rows inside 0..rows and keys
-    // inside 0..n.
+    // inside 0..n; `lanes` holds 16 floats per row.
     unsafe {
         for j0 in (0..sh.n).step_by(kb) {
             let keys = (j0, (j0 + kb).min(sh.n));
             let mut i = 0;
             while i + 4 <= rows {
-                scores_rows::<DH, 4>(s, a, bt, sh, i, keys, alpha, row_max);
+                scores_rows::<DH, 4>(s, a, bt, sh, i, keys, lp);
                 i += 4;
             }
             while i < rows {
-                scores_rows::<DH, 1>(s, a, bt, sh, i, keys, alpha, row_max);
+                scores_rows::<DH, 1>(s, a, bt, sh, i, keys, lp);
                 i += 1;
+            }
+        }
+        if let Some(row_max) = row_max {
+            for (m, l) in row_max.iter_mut().zip(lanes.chunks_exact(16)) {
+                let new = _mm512_reduce_max_ps(_mm512_loadu_ps(l.as_ptr()));
+                *m = if new > *m { new } else { *m };
             }
         }
     }
@@ -577,7 +592,7 @@ mod tests {
                         (rows, n, dh),
                         |i, l| a[i * dh + l],
                         |l, j| bt[l * n + j],
-                        0.25,
+                        1.0,
                         &[],
                     );
                     let (s_rows, bt_rows) = (
@@ -585,7 +600,7 @@ mod tests {
                         Rows::new(&bt_pad[..], n, ld),
                     );
                     let mut mx = vec![f32::NEG_INFINITY; rows];
-                    k.scores(s_rows, &a, bt_rows, 0.25, Some(&mut mx));
+                    k.scores(s_rows, &a, bt_rows, Some(&mut mx));
                     let got = compact(&got, n, ld);
                     assert_close(&got, &want, dh, "scores");
                     for (r, &m) in mx.iter().enumerate() {
@@ -644,7 +659,7 @@ mod tests {
         let src = values(n * d, 9);
         let ld = padded_stride(n);
         let mut t = vec![0.0; d * ld];
-        transpose_into(&mut t, ld, &src, n, d);
+        transpose_into(&mut t, ld, &src, (n, d), 1.0);
         assert_eq!(t[2 * ld + 5], src[5 * d + 2]);
         let mut back = vec![1.0; n * d];
         add_transposed(&mut back, &t, ld, n, d);

@@ -172,24 +172,19 @@ impl Epilogue {
 
     /// Applies the epilogue in place to every row of `x [rows, channels]`.
     pub fn apply(&self, x: &mut [f32]) {
-        let c = self.channels();
-        for row in x.chunks_exact_mut(c) {
-            self.apply_row(row);
-        }
+        crate::simd::affine_act_rows(x, &self.scale, &self.shift, self.act);
     }
 
     /// Applies the epilogue in place to one row of `channels` values.
     #[inline]
     pub fn apply_row(&self, row: &mut [f32]) {
-        let it = row.iter_mut().zip(&self.scale).zip(&self.shift);
-        match self.act {
-            EpilogueActivation::Relu => it.for_each(|((v, &s), &t)| {
-                let y = *v * s + t;
-                *v = if y > 0.0 { y } else { 0.0 };
-            }),
-            EpilogueActivation::Tanh => it.for_each(|((v, &s), &t)| *v = (*v * s + t).tanh()),
-            EpilogueActivation::Identity => it.for_each(|((v, &s), &t)| *v = *v * s + t),
-        }
+        crate::simd::affine_act_rows(row, &self.scale, &self.shift, self.act);
+    }
+
+    /// Applies the epilogue to every row of `x [rows, channels]` and folds each row into the
+    /// running column maxima `max` (as [`max_into`]).
+    pub fn apply_and_max(&self, x: &mut [f32], max: &mut [f32]) {
+        crate::simd::affine_act_rows_max(x, &self.scale, &self.shift, self.act, max);
     }
 }
 
@@ -259,10 +254,7 @@ pub fn linear_epilogue_max_pool(
             false,
             Par::Seq,
         )?;
-        for row in z.chunks_exact_mut(c_out) {
-            epilogue.apply_row(row);
-            max_into(max, row);
-        }
+        epilogue.apply_and_max(z, max);
     }
     Ok(())
 }
@@ -270,11 +262,7 @@ pub fn linear_epilogue_max_pool(
 /// `max[c] = max(max[c], row[c])`, NaN winning as in [`crate::max_pool_points_forward`].
 #[inline]
 pub fn max_into(max: &mut [f32], row: &[f32]) {
-    for (m, &v) in max.iter_mut().zip(row) {
-        if v > *m || (v.is_nan() && !m.is_nan()) {
-            *m = v;
-        }
-    }
+    crate::simd::max_into(max, row);
 }
 
 /// `out = LayerNorm(a + b)` row by row over `[rows, channels]` (biased variance, `eps` inside
@@ -402,63 +390,64 @@ pub fn attention_infer(
         } else {
             n
         };
-        let mut s = vec![0.0f32; chunk * ld];
-        let mut inv = vec![0.0f32; chunk];
-        let mut row_max = vec![0.0f32; chunk];
-        let mut kt = Vec::new();
-        if kernels.is_some() {
-            kt.resize(dh * ld, 0.0);
-            transpose_into(&mut kt, ld, k_t, n, dh);
-        }
-        let mut run = || -> Result<()> {
-            for i0 in (0..n).step_by(chunk) {
-                let rows = chunk.min(n - i0);
-                let s = &mut s[..rows * ld];
-                if let Some(kern) = kernels {
+        let kt_len = if kernels.is_some() { dh * ld } else { 0 };
+        crate::attention::with_scratch(chunk * ld + 2 * chunk + kt_len, kernels.is_none(), |buf| {
+            let (s, rest) = buf.split_at_mut(chunk * ld);
+            let (inv, rest) = rest.split_at_mut(chunk);
+            let (row_max, kt) = rest.split_at_mut(chunk);
+            if kernels.is_some() {
+                transpose_into(kt, ld, k_t, (n, dh), scale);
+            }
+            let mut run = || -> Result<()> {
+                for i0 in (0..n).step_by(chunk) {
+                    let rows = chunk.min(n - i0);
+                    let s = &mut s[..rows * ld];
+                    if let Some(kern) = kernels {
+                        let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
+                        let q_c = &q_t[i0 * dh..(i0 + rows) * dh];
+                        let mx = &mut row_max[..rows];
+                        mx.fill(f32::NEG_INFINITY);
+                        let (s_rows, kt_rows) = (Rows::new(&mut *s, n, ld), Rows::new(&*kt, n, ld));
+                        kern.scores(s_rows, q_c, kt_rows, Some(&mut *mx));
+                        crate::simd::exp_rows_given_max(s, n, ld, mx, &mut inv[..rows]);
+                        kern.weighted_values(o_c, Rows::new(&*s, n, ld), v_t, 1.0, false);
+                        for (row, &r) in o_c.chunks_exact_mut(dh).zip(&inv[..rows]) {
+                            row.iter_mut().for_each(|x| *x *= r);
+                        }
+                        continue;
+                    }
+                    gemm(
+                        s,
+                        &q_t[i0 * dh..(i0 + rows) * dh],
+                        Op::N,
+                        k_t,
+                        Op::T,
+                        (rows, n, dh),
+                        scale,
+                        false,
+                        Par::Seq,
+                    )?;
+                    crate::simd::softmax_rows_unnormalized(s, n, n, &mut inv[..rows]);
                     let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
-                    let q_c = &q_t[i0 * dh..(i0 + rows) * dh];
-                    let mx = &mut row_max[..rows];
-                    mx.fill(f32::NEG_INFINITY);
-                    let (s_rows, kt_rows) = (Rows::new(&mut *s, n, ld), Rows::new(&kt[..], n, ld));
-                    kern.scores(s_rows, q_c, kt_rows, scale, Some(&mut *mx));
-                    crate::simd::exp_rows_given_max(s, n, ld, mx, &mut inv[..rows]);
-                    kern.weighted_values(o_c, Rows::new(&*s, n, ld), v_t, 1.0, false);
+                    gemm(
+                        o_c,
+                        s,
+                        Op::N,
+                        v_t,
+                        Op::N,
+                        (rows, dh, n),
+                        1.0,
+                        false,
+                        Par::Seq,
+                    )?;
                     for (row, &r) in o_c.chunks_exact_mut(dh).zip(&inv[..rows]) {
                         row.iter_mut().for_each(|x| *x *= r);
                     }
-                    continue;
                 }
-                gemm(
-                    s,
-                    &q_t[i0 * dh..(i0 + rows) * dh],
-                    Op::N,
-                    k_t,
-                    Op::T,
-                    (rows, n, dh),
-                    scale,
-                    false,
-                    Par::Seq,
-                )?;
-                crate::simd::softmax_rows_unnormalized(s, n, n, &mut inv[..rows]);
-                let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
-                gemm(
-                    o_c,
-                    s,
-                    Op::N,
-                    v_t,
-                    Op::N,
-                    (rows, dh, n),
-                    1.0,
-                    false,
-                    Par::Seq,
-                )?;
-                for (row, &r) in o_c.chunks_exact_mut(dh).zip(&inv[..rows]) {
-                    row.iter_mut().for_each(|x| *x *= r);
-                }
-            }
-            Ok(())
-        };
-        record(&result, run());
+                Ok(())
+            };
+            record(&result, run());
+        });
     });
     take(result)
 }

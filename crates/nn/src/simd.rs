@@ -181,6 +181,58 @@ multiversion! {
     }
 }
 
+/// `act(x·scale + shift)` with `scale`/`shift` per channel, in place.
+#[inline(always)]
+fn affine_act_row(row: &mut [f32], scale: &[f32], shift: &[f32], act: crate::EpilogueActivation) {
+    use crate::EpilogueActivation as A;
+    let it = row.iter_mut().zip(scale).zip(shift);
+    match act {
+        // `if y > 0 { y } else { 0 }`, not `max`: NaN becomes 0, as in `relu_in_place`.
+        A::Relu => it.for_each(|((v, &s), &t)| {
+            let y = *v * s + t;
+            *v = if y > 0.0 { y } else { 0.0 };
+        }),
+        A::Tanh => it.for_each(|((v, &s), &t)| *v = (*v * s + t).tanh()),
+        A::Identity => it.for_each(|((v, &s), &t)| *v = *v * s + t),
+    }
+}
+
+/// `max[c] = max(max[c], row[c])`, a NaN winning.
+#[inline(always)]
+fn max_into_row(max: &mut [f32], row: &[f32]) {
+    for (m, &v) in max.iter_mut().zip(row) {
+        if v > *m || (v.is_nan() && !m.is_nan()) {
+            *m = v;
+        }
+    }
+}
+
+multiversion! {
+    /// An inference epilogue over every `scale.len()`-wide row of `x`, in place.
+    pub(crate) fn affine_act_rows(x: &mut [f32], scale: &[f32], shift: &[f32], act: crate::EpilogueActivation) {
+        for row in x.chunks_exact_mut(scale.len().max(1)) {
+            affine_act_row(row, scale, shift, act);
+        }
+    }
+}
+
+multiversion! {
+    /// [`affine_act_rows`], then every row folded into the column maxima `max`.
+    pub(crate) fn affine_act_rows_max(x: &mut [f32], scale: &[f32], shift: &[f32], act: crate::EpilogueActivation, max: &mut [f32]) {
+        for row in x.chunks_exact_mut(scale.len().max(1)) {
+            affine_act_row(row, scale, shift, act);
+            max_into_row(max, row);
+        }
+    }
+}
+
+multiversion! {
+    /// `max[c] = max(max[c], row[c])`, a NaN winning.
+    pub(crate) fn max_into(max: &mut [f32], row: &[f32]) {
+        max_into_row(max, row);
+    }
+}
+
 /// Whether the AVX-512 softmax kernels run on this CPU. Every softmax function below makes the
 /// same choice, so a forward pass and its recomputation always use the same `exp`.
 #[cfg(target_arch = "x86_64")]
@@ -256,8 +308,8 @@ pub(crate) fn softmax_rows_recompute(
 }
 
 /// The softmax kernels on 16-lane registers, partial last vectors masked, with an `exp` built
-/// from `vrndscaleps` and `vscalefps` (about three quarters of the portable one's operations,
-/// the same reduction and polynomial).
+/// from `vrndscaleps` and `vscalefps` and a degree-6 polynomial in Horner form (14 operations
+/// a vector against about 19 for the portable one's bit tricks).
 #[cfg(target_arch = "x86_64")]
 mod avx512 {
     use std::arch::x86_64::*;
@@ -278,21 +330,19 @@ mod avx512 {
         );
         let f = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693_359_4), x);
         let f = _mm512_fnmadd_ps(n, _mm512_set1_ps(-2.121_944_4e-4), f);
-        let mut p = _mm512_set1_ps(1.987_569_2e-4);
+        // e^f on |f| ≤ ln2/2 as 1 + f·P(f), P of degree 5 fitted for relative error (Lawson
+        // iterations on Chebyshev nodes: 2e-9 in exact arithmetic, 1e-7 evaluated in f32).
+        let mut p = _mm512_set1_ps(1.384_365_1e-3);
         for c in [
-            1.398_199_9e-3,
-            8.333_452e-3,
-            4.166_579_6e-2,
-            1.666_666_5e-1,
-            0.5,
+            8.374_155_5e-3,
+            4.166_8e-2,
+            1.666_643_2e-1,
+            0.499_999_94,
+            1.0,
         ] {
             p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(c));
         }
-        let e = _mm512_add_ps(
-            _mm512_fmadd_ps(p, _mm512_mul_ps(f, f), f),
-            _mm512_set1_ps(1.0),
-        );
-        _mm512_scalef_ps(e, n)
+        _mm512_scalef_ps(_mm512_fmadd_ps(p, f, _mm512_set1_ps(1.0)), n)
     }
 
     /// `row ← exp(row − m)`, returning the sum.
@@ -501,7 +551,8 @@ mod tests {
             }
             x += 0.0173;
         }
-        assert!(worst < 4e-7, "worst relative error {worst}");
+        eprintln!("vector exp: worst relative error {worst:.2e}");
+        assert!(worst < 1.5e-7, "worst relative error {worst}");
         let ends = run(&[
             0.0,
             f32::NAN,
