@@ -125,18 +125,8 @@ pub fn attention_forward(
                         let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
                         let (rm, ri) = (&mut rm_t[i0..i0 + rows], &mut ri_t[i0..i0 + rows]);
                         if let Some(kern) = kernels {
-                            // The score kernel finds the row maxima; the exponentials weight the
-                            // values unnormalised and the `d_head`-wide output rows are divided
-                            // instead of the `points`-wide probability rows.
-                            rm.fill(f32::NEG_INFINITY);
-                            let (s_rows, kt_rows) =
-                                (Rows::new(&mut *s, n, ld), Rows::new(&*kt, n, ld));
-                            kern.scores(s_rows, q_c, kt_rows, Some(&mut *rm));
-                            exp_rows_given_max(s, n, ld, rm, ri);
-                            kern.weighted_values(o_c, Rows::new(&*s, n, ld), v_t, 1.0, false);
-                            for (row, &r) in o_c.chunks_exact_mut(dh).zip(&*ri) {
-                                row.iter_mut().for_each(|x| *x *= r);
-                            }
+                            let io = ChunkIo { q_c, kt, v_t, o_c };
+                            kernel_chunk_forward(kern, s, io, rm, ri, (n, ld, dh));
                             continue;
                         }
                         gemm(
@@ -170,6 +160,37 @@ pub fn attention_forward(
         },
     );
     take(result)
+}
+
+/// One query chunk's operands for [`kernel_chunk_forward`].
+pub(crate) struct ChunkIo<'a> {
+    pub(crate) q_c: &'a [f32],
+    /// The keys transposed (and scaled by `1/√d_head`), rows `ld` apart.
+    pub(crate) kt: &'a [f32],
+    pub(crate) v_t: &'a [f32],
+    pub(crate) o_c: &'a mut [f32],
+}
+
+/// `o_c = softmax(q_c·ktᵀ)·v` for one query chunk on the AVX-512 kernels, `s` its score
+/// scratch, recording each row's maximum and `1/Σ exp`. The score kernel finds the maxima; the
+/// exponentials weight the values unnormalised and the `d_head`-wide output rows are divided
+/// instead of the `points`-wide probability rows. Training's forward and inference share it.
+pub(crate) fn kernel_chunk_forward(
+    kern: HeadKernels,
+    s: &mut [f32],
+    io: ChunkIo<'_>,
+    row_max: &mut [f32],
+    row_inv_sum: &mut [f32],
+    (n, ld, dh): (usize, usize, usize),
+) {
+    row_max.fill(f32::NEG_INFINITY);
+    let (s_rows, kt_rows) = (Rows::new(&mut *s, n, ld), Rows::new(io.kt, n, ld));
+    kern.scores(s_rows, io.q_c, kt_rows, Some(&mut *row_max));
+    exp_rows_given_max(s, n, ld, row_max, row_inv_sum);
+    kern.weighted_values(io.o_c, Rows::new(&*s, n, ld), io.v_t, 1.0, false);
+    for (row, &r) in io.o_c.chunks_exact_mut(dh).zip(&*row_inv_sum) {
+        row.iter_mut().for_each(|x| *x *= r);
+    }
 }
 
 thread_local! {

@@ -19,8 +19,8 @@
 //! These functions give the same values as the layers' `forward` in [`crate::Mode::Eval`] up
 //! to float rounding (the fold reassociates `(W·x + b − μ)·α` as `W·x·α + (b − μ)·α`).
 
-use crate::attention::{merge_heads, record, split_heads, take};
-use crate::attention_kernels::{HeadKernels, Rows, padded_stride, transpose_into};
+use crate::attention::{ChunkIo, kernel_chunk_forward, merge_heads, record, split_heads, take};
+use crate::attention_kernels::{HeadKernels, padded_stride, transpose_into};
 use crate::error::{NnError, Result, check_len, check_nonzero};
 use crate::gemm::{Op, gemm};
 use crate::params::ParamStore;
@@ -403,17 +403,14 @@ pub fn attention_infer(
                     let rows = chunk.min(n - i0);
                     let s = &mut s[..rows * ld];
                     if let Some(kern) = kernels {
-                        let o_c = &mut o_t[i0 * dh..(i0 + rows) * dh];
-                        let q_c = &q_t[i0 * dh..(i0 + rows) * dh];
-                        let mx = &mut row_max[..rows];
-                        mx.fill(f32::NEG_INFINITY);
-                        let (s_rows, kt_rows) = (Rows::new(&mut *s, n, ld), Rows::new(&*kt, n, ld));
-                        kern.scores(s_rows, q_c, kt_rows, Some(&mut *mx));
-                        crate::simd::exp_rows_given_max(s, n, ld, mx, &mut inv[..rows]);
-                        kern.weighted_values(o_c, Rows::new(&*s, n, ld), v_t, 1.0, false);
-                        for (row, &r) in o_c.chunks_exact_mut(dh).zip(&inv[..rows]) {
-                            row.iter_mut().for_each(|x| *x *= r);
-                        }
+                        let io = ChunkIo {
+                            q_c: &q_t[i0 * dh..(i0 + rows) * dh],
+                            kt,
+                            v_t,
+                            o_c: &mut o_t[i0 * dh..(i0 + rows) * dh],
+                        };
+                        let (mx, iv) = (&mut row_max[..rows], &mut inv[..rows]);
+                        kernel_chunk_forward(kern, s, io, mx, iv, (n, ld, dh));
                         continue;
                     }
                     gemm(
