@@ -9,10 +9,10 @@
 //! Gram matrix `C = Σ x̃ x̃ᵀ` (`c_in × c_in`), `α = γ·rstd` and the pooled gradient `g` (after
 //! the ReLU's mask) at the chosen rows:
 //!
-//! - forward: `μ_c = w_c·x̄ + b_c`, `var_c = w_cᵀ C w_c / N`; the linear map runs in row chunks
-//!   keeping only each cloud's per-channel maximum and minimum (and where they are): the ReLU
-//!   of the affine batch norm peaks where `z` does when `α > 0` and where it is least when
-//!   `α < 0`;
+//! - forward: `μ_c = w_c·x̄ + b_c`; the linear map runs in row chunks keeping only each
+//!   cloud's per-channel maximum and minimum (and where they are) and `Σ (z − μ)²` (in f64, as
+//!   the unfused batch norm sums it, for `var_c`): the ReLU of the affine batch norm peaks
+//!   where `z` does when `α > 0` and where it is least when `α < 0`;
 //! - backward: `dβ = Σ g`, `dγ = Σ g·x̂`, and the linear output's gradient is
 //!   `dz_ic = α_c·g_ic + p_c + q_c·(w_c·x̃_i)` with `p = −α·dβ/N`, `q = −α·rstd·dγ/N`, so
 //!   `dW = N·p⊗x̄ + diag(q)·W·C + Σ α·g·x_chosen`, `db = N·p + Σ α·g`, and
@@ -351,21 +351,21 @@ impl PooledHead {
                 }
             }
         }
-        // The chosen points' own terms: α·g at one point per (cloud, channel).
+        // The chosen points' own terms: `α·g` at one point (row) per (cloud, channel).
+        let picks: Vec<(usize, usize, f32)> = (0..batch * c)
+            .map(|i| {
+                let ch = i % c;
+                let row = (i / c) * points + cache.chosen[i] as usize;
+                (row, ch, cache.alpha[ch] * g[i])
+            })
+            .filter(|&(_, _, s)| s != 0.0)
+            .collect();
         let mut db_lin = vec![0.0f64; c];
-        for b in 0..batch {
-            for ch in 0..c {
-                let i = b * c + ch;
-                let s = cache.alpha[ch] * g[i];
-                if s == 0.0 {
-                    continue;
-                }
-                db_lin[ch] += s as f64;
-                let r = b * points + cache.chosen[i] as usize;
-                let x = &input[r * c_in..(r + 1) * c_in];
-                let d = &mut dw[ch * c_in..(ch + 1) * c_in];
-                d.iter_mut().zip(x).for_each(|(d, &x)| *d += s * x);
-            }
+        for &(r, ch, s) in &picks {
+            db_lin[ch] += s as f64;
+            let x = &input[r * c_in..(r + 1) * c_in];
+            let d = &mut dw[ch * c_in..(ch + 1) * c_in];
+            d.iter_mut().zip(x).for_each(|(d, &x)| *d += s * x);
         }
         if let Some(bias) = self.linear.bias {
             let dbias = bias.of_mut(grads)?;
@@ -422,18 +422,10 @@ impl PooledHead {
                 row.iter_mut().zip(&kappa).for_each(|(d, &k)| *d += k);
             }
         }
-        for b in 0..batch {
-            for ch in 0..c {
-                let i = b * c + ch;
-                let s = cache.alpha[ch] * g[i];
-                if s == 0.0 {
-                    continue;
-                }
-                let r = b * points + cache.chosen[i] as usize;
-                let w = &weight[ch * c_in..(ch + 1) * c_in];
-                let d = &mut dx[r * c_in..(r + 1) * c_in];
-                d.iter_mut().zip(w).for_each(|(d, &w)| *d += s * w);
-            }
+        for &(r, ch, s) in &picks {
+            let w = &weight[ch * c_in..(ch + 1) * c_in];
+            let d = &mut dx[r * c_in..(r + 1) * c_in];
+            d.iter_mut().zip(w).for_each(|(d, &w)| *d += s * w);
         }
         Ok(())
     }
