@@ -12,7 +12,7 @@
 //! heads (the keys and values transposed once per pair, score rows padded off 4 KiB multiples)
 //! and through faer otherwise.
 
-use crate::attention_kernels::{HeadKernels, Rows, add_transposed, padded_stride, transpose_into};
+use crate::attention_kernels::{HeadKernels, Rows, add_transposed, scratch_stride, transpose_into};
 use crate::error::{NnError, Result, check_len, check_nonzero};
 use crate::gemm::{Op, gemm};
 use crate::par::chunks3_mut;
@@ -106,11 +106,7 @@ pub fn attention_forward(
                 &v[base..base + n * dh],
             );
             let kernels = HeadKernels::new(dh);
-            let ld = if kernels.is_some() {
-                padded_stride(n)
-            } else {
-                n
-            };
+            let ld = scratch_stride(kernels, n);
             let kt_len = if kernels.is_some() { dh * ld } else { 0 };
             with_scratch(chunk * ld + kt_len, kernels.is_none(), |buf| {
                 let (s, kt) = buf.split_at_mut(chunk * ld);
@@ -290,11 +286,7 @@ pub fn attention_backward(
         let rm = &stats.row_max[t * n..(t + 1) * n];
         let ri = &stats.row_inv_sum[t * n..(t + 1) * n];
         let kernels = HeadKernels::new(dh);
-        let ld = if kernels.is_some() {
-            padded_stride(n)
-        } else {
-            n
-        };
+        let ld = scratch_stride(kernels, n);
         let t_len = if kernels.is_some() { dh * ld } else { 0 };
         let len = 2 * chunk * ld + chunk + 2 * dh * ld + 2 * t_len;
         with_scratch(len, kernels.is_none(), |buf| {

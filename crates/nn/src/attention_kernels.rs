@@ -4,8 +4,9 @@
 //! Why not faer: with `d_head` = 16 the score product `q·kᵀ` has depth 16 and the value
 //! product `p·v` has 16 output columns. faer tiles the first with its depth too short to
 //! amortise packing and the second with its 16×4 micro-kernel, whose four accumulators leave
-//! the FMA units waiting on latency; measured together they ran at about 30 % of the core's
-//! peak. Here a head row is exactly one (or two) 512-bit registers, so each shape gets a tile of
+//! the FMA units waiting on latency: the whole forward attention core, softmax included, ran
+//! at about 81 GF/s on two cores, 30 % of their FMA peak (`cargo bench -p transsc-nn --bench
+//! layers -- attention_core`; docs/PERFORMANCE.md, session 7). Here a head row is exactly one (or two) 512-bit registers, so each shape gets a tile of
 //! 16 independent accumulators that stays in registers for the whole depth and needs no packing.
 //!
 //! Each kernel is sequential and sums in a fixed order, so results depend only on the inputs,
@@ -13,6 +14,8 @@
 //! recompute identical probabilities. [`HeadKernels::new`] returns `None` (and callers use faer)
 //! on CPUs without AVX-512 or for other head widths.
 
+#[cfg(target_arch = "x86_64")]
+use crate::simd::avx512::tail_mask;
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
@@ -126,6 +129,16 @@ impl HeadKernels {
     }
 }
 
+/// The row stride of attention's score scratch: [`padded_stride`] where the kernels run, the
+/// plain `n` faer expects otherwise.
+pub(crate) fn scratch_stride(kernels: Option<HeadKernels>, n: usize) -> usize {
+    if kernels.is_some() {
+        padded_stride(n)
+    } else {
+        n
+    }
+}
+
 /// Row stride of the scratch matrices the kernels read and write: rows of `n` floats padded so
 /// that consecutive rows do not start a multiple of 4 KiB apart. At 2048 points an unpadded row
 /// is 8 KiB, so the 16 rows of a transposed head, or the rows of a score tile, all fall in one
@@ -185,16 +198,6 @@ pub(crate) fn add_transposed(dst: &mut [f32], src: &[f32], ld: usize, n: usize, 
         for (c, x) in row.iter_mut().enumerate() {
             *x += src[c * ld + j];
         }
-    }
-}
-
-/// Lanes of the last, partial vector of a row `len` long starting at a multiple of 16.
-#[cfg(target_arch = "x86_64")]
-fn tail_mask(len: usize) -> __mmask16 {
-    if len >= 16 {
-        0xffff
-    } else {
-        ((1u32 << len) - 1) as __mmask16
     }
 }
 

@@ -20,7 +20,7 @@
 //! to float rounding (the fold reassociates `(W·x + b − μ)·α` as `W·x·α + (b − μ)·α`).
 
 use crate::attention::{ChunkIo, kernel_chunk_forward, merge_heads, record, split_heads, take};
-use crate::attention_kernels::{HeadKernels, padded_stride, transpose_into};
+use crate::attention_kernels::{HeadKernels, scratch_stride, transpose_into};
 use crate::error::{NnError, Result, check_len, check_nonzero};
 use crate::gemm::{Op, gemm};
 use crate::params::ParamStore;
@@ -385,11 +385,7 @@ pub fn attention_infer(
             &v[base..base + n * dh],
         );
         let kernels = HeadKernels::new(dh);
-        let ld = if kernels.is_some() {
-            padded_stride(n)
-        } else {
-            n
-        };
+        let ld = scratch_stride(kernels, n);
         let kt_len = if kernels.is_some() { dh * ld } else { 0 };
         crate::attention::with_scratch(chunk * ld + 2 * chunk + kt_len, kernels.is_none(), |buf| {
             let (s, rest) = buf.split_at_mut(chunk * ld);

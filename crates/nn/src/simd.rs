@@ -311,15 +311,21 @@ pub(crate) fn softmax_rows_recompute(
 /// from `vrndscaleps` and `vscalefps` and a degree-6 polynomial in Horner form (14 operations
 /// a vector against about 19 for the portable one's bit tricks).
 #[cfg(target_arch = "x86_64")]
-mod avx512 {
+pub(crate) mod avx512 {
     use std::arch::x86_64::*;
 
-    fn tail(len: usize) -> __mmask16 {
-        ((1u32 << len) - 1) as __mmask16
+    /// Lanes of the last, partial vector of a row `len` long starting at a multiple of 16.
+    pub(crate) fn tail_mask(len: usize) -> __mmask16 {
+        if len >= 16 {
+            0xffff
+        } else {
+            ((1u32 << len) - 1) as __mmask16
+        }
     }
 
-    /// `e^x` in each lane for the softmax's `x = s − max ≤ 0`, to about 2 ulp; NaN stays NaN
-    /// and `x < −87` gives `e^−87`, as the portable [`super::exp`].
+    /// `e^x` in each lane for the softmax's `x = s − max ≤ 0`, within 1.5e-7 relative (the
+    /// test measures 8e-8); NaN stays NaN and `x < −87` gives `e^−87`, as the portable
+    /// [`super::exp`].
     #[target_feature(enable = "avx512f")]
     #[inline]
     pub(super) fn exp16(x: __m512) -> __m512 {
@@ -361,7 +367,7 @@ mod avx512 {
         }
         let rest = chunks.into_remainder();
         if !rest.is_empty() {
-            let k = tail(rest.len());
+            let k = tail_mask(rest.len());
             // SAFETY: the mask covers exactly the `rest.len() < 16` floats.
             unsafe {
                 let x = _mm512_maskz_loadu_ps(k, rest.as_ptr());
@@ -384,7 +390,7 @@ mod avx512 {
         }
         let rest = chunks.remainder();
         if !rest.is_empty() {
-            let k = tail(rest.len());
+            let k = tail_mask(rest.len());
             // SAFETY: the mask covers exactly the remaining floats.
             let x = unsafe { _mm512_maskz_loadu_ps(k, rest.as_ptr()) };
             acc = _mm512_mask_max_ps(acc, k, x, acc);
@@ -406,7 +412,7 @@ mod avx512 {
         }
         let rest = chunks.into_remainder();
         if !rest.is_empty() {
-            let k = tail(rest.len());
+            let k = tail_mask(rest.len());
             // SAFETY: the mask covers exactly the remaining floats.
             unsafe {
                 let e = exp16(_mm512_sub_ps(_mm512_maskz_loadu_ps(k, rest.as_ptr()), mv));
