@@ -238,21 +238,13 @@ pub fn builtin_gripper(name: &str) -> anyhow::Result<GripperModel> {
     Ok(GripperModel::builtin(kind)?)
 }
 
-/// The grasps that keep the hand above the table top at height `table_z`.
+/// The grasps that keep the hand above the table top at height `table_z` ([`table_plane`]).
 fn above_table(grasps: Vec<Grasp>, hand: &HandGeometry, table_z: f32) -> Vec<Grasp> {
-    let plane = Point3::new(0.0, 0.0, table_z);
+    let t = table_plane(table_z, APPROACH_BACK_M);
+    let (point, up) = (Point3::from(t.point_m), Vector3::from(t.up));
     grasps
         .into_iter()
-        .filter(|g| {
-            hand_clears_plane(
-                g,
-                hand,
-                &plane,
-                &Vector3::z(),
-                APPROACH_BACK_M,
-                TABLE_MARGIN_M,
-            )
-        })
+        .filter(|g| hand_clears_plane(g, hand, &point, &up, t.approach_back_m, t.margin_m))
         .collect()
 }
 
