@@ -81,8 +81,9 @@ pub use init::{FanMode, Init, Nonlinearity, fans};
 pub use layer_norm::{LayerNorm, LayerNormCache, layer_norm_backward, layer_norm_forward};
 pub use linear::{Linear, linear_backward, linear_forward};
 pub use linear_concat::{
-    BroadcastConcatLinear, ConcatShape, broadcast_concat_linear_backward,
-    broadcast_concat_linear_forward,
+    BroadcastConcatLinear, ConcatShape, PointShape, broadcast_concat_linear_backward,
+    broadcast_concat_linear_forward, broadcast_plus_local, local_columns_transposed,
+    point_sums_and_local_products,
 };
 pub use mha::{DEFAULT_QUERY_CHUNK, MhaCache, MultiHeadAttention};
 pub use params::{Buffer, Entry, Param, ParamStore, StoreParts, disjoint_mut};

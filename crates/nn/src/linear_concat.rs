@@ -12,8 +12,185 @@ use crate::error::{Result, check_len, check_nonzero};
 use crate::gemm::{Op, Strided, gemm_strided};
 use crate::init::Init;
 use crate::linear::{Linear, add_column_sums};
+use crate::par::{chunks_mut, rows_per_chunk};
 use crate::params::{Param, ParamStore, disjoint_mut};
+use crate::simd::{self, RowSpan, broadcast_plus_local_rows};
 use faer::Par;
+use rayon::prelude::*;
+
+/// Local widths up to this run the per-point half as row updates instead of a matrix product
+/// of depth `cl` (the decoder's seeds are 2- or 3-D).
+const NARROW_LOCAL: usize = 8;
+
+/// Columns per task of [`point_sums_and_local_products`]: its accumulators stay in L1.
+const COLUMN_BLOCK: usize = 128;
+
+/// Sizes of the per-point half of a broadcast-concat layer: `batch` clouds of `points` rows,
+/// `cl` local channels, `c_out` outputs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PointShape {
+    /// Clouds.
+    pub batch: usize,
+    /// Rows per cloud.
+    pub points: usize,
+    /// Local (per-point) input channels.
+    pub cl: usize,
+    /// Output channels.
+    pub c_out: usize,
+}
+
+impl PointShape {
+    fn check(&self, op: &'static str, bufs: &[(&'static str, usize, usize)]) -> Result<()> {
+        check_nonzero(op, "c_out", self.c_out)?;
+        check_lengths(op, bufs, self)
+    }
+}
+
+/// Each `(name, got, want)` buffer length, the error naming the buffer and `shape`.
+fn check_lengths(
+    op: &'static str,
+    bufs: &[(&'static str, usize, usize)],
+    shape: &impl std::fmt::Debug,
+) -> Result<()> {
+    for &(name, got, want) in bufs {
+        check_len(op, name, got, want, || format!("{shape:?}"))?;
+    }
+    Ok(())
+}
+
+/// `out[r] = act(g[b] + Σ_j local[r, j]·wl_t[j])` for every row `r` of cloud `b`, `act` a ReLU
+/// when `relu` and the identity otherwise: the per-point half of a broadcast-concat layer
+/// whose per-cloud half `g [batch, c_out]` is already computed. `wl_t [cl, c_out]` holds the
+/// local weight columns transposed, `local` is `[batch·points, cl]` and `out` `[batch·points,
+/// c_out]`. Rows run in parallel chunks; every value is computed the same way whatever the
+/// thread count.
+pub fn broadcast_plus_local(
+    out: &mut [f32],
+    g: &[f32],
+    local: &[f32],
+    wl_t: &[f32],
+    s: PointShape,
+    relu: bool,
+    par: Par,
+) -> Result<()> {
+    let PointShape {
+        batch,
+        points,
+        cl,
+        c_out,
+    } = s;
+    let rows = batch * points;
+    s.check(
+        "broadcast_plus_local",
+        &[
+            ("out", out.len(), rows * c_out),
+            ("g", g.len(), batch * c_out),
+            ("local", local.len(), rows * cl),
+            ("wl_t", wl_t.len(), cl * c_out),
+        ],
+    )?;
+    let per_chunk = rows_per_chunk(c_out);
+    chunks_mut(par, out, per_chunk * c_out, |i, chunk| {
+        let (row0, nr) = (i * per_chunk, chunk.len() / c_out);
+        let l = &local[row0 * cl..(row0 + nr) * cl];
+        let span = RowSpan {
+            row0,
+            points,
+            c_out,
+            cl,
+        };
+        broadcast_plus_local_rows(chunk, g, l, wl_t, span, relu);
+    });
+    Ok(())
+}
+
+/// Writes each cloud's column sums of `dout [batch·points, c_out]` into `sums [batch, c_out]`
+/// and `Σ_r dout[r, c]·local[r, j]` into `products [cl, c_out]`, counting only entries whose
+/// `mask` (a ReLU's output, same shape as `dout`) is positive when one is given: what the
+/// backward pass of [`broadcast_plus_local`] (and of a ReLU after it) needs, in one pass over
+/// `dout` split by column blocks. Each column is summed in row order by one task, so the
+/// result does not depend on the thread count.
+#[allow(clippy::too_many_arguments)]
+pub fn point_sums_and_local_products(
+    sums: &mut [f32],
+    products: &mut [f32],
+    dout: &[f32],
+    mask: Option<&[f32]>,
+    local: &[f32],
+    s: PointShape,
+    par: Par,
+) -> Result<()> {
+    let PointShape {
+        batch,
+        points,
+        cl,
+        c_out,
+    } = s;
+    let rows = batch * points;
+    s.check(
+        "point_sums_and_local_products",
+        &[
+            ("sums", sums.len(), batch * c_out),
+            ("products", products.len(), cl * c_out),
+            ("dout", dout.len(), rows * c_out),
+            (
+                "mask",
+                mask.map_or(rows * c_out, <[f32]>::len),
+                rows * c_out,
+            ),
+            ("local", local.len(), rows * cl),
+        ],
+    )?;
+    let mask = mask.unwrap_or(&[]);
+    let width = |k: usize| COLUMN_BLOCK.min(c_out - k * COLUMN_BLOCK);
+    let task = |k: usize| {
+        let (w, c0) = (width(k), k * COLUMN_BLOCK);
+        let (mut sm, mut pr) = (vec![0.0f32; batch * w], vec![0.0f32; cl * w]);
+        let span = RowSpan {
+            row0: 0,
+            points,
+            c_out,
+            cl,
+        };
+        simd::point_sums_and_local_products(&mut sm, &mut pr, dout, mask, local, (c0, w), span);
+        (sm, pr)
+    };
+    let blocks = c_out.div_ceil(COLUMN_BLOCK);
+    let parts: Vec<(Vec<f32>, Vec<f32>)> = match par {
+        Par::Seq => (0..blocks).map(task).collect(),
+        Par::Rayon(_) => (0..blocks).into_par_iter().map(task).collect(),
+    };
+    for (k, (sm, pr)) in parts.into_iter().enumerate() {
+        let (c0, w) = (k * COLUMN_BLOCK, width(k));
+        for b in 0..batch {
+            sums[b * c_out + c0..b * c_out + c0 + w].copy_from_slice(&sm[b * w..(b + 1) * w]);
+        }
+        for j in 0..cl {
+            products[j * c_out + c0..j * c_out + c0 + w].copy_from_slice(&pr[j * w..(j + 1) * w]);
+        }
+    }
+    Ok(())
+}
+
+/// The local columns `cg..cg + cl` of a `[c_out, cg + cl]` weight, transposed to `[cl, c_out]`
+/// (optionally each output row scaled), for [`broadcast_plus_local`].
+pub fn local_columns_transposed(
+    weight: &[f32],
+    cg: usize,
+    cl: usize,
+    row_scale: Option<&[f32]>,
+) -> Vec<f32> {
+    let c_in = cg + cl;
+    let c_out = weight.len().checked_div(c_in).unwrap_or(0);
+    let mut wl_t = vec![0.0f32; cl * c_out];
+    for c in 0..c_out {
+        let a = row_scale.map_or(1.0, |r| r[c]);
+        for j in 0..cl {
+            wl_t[j * c_out + c] = weight[c * c_in + cg + j] * a;
+        }
+    }
+    wl_t
+}
 
 /// Sizes of a [`broadcast_concat_linear_forward`] call.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -34,10 +211,7 @@ impl ConcatShape {
     fn check(&self, op: &'static str, bufs: &[(&'static str, usize, usize)]) -> Result<()> {
         check_nonzero(op, "c_out", self.c_out)?;
         check_nonzero(op, "cg + cl", self.cg + self.cl)?;
-        for &(name, got, want) in bufs {
-            check_len(op, name, got, want, || format!("{self:?}"))?;
-        }
-        Ok(())
+        check_lengths(op, bufs, self)
     }
 }
 
@@ -90,6 +264,16 @@ pub fn broadcast_concat_linear_forward(
     )?;
     if points == 0 {
         return Ok(());
+    }
+    if cl <= NARROW_LOCAL {
+        let wl_t = local_columns_transposed(weight, cg, cl, None);
+        let ps = PointShape {
+            batch,
+            points,
+            cl,
+            c_out,
+        };
+        return broadcast_plus_local(out, &g, local, &wl_t, ps, false, par);
     }
     // Per-point part: out[b, n] = g[b] + W_l·local[b, n].
     for (r, orow) in out.chunks_exact_mut(c_out).enumerate() {
@@ -155,7 +339,24 @@ pub fn broadcast_concat_linear_backward(
     )?;
     // Σ over each cloud's points of dout: the gradient reaching the per-cloud part.
     let mut sum = vec![0.0f32; batch * c_out];
-    sum_points(&mut sum, dout, batch, points, c_out);
+    let narrow = cl <= NARROW_LOCAL;
+    if narrow {
+        let ps = PointShape {
+            batch,
+            points,
+            cl,
+            c_out,
+        };
+        let mut products = vec![0.0f32; cl * c_out];
+        point_sums_and_local_products(&mut sum, &mut products, dout, None, local, ps, par)?;
+        for j in 0..cl {
+            for (c, &v) in products[j * c_out..(j + 1) * c_out].iter().enumerate() {
+                dweight[c * c_in + cg + j] += v;
+            }
+        }
+    } else {
+        sum_points(&mut sum, dout, batch, points, c_out);
+    }
     if let Some(db) = dbias {
         add_column_sums(db, &sum, batch, c_out, par);
     }
@@ -172,17 +373,19 @@ pub fn broadcast_concat_linear_backward(
         par,
     )?;
     // dW_l += doutᵀ · local
-    gemm_strided(
-        Strided::new(&mut dweight[cg..], c_in),
-        Strided::new(dout, c_out),
-        Op::T,
-        Strided::new(local, cl),
-        Op::N,
-        (c_out, cl, rows),
-        1.0,
-        true,
-        par,
-    )?;
+    if !narrow {
+        gemm_strided(
+            Strided::new(&mut dweight[cg..], c_in),
+            Strided::new(dout, c_out),
+            Op::T,
+            Strided::new(local, cl),
+            Op::N,
+            (c_out, cl, rows),
+            1.0,
+            true,
+            par,
+        )?;
+    }
     if let Some(dg) = dglobal {
         gemm_strided(
             Strided::new(dg, cg),

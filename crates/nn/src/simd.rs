@@ -233,6 +233,77 @@ multiversion! {
     }
 }
 
+/// Where a block of rows of the per-point kernels below sits: its first row `row0` in a buffer
+/// of clouds of `points` rows, `c_out` output and `cl` local channels wide.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RowSpan {
+    pub(crate) row0: usize,
+    pub(crate) points: usize,
+    pub(crate) c_out: usize,
+    pub(crate) cl: usize,
+}
+
+multiversion! {
+    /// The per-point half of a broadcast-concat product with a narrow local input: row `i` of
+    /// `out` (`c_out` wide, global row `row0 + i`) becomes its cloud's row of `g` plus
+    /// `Σ_j local[i, j] · wl_t[j]`, where `wl_t` is `[cl, c_out]` (the local weight columns
+    /// transposed) and a cloud has `points` rows; then a ReLU if `relu`. A `k = cl` matrix
+    /// product would stream the output once per column of depth and pay faer's packing for a
+    /// depth of two.
+    pub(crate) fn broadcast_plus_local_rows(out: &mut [f32], g: &[f32], local: &[f32], wl_t: &[f32], rows: RowSpan, relu: bool) {
+        let RowSpan { row0, points, c_out, cl } = rows;
+        let (c, points) = (c_out.max(1), points.max(1));
+        for (i, orow) in out.chunks_exact_mut(c).enumerate() {
+            let b = (row0 + i) / points;
+            orow.copy_from_slice(&g[b * c..(b + 1) * c]);
+            for (j, &l) in local[i * cl..(i + 1) * cl].iter().enumerate() {
+                for (o, &w) in orow.iter_mut().zip(&wl_t[j * c..(j + 1) * c]) {
+                    *o += l * w;
+                }
+            }
+            if relu {
+                // `if y > 0 { y } else { 0 }`, not `max`: NaN becomes 0, as in `relu_in_place`.
+                orow.iter_mut().for_each(|v| *v = if *v > 0.0 { *v } else { 0.0 });
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// One block of `w` columns (from column `c0`) of the backward pass that
+    /// [`broadcast_plus_local_rows`] needs: adds each cloud's column sums of `dout` (`[rows,
+    /// c_out]`, clouds of `points` rows) into `sums [batch, w]` and `Σ_r dout[r, c]·local[r, j]`
+    /// into `wsum [cl, w]`, in row order, in one pass over `dout`. With a non-empty `mask` (the
+    /// same shape as `dout`: a ReLU's output) only entries whose mask is positive count.
+    pub(crate) fn point_sums_and_local_products(sums: &mut [f32], wsum: &mut [f32], dout: &[f32], mask: &[f32], local: &[f32], cols: (usize, usize), rows: RowSpan) {
+        let (c0, w) = cols;
+        let RowSpan { c_out, cl, points, .. } = rows;
+        let rows = dout.len() / c_out.max(1);
+        let points = points.max(1);
+        let mut masked = vec![0.0f32; if mask.is_empty() { 0 } else { w }];
+        for r in 0..rows {
+            let span = r * c_out + c0..r * c_out + c0 + w;
+            let row = if mask.is_empty() {
+                &dout[span]
+            } else {
+                for ((m, &g), &y) in masked.iter_mut().zip(&dout[span.clone()]).zip(&mask[span]) {
+                    *m = if y > 0.0 { g } else { 0.0 };
+                }
+                &masked[..]
+            };
+            let b = r / points;
+            for (a, &v) in sums[b * w..(b + 1) * w].iter_mut().zip(row) {
+                *a += v;
+            }
+            for (j, &l) in local[r * cl..(r + 1) * cl].iter().enumerate() {
+                for (a, &v) in wsum[j * w..(j + 1) * w].iter_mut().zip(row) {
+                    *a += v * l;
+                }
+            }
+        }
+    }
+}
+
 /// Whether the AVX-512 softmax kernels run on this CPU. Every softmax function below makes the
 /// same choice, so a forward pass and its recomputation always use the same `exp`.
 #[cfg(target_arch = "x86_64")]

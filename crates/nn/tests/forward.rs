@@ -305,66 +305,150 @@ fn max_pool_picks_first_maximum_and_propagates_nan() {
 
 #[test]
 fn broadcast_concat_linear_equals_linear_on_the_materialised_concat() {
-    let (batch, points, cg, cl, c_out) = (3, 17, 40, 2, 24);
-    let mut r = rng(6);
-    let mut store = ParamStore::new(3);
-    let fused = BroadcastConcatLinear::new(&mut store, "dec.conv1", cg, cl, c_out, true).unwrap();
-    let plain = Linear {
-        weight: fused.weight,
-        bias: fused.bias,
-        c_in: cg + cl,
+    // A 2-D and a 3-D local input take the row-update path (one and three column blocks), a
+    // 12-D one the matrix product.
+    for (cl, c_out) in [(2, 24), (3, 300), (12, 24)] {
+        let (batch, points, cg) = (3, 17, 40);
+        let mut r = rng(6);
+        let mut store = ParamStore::new(3);
+        let fused =
+            BroadcastConcatLinear::new(&mut store, "dec.conv1", cg, cl, c_out, true).unwrap();
+        let plain = Linear {
+            weight: fused.weight,
+            bias: fused.bias,
+            c_in: cg + cl,
+            c_out,
+        };
+        let g = rand_vec(&mut r, batch * cg, -1.0, 1.0);
+        let l = rand_vec(&mut r, batch * points * cl, -1.0, 1.0);
+        let rows = batch * points;
+        let mut cat = vec![0.0; rows * (cg + cl)];
+        broadcast_concat_forward(&mut cat, &g, &l, batch, points, cg, cl).unwrap();
+        let mut want = vec![0.0; rows * c_out];
+        plain
+            .forward(&store, &cat, &mut want, rows, Par::Seq)
+            .unwrap();
+        let mut got = vec![0.0; rows * c_out];
+        fused
+            .forward(&store, &g, &l, &mut got, batch, points, Par::Seq)
+            .unwrap();
+        for (a, b) in got.iter().zip(&want) {
+            assert!((a - b).abs() < 1e-5 * (1.0 + b.abs()));
+        }
+        // And the backward pass agrees with the composed one.
+        let dy = rand_vec(&mut r, rows * c_out, -1.0, 1.0);
+        let mut s1 = store.clone();
+        let mut dcat = vec![0.0; cat.len()];
+        plain
+            .backward(&mut s1, &cat, &dy, Some(&mut dcat), rows, Par::Seq)
+            .unwrap();
+        let (mut dg1, mut dl1) = (vec![0.0; g.len()], vec![0.0; l.len()]);
+        broadcast_concat_backward(Some(&mut dg1), Some(&mut dl1), &dcat, batch, points, cg, cl)
+            .unwrap();
+        let mut s2 = store.clone();
+        let (mut dg2, mut dl2) = (vec![0.0; g.len()], vec![0.0; l.len()]);
+        fused
+            .backward(
+                &mut s2,
+                &g,
+                &l,
+                &dy,
+                Some(&mut dg2),
+                Some(&mut dl2),
+                batch,
+                points,
+                Par::Seq,
+            )
+            .unwrap();
+        for (a, b) in s2
+            .grads()
+            .iter()
+            .chain(&dg2)
+            .chain(&dl2)
+            .zip(s1.grads().iter().chain(&dg1).chain(&dl1))
+        {
+            assert!((a - b).abs() < 1e-4 * (1.0 + b.abs()), "{a} vs {b}");
+        }
+    }
+}
+
+#[test]
+fn narrow_local_kernels_match_f64_sums_and_do_not_depend_on_threads() {
+    // 300 outputs: two full column blocks and a partial one.
+    let (batch, points, cl, c_out) = (3, 11, 3, 300);
+    let rows = batch * points;
+    let mut r = rng(8);
+    let g = rand_vec(&mut r, batch * c_out, -1.0, 1.0);
+    let local = rand_vec(&mut r, rows * cl, -1.0, 1.0);
+    let wl_t = rand_vec(&mut r, cl * c_out, -1.0, 1.0);
+    let s = PointShape {
+        batch,
+        points,
+        cl,
         c_out,
     };
-    let g = rand_vec(&mut r, batch * cg, -1.0, 1.0);
-    let l = rand_vec(&mut r, batch * points * cl, -1.0, 1.0);
-    let rows = batch * points;
-    let mut cat = vec![0.0; rows * (cg + cl)];
-    broadcast_concat_forward(&mut cat, &g, &l, batch, points, cg, cl).unwrap();
-    let mut want = vec![0.0; rows * c_out];
-    plain
-        .forward(&store, &cat, &mut want, rows, Par::Seq)
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
         .unwrap();
-    let mut got = vec![0.0; rows * c_out];
-    fused
-        .forward(&store, &g, &l, &mut got, batch, points, Par::Seq)
-        .unwrap();
-    for (a, b) in got.iter().zip(&want) {
-        assert!((a - b).abs() < 1e-5 * (1.0 + b.abs()));
+    for relu in [false, true] {
+        let mut want = vec![0.0f64; rows * c_out];
+        for row in 0..rows {
+            for c in 0..c_out {
+                let mut v = g[(row / points) * c_out + c] as f64;
+                for j in 0..cl {
+                    v += local[row * cl + j] as f64 * wl_t[j * c_out + c] as f64;
+                }
+                want[row * c_out + c] = if relu { v.max(0.0) } else { v };
+            }
+        }
+        let mut seq = vec![0.0; rows * c_out];
+        broadcast_plus_local(&mut seq, &g, &local, &wl_t, s, relu, Par::Seq).unwrap();
+        assert_close_f64("broadcast_plus_local", &seq, &want, 1e-6);
+        let mut par = vec![f32::NAN; rows * c_out];
+        pool.install(|| broadcast_plus_local(&mut par, &g, &local, &wl_t, s, relu, Par::rayon(3)))
+            .unwrap();
+        assert_eq!(seq, par);
     }
-    // And the backward pass agrees with the composed one.
-    let dy = rand_vec(&mut r, rows * c_out, -1.0, 1.0);
-    let mut s1 = store.clone();
-    let mut dcat = vec![0.0; cat.len()];
-    plain
-        .backward(&mut s1, &cat, &dy, Some(&mut dcat), rows, Par::Seq)
+    let dout = rand_vec(&mut r, rows * c_out, -1.0, 1.0);
+    let mask = rand_vec(&mut r, rows * c_out, -1.0, 1.0);
+    for m in [None, Some(&mask[..])] {
+        let kept = |i: usize| m.is_none_or(|m| m[i] > 0.0);
+        let (mut sums_want, mut prod_want) =
+            (vec![0.0f64; batch * c_out], vec![0.0f64; cl * c_out]);
+        for row in 0..rows {
+            for c in 0..c_out {
+                let i = row * c_out + c;
+                let d = if kept(i) { dout[i] as f64 } else { 0.0 };
+                sums_want[(row / points) * c_out + c] += d;
+                for j in 0..cl {
+                    prod_want[j * c_out + c] += d * local[row * cl + j] as f64;
+                }
+            }
+        }
+        let (mut sums, mut prod) = (vec![f32::NAN; batch * c_out], vec![f32::NAN; cl * c_out]);
+        point_sums_and_local_products(&mut sums, &mut prod, &dout, m, &local, s, Par::Seq).unwrap();
+        assert_close_f64("sums", &sums, &sums_want, 1e-5);
+        assert_close_f64("products", &prod, &prod_want, 1e-5);
+        let (mut sums_p, mut prod_p) = (vec![0.0; batch * c_out], vec![0.0; cl * c_out]);
+        pool.install(|| {
+            point_sums_and_local_products(
+                &mut sums_p,
+                &mut prod_p,
+                &dout,
+                m,
+                &local,
+                s,
+                Par::rayon(3),
+            )
+        })
         .unwrap();
-    let (mut dg1, mut dl1) = (vec![0.0; g.len()], vec![0.0; l.len()]);
-    broadcast_concat_backward(Some(&mut dg1), Some(&mut dl1), &dcat, batch, points, cg, cl)
-        .unwrap();
-    let mut s2 = store.clone();
-    let (mut dg2, mut dl2) = (vec![0.0; g.len()], vec![0.0; l.len()]);
-    fused
-        .backward(
-            &mut s2,
-            &g,
-            &l,
-            &dy,
-            Some(&mut dg2),
-            Some(&mut dl2),
-            batch,
-            points,
-            Par::Seq,
-        )
-        .unwrap();
-    for (a, b) in s2
-        .grads()
-        .iter()
-        .chain(&dg2)
-        .chain(&dl2)
-        .zip(s1.grads().iter().chain(&dg1).chain(&dl1))
-    {
-        assert!((a - b).abs() < 1e-4 * (1.0 + b.abs()), "{a} vs {b}");
+        assert_eq!((sums, prod), (sums_p, prod_p));
     }
+    // A buffer of the wrong length is an error naming it, not a panic.
+    let mut short = vec![0.0; 5];
+    let err = broadcast_plus_local(&mut short, &g, &local, &wl_t, s, false, Par::Seq).unwrap_err();
+    assert!(err.to_string().contains("out"), "{err}");
 }
 
 #[test]
