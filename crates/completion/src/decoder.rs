@@ -23,7 +23,8 @@
 
 use crate::error::{CompletionError, Result, check_shape};
 use crate::frozen::{ChainScratch, ROW_CHUNK, run_chain};
-use crate::pointwise::{Activation, NormAct, PointwiseStack, StackSpec};
+use crate::pointwise::{Activation, PointwiseStack, StackSpec};
+use crate::surface_input::SurfaceInput;
 use nn::gemm::{Op, Strided, gemm_strided};
 use nn::{BatchNorm1d, BroadcastConcatLinear, EpilogueActivation, Mode, Par, ParamStore};
 use rand::Rng;
@@ -161,9 +162,7 @@ impl std::str::FromStr for SeedKind {
 
 #[derive(Clone, Debug)]
 struct Surface {
-    first: BroadcastConcatLinear,
-    first_post: NormAct,
-    z1: Vec<f32>,
+    input: SurfaceInput,
     rest: PointwiseStack,
     seeds: Vec<f32>,
 }
@@ -220,9 +219,7 @@ impl ManifoldDecoder {
                 },
             )?;
             surfaces.push(Surface {
-                first,
-                first_post: NormAct::new(Some(bn1), Activation::Relu),
-                z1: Vec::new(),
+                input: SurfaceInput::new(first, bn1),
                 rest,
                 seeds: Vec::new(),
             });
@@ -279,13 +276,11 @@ impl ManifoldDecoder {
         for (k, s) in self.surfaces.iter_mut().enumerate() {
             s.seeds.resize(rows * sd, 0.0);
             self.config.seed.fill(&mut s.seeds, rng);
-            s.z1.resize(rows * s.first.c_out, 0.0);
-            s.first
-                .forward(store, &self.latent, &s.seeds, &mut s.z1, batch, pps, par)?;
-            s.first_post.forward(store, &s.z1, rows, mode, par)?;
+            s.input
+                .forward(store, &self.latent, &s.seeds, batch, pps, mode, par)?;
             // The surface keeps the first layer's output anyway; the stack need not copy it.
             s.rest
-                .forward_borrowed(store, &s.first_post.out, rows, mode, par)?;
+                .forward_borrowed(store, &s.input.out, rows, mode, par)?;
             let y = s.rest.output();
             for b in 0..batch {
                 let dst = (b * n + k * pps) * 3;
@@ -365,11 +360,10 @@ impl ManifoldDecoder {
         scratch: &mut SurfaceScratch,
     ) -> Result<Vec<f32>> {
         let (lw, sd, pps) = (self.latent_width, self.config.seed.dim(), self.per_surface);
-        let c0 = s.first.c_out;
+        let c0 = s.input.linear.c_out;
         let ld = lw + sd;
-        let w = store.value(s.first.weight)?;
-        let bias = s.first.bias.map(|b| store.value(b)).transpose()?;
-        let epi = s.first_post.epilogue(store, bias, c0)?;
+        let w = store.value(s.input.linear.weight)?;
+        let epi = s.input.epilogue(store)?;
         let (scale, shift) = (epi.scale(), epi.shift());
         let mut global = vec![0.0f32; batch * c0];
         gemm_strided(
@@ -445,11 +439,9 @@ impl ManifoldDecoder {
         })?;
         let rows = batch * pps;
         let mut d_surface = vec![0.0f32; rows * 3];
-        let mut d_z1 = Vec::new();
         // One input-gradient buffer for every surface (they are the same size): a fresh one
         // per surface cost 16 page-faulting 4 MiB allocations a step at the paper's sizes.
         let mut d_a1 = Vec::new();
-        let mut bn_scratch = Vec::new();
         for (k, s) in self.surfaces.iter_mut().enumerate() {
             for b in 0..batch {
                 let src = (b * n + k * pps) * 3;
@@ -457,22 +449,11 @@ impl ManifoldDecoder {
                     .copy_from_slice(&d_output[src..src + pps * 3]);
             }
             d_a1.clear();
-            d_a1.resize(s.first_post.out.len(), 0.0);
+            d_a1.resize(s.input.out.len(), 0.0);
             s.rest
-                .backward_borrowed(store, &s.first_post.out, &d_surface, Some(&mut d_a1), par)?;
-            s.first_post
-                .backward(store, &s.z1, &d_a1, &mut d_z1, &mut bn_scratch, rows, par)?;
-            s.first.backward(
-                store,
-                &self.latent,
-                &s.seeds,
-                &d_z1,
-                Some(&mut *d_latent),
-                None,
-                batch,
-                pps,
-                par,
-            )?;
+                .backward_borrowed(store, &s.input.out, &d_surface, Some(&mut d_a1), par)?;
+            s.input
+                .backward(store, &s.seeds, &d_a1, Some(&mut *d_latent), par)?;
         }
         Ok(())
     }

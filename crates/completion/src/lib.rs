@@ -57,6 +57,7 @@ mod oracle;
 mod pointwise;
 mod pooled_head;
 pub mod residual;
+mod surface_input;
 
 pub use align::{SnapReport, fuse_with_partial, snap_to_partial};
 pub use atlasnet::{AtlasNet, AtlasNetEncoder};

@@ -49,8 +49,11 @@ pub fn tiny_net(
 /// Checks `analytic` (the store's gradient of `objective` at the current parameters) against
 /// central finite differences of `objective`, at three entries of every tensor. The network is
 /// piecewise smooth (ReLU, max-pool, sampling), and an f32 forward pass limits how small the
-/// step can be, so an entry passes if the difference quotient agrees at one of three steps; a
-/// wrong backward disagrees at all of them.
+/// step can be, so an entry passes if the difference quotient agrees at one of four steps; a
+/// wrong backward disagrees at all of them. The largest step is for parameters whose true
+/// gradient is 0 (a bias just before a batch norm): their quotient is the objective's f32
+/// noise over the step, measured at about 1e-5 for MSN's fusion network, which at 1e-3 sits
+/// right at the tolerance.
 pub fn check_gradients<M>(
     label: &str,
     floor: f64,
@@ -68,7 +71,7 @@ pub fn check_gradients<M>(
             let orig = store(model).values()[i];
             let mut best = f64::INFINITY;
             let mut numerics = Vec::new();
-            for eps in [1e-3f32, 3e-4, 1e-4] {
+            for eps in [3e-3f32, 1e-3, 3e-4, 1e-4] {
                 store(model).values_mut()[i] = orig + eps;
                 let up = objective(model);
                 store(model).values_mut()[i] = orig - eps;
