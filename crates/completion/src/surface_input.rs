@@ -55,9 +55,8 @@ struct State {
     /// `1/σ_c` (batch statistics in training, running ones in evaluation).
     rstd: Vec<f64>,
     moments: SeedMoments,
-    /// The latent less its mean over the batch, `[batch, cg]`, and that mean.
-    latent_centred: Vec<f32>,
-    latent_mean: Vec<f64>,
+    /// The latent less its mean over the batch, then that mean: `[batch + 1, cg]`.
+    latent_split: Vec<f32>,
 }
 
 /// Seed moments over all `rows` seeds, f64.
@@ -111,20 +110,23 @@ impl SeedMoments {
     }
 }
 
-/// Rows of `x [rows, width]` less their mean (f32), and the mean (f64).
-fn centre_rows(x: &[f32], width: usize) -> (Vec<f32>, Vec<f64>) {
+/// The rows of `x [rows, width]` less their mean, then the mean: `[rows + 1, width]`, so one
+/// product gives both the centred part and the common part.
+fn centre_rows(x: &[f32], width: usize) -> Vec<f32> {
+    let w = width.max(1);
     let mut mean = vec![0.0f64; width];
-    let rows = x.len() / width.max(1);
-    for row in x.chunks_exact(width.max(1)) {
+    let rows = x.len() / w;
+    for row in x.chunks_exact(w) {
         mean.iter_mut().zip(row).for_each(|(m, &v)| *m += v as f64);
     }
     mean.iter_mut().for_each(|m| *m /= rows.max(1) as f64);
-    let centred = x
+    let mut split: Vec<f32> = x
         .iter()
         .enumerate()
-        .map(|(i, &v)| (v as f64 - mean[i % width.max(1)]) as f32)
+        .map(|(i, &v)| (v as f64 - mean[i % w]) as f32)
         .collect();
-    (centred, mean)
+    split.extend(mean.iter().map(|&m| m as f32));
+    split
 }
 
 impl SurfaceInput {
@@ -189,35 +191,27 @@ impl SurfaceInput {
         let (gamma, beta) = (self.bn.gamma.of(values)?, self.bn.beta.of(values)?);
         // The per-cloud part as G_b = Ḡ + W_g·(latent_b − l̄): only the centred product enters
         // the normalised output, so a latent with a large common part costs no precision there.
-        let (latent_centred, latent_mean) = centre_rows(latent, lw);
-        let mut g = vec![0.0f32; batch * c];
+        let latent_split = centre_rows(latent, lw);
+        let mut g = vec![0.0f32; (batch + 1) * c];
         gemm_strided(
             Strided::new(&mut g, c),
-            Strided::new(&latent_centred, lw),
+            Strided::new(&latent_split, lw),
             Op::N,
             Strided::new(w, ld),
             Op::T,
-            (batch, c, lw),
+            (batch + 1, c, lw),
             1.0,
             false,
             par,
         )?;
-        let mut g_common = vec![0.0f32; c];
+        // Ḡ = W_g·l̄ + b, the last row.
+        let mut g_common = g.split_off(batch * c);
         if let Some(b) = self.linear.bias {
-            g_common.copy_from_slice(b.of(values)?);
+            g_common
+                .iter_mut()
+                .zip(b.of(values)?)
+                .for_each(|(x, &v)| *x += v);
         }
-        let l_mean32: Vec<f32> = latent_mean.iter().map(|&v| v as f32).collect();
-        gemm_strided(
-            Strided::new(&mut g_common, c),
-            Strided::new(&l_mean32, lw),
-            Op::N,
-            Strided::new(w, ld),
-            Op::T,
-            (1, c, lw),
-            1.0,
-            true,
-            par,
-        )?;
         let moments = SeedMoments::of(seeds, batch, points, sd);
         let w_s = |ch: usize| &w[ch * ld + lw..(ch + 1) * ld];
         let dot = |a: &[f32], b: &[f64]| a.iter().zip(b).map(|(&x, &y)| x as f64 * y).sum::<f64>();
@@ -303,8 +297,7 @@ impl SurfaceInput {
             u,
             rstd,
             moments,
-            latent_centred,
-            latent_mean,
+            latent_split,
         });
         Ok(())
     }
@@ -423,24 +416,19 @@ impl SurfaceInput {
         // dW_g += Sᵀ·latent, as Sᵀ·(latent − l̄) + (Σ_b S_b)·l̄ᵀ: the clouds' sums S_b cancel
         // (exactly, in training mode), so against a latent with a large common part the
         // direct product would mostly add up rounding.
-        let (centred, l_mean) = (&st.latent_centred, &st.latent_mean);
-        let s_b32: Vec<f32> = s_b.iter().map(|&v| v as f32).collect();
+        // One product of depth batch + 1 against the split latent.
+        let s_b32: Vec<f32> = s_b.iter().chain(&s_total).map(|&v| v as f32).collect();
         gemm_strided(
             Strided::new(&mut *dw, ld),
             Strided::new(&s_b32, c),
             Op::T,
-            Strided::new(centred, lw),
+            Strided::new(&st.latent_split, lw),
             Op::N,
-            (c, lw, batch),
+            (c, lw, batch + 1),
             1.0,
             true,
             par,
         )?;
-        for ch in 0..c {
-            for (a, &m) in dw[ch * ld..ch * ld + lw].iter_mut().zip(l_mean) {
-                *a = (*a as f64 + s_total[ch] * m) as f32;
-            }
-        }
         // d_latent += S·W_g.
         if let Some(dl) = d_latent {
             gemm_strided(
