@@ -131,17 +131,16 @@ impl MhsaBlock {
             points,
             par,
         )?;
-        nn::dropout_forward(
+        nn::dropout_residual_forward(
             &mut self.r1,
             &mut self.mask1,
             &self.z,
+            &self.input,
             self.dropout,
             mode,
             rng,
+            par,
         )?;
-        for (r, &x) in self.r1.iter_mut().zip(&self.input) {
-            *r += x;
-        }
         self.norm1.forward(
             store,
             &self.r1,
@@ -158,17 +157,16 @@ impl MhsaBlock {
         nn::relu_forward(&mut self.h_relu, &self.h, par)?;
         self.ff2
             .forward(store, &self.h_relu, &mut self.ff, rows, par)?;
-        nn::dropout_forward(
+        nn::dropout_residual_forward(
             &mut self.r2,
             &mut self.mask2,
             &self.ff,
+            &self.a_out,
             self.dropout,
             mode,
             rng,
+            par,
         )?;
-        for (r, &a) in self.r2.iter_mut().zip(&self.a_out) {
-            *r += a;
-        }
         self.norm2.forward(
             store,
             &self.r2,
@@ -245,7 +243,7 @@ impl MhsaBlock {
         // The residual passes d_r2 to A_out unchanged; the branch gets it through the mask.
         let mut d_a_out = d_r2.clone();
         let mut d_ff = vec![0.0f32; n];
-        nn::dropout_backward(&mut d_ff, &d_r2, &self.mask2)?;
+        nn::dropout_backward(&mut d_ff, &d_r2, &self.mask2, par)?;
         let mut d_h_relu = vec![0.0f32; self.h.len()];
         self.ff2
             .backward(store, &self.h_relu, &d_ff, Some(&mut d_h_relu), rows, par)?;
@@ -267,7 +265,7 @@ impl MhsaBlock {
         nn::add_backward(d_input, &d_r1)?;
         let mut d_z = d_ff;
         d_z.fill(0.0);
-        nn::dropout_backward(&mut d_z, &d_r1, &self.mask1)?;
+        nn::dropout_backward(&mut d_z, &d_r1, &self.mask1, par)?;
         self.mha.backward(
             store,
             &self.input,

@@ -95,6 +95,56 @@ pub fn dropout_forward(
 ) -> Result<()> {
     let op = "dropout_forward";
     same_len(op, ["inp", "out"], inp.len(), out.len())?;
+    draw_mask(op, mask, inp.len(), p, mode, rng)?;
+    apply_mask(out, inp, mask)
+}
+
+/// [`dropout_forward`] followed by a residual connection, in one parallel pass: `out = inp ∘
+/// mask + residual` (the same values as the two steps).
+#[allow(clippy::too_many_arguments)]
+pub fn dropout_residual_forward(
+    out: &mut [f32],
+    mask: &mut Vec<f32>,
+    inp: &[f32],
+    residual: &[f32],
+    p: f32,
+    mode: Mode,
+    rng: &mut impl Rng,
+    par: Par,
+) -> Result<()> {
+    let op = "dropout_residual_forward";
+    same_len(op, ["inp", "out"], inp.len(), out.len())?;
+    same_len(op, ["inp", "residual"], inp.len(), residual.len())?;
+    draw_mask(op, mask, inp.len(), p, mode, rng)?;
+    chunks_mut(par, out, CHUNK, |i, oc| {
+        let s = i * CHUNK;
+        for (((o, &x), &m), &r) in oc
+            .iter_mut()
+            .zip(&inp[s..])
+            .zip(&mask[s..])
+            .zip(&residual[s..])
+        {
+            *o = x * m + r;
+        }
+    });
+    Ok(())
+}
+
+/// Words drawn from the generator at a time: one bulk `fill` costs far less than a call per
+/// element, and hands out the same words in the same order.
+const MASK_WORDS: usize = 4096;
+
+/// Fills `mask` with `n` dropout factors: all 1 in evaluation mode or for `p = 0`, else for
+/// each element in order `0` if `random::<f32>() < p` and `1/(1 − p)` otherwise, where the
+/// uniform number is rand's `(next_u32() >> 8)·2⁻²⁴`, computed from words drawn in bulk.
+fn draw_mask(
+    op: &'static str,
+    mask: &mut Vec<f32>,
+    n: usize,
+    p: f32,
+    mode: Mode,
+    rng: &mut impl Rng,
+) -> Result<()> {
     if !(0.0..1.0).contains(&p) {
         return Err(NnError::InvalidParameter {
             op,
@@ -104,13 +154,26 @@ pub fn dropout_forward(
     }
     mask.clear();
     if mode == Mode::Eval || p == 0.0 {
-        mask.resize(inp.len(), 1.0);
-        out.copy_from_slice(inp);
+        mask.resize(n, 1.0);
         return Ok(());
     }
     let keep = 1.0 / (1.0 - p);
-    mask.extend((0..inp.len()).map(|_| if rng.random::<f32>() < p { 0.0 } else { keep }));
-    apply_mask(out, inp, mask)
+    let scale = 1.0 / (1u32 << 24) as f32;
+    let mut words = [0u32; MASK_WORDS];
+    let mut left = n;
+    while left > 0 {
+        let w = &mut words[..left.min(MASK_WORDS)];
+        rng.fill(&mut *w);
+        mask.extend(w.iter().map(|&x| {
+            if scale * ((x >> 8) as f32) < p {
+                0.0
+            } else {
+                keep
+            }
+        }));
+        left -= w.len();
+    }
+    Ok(())
 }
 
 /// Applies a given mask: `out = inp ∘ mask` (the forward pass with a fixed mask).
@@ -124,11 +187,14 @@ pub fn apply_mask(out: &mut [f32], inp: &[f32], mask: &[f32]) -> Result<()> {
 }
 
 /// `dinp += dout ∘ mask`.
-pub fn dropout_backward(dinp: &mut [f32], dout: &[f32], mask: &[f32]) -> Result<()> {
+pub fn dropout_backward(dinp: &mut [f32], dout: &[f32], mask: &[f32], par: Par) -> Result<()> {
     same_len("dropout_backward", ["mask", "dout"], mask.len(), dout.len())?;
     same_len("dropout_backward", ["mask", "dinp"], mask.len(), dinp.len())?;
-    for ((d, &g), &m) in dinp.iter_mut().zip(dout).zip(mask) {
-        *d += g * m;
-    }
+    chunks_mut(par, dinp, CHUNK, |i, dc| {
+        let s = i * CHUNK;
+        for ((d, &g), &m) in dc.iter_mut().zip(&dout[s..]).zip(&mask[s..]) {
+            *d += g * m;
+        }
+    });
     Ok(())
 }

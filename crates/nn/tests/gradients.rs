@@ -216,7 +216,7 @@ fn relu_tanh_and_dropout_gradients() {
     let mut y = vec![0.0; n];
     dropout_forward(&mut y, &mut mask, &x, 0.3, Mode::Train, &mut rng(1)).unwrap();
     let mut dx = vec![0.0; n];
-    dropout_backward(&mut dx, &w_r, &mask).unwrap();
+    dropout_backward(&mut dx, &w_r, &mask, Par::Seq).unwrap();
     let fixed = |xp: &[f32]| {
         let mut y = vec![0.0; n];
         apply_mask(&mut y, xp, &mask).unwrap();

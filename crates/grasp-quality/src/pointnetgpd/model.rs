@@ -483,7 +483,7 @@ impl PointNetGpd {
             par,
         )?;
         let mut d_head = vec![0.0; d_dropped.len()];
-        nn::dropout_backward(&mut d_head, &d_dropped, &pass.mask)?;
+        nn::dropout_backward(&mut d_head, &d_dropped, &pass.mask, Par::Seq)?;
         let d_pooled = backward_stack(
             &self.head_layers,
             &mut self.store,
