@@ -472,6 +472,80 @@ fn dropout_masks_are_seeded_scaled_and_the_identity_in_eval() {
     assert!(dropout_forward(&mut y2, &mut mask2, &x, 1.0, Mode::Train, &mut rng(9)).is_err());
 }
 
+/// The mask is rand's `random::<f32>() < p`, element by element from the generator, however
+/// the words are drawn; the residual variant adds in the same pass and agrees across threads.
+#[test]
+fn dropout_masks_follow_the_generator_in_order_and_the_residual_variant_matches() {
+    use rand::Rng;
+    let (n, p) = (10_000 + 37, 0.3f32);
+    let mut r = rng(3);
+    let x = rand_vec(&mut r, n, -1.0, 1.0);
+    let res = rand_vec(&mut r, n, -1.0, 1.0);
+    let mut want_rng = rng(21);
+    let keep = 1.0 / (1.0 - p);
+    let want: Vec<f32> = (0..n)
+        .map(|_| {
+            if want_rng.random::<f32>() < p {
+                0.0
+            } else {
+                keep
+            }
+        })
+        .collect();
+    let (mut y, mut mask) = (vec![0.0; n], Vec::new());
+    let mut gen_rng = rng(21);
+    dropout_forward(&mut y, &mut mask, &x, p, Mode::Train, &mut gen_rng).unwrap();
+    assert_eq!(mask, want);
+    // The generator is left where per-element draws would leave it.
+    assert_eq!(gen_rng.random::<u64>(), want_rng.random::<u64>());
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(3)
+        .build()
+        .unwrap();
+    let (mut z, mut mask2) = (vec![0.0; n], Vec::new());
+    pool.install(|| {
+        dropout_residual_forward(
+            &mut z,
+            &mut mask2,
+            &x,
+            &res,
+            p,
+            Mode::Train,
+            &mut rng(21),
+            Par::rayon(3),
+        )
+    })
+    .unwrap();
+    assert_eq!(mask2, want);
+    for i in 0..n {
+        assert_eq!(z[i], y[i] + res[i], "element {i}");
+    }
+    dropout_residual_forward(
+        &mut z,
+        &mut mask2,
+        &x,
+        &res,
+        p,
+        Mode::Eval,
+        &mut rng(21),
+        Par::Seq,
+    )
+    .unwrap();
+    assert!(z.iter().zip(&x).zip(&res).all(|((&z, &x), &r)| z == x + r));
+    let err = dropout_residual_forward(
+        &mut z,
+        &mut mask2,
+        &x,
+        &res[1..],
+        p,
+        Mode::Train,
+        &mut rng(1),
+        Par::Seq,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("residual"), "{err}");
+}
+
 #[test]
 fn concat_and_broadcast_layouts() {
     let a = [1.0, 2.0, 3.0, 4.0]; // [2 rows, 2]
