@@ -234,10 +234,12 @@ impl MultiHeadAttention {
             d,
             par,
         )?;
+        // All zeros (the buffer is emptied after each pass): the attention backward adds into
+        // dQ, dK and dV, and dO is overwritten by the split.
+        cache.grad_heads.clear();
         cache.grad_heads.resize(4 * n, 0.0);
         let (d_o, dqkv) = cache.grad_heads.split_at_mut(n);
         split_heads(d_o, &cache.scratch, d, 0, heads, points, dh, par);
-        dqkv.fill(0.0);
         {
             let (dq, rest) = dqkv.split_at_mut(n);
             let (dk, dv) = rest.split_at_mut(n);

@@ -17,6 +17,7 @@ use crate::error::{NnError, Result, checked_product};
 use crate::init::Init;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::ops::Range;
 use std::sync::OnceLock;
@@ -367,10 +368,11 @@ impl ParamStore {
     }
 
     /// Sets every gradient to zero; backward passes add into gradients, so call this before each.
-    /// Gradients not yet allocated already read as zeros and stay unallocated.
+    /// Gradients not yet allocated already read as zeros and stay unallocated. Runs on the
+    /// current rayon pool: at the paper's sizes this is a 100 MiB fill.
     pub fn zero_grad(&mut self) {
         if let Some(g) = self.grads.get_mut() {
-            g.fill(0.0);
+            g.par_chunks_mut(1 << 16).for_each(|c| c.fill(0.0));
         }
     }
 }
