@@ -7,7 +7,7 @@
 //!
 //! The masks and seeds reach the model through its generator argument: the fixture stores the
 //! `u32` words the script turned into them (rand 0.9's `random::<f32>()` is
-//! `(next_u32() >> 8)·2⁻²⁴`), and [`Replay`] hands them out in order.
+//! `(next_u32() >> 8)·2⁻²⁴`), and [`Replay`] hands them out in order, one at a time or in bulk.
 
 use completion::{DecoderConfig, EncoderKind, EncoderWidths, Loss, ModelConfig, SeedKind, TransSc};
 use metrics::AuctionEmd;
@@ -80,8 +80,17 @@ impl RngCore for Replay {
         panic!("the model drew a u64; the fixture replays only f32 draws (one u32 each)")
     }
 
-    fn fill_bytes(&mut self, _: &mut [u8]) {
-        panic!("the model drew bytes; the fixture replays only f32 draws (one u32 each)")
+    /// Whole words, little-endian, in order: what a block generator such as ChaCha hands
+    /// `fill` for a `u32` slice (dropout draws its mask words that way).
+    fn fill_bytes(&mut self, dest: &mut [u8]) {
+        assert!(
+            dest.len().is_multiple_of(4),
+            "the model drew {} bytes; the fixture replays whole u32 words",
+            dest.len()
+        );
+        for chunk in dest.chunks_exact_mut(4) {
+            chunk.copy_from_slice(&self.next_u32().to_le_bytes());
+        }
     }
 }
 
