@@ -48,7 +48,6 @@ pub(crate) struct MhsaBlock {
     r1: Vec<f32>,
     ln1_cache: LayerNormCache,
     a_out: Vec<f32>,
-    h: Vec<f32>,
     h_relu: Vec<f32>,
     ff: Vec<f32>,
     mask2: Vec<f32>,
@@ -87,7 +86,6 @@ impl MhsaBlock {
             r1: Vec::new(),
             ln1_cache: LayerNormCache::default(),
             a_out: Vec::new(),
-            h: Vec::new(),
             h_relu: Vec::new(),
             ff: Vec::new(),
             mask2: Vec::new(),
@@ -150,11 +148,11 @@ impl MhsaBlock {
             par,
         )?;
         let d_ff = self.ff1.c_out;
-        self.h.resize(rows * d_ff, 0.0);
+        // The ReLU runs in place: its backward pass reads only its output.
         self.h_relu.resize(rows * d_ff, 0.0);
         self.ff1
-            .forward(store, &self.a_out, &mut self.h, rows, par)?;
-        nn::relu_forward(&mut self.h_relu, &self.h, par)?;
+            .forward(store, &self.a_out, &mut self.h_relu, rows, par)?;
+        nn::relu_in_place(&mut self.h_relu, par);
         self.ff2
             .forward(store, &self.h_relu, &mut self.ff, rows, par)?;
         nn::dropout_residual_forward(
@@ -244,11 +242,10 @@ impl MhsaBlock {
         let mut d_a_out = d_r2.clone();
         let mut d_ff = vec![0.0f32; n];
         nn::dropout_backward(&mut d_ff, &d_r2, &self.mask2, par)?;
-        let mut d_h_relu = vec![0.0f32; self.h.len()];
+        let mut d_h = vec![0.0f32; self.h_relu.len()];
         self.ff2
-            .backward(store, &self.h_relu, &d_ff, Some(&mut d_h_relu), rows, par)?;
-        let mut d_h = vec![0.0f32; self.h.len()];
-        nn::relu_backward(&mut d_h, &d_h_relu, &self.h_relu, par)?;
+            .backward(store, &self.h_relu, &d_ff, Some(&mut d_h), rows, par)?;
+        nn::relu_backward_in_place(&mut d_h, &self.h_relu, par)?;
         self.ff1
             .backward(store, &self.a_out, &d_h, Some(&mut d_a_out), rows, par)?;
         let mut d_r1 = d_r2;

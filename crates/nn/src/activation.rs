@@ -38,6 +38,18 @@ pub fn relu_backward(dinp: &mut [f32], dout: &[f32], out: &[f32], par: Par) -> R
     Ok(())
 }
 
+/// The ReLU's backward pass in place: `d ← d` where `out > 0`, else 0 (what [`relu_backward`]
+/// adds into a zero buffer), for a caller that no longer needs the output gradient.
+pub fn relu_backward_in_place(d: &mut [f32], out: &[f32], par: Par) -> Result<()> {
+    same_len("relu_backward_in_place", ["out", "d"], out.len(), d.len())?;
+    chunks_mut(par, d, CHUNK, |i, dc| {
+        for (g, &y) in dc.iter_mut().zip(&out[i * CHUNK..]) {
+            *g = if y > 0.0 { *g } else { 0.0 };
+        }
+    });
+    Ok(())
+}
+
 /// ReLU in place: `x ← max(x, 0)`, the same values as [`relu_forward`] (NaN becomes 0), for
 /// callers that need not keep the activation's input (it saves a buffer of the input's size).
 pub fn relu_in_place(x: &mut [f32], par: Par) {

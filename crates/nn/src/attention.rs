@@ -407,6 +407,18 @@ pub fn attention_backward(
     take(result)
 }
 
+/// One head's row of `d_head` floats. The common widths get a copy of constant length, which
+/// compiles to a few vector moves; a length known only at run time is a `memcpy` call per
+/// 64-byte row, about a million calls a training step at the paper's sizes.
+#[inline(always)]
+fn copy_head_row(dst: &mut [f32], src: &[f32]) {
+    match dst.len() {
+        16 => dst[..16].copy_from_slice(&src[..16]),
+        32 => dst[..32].copy_from_slice(&src[..32]),
+        _ => dst.copy_from_slice(src),
+    }
+}
+
 /// Copies `[batch·points, ld]` token-major columns `col0 + h·d_head ..` into head-major
 /// `[batch, heads, points, d_head]` (`col0` picks Q, K or V out of a fused projection).
 #[allow(clippy::too_many_arguments)]
@@ -429,7 +441,7 @@ pub(crate) fn split_heads(
             for n in 0..points {
                 let s = (b * points + n) * ld + col0 + h * dh;
                 let d = (h * points + n) * dh;
-                d_b[d..d + dh].copy_from_slice(&src[s..s + dh]);
+                copy_head_row(&mut d_b[d..d + dh], &src[s..s + dh]);
             }
         }
     });
@@ -456,7 +468,7 @@ pub(crate) fn merge_heads(
             for n in 0..points {
                 let s = ((b * heads + h) * points + n) * dh;
                 let d = n * ld + col0 + h * dh;
-                d_b[d..d + dh].copy_from_slice(&src[s..s + dh]);
+                copy_head_row(&mut d_b[d..d + dh], &src[s..s + dh]);
             }
         }
     });

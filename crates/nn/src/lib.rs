@@ -58,7 +58,8 @@ mod simd;
 
 pub use activation::{
     apply_mask, dropout_backward, dropout_forward, dropout_residual_forward, relu_backward,
-    relu_forward, relu_in_place, tanh_backward, tanh_forward, tanh_in_place,
+    relu_backward_in_place, relu_forward, relu_in_place, tanh_backward, tanh_forward,
+    tanh_in_place,
 };
 pub use adam::{Adam, AdamConfig};
 pub use attention::{AttentionShape, AttentionStats, attention_backward, attention_forward};
