@@ -589,5 +589,17 @@ fn in_place_activations_match_the_out_of_place_ones_bit_for_bit() {
         assert_eq!(bits(&got[..3]), bits(&want[..3]), "tanh");
         assert!(got[3].is_nan());
         assert_eq!(bits(&got[4..]), bits(&want[4..]), "tanh");
+        // The ReLU's backward in place against the accumulating one on a zero buffer, with
+        // the output of a ReLU (zeros where the mask is off) and a gradient with a NaN.
+        let mut y = vec![0.0; x.len()];
+        relu_forward(&mut y, &x, par).unwrap();
+        let mut g: Vec<f32> = (0..x.len()).map(|i| (i % 13) as f32 - 6.0).collect();
+        g[7] = f32::NAN;
+        let mut want = vec![0.0; x.len()];
+        relu_backward(&mut want, &g, &y, par).unwrap();
+        let mut got = g.clone();
+        relu_backward_in_place(&mut got, &y, par).unwrap();
+        assert_eq!(bits(&got), bits(&want), "relu backward");
+        assert!(relu_backward_in_place(&mut got[1..], &y, par).is_err());
     }
 }
