@@ -356,19 +356,20 @@ impl SurfaceInput {
         let mut s_b = vec![0.0f64; batch * c];
         let (mut d_gamma, mut d_beta) = (vec![0.0f64; c], vec![0.0f64; c]);
         let mut t = vec![0.0f64; sd * c];
+        // Per-channel scratch, reused: the seed weights and the centred seed-weighted sums.
+        let (mut ws, mut e_c) = (vec![0.0f64; sd], vec![0.0f64; sd]);
         for ch in 0..c {
-            let ws: Vec<f64> = w[ch * ld + lw..(ch + 1) * ld]
-                .iter()
-                .map(|&v| v as f64)
-                .collect();
+            for (x, &v) in ws.iter_mut().zip(&w[ch * ld + lw..(ch + 1) * ld]) {
+                *x = v as f64;
+            }
             let rs = st.rstd[ch];
             let u = |b: usize| st.u[b * c + ch];
             let d = |b: usize| d_sums[b * c + ch] as f64;
             let db: f64 = (0..batch).map(d).sum();
             // Σ_r dy_r·s'_r = E − s̄·Σ dy.
-            let e_c: Vec<f64> = (0..sd)
-                .map(|j| e[j * c + ch] as f64 - m.mean[j] * db)
-                .collect();
+            for (j, x) in e_c.iter_mut().enumerate() {
+                *x = e[j * c + ch] as f64 - m.mean[j] * db;
+            }
             let dg = rs
                 * ((0..batch).map(|b| u(b) * d(b)).sum::<f64>()
                     + ws.iter().zip(&e_c).map(|(a, b)| a * b).sum::<f64>());
