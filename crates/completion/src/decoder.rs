@@ -11,8 +11,9 @@
 //! ```
 //!
 //! with the paper's widths `w = [1026, 513, 256]` ("M = 1026 or 1027" input channels, three
-//! hidden convolutions). The first layer is nn's [`BroadcastConcatLinear`]: the latent's
-//! product is computed once per cloud. The tanh keeps every output coordinate in [-1, 1], the
+//! hidden convolutions). The first layer's linear map is nn's [`BroadcastConcatLinear`] (the
+//! latent's product once per cloud); in training it runs fused with its batch norm and ReLU
+//! (`surface_input`), whose statistics come from those products and the seeds' moments. The tanh keeps every output coordinate in [-1, 1], the
 //! range of the unit-sphere-normalised ground truth.
 //!
 //! Seeds ([`SeedKind`]): the paper's flat sampler `f` and spatial sampler `g` "limited in
