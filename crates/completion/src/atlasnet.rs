@@ -11,7 +11,7 @@
 //! [`AtlasNet`] is that encoder and the [manifold decoder](crate::ManifoldDecoder): each
 //! surface is AtlasNet's `PointGenCon` (`[latent ⊕ 2-D grid] → 1026 → 513 → 256 → 3`, tanh)
 //! over U(0, 1)² seeds drawn afresh on every pass — the decoder's `flat` seeds, which is what
-//! [`NetConfig::atlasnet`](crate::NetConfig::atlasnet) sets. AtlasNet trains on Chamfer
+//! [`NetConfig::paper`](crate::NetConfig::paper)`(Architecture::AtlasNet)` sets. AtlasNet trains on Chamfer
 //! distance; the harness passes the loss, and Chamfer-L2 ([`crate::Loss::ChamferL2`]) is the
 //! one that reproduces AtlasNet's training.
 

@@ -103,7 +103,7 @@ pub(crate) fn check_input(input: &[f32], batch: usize, points: usize) -> Result<
 }
 
 /// PointNet-style point-wise MLP encoder with a max-pool (the paper's "MLP"). The latent-wide
-/// last layer and the pool train as one [`PooledHead`].
+/// last layer and the pool train as one `PooledHead` (`pooled_head`).
 #[derive(Clone, Debug)]
 pub struct PointNetEncoder {
     /// `3 → point…`, absent when `point` is empty.
