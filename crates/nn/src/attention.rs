@@ -324,13 +324,13 @@ pub fn attention_backward(
                         softmax_rows_recompute(p, n, ld, rm, ri);
                         let pr = Rows::new(&*p, n, ld);
                         kern.transposed_times(Rows::new(&mut *dvt, n, ld), do_c, pr, 1.0);
-                        kern.scores(
+                        kern.scores_softmax_grad(
                             Rows::new(&mut *dp, n, ld),
                             do_c,
                             Rows::new(&*vt, n, ld),
-                            None,
+                            Rows::new(&*p, n, ld),
+                            delta,
                         );
-                        softmax_rows_backward(dp, p, n, ld, delta);
                         let dpr = Rows::new(&*dp, n, ld);
                         kern.weighted_values(&mut dq_t[rs], dpr, k_t, scale, true);
                         let dpr = Rows::new(&*dp, n, ld);

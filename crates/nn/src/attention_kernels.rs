@@ -74,8 +74,42 @@ impl HeadKernels {
                 ldb: bt.ld,
             };
             match self.vectors {
-                1 => scores_avx512::<16>(sp, ap, bp, rows, sh, row_max),
-                _ => scores_avx512::<32>(sp, ap, bp, rows, sh, row_max),
+                1 => scores_avx512::<16>(sp, ap, bp, rows, sh, row_max, None),
+                _ => scores_avx512::<32>(sp, ap, bp, rows, sh, row_max, None),
+            }
+        }
+    }
+
+    /// `ds = p ∘ (a·btᵀ − δ)` row-wise (`δ` one value per row): the score product of the
+    /// attention backward (`dP = dO·Vᵀ`) with the softmax backward applied to each tile while
+    /// it is in registers, so `dP` never makes a trip through memory. The same values, bit for
+    /// bit, as [`scores`](Self::scores) followed by `simd::softmax_rows_backward`.
+    pub(crate) fn scores_softmax_grad(
+        self,
+        ds: Rows<&mut [f32]>,
+        a: &[f32],
+        bt: Rows<&[f32]>,
+        p: Rows<&[f32]>,
+        delta: &[f32],
+    ) {
+        let dh = self.d_head();
+        let (rows, n) = (ds.rows(), ds.n);
+        assert!(a.len() == rows * dh && bt.rows() == dh && bt.n == n);
+        assert!(p.n == n && p.rows() == rows && delta.len() == rows);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `new` checked AVX-512F; the shapes were asserted above, so `p` and `delta`
+        // cover every row and key the kernel reads, as `s` and `bt` do in `scores`.
+        unsafe {
+            let (sp, ap, bp) = (ds.data.as_mut_ptr(), a.as_ptr(), bt.data.as_ptr());
+            let sh = Shape {
+                n,
+                lda: ds.ld,
+                ldb: bt.ld,
+            };
+            let grad = Some((p.data.as_ptr(), p.ld, delta.as_ptr()));
+            match self.vectors {
+                1 => scores_avx512::<16>(sp, ap, bp, rows, sh, None, grad),
+                _ => scores_avx512::<32>(sp, ap, bp, rows, sh, None, grad),
             }
         }
     }
@@ -215,7 +249,7 @@ unsafe fn scores_tile<const DH: usize, const R: usize, const T: usize>(
     i: usize,
     j: usize,
     mask: __mmask16,
-    row_max: *mut f32,
+    epi: TileEpilogue,
 ) {
     // SAFETY (whole body): the caller guarantees rows i..i+R and keys j..j+16·T (the last
     // vector limited to `mask`) lie inside `s`, `a` and `bt`, and rows i..i+R of 16 lanes
@@ -236,11 +270,23 @@ unsafe fn scores_tile<const DH: usize, const R: usize, const T: usize>(
             }
         }
         for (r, acc) in acc.iter().enumerate() {
+            if let TileEpilogue::SoftmaxGrad { p, ldp, delta } = epi {
+                // The softmax backward `p ∘ (dp − δ)` on the tile while it is in registers,
+                // the same operations (subtract, then multiply) as `softmax_rows_backward`.
+                let d = _mm512_set1_ps(*delta.add(i + r));
+                for (t, &v) in acc.iter().enumerate() {
+                    let m = if t + 1 == T { mask } else { 0xffff };
+                    let pv = _mm512_maskz_loadu_ps(m, p.add((i + r) * ldp + j + 16 * t));
+                    let g = _mm512_mul_ps(pv, _mm512_sub_ps(v, d));
+                    _mm512_mask_storeu_ps(s.add((i + r) * sh.lda + j + 16 * t), m, g);
+                }
+                continue;
+            }
             for (t, &v) in acc.iter().enumerate() {
                 let m = if t + 1 == T { mask } else { 0xffff };
                 _mm512_mask_storeu_ps(s.add((i + r) * sh.lda + j + 16 * t), m, v);
             }
-            if !row_max.is_null() {
+            if let TileEpilogue::Max(row_max) = epi {
                 // Lane-wise maxima per row, reduced once at the end: vmaxps returns its second
                 // operand when either is NaN, so NaNs are skipped, as in `simd::max_of`, and
                 // surface later through `exp`.
@@ -266,21 +312,37 @@ unsafe fn scores_rows<const DH: usize, const R: usize>(
     sh: Shape,
     i: usize,
     (j0, j1): (usize, usize),
-    row_max: *mut f32,
+    epi: TileEpilogue,
 ) {
     // SAFETY: rows i..i+R exist (caller); the key loop stays below j1 ≤ n.
     unsafe {
         let mut j = j0;
         while j + 64 <= j1 {
-            scores_tile::<DH, R, 4>(s, a, bt, sh, i, j, 0xffff, row_max);
+            scores_tile::<DH, R, 4>(s, a, bt, sh, i, j, 0xffff, epi);
             j += 64;
         }
         while j < j1 {
             let m = tail_mask(j1 - j);
-            scores_tile::<DH, R, 1>(s, a, bt, sh, i, j, m, row_max);
+            scores_tile::<DH, R, 1>(s, a, bt, sh, i, j, m, epi);
             j += 16;
         }
     }
+}
+
+/// What the score kernel does with a finished tile besides storing it.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+enum TileEpilogue {
+    /// Store the products.
+    Store,
+    /// Store them and fold each row into its 16 lane maxima at `16·row`.
+    Max(*mut f32),
+    /// Store `p ∘ (products − δ_row)` instead, `p` rows `ldp` apart: the softmax backward.
+    SoftmaxGrad {
+        p: *const f32,
+        ldp: usize,
+        delta: *const f32,
+    },
 }
 
 /// Keys per block of the score and value products: the block's slice of the transposed keys
@@ -299,16 +361,17 @@ unsafe fn scores_avx512<const DH: usize>(
     rows: usize,
     sh: Shape,
     row_max: Option<&mut [f32]>,
+    grad: Option<(*const f32, usize, *const f32)>,
 ) {
     let kb = key_block(DH);
     let mut lanes = match row_max {
         Some(_) => vec![f32::NEG_INFINITY; 16 * rows],
         None => Vec::new(),
     };
-    let lp = if lanes.is_empty() {
-        std::ptr::null_mut()
-    } else {
-        lanes.as_mut_ptr()
+    let epi = match (grad, lanes.is_empty()) {
+        (Some((p, ldp, delta)), _) => TileEpilogue::SoftmaxGrad { p, ldp, delta },
+        (None, false) => TileEpilogue::Max(lanes.as_mut_ptr()),
+        (None, true) => TileEpilogue::Store,
     };
     // SAFETY: `scores` checked the lengths; each call covers rows inside 0..rows and keys
     // inside 0..n; `lanes` holds 16 floats per row.
@@ -317,11 +380,11 @@ unsafe fn scores_avx512<const DH: usize>(
             let keys = (j0, (j0 + kb).min(sh.n));
             let mut i = 0;
             while i + 4 <= rows {
-                scores_rows::<DH, 4>(s, a, bt, sh, i, keys, lp);
+                scores_rows::<DH, 4>(s, a, bt, sh, i, keys, epi);
                 i += 4;
             }
             while i < rows {
-                scores_rows::<DH, 1>(s, a, bt, sh, i, keys, lp);
+                scores_rows::<DH, 1>(s, a, bt, sh, i, keys, epi);
                 i += 1;
             }
         }
@@ -604,6 +667,25 @@ mod tests {
                     );
                     let mut mx = vec![f32::NEG_INFINITY; rows];
                     k.scores(s_rows, &a, bt_rows, Some(&mut mx));
+                    // The fused softmax backward: bit for bit the unfused pair.
+                    let delta = values(rows, 7);
+                    let mut want_ds = got.clone();
+                    crate::simd::softmax_rows_backward(&mut want_ds, &p_pad, n, ld, &delta);
+                    let mut ds = padded(&vec![0.0; rows * n], n, ld);
+                    k.scores_softmax_grad(
+                        Rows::new(&mut ds[..], n, ld),
+                        &a,
+                        Rows::new(&bt_pad[..], n, ld),
+                        Rows::new(&p_pad[..], n, ld),
+                        &delta,
+                    );
+                    let bits = |m: &[f32]| {
+                        compact(m, n, ld)
+                            .iter()
+                            .map(|x| x.to_bits())
+                            .collect::<Vec<_>>()
+                    };
+                    assert_eq!(bits(&ds), bits(&want_ds), "scores_softmax_grad");
                     let got = compact(&got, n, ld);
                     assert_close(&got, &want, dh, "scores");
                     for (r, &m) in mx.iter().enumerate() {
