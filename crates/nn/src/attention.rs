@@ -320,8 +320,13 @@ pub fn attention_backward(
                     }
                     if let Some(kern) = kernels {
                         let (rm, ri) = (&rm[i0..i0 + rows], &ri[i0..i0 + rows]);
-                        kern.scores(Rows::new(&mut *p, n, ld), q_c, Rows::new(&*kt, n, ld), None);
-                        softmax_rows_recompute(p, n, ld, rm, ri);
+                        kern.scores_softmax(
+                            Rows::new(&mut *p, n, ld),
+                            q_c,
+                            Rows::new(&*kt, n, ld),
+                            rm,
+                            ri,
+                        );
                         let pr = Rows::new(&*p, n, ld);
                         kern.transposed_times(Rows::new(&mut *dvt, n, ld), do_c, pr, 1.0);
                         kern.scores_softmax_grad(

@@ -15,7 +15,7 @@
 //! on CPUs without AVX-512 or for other head widths.
 
 #[cfg(target_arch = "x86_64")]
-use crate::simd::avx512::tail_mask;
+use crate::simd::avx512::{exp16, tail_mask};
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
@@ -74,8 +74,42 @@ impl HeadKernels {
                 ldb: bt.ld,
             };
             match self.vectors {
-                1 => scores_avx512::<16>(sp, ap, bp, rows, sh, row_max, None),
-                _ => scores_avx512::<32>(sp, ap, bp, rows, sh, row_max, None),
+                1 => scores_avx512::<16>(sp, ap, bp, rows, sh, row_max, Fused::None),
+                _ => scores_avx512::<32>(sp, ap, bp, rows, sh, row_max, Fused::None),
+            }
+        }
+    }
+
+    /// `p = exp(a·btᵀ − max)·inv` row-wise (one maximum and one reciprocal sum per row): the
+    /// attention backward's recomputed probabilities, the exponential applied to each tile
+    /// while it is in registers. The same values, bit for bit, as [`scores`](Self::scores)
+    /// followed by `simd::softmax_rows_recompute`, hence as the forward pass's.
+    pub(crate) fn scores_softmax(
+        self,
+        p: Rows<&mut [f32]>,
+        a: &[f32],
+        bt: Rows<&[f32]>,
+        row_max: &[f32],
+        row_inv_sum: &[f32],
+    ) {
+        let dh = self.d_head();
+        let (rows, n) = (p.rows(), p.n);
+        assert!(a.len() == rows * dh && bt.rows() == dh && bt.n == n);
+        assert!(row_max.len() == rows && row_inv_sum.len() == rows);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `new` checked AVX-512F; the shapes were asserted above, so the statistics
+        // cover every row, as `s` and `bt` do in `scores`.
+        unsafe {
+            let (sp, ap, bp) = (p.data.as_mut_ptr(), a.as_ptr(), bt.data.as_ptr());
+            let sh = Shape {
+                n,
+                lda: p.ld,
+                ldb: bt.ld,
+            };
+            let fused = Fused::Softmax(row_max.as_ptr(), row_inv_sum.as_ptr());
+            match self.vectors {
+                1 => scores_avx512::<16>(sp, ap, bp, rows, sh, None, fused),
+                _ => scores_avx512::<32>(sp, ap, bp, rows, sh, None, fused),
             }
         }
     }
@@ -106,7 +140,7 @@ impl HeadKernels {
                 lda: ds.ld,
                 ldb: bt.ld,
             };
-            let grad = Some((p.data.as_ptr(), p.ld, delta.as_ptr()));
+            let grad = Fused::Grad(p.data.as_ptr(), p.ld, delta.as_ptr());
             match self.vectors {
                 1 => scores_avx512::<16>(sp, ap, bp, rows, sh, None, grad),
                 _ => scores_avx512::<32>(sp, ap, bp, rows, sh, None, grad),
@@ -270,6 +304,24 @@ unsafe fn scores_tile<const DH: usize, const R: usize, const T: usize>(
             }
         }
         for (r, acc) in acc.iter().enumerate() {
+            if let TileEpilogue::Softmax {
+                row_max,
+                row_inv_sum,
+            } = epi
+            {
+                // The recomputed probabilities `exp(s − max)·(1/Σ)`, the same operations as
+                // `simd::softmax_rows_recompute`, so they equal the forward pass's bit for bit.
+                let (mv, iv) = (
+                    _mm512_set1_ps(*row_max.add(i + r)),
+                    _mm512_set1_ps(*row_inv_sum.add(i + r)),
+                );
+                for (t, &v) in acc.iter().enumerate() {
+                    let m = if t + 1 == T { mask } else { 0xffff };
+                    let e = _mm512_mul_ps(exp16(_mm512_sub_ps(v, mv)), iv);
+                    _mm512_mask_storeu_ps(s.add((i + r) * sh.lda + j + 16 * t), m, e);
+                }
+                continue;
+            }
             if let TileEpilogue::SoftmaxGrad { p, ldp, delta } = epi {
                 // The softmax backward `p ∘ (dp − δ)` on the tile while it is in registers,
                 // the same operations (subtract, then multiply) as `softmax_rows_backward`.
@@ -329,6 +381,16 @@ unsafe fn scores_rows<const DH: usize, const R: usize>(
     }
 }
 
+/// A softmax step fused into the score kernel: none, the recomputed probabilities (row maxima
+/// and reciprocal sums), or the softmax backward (`p`, its row stride, `δ`).
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+enum Fused {
+    None,
+    Softmax(*const f32, *const f32),
+    Grad(*const f32, usize, *const f32),
+}
+
 /// What the score kernel does with a finished tile besides storing it.
 #[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy)]
@@ -337,6 +399,12 @@ enum TileEpilogue {
     Store,
     /// Store them and fold each row into its 16 lane maxima at `16·row`.
     Max(*mut f32),
+    /// Store `exp(products − max_row)·inv_row` instead: probabilities recomputed from the
+    /// forward pass's statistics.
+    Softmax {
+        row_max: *const f32,
+        row_inv_sum: *const f32,
+    },
     /// Store `p ∘ (products − δ_row)` instead, `p` rows `ldp` apart: the softmax backward.
     SoftmaxGrad {
         p: *const f32,
@@ -361,17 +429,21 @@ unsafe fn scores_avx512<const DH: usize>(
     rows: usize,
     sh: Shape,
     row_max: Option<&mut [f32]>,
-    grad: Option<(*const f32, usize, *const f32)>,
+    fused: Fused,
 ) {
     let kb = key_block(DH);
     let mut lanes = match row_max {
         Some(_) => vec![f32::NEG_INFINITY; 16 * rows],
         None => Vec::new(),
     };
-    let epi = match (grad, lanes.is_empty()) {
-        (Some((p, ldp, delta)), _) => TileEpilogue::SoftmaxGrad { p, ldp, delta },
-        (None, false) => TileEpilogue::Max(lanes.as_mut_ptr()),
-        (None, true) => TileEpilogue::Store,
+    let epi = match (fused, lanes.is_empty()) {
+        (Fused::Grad(p, ldp, delta), _) => TileEpilogue::SoftmaxGrad { p, ldp, delta },
+        (Fused::Softmax(row_max, row_inv_sum), _) => TileEpilogue::Softmax {
+            row_max,
+            row_inv_sum,
+        },
+        (Fused::None, false) => TileEpilogue::Max(lanes.as_mut_ptr()),
+        (Fused::None, true) => TileEpilogue::Store,
     };
     // SAFETY: `scores` checked the lengths; each call covers rows inside 0..rows and keys
     // inside 0..n; `lanes` holds 16 floats per row.
@@ -686,6 +758,19 @@ mod tests {
                             .collect::<Vec<_>>()
                     };
                     assert_eq!(bits(&ds), bits(&want_ds), "scores_softmax_grad");
+                    // The fused recomputation: bit for bit the unfused pair.
+                    let inv: Vec<f32> = values(rows, 8).iter().map(|x| x.abs() + 0.1).collect();
+                    let mut want_p = got.clone();
+                    crate::simd::softmax_rows_recompute(&mut want_p, n, ld, &mx, &inv);
+                    let mut pr = padded(&vec![0.0; rows * n], n, ld);
+                    k.scores_softmax(
+                        Rows::new(&mut pr[..], n, ld),
+                        &a,
+                        Rows::new(&bt_pad[..], n, ld),
+                        &mx,
+                        &inv,
+                    );
+                    assert_eq!(bits(&pr), bits(&want_p), "scores_softmax");
                     let got = compact(&got, n, ld);
                     assert_close(&got, &want, dh, "scores");
                     for (r, &m) in mx.iter().enumerate() {

@@ -399,7 +399,7 @@ pub(crate) mod avx512 {
     /// [`super::exp`].
     #[target_feature(enable = "avx512f")]
     #[inline]
-    pub(super) fn exp16(x: __m512) -> __m512 {
+    pub(crate) fn exp16(x: __m512) -> __m512 {
         // vmaxps returns its second operand when either is NaN: the clamp keeps NaNs.
         let x = _mm512_max_ps(_mm512_set1_ps(-87.0), x);
         let n = _mm512_roundscale_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(
