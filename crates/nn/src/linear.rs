@@ -5,7 +5,7 @@
 use crate::error::{Result, check_len, check_nonzero};
 use crate::gemm::{Op, gemm};
 use crate::init::Init;
-use crate::par::column_reduce;
+use crate::par::{chunks_mut, column_reduce, rows_per_chunk};
 use crate::params::{Param, ParamStore, disjoint_mut};
 use faer::Par;
 
@@ -46,9 +46,14 @@ pub fn linear_forward(
         check_len(op, "bias", b.len(), c_out, || format!("[c_out={c_out}]"))?;
     }
     if let Some(b) = bias {
-        for row in out.chunks_exact_mut(c_out) {
-            row.copy_from_slice(b);
-        }
+        // In parallel chunks: serial, this fill was a few ms a training step at the paper's
+        // sizes (every point-wise layer's output, written once more before its product).
+        let per_chunk = rows_per_chunk(c_out) * c_out;
+        chunks_mut(par, out, per_chunk, |_, chunk| {
+            for row in chunk.chunks_exact_mut(c_out) {
+                row.copy_from_slice(b);
+            }
+        });
     }
     gemm(
         out,
