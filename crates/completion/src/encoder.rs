@@ -362,8 +362,13 @@ impl TmlpEncoder {
             par,
         )?;
         let mut d_front_out = vec![0.0; batch * points * d];
-        self.block
-            .backward(store, &d_block_out, &mut d_front_out, par)?;
+        self.block.backward(
+            store,
+            self.front.output(),
+            &d_block_out,
+            &mut d_front_out,
+            par,
+        )?;
         self.front.backward(store, &d_front_out, None, par)
     }
 }

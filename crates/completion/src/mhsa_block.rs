@@ -14,7 +14,7 @@
 //! width of the convolution the block replaces). Dropout sits where `torch.nn.Transformer`
 //! puts it on the two residual branches; its probability is a configuration field.
 
-use crate::error::{CompletionError, Result};
+use crate::error::{CompletionError, Result, check_shape};
 use nn::{
     Epilogue, EpilogueActivation, LayerNorm, LayerNormCache, Linear, MhaCache, MhaScratch, Mode,
     MultiHeadAttention, Par, ParamStore,
@@ -41,7 +41,6 @@ pub(crate) struct MhsaBlock {
     norm2: LayerNorm,
     dropout: f32,
     shape: Option<(usize, usize)>,
-    input: Vec<f32>,
     mha_cache: MhaCache,
     z: Vec<f32>,
     mask1: Vec<f32>,
@@ -79,7 +78,6 @@ impl MhsaBlock {
             norm2: LayerNorm::new(store, &format!("{prefix}.norm2"), d)?,
             dropout,
             shape: None,
-            input: Vec::new(),
             mha_cache: MhaCache::default(),
             z: Vec::new(),
             mask1: Vec::new(),
@@ -112,8 +110,9 @@ impl MhsaBlock {
         let d = self.mha.d_model;
         let rows = batch * points;
         let n = rows * d;
-        self.input.clear();
-        self.input.extend_from_slice(input);
+        check_shape("input", input.len(), n, || {
+            format!("[batch={batch}, points={points}, d={d}]")
+        })?;
         for b in [&mut self.z, &mut self.r1, &mut self.a_out, &mut self.ff] {
             b.resize(n, 0.0);
         }
@@ -122,7 +121,7 @@ impl MhsaBlock {
         }
         self.mha.forward(
             store,
-            &self.input,
+            input,
             &mut self.z,
             &mut self.mha_cache,
             batch,
@@ -133,7 +132,7 @@ impl MhsaBlock {
             &mut self.r1,
             &mut self.mask1,
             &self.z,
-            &self.input,
+            input,
             self.dropout,
             mode,
             rng,
@@ -215,10 +214,12 @@ impl MhsaBlock {
         Ok(out)
     }
 
-    /// Adds parameter gradients into the store and the input's gradient into `d_input`.
+    /// Adds parameter gradients into the store and the input's gradient into `d_input`;
+    /// `input` is the forward pass's (the block reads it rather than keeping a copy).
     pub(crate) fn backward(
         &mut self,
         store: &mut ParamStore,
+        input: &[f32],
         d_out: &[f32],
         d_input: &mut [f32],
         par: Par,
@@ -228,6 +229,9 @@ impl MhsaBlock {
             .ok_or(CompletionError::NoForward { what: "MhsaBlock" })?;
         let rows = batch * points;
         let n = rows * self.mha.d_model;
+        check_shape("input", input.len(), n, || {
+            format!("[batch={batch}, points={points}, d={}]", self.mha.d_model)
+        })?;
         let mut d_r2 = vec![0.0f32; n];
         self.norm2.backward(
             store,
@@ -265,7 +269,7 @@ impl MhsaBlock {
         nn::dropout_backward(&mut d_z, &d_r1, &self.mask1, par)?;
         self.mha.backward(
             store,
-            &self.input,
+            input,
             &d_z,
             Some(d_input),
             &mut self.mha_cache,
