@@ -433,7 +433,8 @@ impl PooledHead {
 
 /// Per-channel maximum and minimum of `z = x·Wᵀ + b` over one cloud's points and where they
 /// are (the first on ties; NaNs never win, because the ReLU after batch norm maps them to 0),
-/// computed `ROW_CHUNK` rows at a time; with `mean`, also `Σ (z − mean)²` per channel.
+/// computed `ROW_CHUNK` rows at a time; with `mean`, also `Σ (z − mean)²` per channel (f32
+/// within a chunk, f64 across chunks, as batch norm's column sums are).
 fn extremes(
     x: &[f32],
     weight: &[f32],
@@ -467,27 +468,22 @@ fn extremes(
             false,
             Par::Seq,
         )?;
-        for (k, row) in z.chunks_exact_mut(c).enumerate() {
-            let idx = (r0 + k) as u32;
-            row.iter_mut().zip(bias).for_each(|(v, &b)| *v += b);
-            for (ch, &v) in row.iter().enumerate() {
-                if v > e.max[ch] {
-                    e.max[ch] = v;
-                    e.argmax[ch] = idx;
-                }
-                if v < e.min[ch] {
-                    e.min[ch] = v;
-                    e.argmin[ch] = idx;
-                }
-            }
-            if let Some(mean) = mean {
-                for ((s, &v), &m) in e.sq_dev.iter_mut().zip(&*row).zip(mean) {
-                    *s += ((v - m) * (v - m)) as f64;
-                }
-            }
-            if idx == 0 {
-                e.first.copy_from_slice(row);
-            }
+        // Σ(z − μ)² of this block in f32, added into the f64 total: the blocks are short.
+        let mut sq = vec![0.0f32; e.sq_dev.len()];
+        let mut ext = nn::ChannelExtremes {
+            max: &mut e.max,
+            argmax: &mut e.argmax,
+            min: &mut e.min,
+            argmin: &mut e.argmin,
+        };
+        let dev = mean.map(|m| (m, &mut sq[..]));
+        nn::fold_extremes(z, bias, r0 as u32, &mut ext, dev)?;
+        e.sq_dev
+            .iter_mut()
+            .zip(&sq)
+            .for_each(|(t, &v)| *t += v as f64);
+        if r0 == 0 {
+            e.first.copy_from_slice(&z[..c]);
         }
     }
     Ok(e)

@@ -145,6 +145,58 @@ pub(crate) fn sum_points(acc: &mut [f32], x: &[f32], batch: usize, points: usize
     }
 }
 
+/// Per-channel extremes of a set of rows and the (point) indices where they occur, as a fused
+/// max-pool keeps them; see [`fold_extremes`].
+#[derive(Debug)]
+pub struct ChannelExtremes<'a> {
+    /// Running maxima, start at `-∞`.
+    pub max: &'a mut [f32],
+    /// Index of each maximum.
+    pub argmax: &'a mut [u32],
+    /// Running minima, start at `+∞`.
+    pub min: &'a mut [f32],
+    /// Index of each minimum.
+    pub argmin: &'a mut [u32],
+}
+
+/// Adds `bias` to every `c`-wide row of `z` in place (`c = bias.len()`), then folds the rows,
+/// numbered from `first_index`, into `ext` (strict comparisons: the first row wins a tie and a
+/// NaN never wins), and with `dev = Some((mean, sq))` adds `Σ (z − mean)²` per channel into
+/// `sq`, summed in f32: keep the blocks short (a few hundred rows) and combine them in f64.
+/// Vectorised for AVX-512 and AVX2 where present.
+pub fn fold_extremes(
+    z: &mut [f32],
+    bias: &[f32],
+    first_index: u32,
+    ext: &mut ChannelExtremes<'_>,
+    dev: Option<(&[f32], &mut [f32])>,
+) -> Result<()> {
+    let op = "fold_extremes";
+    let c = bias.len();
+    check_nonzero(op, "channels", c)?;
+    let rows = z.len() / c;
+    let shape = || format!("[rows={rows}, channels={c}]");
+    check_len(op, "z", z.len(), rows * c, shape)?;
+    for (name, len) in [
+        ("max", ext.max.len()),
+        ("argmax", ext.argmax.len()),
+        ("min", ext.min.len()),
+        ("argmin", ext.argmin.len()),
+    ] {
+        check_len(op, name, len, c, shape)?;
+    }
+    let (mean, sq) = match dev {
+        Some((m, s)) => {
+            check_len(op, "mean", m.len(), c, shape)?;
+            check_len(op, "sq", s.len(), c, shape)?;
+            (m, s)
+        }
+        None => (&[][..], &mut [][..]),
+    };
+    crate::simd::fold_extremes_rows(z, bias, first_index, ext, mean, sq);
+    Ok(())
+}
+
 /// The decoder's input: each point's features are its cloud's vector followed by the point's
 /// own features, `global [batch, cg]` ⊕ `local [batch, points, cl]` → `out [batch, points,
 /// cg + cl]`.

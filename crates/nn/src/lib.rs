@@ -68,9 +68,9 @@ pub use batch_norm::{
     batch_norm_backward, batch_norm_forward, batch_norm_relu_backward,
 };
 pub use combine::{
-    add_backward, add_forward, broadcast_concat_backward, broadcast_concat_forward,
-    broadcast_points_backward, broadcast_points_forward, concat_backward, concat_forward,
-    max_pool_points_backward, max_pool_points_forward,
+    ChannelExtremes, add_backward, add_forward, broadcast_concat_backward,
+    broadcast_concat_forward, broadcast_points_backward, broadcast_points_forward, concat_backward,
+    concat_forward, fold_extremes, max_pool_points_backward, max_pool_points_forward,
 };
 pub use error::{NnError, Result};
 pub use faer::Par;

@@ -233,6 +233,39 @@ multiversion! {
     }
 }
 
+multiversion! {
+    /// Adds `bias` to each `c`-wide row of `z` (in place), then folds the rows, whose point
+    /// indices start at `idx0`, into the per-channel maxima and minima and where they are
+    /// (strict comparisons: the first point wins ties and a NaN never wins); with a non-empty
+    /// `mean`, adds `Σ (z − mean)²` per channel into `sq` (f32: callers keep blocks short).
+    pub(crate) fn fold_extremes_rows(z: &mut [f32], bias: &[f32], idx0: u32, ext: &mut crate::ChannelExtremes<'_>, mean: &[f32], sq: &mut [f32]) {
+        let c = bias.len().max(1);
+        for (k, row) in z.chunks_exact_mut(c).enumerate() {
+            let idx = idx0 + k as u32;
+            row.iter_mut().zip(bias).for_each(|(v, &b)| *v += b);
+            let it = row.iter().zip(ext.max.iter_mut()).zip(ext.argmax.iter_mut());
+            for ((&v, m), a) in it {
+                if v > *m {
+                    *m = v;
+                    *a = idx;
+                }
+            }
+            let it = row.iter().zip(ext.min.iter_mut()).zip(ext.argmin.iter_mut());
+            for ((&v, m), a) in it {
+                if v < *m {
+                    *m = v;
+                    *a = idx;
+                }
+            }
+            if !mean.is_empty() {
+                for ((s, &v), &m) in sq.iter_mut().zip(&*row).zip(mean) {
+                    *s += (v - m) * (v - m);
+                }
+            }
+        }
+    }
+}
+
 /// Where a block of rows of the per-point kernels below sits: its first row `row0` in a buffer
 /// of clouds of `points` rows, `c_out` output and `cl` local channels wide.
 #[derive(Clone, Copy, Debug)]

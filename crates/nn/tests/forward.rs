@@ -546,6 +546,75 @@ fn dropout_masks_follow_the_generator_in_order_and_the_residual_variant_matches(
     assert!(err.to_string().contains("residual"), "{err}");
 }
 
+/// Column extremes with their rows against a brute-force scan: the first row wins ties, a NaN
+/// never wins, the bias is added in place, and the squared deviations match f64.
+#[test]
+fn fold_extremes_matches_a_scan() {
+    let (rows, c) = (37, 50);
+    let mut r = rng(12);
+    let mut z = rand_vec(&mut r, rows * c, -1.0, 1.0);
+    // Channel 3: a tie between rows 5 and 9; channel 4: a NaN in row 2.
+    z[5 * c + 3] = 7.0;
+    z[9 * c + 3] = 7.0;
+    z[2 * c + 4] = f32::NAN;
+    let bias = rand_vec(&mut r, c, -0.5, 0.5);
+    let mean = rand_vec(&mut r, c, -0.2, 0.2);
+    let want_z: Vec<f32> = z
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| v + bias[i % c])
+        .collect();
+    let (mut max, mut argmax) = (vec![f32::NEG_INFINITY; c], vec![0u32; c]);
+    let (mut min, mut argmin) = (vec![f32::INFINITY; c], vec![0u32; c]);
+    let mut sq = vec![0.0f32; c];
+    let mut ext = ChannelExtremes {
+        max: &mut max,
+        argmax: &mut argmax,
+        min: &mut min,
+        argmin: &mut argmin,
+    };
+    fold_extremes(&mut z, &bias, 100, &mut ext, Some((&mean, &mut sq))).unwrap();
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert!(bits(&z) == bits(&want_z), "the bias is added in place");
+    for ch in 0..c {
+        let col: Vec<f32> = (0..rows).map(|i| want_z[i * c + ch]).collect();
+        let (mut bi, mut si) = (0, 0);
+        for (i, &v) in col.iter().enumerate() {
+            if v > col[bi] || col[bi].is_nan() && !v.is_nan() {
+                bi = i;
+            }
+            if v < col[si] || col[si].is_nan() && !v.is_nan() {
+                si = i;
+            }
+        }
+        assert_eq!(
+            (max[ch], argmax[ch]),
+            (col[bi], 100 + bi as u32),
+            "max of {ch}"
+        );
+        assert_eq!(
+            (min[ch], argmin[ch]),
+            (col[si], 100 + si as u32),
+            "min of {ch}"
+        );
+        if ch != 4 {
+            let want: f64 = col.iter().map(|&v| ((v - mean[ch]) as f64).powi(2)).sum();
+            assert!((sq[ch] as f64 - want).abs() <= 1e-5 * want, "sq of {ch}");
+        }
+    }
+    assert_eq!(argmax[3], 105, "the first of two equal maxima");
+    assert!(sq[4].is_nan());
+    let mut short = vec![0.0; c - 1];
+    let mut ext = ChannelExtremes {
+        max: &mut short,
+        argmax: &mut argmax,
+        min: &mut min,
+        argmin: &mut argmin,
+    };
+    let err = fold_extremes(&mut z, &bias, 0, &mut ext, None).unwrap_err();
+    assert!(err.to_string().contains("max"), "{err}");
+}
+
 #[test]
 fn concat_and_broadcast_layouts() {
     let a = [1.0, 2.0, 3.0, 4.0]; // [2 rows, 2]
