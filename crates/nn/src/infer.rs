@@ -24,6 +24,7 @@ use crate::attention_kernels::{HeadKernels, scratch_stride, transpose_into};
 use crate::error::{NnError, Result, check_len, check_nonzero};
 use crate::gemm::{Op, gemm};
 use crate::params::ParamStore;
+use crate::simd::lane_sum;
 use crate::{BatchNorm1d, LayerNorm, Linear, MultiHeadAttention};
 use faer::Par;
 
@@ -301,8 +302,8 @@ pub fn residual_layer_norm(
                 *o = x + y;
             }
             // The same arithmetic as layer_norm_forward, on the sum.
-            let mean = orow.iter().sum::<f32>() / c as f32;
-            let var = orow.iter().map(|&v| (v - mean) * (v - mean)).sum::<f32>() / c as f32;
+            let mean = lane_sum(c, |i| orow[i]) / c as f32;
+            let var = lane_sum(c, |i| (orow[i] - mean) * (orow[i] - mean)) / c as f32;
             let rstd = 1.0 / (var + eps).sqrt();
             for ((o, &g), &bt) in orow.iter_mut().zip(gamma).zip(beta) {
                 *o = (*o - mean) * rstd * g + bt;

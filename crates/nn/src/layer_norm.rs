@@ -5,6 +5,7 @@ use crate::error::{NnError, Result, check_len, check_nonzero};
 use crate::init::Init;
 use crate::par::{chunks_mut, chunks3_mut, column_reduce, rows_per_chunk};
 use crate::params::{Param, ParamStore, disjoint_mut};
+use crate::simd::lane_sum;
 use faer::Par;
 
 /// Per-row statistics [`layer_norm_forward`] keeps for the backward pass.
@@ -79,8 +80,8 @@ pub fn layer_norm_forward(
             let base = chunk * rpc * c;
             for (r, orow) in oc.chunks_exact_mut(c).enumerate() {
                 let x = &inp[base + r * c..base + (r + 1) * c];
-                let mean = x.iter().sum::<f32>() / c as f32;
-                let var = x.iter().map(|&v| (v - mean) * (v - mean)).sum::<f32>() / c as f32;
+                let mean = lane_sum(c, |i| x[i]) / c as f32;
+                let var = lane_sum(c, |i| (x[i] - mean) * (x[i] - mean)) / c as f32;
                 let rstd = 1.0 / (var + eps).sqrt();
                 for (((o, &xv), &g), &b) in orow.iter_mut().zip(x).zip(gamma).zip(beta) {
                     *o = (xv - mean) * rstd * g + b;

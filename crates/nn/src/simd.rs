@@ -80,6 +80,25 @@ pub(crate) fn exp(x: f32) -> f32 {
     e * f32::from_bits(bits as u32)
 }
 
+/// `Σ term(i)` for `i < len` with `LANES` independent partial sums, added together at the end:
+/// one running sum is a chain of dependent adds the compiler must keep in order, while
+/// independent lanes vectorise. A fixed order, so the same inputs give the same bits.
+#[inline(always)]
+pub(crate) fn lane_sum(len: usize, term: impl Fn(usize) -> f32) -> f32 {
+    let mut acc = [0.0f32; LANES];
+    let full = len / LANES * LANES;
+    for i in (0..full).step_by(LANES) {
+        for (j, a) in acc.iter_mut().enumerate() {
+            *a += term(i + j);
+        }
+    }
+    let mut tail = 0.0f32;
+    for i in full..len {
+        tail += term(i);
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
 /// Largest element (−∞ for an empty slice; NaNs are skipped here and surface through `exp`).
 #[inline(always)]
 fn max_of(row: &[f32]) -> f32 {
