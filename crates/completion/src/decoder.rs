@@ -27,7 +27,10 @@ use crate::frozen::{ChainScratch, ROW_CHUNK, run_chain};
 use crate::pointwise::{Activation, PointwiseStack, StackSpec};
 use crate::surface_input::SurfaceInput;
 use nn::gemm::{Op, Strided, gemm_strided};
-use nn::{BatchNorm1d, BroadcastConcatLinear, EpilogueActivation, Mode, Par, ParamStore};
+use nn::{
+    BatchNorm1d, BroadcastConcatLinear, Mode, Par, ParamStore, PointShape,
+    broadcast_plus_local_from, local_columns_transposed,
+};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
@@ -173,16 +176,6 @@ struct Surface {
 struct SurfaceScratch {
     first: Vec<f32>,
     chain: ChainScratch,
-}
-
-fn activate(act: EpilogueActivation, row: &mut [f32]) {
-    match act {
-        EpilogueActivation::Relu => row
-            .iter_mut()
-            .for_each(|v| *v = if *v > 0.0 { *v } else { 0.0 }),
-        EpilogueActivation::Tanh => row.iter_mut().for_each(|v| *v = v.tanh()),
-        EpilogueActivation::Identity => {}
-    }
 }
 
 /// The manifold decoder: latent `[batch, latent]` → cloud `[batch, output_points, 3]`.
@@ -385,12 +378,13 @@ impl ManifoldDecoder {
         }
         // The seed columns of the weight, scaled by the fold and transposed to `[sd, c0]` so
         // each seed coordinate adds one contiguous row.
-        let mut seed_cols = vec![0.0f32; sd * c0];
-        for c in 0..c0 {
-            for j in 0..sd {
-                seed_cols[j * c0 + c] = w[c * ld + lw + j] * scale[c];
-            }
-        }
+        let seed_cols = local_columns_transposed(w, lw, sd, Some(scale));
+        let shape = PointShape {
+            batch,
+            points: pps,
+            cl: sd,
+            c_out: c0,
+        };
         let rest = s.rest.frozen(store)?;
         let rows = batch * pps;
         let mut y = vec![0.0f32; rows * 3];
@@ -398,17 +392,10 @@ impl ManifoldDecoder {
             let nr = ROW_CHUNK.min(rows - r0);
             scratch.first.resize(nr * c0, 0.0);
             let first = &mut scratch.first[..nr * c0];
-            for (i, row) in first.chunks_exact_mut(c0).enumerate() {
-                let r = r0 + i;
-                row.copy_from_slice(&global[(r / pps) * c0..(r / pps + 1) * c0]);
-                for j in 0..sd {
-                    let sv = seeds[r * sd + j];
-                    for (o, &wc) in row.iter_mut().zip(&seed_cols[j * c0..(j + 1) * c0]) {
-                        *o += wc * sv;
-                    }
-                }
-                activate(epi.activation(), row);
-            }
+            let local = &seeds[r0 * sd..(r0 + nr) * sd];
+            // The first layer's epilogue is a ReLU (`SurfaceInput::epilogue`).
+            let piece = (shape, r0);
+            broadcast_plus_local_from(first, &global, local, &seed_cols, piece, true, Par::Seq)?;
             let out = run_chain(&rest, first, nr, &mut scratch.chain, Par::Seq)?;
             y[r0 * 3..(r0 + nr) * 3].copy_from_slice(out);
         }

@@ -83,8 +83,8 @@ pub use layer_norm::{LayerNorm, LayerNormCache, layer_norm_backward, layer_norm_
 pub use linear::{Linear, linear_backward, linear_forward};
 pub use linear_concat::{
     BroadcastConcatLinear, ConcatShape, PointShape, broadcast_concat_linear_backward,
-    broadcast_concat_linear_forward, broadcast_plus_local, local_columns_transposed,
-    point_sums_and_local_products,
+    broadcast_concat_linear_forward, broadcast_plus_local, broadcast_plus_local_from,
+    local_columns_transposed, point_sums_and_local_products,
 };
 pub use mha::{DEFAULT_QUERY_CHUNK, MhaCache, MultiHeadAttention};
 pub use params::{Buffer, Entry, Param, ParamStore, StoreParts, disjoint_mut};

@@ -8,7 +8,7 @@
 //! `c_in = cg + cl` (same names, same layout), so checkpoints do not care which is used.
 
 use crate::combine::sum_points;
-use crate::error::{Result, check_len, check_nonzero};
+use crate::error::{NnError, Result, check_len, check_nonzero};
 use crate::gemm::{Op, Strided, gemm_strided};
 use crate::init::Init;
 use crate::linear::{Linear, add_column_sums};
@@ -73,19 +73,50 @@ pub fn broadcast_plus_local(
     relu: bool,
     par: Par,
 ) -> Result<()> {
+    let rows = s.batch * s.points;
+    let op = "broadcast_plus_local";
+    s.check(op, &[("out", out.len(), rows * s.c_out)])?;
+    broadcast_plus_local_from(out, g, local, wl_t, (s, 0), relu, par)
+}
+
+/// [`broadcast_plus_local`] for the rows `first_row ..` of the batch that `out` (and `local`,
+/// the same rows' local inputs) cover: a piece of a larger pass, e.g. one chunk of an
+/// evaluation-mode surface.
+pub fn broadcast_plus_local_from(
+    out: &mut [f32],
+    g: &[f32],
+    local: &[f32],
+    wl_t: &[f32],
+    (s, first_row): (PointShape, usize),
+    relu: bool,
+    par: Par,
+) -> Result<()> {
     let PointShape {
         batch,
         points,
         cl,
         c_out,
     } = s;
+    let op = "broadcast_plus_local";
+    check_nonzero(op, "c_out", c_out)?;
+    let nr = out.len() / c_out;
     let rows = batch * points;
+    if first_row + nr > rows {
+        return Err(NnError::InvalidParameter {
+            op,
+            name: "first_row",
+            message: format!(
+                "rows {first_row}..{} lie outside the batch's {rows}",
+                first_row + nr
+            ),
+        });
+    }
     s.check(
-        "broadcast_plus_local",
+        op,
         &[
-            ("out", out.len(), rows * c_out),
+            ("out", out.len(), nr * c_out),
             ("g", g.len(), batch * c_out),
-            ("local", local.len(), rows * cl),
+            ("local", local.len(), nr * cl),
             ("wl_t", wl_t.len(), cl * c_out),
         ],
     )?;
@@ -94,7 +125,7 @@ pub fn broadcast_plus_local(
         let (row0, nr) = (i * per_chunk, chunk.len() / c_out);
         let l = &local[row0 * cl..(row0 + nr) * cl];
         let span = RowSpan {
-            row0,
+            row0: first_row + row0,
             points,
             c_out,
             cl,

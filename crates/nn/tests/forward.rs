@@ -409,6 +409,14 @@ fn narrow_local_kernels_match_f64_sums_and_do_not_depend_on_threads() {
         pool.install(|| broadcast_plus_local(&mut par, &g, &local, &wl_t, s, relu, Par::rayon(3)))
             .unwrap();
         assert_eq!(seq, par);
+        // A piece of the batch (rows 7..20, across a cloud boundary) is the same rows of it.
+        let mut piece = vec![0.0; 13 * c_out];
+        let l = &local[7 * cl..20 * cl];
+        broadcast_plus_local_from(&mut piece, &g, l, &wl_t, (s, 7), relu, Par::Seq).unwrap();
+        assert_eq!(piece, seq[7 * c_out..20 * c_out]);
+        let err = broadcast_plus_local_from(&mut piece, &g, l, &wl_t, (s, 25), relu, Par::Seq)
+            .unwrap_err();
+        assert!(err.to_string().contains("first_row"), "{err}");
     }
     let dout = rand_vec(&mut r, rows * c_out, -1.0, 1.0);
     let mask = rand_vec(&mut r, rows * c_out, -1.0, 1.0);
