@@ -453,6 +453,7 @@ fn extremes(
         sq_dev: vec![0.0; if mean.is_some() { c } else { 0 }],
     };
     let mut z = vec![0.0f32; ROW_CHUNK.min(points) * c];
+    let mut sq = vec![0.0f32; e.sq_dev.len()];
     for r0 in (0..points).step_by(ROW_CHUNK) {
         let n = ROW_CHUNK.min(points - r0);
         let z = &mut z[..n * c];
@@ -469,7 +470,7 @@ fn extremes(
             Par::Seq,
         )?;
         // Σ(z − μ)² of this block in f32, added into the f64 total: the blocks are short.
-        let mut sq = vec![0.0f32; e.sq_dev.len()];
+        sq.fill(0.0);
         let mut ext = nn::ChannelExtremes {
             max: &mut e.max,
             argmax: &mut e.argmax,
