@@ -5,6 +5,7 @@
 //! tools produce ([`io`]), and the geometry that shape completion needs before any
 //! learning happens: surface sampling, exact farthest point sampling, outlier
 //! removal, voxel downsampling, normals, normalisation, nearest-neighbour search,
+//! cutting one object out of a camera's view (plane RANSAC, Euclidean clusters),
 //! and procedural YCB-like objects so the project has data on a machine without
 //! downloads.
 //!
@@ -32,6 +33,7 @@ pub mod point_cloud;
 pub mod procedural;
 pub mod reconstruction;
 pub mod sampling;
+pub mod segmentation;
 
 pub use error::{CloudError, Location, Result};
 pub use mesh::TriangleMesh;
