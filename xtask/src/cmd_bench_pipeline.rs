@@ -122,6 +122,24 @@ pub fn shipped_checkpoint() -> PathBuf {
     xtask.parent().unwrap_or(xtask).join(SHIPPED_CHECKPOINT)
 }
 
+/// `checkpoint`, or the shipped one when none is given; an error saying how to get one when
+/// the shipped file is missing.
+pub fn checkpoint_or_shipped(checkpoint: Option<&Path>) -> anyhow::Result<PathBuf> {
+    if let Some(p) = checkpoint {
+        return Ok(p.to_path_buf());
+    }
+    let p = shipped_checkpoint();
+    if !p.is_file() {
+        bail!(
+            "no --checkpoint given and the shipped checkpoint {SHIPPED_CHECKPOINT} is \
+             missing ({}); pass --checkpoint RUN/checkpoint.safetensors (train one with \
+             `cargo xtask train --config configs/cpu.toml`)",
+            p.display()
+        );
+    }
+    Ok(p)
+}
+
 /// The procedural partial the demo makes: one simulated view, radius outliers removed.
 fn procedural_partial(object: ProceduralObject, seed: u64) -> anyhow::Result<PointCloud> {
     let mesh = object.generate(seed);
@@ -278,21 +296,7 @@ pub fn run(args: BenchPipelineArgs) -> anyhow::Result<()> {
     if args.repeats == 0 {
         bail!("--repeats must be at least 1");
     }
-    let checkpoint = match &args.checkpoint {
-        Some(p) => p.clone(),
-        None => {
-            let p = shipped_checkpoint();
-            if !p.is_file() {
-                bail!(
-                    "no --checkpoint given and the shipped checkpoint {SHIPPED_CHECKPOINT} is \
-                     missing ({}); pass --checkpoint RUN/checkpoint.safetensors (train one with \
-                     `cargo xtask train --config configs/cpu.toml`)",
-                    p.display()
-                );
-            }
-            p
-        }
-    };
+    let checkpoint = checkpoint_or_shipped(args.checkpoint.as_deref())?;
     let (net, meta) = CompletionNet::load(&checkpoint, Par::rayon(args.threads))
         .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
     let settings = InferenceSettings::from_metadata(&meta, &checkpoint)?;

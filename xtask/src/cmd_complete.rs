@@ -9,26 +9,36 @@ use anyhow::{Context, bail};
 use clap::Args;
 use cloud::PointCloud;
 use cloud::io::ros2::{PointCloud2, Ros2Header, write_point_cloud2_messages_mcap};
+use cloud::nalgebra::Point3;
+use cloud::segmentation::{TabletopSegmentation, crop_box, segment_tabletop_object};
 use completion::{CompletionNet, InferenceSettings, complete_cloud};
+
+use crate::cmd_bench_pipeline::checkpoint_or_shipped;
 use nn::Par;
 
 #[derive(Args)]
 #[command(after_help = "Examples:\n  \
+cargo xtask complete --input bag.mcap --topic /camera/points     # shipped model; writes bag.completed.mcap\n  \
 cargo xtask complete --checkpoint runs/cpu/checkpoint.safetensors --input partial.ply --output full.ply\n  \
-cargo xtask complete --checkpoint runs/cpu/checkpoint.safetensors --input bag.mcap --topic /camera/points --message 0 --output full.mcap\n\n\
+cargo xtask complete --checkpoint runs/cpu/checkpoint.safetensors --input bag.mcap --topic /camera/points --message 0 --output full.mcap\n  \
+cargo xtask complete --checkpoint models/transsc-cpu.safetensors --input bag.mcap --topic /camera/depth/points --segment --crop-box=-0.5,-0.5,0.2,0.5,0.5,1.5 --output full.mcap\n\n\
 The partial cloud is in metres (PLY, PCD, NPY, XYZ, ... or a ROS 2 MCAP bag, REP 103 metres).\n\
 From a bag, message --message of --topic is read in its own frame (header.frame_id); points\n\
-without a return (NaN) are dropped. The cloud should hold the object only: crop or segment it\n\
-first (e.g. a pcl_ros CropBox topic). Its normalisation is estimated from the partial with the\n\
-complete/partial scale ratio and offset measured on the training set (stored in the\n\
-checkpoint), and the completion is mapped back to metres in the same frame.\n\n\
-An .mcap output holds the input on TOPIC and the completion on TOPIC/completed, both\n\
+without a return (NaN) are dropped. The network completes one object: a whole camera view\n\
+needs --crop-box (a box around the object, in the cloud's frame) and/or --segment (table-top\n\
+segmentation: the dominant plane out, the largest cluster kept). The object's normalisation\n\
+is estimated from it with the complete/partial scale ratio and offset measured on the\n\
+training set (stored in the checkpoint), and the completion is mapped back to metres in the\n\
+same frame.\n\n\
+An .mcap output holds the input on TOPIC, the object cut out of it (with --crop-box or\n\
+--segment) on TOPIC/object and the completion on TOPIC/completed, all of them\n\
 sensor_msgs/msg/PointCloud2 with the input's header (stamp, frame), ready for Foxglove or\n\
 `ros2 bag play`. Without an MCAP input, TOPIC is --topic or /transsc and the header is empty.")]
 pub struct CompleteArgs {
-    /// Trained checkpoint (`RUN/checkpoint.safetensors`).
+    /// Trained checkpoint (`RUN/checkpoint.safetensors`; default: the shipped
+    /// models/transsc-cpu.safetensors).
     #[arg(long)]
-    checkpoint: PathBuf,
+    checkpoint: Option<PathBuf>,
     /// Partial cloud, metres: a cloud file, or a ROS 2 `.mcap` bag (with --topic).
     #[arg(long)]
     input: PathBuf,
@@ -38,15 +48,35 @@ pub struct CompleteArgs {
     /// Which message of --topic to complete (0-based, in file order).
     #[arg(long, default_value_t = 0)]
     message: usize,
-    /// Output, metres: a cloud file (format from the extension) or an `.mcap` bag.
+    /// Output, metres: a cloud file (format from the extension) or an `.mcap` bag (default:
+    /// INPUT_STEM.completed.mcap for a bag, INPUT_STEM.completed.ply otherwise, in the
+    /// current directory).
     #[arg(long)]
-    output: PathBuf,
+    output: Option<PathBuf>,
     /// Seeds the input resampling and the decoder's seed points.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// Keep only the points inside this box before anything else: XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX
+    /// in metres, in the input's frame (a pcl_ros CropBox).
+    #[arg(
+        long,
+        value_name = "BOX",
+        value_delimiter = ',',
+        allow_hyphen_values = true
+    )]
+    crop_box: Option<Vec<f32>>,
+    /// Cut the object out of a whole camera view: remove the dominant plane (the table, if it
+    /// holds at least 10 % of the points) and all behind it, then keep the largest cluster of
+    /// points closer than 1 cm. The cloud must be in the camera's frame (origin at the sensor).
+    #[arg(long)]
+    segment: bool,
+    /// Print one JSON object (input, output, point counts, frame, topics, bounds in metres,
+    /// what --crop-box and --segment kept).
+    #[arg(long)]
+    json: bool,
 }
 
 fn is_mcap(path: &Path) -> bool {
@@ -90,6 +120,124 @@ fn read_input(args: &CompleteArgs) -> anyhow::Result<(PointCloud, Option<Ros2Hea
     Ok((cloud, Some(header)))
 }
 
+/// Applies --crop-box and --segment to the input: the object cloud to complete and, when
+/// either ran, a JSON account of what each kept.
+fn cut_object(
+    args: &CompleteArgs,
+    scene: &PointCloud,
+    source: &str,
+) -> anyhow::Result<(PointCloud, Option<serde_json::Value>)> {
+    if args.crop_box.is_none() && !args.segment {
+        return Ok((scene.clone(), None));
+    }
+    let mut cloud = scene.clone();
+    let mut account = serde_json::Map::new();
+    if let Some(b) = &args.crop_box {
+        if b.len() != 6 {
+            bail!(
+                "--crop-box takes six numbers XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX (metres), got {}: {b:?}",
+                b.len()
+            );
+        }
+        let (min, max) = (Point3::new(b[0], b[1], b[2]), Point3::new(b[3], b[4], b[5]));
+        let (cropped, _) = crop_box(&cloud, &min, &max).context("--crop-box")?;
+        eprintln!(
+            "crop box [{}, {}, {}]..[{}, {}, {}] m kept {} of {} points",
+            b[0],
+            b[1],
+            b[2],
+            b[3],
+            b[4],
+            b[5],
+            cropped.len(),
+            cloud.len()
+        );
+        if cropped.is_empty() {
+            bail!(
+                "{source}: no point lies inside --crop-box {b:?} (the cloud spans {})",
+                bounds(&cloud)
+            );
+        }
+        account.insert("crop_box_points".into(), cropped.len().into());
+        cloud = cropped;
+    }
+    if args.segment {
+        let settings = TabletopSegmentation::default();
+        let found = segment_tabletop_object(&cloud, &settings)
+            .with_context(|| format!("segmenting {source}"))?;
+        let Some(found) = found else {
+            bail!(
+                "{source}: --segment found no cluster of at least {} points once the table \
+                 was removed; crop closer to the object with --crop-box, or drop --segment if \
+                 the cloud is the object already",
+                settings.min_cluster_points
+            );
+        };
+        let plane = found.plane.as_ref().map(|p| {
+            serde_json::json!({
+                "normal": [p.normal.x, p.normal.y, p.normal.z],
+                "d_m": p.d,
+                "inliers": p.inliers.len(),
+            })
+        });
+        match &found.plane {
+            Some(p) => eprintln!(
+                "segment: table plane n = [{:.3}, {:.3}, {:.3}], d = {:.3} m ({} points) removed; \
+                 {} clusters, the largest ({} points) is the object",
+                p.normal.x,
+                p.normal.y,
+                p.normal.z,
+                p.d,
+                p.inliers.len(),
+                found.cluster_sizes.len(),
+                found.indices.len()
+            ),
+            None => eprintln!(
+                "segment: no plane holds {:.0} % of the points, none removed; {} clusters, the \
+                 largest ({} points) is the object",
+                settings.min_plane_fraction * 100.0,
+                found.cluster_sizes.len(),
+                found.indices.len()
+            ),
+        }
+        account.insert("plane".into(), plane.into());
+        account.insert("cluster_sizes".into(), found.cluster_sizes.clone().into());
+        cloud = cloud.select(&found.indices);
+    }
+    Ok((cloud, Some(account.into())))
+}
+
+/// --output, or `INPUT_STEM.completed.mcap` (bag input) / `.ply` in the current directory.
+fn output_path(args: &CompleteArgs) -> PathBuf {
+    if let Some(p) = &args.output {
+        return p.clone();
+    }
+    let stem = args
+        .input
+        .file_stem()
+        .map_or_else(|| "input".into(), |s| s.to_string_lossy().into_owned());
+    let ext = if is_mcap(&args.input) { "mcap" } else { "ply" };
+    PathBuf::from(format!("{stem}.completed.{ext}"))
+}
+
+/// The message index read, for a bag input.
+fn header_message(args: &CompleteArgs) -> Option<usize> {
+    is_mcap(&args.input).then_some(args.message)
+}
+
+/// `{min: [x, y, z], max: [x, y, z]}` of a non-empty cloud, metres.
+fn bounds(cloud: &PointCloud) -> serde_json::Value {
+    let mut min = [f32::INFINITY; 3];
+    let mut max = [f32::NEG_INFINITY; 3];
+    for p in cloud.points() {
+        for k in 0..3 {
+            min[k] = min[k].min(p[k]);
+            max[k] = max[k].max(p[k]);
+        }
+    }
+    serde_json::json!({"min": min, "max": max})
+}
+
 pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
     if args.threads == 0 {
         bail!("--threads must be at least 1");
@@ -116,43 +264,75 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
             partial.points()[i]
         );
     }
-    let (net, meta) = CompletionNet::load(&args.checkpoint, Par::rayon(args.threads))
-        .with_context(|| format!("loading checkpoint {}", args.checkpoint.display()))?;
-    let settings = InferenceSettings::from_metadata(&meta, &args.checkpoint)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads)
         .build()
         .context("starting the worker threads")?;
+    let scene = partial;
+    let (partial, cut) = pool.install(|| cut_object(&args, &scene, &source))?;
+    let checkpoint = checkpoint_or_shipped(args.checkpoint.as_deref())?;
+    let (net, meta) = CompletionNet::load(&checkpoint, Par::rayon(args.threads))
+        .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
+    let settings = InferenceSettings::from_metadata(&meta, &checkpoint)?;
     let completed = pool
         .install(|| complete_cloud(&net, &settings, &partial, args.seed))
         .with_context(|| format!("completing {source}"))?;
-    if is_mcap(&args.output) {
+    let mut output_topic = None;
+    let mut frame_id = header.as_ref().map(|h| h.frame_id.clone());
+    let output_path = output_path(&args);
+    if is_mcap(&output_path) {
         let topic = args.topic.as_deref().unwrap_or("/transsc");
         let header = header.unwrap_or_default();
-        let input = PointCloud2::from_point_cloud(header.clone(), &partial)?;
+        let input = PointCloud2::from_point_cloud(header.clone(), &scene)?;
+        let object = PointCloud2::from_point_cloud(header.clone(), &partial)?;
         let output = PointCloud2::from_point_cloud(header, &completed)?;
-        let completed_topic = format!("{}/completed", topic.trim_end_matches('/'));
-        write_point_cloud2_messages_mcap(
-            &args.output,
-            &[(topic, &input), (completed_topic.as_str(), &output)],
-        )
-        .with_context(|| format!("writing {}", args.output.display()))?;
+        let base = topic.trim_end_matches('/');
+        let completed_topic = format!("{base}/completed");
+        let object_topic = format!("{base}/object");
+        let mut messages = vec![(topic, &input)];
+        if cut.is_some() {
+            messages.push((object_topic.as_str(), &object));
+        }
+        messages.push((completed_topic.as_str(), &output));
+        write_point_cloud2_messages_mcap(&output_path, &messages)
+            .with_context(|| format!("writing {}", output_path.display()))?;
         eprintln!(
             "{} points ({source}) → {} points ({} topic {completed_topic}), metres, frame `{}`",
             partial.len(),
             completed.len(),
-            args.output.display(),
+            output_path.display(),
             output.header.frame_id
         );
+        frame_id = Some(output.header.frame_id);
+        output_topic = Some(completed_topic);
     } else {
-        cloud::io::write_point_cloud(&args.output, &completed)
-            .with_context(|| format!("writing {}", args.output.display()))?;
+        cloud::io::write_point_cloud(&output_path, &completed)
+            .with_context(|| format!("writing {}", output_path.display()))?;
         eprintln!(
             "{} points ({source}) → {} points ({}), metres",
             partial.len(),
             completed.len(),
-            args.output.display()
+            output_path.display()
         );
+    }
+    if args.json {
+        let summary = serde_json::json!({
+            "input": args.input,
+            "topic": args.topic,
+            "message": header_message(&args),
+            "frame_id": frame_id,
+            "input_points": scene.len(),
+            "object_points": partial.len(),
+            "cut": cut,
+            "checkpoint": checkpoint,
+            "output": output_path,
+            "output_topic": output_topic,
+            "output_points": completed.len(),
+            "input_bounds_m": bounds(&scene),
+            "object_bounds_m": bounds(&partial),
+            "output_bounds_m": bounds(&completed),
+        });
+        println!("{}", serde_json::to_string_pretty(&summary)?);
     }
     Ok(())
 }

@@ -264,3 +264,232 @@ fn bench_pipeline_without_a_checkpoint_names_the_shipped_one() {
         "{err}"
     );
 }
+
+/// A depth camera's whole view of a table: a 1 × 0.8 m table top (5 mm grid), a can standing
+/// on it (3 mm rings from 1.5 mm up) and the top of a small box, seen from 0.8 m up and
+/// 0.5 m back, in the camera's optical frame. Returns the cloud and which points are the can's
+/// above the 5 mm table band (what `--segment` should keep).
+fn table_scene() -> (PointCloud, Vec<bool>) {
+    let mut world: Vec<(Point3<f32>, bool)> = Vec::new();
+    for i in 0..200 {
+        for j in 0..160 {
+            let (x, y) = (-0.5 + i as f32 * 0.005, -0.4 + j as f32 * 0.005);
+            if x.hypot(y) > 0.035 {
+                world.push((Point3::new(x, y, 0.0), false));
+            }
+        }
+    }
+    for ring in 0..40 {
+        let z = 0.0015 + ring as f32 * 0.003;
+        for k in 0..72 {
+            let a = k as f32 * std::f32::consts::TAU / 72.0;
+            world.push((Point3::new(0.035 * a.cos(), 0.035 * a.sin(), z), z > 0.005));
+        }
+    }
+    for i in 0..20 {
+        for j in 0..20 {
+            let (x, y) = (-0.35 + i as f32 * 0.003, 0.15 + j as f32 * 0.003);
+            world.push((Point3::new(x, y, 0.03), false));
+        }
+    }
+    let to_camera = table_scene_camera();
+    let points = world
+        .iter()
+        .map(|(p, _)| to_camera.transform_point(p))
+        .collect();
+    (PointCloud::new(points), world.iter().map(|w| w.1).collect())
+}
+
+/// World → camera of [`table_scene`]: the camera 0.8 m up and 0.5 m back, its optical axis
+/// (z) on the table's centre.
+fn table_scene_camera() -> cloud::nalgebra::Isometry3<f32> {
+    use cloud::nalgebra::{Isometry3, Vector3};
+    let eye = Point3::new(0.0f32, -0.5, 0.8);
+    Isometry3::face_towards(&eye, &Point3::origin(), &Vector3::z()).inverse()
+}
+
+#[test]
+fn complete_segments_the_object_out_of_a_whole_camera_view() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = tiny_checkpoint(dir.path());
+    let bag = dir.path().join("scene.mcap");
+    let (scene, is_can) = table_scene();
+    write_point_cloud2_mcap(&bag, "/camera/depth/points", &[(header(5), &scene)]).unwrap();
+    let out_mcap = dir.path().join("full.mcap");
+    let out = ok(&xtask()
+        .arg("complete")
+        .arg("--checkpoint")
+        .arg(&ckpt)
+        .arg("--input")
+        .arg(&bag)
+        .args(["--topic", "/camera/depth/points", "--segment", "--json"])
+        .arg("--output")
+        .arg(&out_mcap)
+        .output()
+        .unwrap());
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    let can = is_can.iter().filter(|&&c| c).count();
+    assert_eq!(v["input_points"].as_u64(), Some(scene.len() as u64));
+    assert_eq!(v["object_points"].as_u64(), Some(can as u64), "{v}");
+    assert_eq!(v["cut"]["cluster_sizes"][0].as_u64(), Some(can as u64));
+    assert_eq!(v["cut"]["cluster_sizes"].as_array().unwrap().len(), 2);
+    assert_eq!(v["frame_id"], "camera_depth_optical_frame");
+    assert_eq!(v["output_points"], 32);
+    assert_eq!(v["output_topic"], "/camera/depth/points/completed");
+    let normal: Vec<f64> = v["cut"]["plane"]["normal"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_f64().unwrap())
+        .collect();
+    // The table is 0.8 m below the camera, and its normal is the world's up seen from it.
+    let d = v["cut"]["plane"]["d_m"].as_f64().unwrap();
+    assert!((d - 0.8).abs() < 1e-4, "d {d}");
+    let up = table_scene_camera().inverse().rotation * cloud::nalgebra::Vector3::z();
+    let dot: f64 = normal
+        .iter()
+        .zip(up.iter())
+        .map(|(a, &b)| a * f64::from(b))
+        .sum();
+    assert!(
+        dot > 1.0 - 1e-6,
+        "normal {normal:?}, up in the camera frame {up:?}"
+    );
+
+    // The bag holds the scene, the object cut out of it, and the completion, one header.
+    let topics: Vec<String> = cloud::io::list_point_cloud2_topics(&out_mcap)
+        .unwrap()
+        .into_iter()
+        .map(|t| t.topic)
+        .collect();
+    assert_eq!(
+        topics,
+        [
+            "/camera/depth/points",
+            "/camera/depth/points/object",
+            "/camera/depth/points/completed"
+        ]
+    );
+    let (object, h) = read_point_cloud2_mcap(&out_mcap, "/camera/depth/points/object", 0).unwrap();
+    assert_eq!(h, header(5));
+    let key = |p: &Point3<f32>| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+    let mut got: Vec<[u32; 3]> = object.points().iter().map(key).collect();
+    let mut want: Vec<[u32; 3]> = scene
+        .points()
+        .iter()
+        .zip(&is_can)
+        .filter(|(_, c)| **c)
+        .map(|(p, _)| key(p))
+        .collect();
+    got.sort_unstable();
+    want.sort_unstable();
+    assert_eq!(
+        got, want,
+        "the object topic holds exactly the can above the table"
+    );
+
+    // Without --segment the whole view would be completed; a crop box that misses
+    // everything is an error naming the cloud's extent.
+    let err = failed(
+        &xtask()
+            .arg("complete")
+            .arg("--checkpoint")
+            .arg(&ckpt)
+            .arg("--input")
+            .arg(&bag)
+            .args([
+                "--topic",
+                "/camera/depth/points",
+                "--crop-box=5,5,5,6,6,6",
+                "--output",
+            ])
+            .arg(dir.path().join("never.ply"))
+            .output()
+            .unwrap(),
+    );
+    assert!(err.contains("no point lies inside --crop-box"), "{err}");
+    assert!(!dir.path().join("never.ply").exists());
+    let err = failed(
+        &xtask()
+            .arg("complete")
+            .arg("--checkpoint")
+            .arg(&ckpt)
+            .arg("--input")
+            .arg(&bag)
+            .args([
+                "--topic",
+                "/camera/depth/points",
+                "--crop-box",
+                "-1,-1,0",
+                "--output",
+            ])
+            .arg(dir.path().join("never.ply"))
+            .output()
+            .unwrap(),
+    );
+    assert!(err.contains("six numbers"), "{err}");
+    // A box in the space form, negative bounds first, around the can: the crop alone keeps
+    // the can and the table under it, and --segment then drops the table.
+    let out = ok(&xtask()
+        .arg("complete")
+        .arg("--checkpoint")
+        .arg(&ckpt)
+        .arg("--input")
+        .arg(&bag)
+        .args(["--topic", "/camera/depth/points", "--json", "--segment"])
+        .args(["--crop-box", "-0.3,-0.3,0.3,0.3,0.3,1.2", "--output"])
+        .arg(dir.path().join("cropped.ply"))
+        .output()
+        .unwrap());
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    let kept = v["cut"]["crop_box_points"].as_u64().unwrap();
+    assert!(kept > can as u64 && kept < scene.len() as u64, "{v}");
+    assert_eq!(v["object_points"].as_u64(), Some(can as u64), "{v}");
+}
+
+#[test]
+fn the_issue_command_line_completes_a_bag_with_the_shipped_model() {
+    // `cargo xtask complete --input bag.mcap --topic /camera/points`, nothing else: the
+    // shipped model, and the completion written beside where it runs.
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/transsc-cpu.safetensors");
+    assert!(
+        shipped.is_file(),
+        "{} is part of the repository",
+        shipped.display()
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let partial = camera_partial(0.0);
+    write_point_cloud2_mcap(
+        &dir.path().join("bag.mcap"),
+        "/camera/points",
+        &[(header(3), &partial)],
+    )
+    .unwrap();
+    ok(&xtask()
+        .current_dir(dir.path())
+        .args([
+            "complete",
+            "--input",
+            "bag.mcap",
+            "--topic",
+            "/camera/points",
+        ])
+        .output()
+        .unwrap());
+    let written = dir.path().join("bag.completed.mcap");
+    let (completed, h) = read_point_cloud2_mcap(&written, "/camera/points/completed", 0).unwrap();
+    assert_eq!(h, header(3));
+    assert_eq!(
+        completed.len(),
+        512,
+        "the shipped cpu model's output points"
+    );
+    // A trained model puts the completion around the seen patch, not anywhere in metres.
+    let centre = partial.centroid().unwrap();
+    let far = completed
+        .points()
+        .iter()
+        .filter(|p| (*p - centre).norm() > 0.15)
+        .count();
+    assert!(far < 10, "{far} of 512 points over 15 cm from a 7 cm patch");
+}
