@@ -83,8 +83,9 @@ pub struct BuildDatasetArgs {
     frame: FrameArg,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Scenes built in parallel (the output does not depend on it).
-    #[arg(long, default_value_t = std::thread::available_parallelism().map_or(1, |n| n.get()))]
+    /// Scenes built in parallel (the output does not depend on it); `--threads` is the same
+    /// flag, by the name the other commands use.
+    #[arg(long, visible_alias = "threads", default_value_t = std::thread::available_parallelism().map_or(1, |n| n.get()))]
     jobs: usize,
     /// Only these objects (comma-separated names: procedural families, model subdirectory
     /// names, YCB-Video class names, or BOP obj_XXXXXX).
@@ -99,6 +100,10 @@ pub struct BuildDatasetArgs {
     /// Number of pieces the build is split into (cluster jobs).
     #[arg(long, value_name = "K", requires = "shard_index")]
     num_shards: Option<usize>,
+    /// Print one JSON object (manifest path, counts, skips, rejections, timing) instead of
+    /// the manifest path.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
@@ -176,8 +181,39 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
         peak_rss_text(),
     );
     print_skips(&report.skipped, &report.rejected);
-    println!("{}", report.manifest.display());
+    if args.json {
+        let summary = serde_json::json!({
+            "manifest": report.manifest,
+            "samples": report.samples,
+            "samples_built": report.samples_built,
+            "shards": report.shards_built + report.shards_skipped,
+            "shards_built": report.shards_built,
+            "shards_already_complete": report.shards_skipped,
+            "seconds": secs,
+            "pairs_per_s": report.samples_built as f64 / secs.max(1e-9),
+            "peak_rss_mb": peak_rss_mib(),
+            "skipped": skips_json(&report.skipped),
+            "rejected": report.rejected,
+        });
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        println!("{}", report.manifest.display());
+    }
     Ok(())
+}
+
+/// `{count, by_kind: {KIND: n}, first: [record...]}` of the skipped inputs; the full list is
+/// in the manifest.
+fn skips_json(skipped: &[SkipRecord]) -> serde_json::Value {
+    let by_kind: serde_json::Map<String, serde_json::Value> = count_by_kind(skipped)
+        .into_iter()
+        .map(|(kind, n)| (kind.name().to_owned(), n.into()))
+        .collect();
+    serde_json::json!({
+        "count": skipped.len(),
+        "by_kind": by_kind,
+        "first": &skipped[..skipped.len().min(SKIPS_SHOWN)],
+    })
 }
 
 #[derive(Args)]
@@ -194,23 +230,37 @@ pub struct MergeDatasetArgs {
     /// Directories holding manifest.piece-I-of-K.json files; default: --out itself.
     #[arg(value_name = "PIECE_DIR")]
     pieces: Vec<PathBuf>,
+    /// Print one JSON object (manifest path, counts, skips) instead of the manifest path.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run_merge(args: MergeDatasetArgs) -> anyhow::Result<()> {
     let start = Instant::now();
     let report = merge_pieces(&args.out, &args.pieces)
         .with_context(|| format!("merging dataset pieces into {}", args.out.display()))?;
+    let secs = start.elapsed().as_secs_f64();
     eprintln!(
-        "{} pieces merged: {} samples in {} shards, {} files copied in {:.1} s",
-        report.pieces,
-        report.samples,
-        report.shards,
-        report.files_copied,
-        start.elapsed().as_secs_f64()
+        "{} pieces merged: {} samples in {} shards, {} files copied in {secs:.1} s",
+        report.pieces, report.samples, report.shards, report.files_copied,
     );
     let manifest = dataset::manifest::Manifest::read(&report.manifest)?;
     print_skips(&manifest.skipped, &manifest.rejected);
-    println!("{}", report.manifest.display());
+    if args.json {
+        let summary = serde_json::json!({
+            "manifest": report.manifest,
+            "pieces": report.pieces,
+            "samples": report.samples,
+            "shards": report.shards,
+            "files_copied": report.files_copied,
+            "seconds": secs,
+            "skipped": skips_json(&manifest.skipped),
+            "rejected": manifest.rejected,
+        });
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        println!("{}", report.manifest.display());
+    }
     Ok(())
 }
 
@@ -246,16 +296,17 @@ fn print_skips(skipped: &[SkipRecord], rejected: &RejectedCounts) {
     }
 }
 
-/// `; peak RSS N MiB` from the kernel's high-water mark (Linux), else nothing.
-fn peak_rss_text() -> String {
-    let Ok(status) = std::fs::read_to_string("/proc/self/status") else {
-        return String::new();
-    };
+/// The kernel's high-water mark of this process's resident memory (Linux), MiB.
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
     status
         .lines()
         .find_map(|l| l.strip_prefix("VmHWM:"))
         .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
-        .map_or(String::new(), |kib| {
-            format!("; peak RSS {:.1} MiB", kib as f64 / 1024.0)
-        })
+        .map(|kib| kib as f64 / 1024.0)
+}
+
+/// `; peak RSS N MiB`, or nothing where the kernel does not say.
+fn peak_rss_text() -> String {
+    peak_rss_mib().map_or(String::new(), |mib| format!("; peak RSS {mib:.1} MiB"))
 }

@@ -77,6 +77,9 @@ pub struct SimGraspArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     json: bool,
+    /// Worker threads (trials run side by side; the results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
 }
 
 #[derive(Serialize)]
@@ -105,6 +108,17 @@ struct Output {
 }
 
 pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
+    if args.threads == 0 {
+        bail!("--threads must be at least 1");
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build()
+        .context("starting the worker threads")?;
+    pool.install(|| run_trials(args))
+}
+
+fn run_trials(args: SimGraspArgs) -> anyhow::Result<()> {
     let (name, mesh) = match (&args.mesh, args.procedural) {
         (Some(path), _) => (
             path.display().to_string(),

@@ -54,6 +54,10 @@ pub struct TrainGraspArgs {
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// Print one JSON object (files written, sample counts, the per-epoch records of
+    /// log.jsonl) instead of the markdown report.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Every record of every `grasps_*.jsonl` in `dir` (in file-name order) with points, and the
@@ -195,6 +199,21 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
         table.render()
     );
     write_text_atomically(&args.out.join("report.md"), &md)?;
-    println!("{md}");
+    if args.json {
+        let summary = serde_json::json!({
+            "checkpoint": checkpoint,
+            "log": args.out.join("log.jsonl"),
+            "report": args.out.join("report.md"),
+            "samples": samples.len(),
+            "train_samples": report.train_samples,
+            "val_samples": report.val_samples,
+            "classes": classes,
+            "points_per_grasp": points,
+            "epochs": &report.epochs,
+        });
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        println!("{md}");
+    }
     Ok(())
 }

@@ -41,10 +41,34 @@ fn build_dataset_writes_the_manifest_and_resumes() {
         assert_eq!(s["frame"], 1);
     }
 
-    let again = xtask().args(args).arg("--out").arg(&out).output().unwrap();
+    let again = xtask()
+        .args(args)
+        .arg("--out")
+        .arg(&out)
+        .arg("--json")
+        .output()
+        .unwrap();
     assert!(again.status.success());
     assert!(String::from_utf8_lossy(&again.stderr).contains("1 already complete"));
     assert_eq!(std::fs::read(out.join("manifest.json")).unwrap(), first);
+    // --json: one object whose counts agree with the manifest.
+    let summary: serde_json::Value = serde_json::from_slice(&again.stdout).unwrap();
+    assert_eq!(summary["samples"].as_u64(), Some(samples.len() as u64));
+    assert_eq!(
+        (
+            summary["samples_built"].as_u64(),
+            summary["shards"].as_u64()
+        ),
+        (Some(0), Some(1))
+    );
+    assert_eq!(summary["shards_already_complete"], 1);
+    assert_eq!(
+        std::path::PathBuf::from(summary["manifest"].as_str().unwrap()),
+        out.join("manifest.json")
+    );
+    assert_eq!(summary["skipped"]["count"], 0);
+    assert_eq!(summary["rejected"], manifest["rejected"]);
+    assert!(summary["seconds"].as_f64().is_some_and(|s| s >= 0.0));
 }
 
 #[test]
@@ -141,11 +165,24 @@ fn pieces_built_apart_merge_into_the_one_shot_manifest() {
         pieces.push(out);
     }
     let merged = dir.path().join("merged");
-    run_ok(
+    let run = run_ok(
         xtask()
-            .args(["merge-dataset", "--out"])
+            .args(["merge-dataset", "--json", "--out"])
             .arg(&merged)
             .args(&pieces),
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(
+        (summary["pieces"].as_u64(), summary["shards"].as_u64()),
+        (Some(2), Some(3))
+    );
+    assert!(
+        summary["files_copied"].as_u64().is_some_and(|n| n > 0),
+        "{summary}"
+    );
+    assert_eq!(
+        summary["manifest"].as_str(),
+        merged.join("manifest.json").to_str()
     );
     assert_eq!(
         std::fs::read(merged.join("manifest.json")).unwrap(),

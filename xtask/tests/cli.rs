@@ -294,6 +294,11 @@ fn sim_grasp_json_has_the_documented_keys_repeats_and_names_a_bad_grasp_field() 
         out.stdout,
         "same seed, same bytes"
     );
+    assert_eq!(
+        run(&["--seed", "0", "--threads", "1"]).stdout,
+        out.stdout,
+        "the thread count changes nothing"
+    );
 
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("grasps.json");
