@@ -79,6 +79,10 @@ pub struct TrainArgs {
     /// Continue the run in --out from its checkpoint.
     #[arg(long)]
     resume: bool,
+    /// Print one JSON object (steps, epochs, files written, last validation) at the end
+    /// instead of two lines.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -91,6 +95,20 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     };
     let config = TrainConfig::load(&args.config, &overrides)?;
     let outcome = train(&config, &args.data, &args.out, args.resume, true)?;
+    if args.json {
+        let summary = json!({
+            "steps": outcome.steps,
+            "epochs": outcome.epochs_done,
+            "checkpoint": outcome.checkpoint,
+            "log": args.out.join("log.jsonl"),
+            "loss_png": args.out.join("loss.png"),
+            "last_validation": outcome
+                .last_validation
+                .map(|(emd, cd)| json!({"val_emd": emd, "val_cd": cd})),
+        });
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+        return Ok(());
+    }
     println!(
         "trained {} steps ({} epochs); checkpoint {}",
         outcome.steps,
@@ -160,6 +178,7 @@ fn train_in_pool(
     let ckpt = checkpoint_path(out);
     let log_path = out.join("log.jsonl");
     let adam_config = config.adam()?;
+    let schedule = config.lr_schedule()?;
     let loss = config.loss()?;
     let (mut net, mut adam, start, settings, estimated) = if resume {
         let (net, adam, meta) = CompletionNet::load_training(&ckpt, par, adam_config)
@@ -273,6 +292,7 @@ fn train_in_pool(
         let Batch { input, target, .. } =
             load_batch_in(&mut reader, &indices, input_points, output_points, frame)?;
         let mut rng = ChaCha8Rng::seed_from_u64(step_seed(config.seed, step));
+        adam.config.lr = schedule.lr_at(step);
         let losses = net.train_step(
             &mut adam,
             &loss,

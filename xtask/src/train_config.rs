@@ -1,6 +1,8 @@
 //! The training configuration file (`configs/*.toml`) and the flags that override it.
 //!
-//! Every field is required (no hidden defaults), so a config file documents its whole run. The
+//! Every field is required (no hidden defaults), so a config file documents its whole run; the
+//! one exception is the learning-rate schedule, absent from configurations written before it
+//! existed, which then means what they meant: a constant rate. The
 //! resolved configuration (file plus flags) is written to `RUN/config.toml` and into each
 //! checkpoint, and `--resume` refuses a run whose resolved configuration differs in any field
 //! but the run length (`max_steps`, `epochs`), naming the field.
@@ -84,6 +86,49 @@ pub struct OptimizerSection {
     pub beta2: f32,
     pub eps: f32,
     pub weight_decay: f32,
+    /// Learning-rate schedule: absent or `"constant"` (`lr` at every step), or `"cosine"`:
+    /// half a cosine from `lr` at step 0 down to `lr_min` at step `decay_steps`, then `lr_min`.
+    /// Optional so that configurations stored before it existed still read (and resume).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<String>,
+    /// The cosine's length in steps (required by `cosine`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decay_steps: Option<u64>,
+    /// The cosine's final rate (required by `cosine`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lr_min: Option<f32>,
+}
+
+/// The learning rate of each step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LrSchedule {
+    Constant {
+        lr: f32,
+    },
+    Cosine {
+        lr: f32,
+        lr_min: f32,
+        decay_steps: u64,
+    },
+}
+
+impl LrSchedule {
+    /// The rate of step `step` (0-based): a pure function of the step, so a resumed run
+    /// follows the same schedule.
+    pub fn lr_at(&self, step: u64) -> f32 {
+        match *self {
+            LrSchedule::Constant { lr } => lr,
+            LrSchedule::Cosine {
+                lr,
+                lr_min,
+                decay_steps,
+            } => {
+                let t = step.min(decay_steps) as f64 / decay_steps as f64;
+                let (lr, lr_min) = (f64::from(lr), f64::from(lr_min));
+                (lr_min + 0.5 * (lr - lr_min) * (1.0 + (std::f64::consts::PI * t).cos())) as f32
+            }
+        }
+    }
 }
 
 /// The minimised loss.
@@ -158,6 +203,7 @@ impl TrainConfig {
         self.net_config()?;
         self.loss()?;
         self.adam()?;
+        self.lr_schedule()?;
         Ok(())
     }
 
@@ -229,6 +275,41 @@ impl TrainConfig {
             eps: o.eps,
             weight_decay: o.weight_decay,
         })
+    }
+
+    /// The `[optimizer]` section's learning-rate schedule.
+    pub fn lr_schedule(&self) -> anyhow::Result<LrSchedule> {
+        let o = &self.optimizer;
+        match o.schedule.as_deref() {
+            None | Some("constant") => {
+                if o.decay_steps.is_some() || o.lr_min.is_some() {
+                    bail!(
+                        "`optimizer.decay_steps` and `optimizer.lr_min` belong to `schedule = \"cosine\"`; \
+                         the schedule is constant"
+                    );
+                }
+                Ok(LrSchedule::Constant { lr: o.lr })
+            }
+            Some("cosine") => {
+                let Some(decay_steps) = o.decay_steps.filter(|&n| n > 0) else {
+                    bail!("`optimizer.schedule = \"cosine\"` needs `decay_steps` ≥ 1");
+                };
+                let Some(lr_min) = o
+                    .lr_min
+                    .filter(|v| v.is_finite() && *v >= 0.0 && *v <= o.lr)
+                else {
+                    bail!("`optimizer.schedule = \"cosine\"` needs `lr_min` in [0, lr]");
+                };
+                Ok(LrSchedule::Cosine {
+                    lr: o.lr,
+                    lr_min,
+                    decay_steps,
+                })
+            }
+            Some(other) => {
+                bail!("`optimizer.schedule` is {other:?}; expected \"constant\" or \"cosine\"")
+            }
+        }
     }
 
     /// As TOML, for `RUN/config.toml`.

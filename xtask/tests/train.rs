@@ -472,6 +472,123 @@ fn config_errors_name_the_field() {
     );
 }
 
+/// tiny.toml with `extra` lines added to its `[optimizer]` section.
+fn tiny_with_optimizer(dir: &Path, extra: &str) -> PathBuf {
+    let text = std::fs::read_to_string(tiny_config()).unwrap().replace(
+        "weight_decay = 0.0\n",
+        &format!("weight_decay = 0.0\n{extra}\n"),
+    );
+    let path = dir.join("schedule.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn train_with(config: &Path, out: &Path, extra: &[&str]) -> Output {
+    xtask()
+        .arg("train")
+        .arg("--data")
+        .arg(dataset())
+        .arg("--config")
+        .arg(config)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn cosine_schedule_logs_each_steps_rate_resumes_identically_and_json_reports_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = tiny_with_optimizer(
+        dir.path(),
+        "schedule = \"cosine\"\ndecay_steps = 4\nlr_min = 1e-4",
+    );
+    let (whole, split) = (dir.path().join("whole"), dir.path().join("split"));
+    let out = ok(&train_with(
+        &config,
+        &whole,
+        &["--max-steps", "6", "--json"],
+    ));
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["steps"], 6);
+    for key in ["checkpoint", "log", "loss_png"] {
+        let path = PathBuf::from(v[key].as_str().unwrap());
+        assert!(path.is_file(), "{key}: {}", path.display());
+    }
+    let last = &v["last_validation"];
+    assert!(last["val_emd"].as_f64().is_some_and(|e| e > 0.0), "{v}");
+    assert!(last["val_cd"].as_f64().is_some_and(|c| c > 0.0), "{v}");
+
+    // lr(s) = lr_min + (lr - lr_min)(1 + cos(π s / 4)) / 2 for 0-based s ≤ 4, then lr_min;
+    // the log's step k is 0-based step k - 1. Values are the f32's shortest decimal.
+    let want = |s: f64| {
+        let t = s.min(4.0) / 4.0;
+        // The config's rates are f32, widened as the trainer widens them.
+        let (lr, lr_min) = (f64::from(1e-3f32), f64::from(1e-4f32));
+        (lr_min + 0.5 * (lr - lr_min) * (1.0 + (std::f64::consts::PI * t).cos())) as f32
+    };
+    let logged: Vec<f64> = step_lines(&whole)
+        .iter()
+        .map(|l| l["lr"].as_f64().unwrap())
+        .collect();
+    let expected: Vec<f64> = (0..6)
+        .map(|s| want(s as f64).to_string().parse::<f64>().unwrap())
+        .collect();
+    assert_eq!(logged, expected);
+    assert_eq!(logged[0], 1e-3);
+    assert_eq!(logged[4], 1e-4);
+
+    ok(&train_with(&config, &split, &["--max-steps", "3"]));
+    ok(&train_with(
+        &config,
+        &split,
+        &["--max-steps", "6", "--resume"],
+    ));
+    assert!(
+        std::fs::read(whole.join("checkpoint.safetensors")).unwrap()
+            == std::fs::read(split.join("checkpoint.safetensors")).unwrap(),
+        "a resumed cosine run differs from the uninterrupted one"
+    );
+    // The schedule is part of the run: resuming under another one is refused.
+    let other_dir = dir.path().join("other");
+    std::fs::create_dir(&other_dir).unwrap();
+    let other = tiny_with_optimizer(
+        &other_dir,
+        "schedule = \"cosine\"\ndecay_steps = 8\nlr_min = 1e-4",
+    );
+    let err = failed(&train_with(
+        &other,
+        &split,
+        &["--max-steps", "8", "--resume"],
+    ));
+    assert!(err.contains("decay_steps"), "{err}");
+}
+
+#[test]
+fn schedule_errors_name_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    for (extra, names) in [
+        ("schedule = \"linear\"", "optimizer.schedule"),
+        ("schedule = \"cosine\"\nlr_min = 0.0", "decay_steps"),
+        ("schedule = \"cosine\"\ndecay_steps = 10", "lr_min"),
+        (
+            "schedule = \"cosine\"\ndecay_steps = 10\nlr_min = 0.5",
+            "lr_min",
+        ),
+        ("decay_steps = 10", "constant"),
+    ] {
+        let config = tiny_with_optimizer(dir.path(), extra);
+        let err = failed(&train_with(&config, &run, &[]));
+        assert!(err.contains(names), "{extra}: {err}");
+        assert!(
+            !run.exists(),
+            "{extra}: a refused config left a run directory"
+        );
+    }
+}
+
 #[test]
 fn ablation_trains_every_variant_and_prints_the_papers_numbers_beside_ours() {
     let dir = tempfile::tempdir().unwrap();
