@@ -315,18 +315,23 @@ fn complete_segments_the_object_out_of_a_whole_camera_view() {
     let bag = dir.path().join("scene.mcap");
     let (scene, is_can) = table_scene();
     write_point_cloud2_mcap(&bag, "/camera/depth/points", &[(header(5), &scene)]).unwrap();
+    // `complete` on the scene's topic with `extra` flags, into `output`.
+    let complete = |extra: &[&str], output: &Path| {
+        xtask()
+            .arg("complete")
+            .arg("--checkpoint")
+            .arg(&ckpt)
+            .arg("--input")
+            .arg(&bag)
+            .args(["--topic", "/camera/depth/points"])
+            .args(extra)
+            .arg("--output")
+            .arg(output)
+            .output()
+            .unwrap()
+    };
     let out_mcap = dir.path().join("full.mcap");
-    let out = ok(&xtask()
-        .arg("complete")
-        .arg("--checkpoint")
-        .arg(&ckpt)
-        .arg("--input")
-        .arg(&bag)
-        .args(["--topic", "/camera/depth/points", "--segment", "--json"])
-        .arg("--output")
-        .arg(&out_mcap)
-        .output()
-        .unwrap());
+    let out = ok(&complete(&["--segment", "--json"], &out_mcap));
     let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     let can = is_can.iter().filter(|&&c| c).count();
     assert_eq!(v["input_points"].as_u64(), Some(scene.len() as u64));
@@ -390,57 +395,23 @@ fn complete_segments_the_object_out_of_a_whole_camera_view() {
 
     // Without --segment the whole view would be completed; a crop box that misses
     // everything is an error naming the cloud's extent.
-    let err = failed(
-        &xtask()
-            .arg("complete")
-            .arg("--checkpoint")
-            .arg(&ckpt)
-            .arg("--input")
-            .arg(&bag)
-            .args([
-                "--topic",
-                "/camera/depth/points",
-                "--crop-box=5,5,5,6,6,6",
-                "--output",
-            ])
-            .arg(dir.path().join("never.ply"))
-            .output()
-            .unwrap(),
-    );
+    let never = dir.path().join("never.ply");
+    let err = failed(&complete(&["--crop-box=5,5,5,6,6,6"], &never));
     assert!(err.contains("no point lies inside --crop-box"), "{err}");
-    assert!(!dir.path().join("never.ply").exists());
-    let err = failed(
-        &xtask()
-            .arg("complete")
-            .arg("--checkpoint")
-            .arg(&ckpt)
-            .arg("--input")
-            .arg(&bag)
-            .args([
-                "--topic",
-                "/camera/depth/points",
-                "--crop-box",
-                "-1,-1,0",
-                "--output",
-            ])
-            .arg(dir.path().join("never.ply"))
-            .output()
-            .unwrap(),
-    );
+    assert!(!never.exists());
+    let err = failed(&complete(&["--crop-box", "-1,-1,0"], &never));
     assert!(err.contains("six numbers"), "{err}");
     // A box in the space form, negative bounds first, around the can: the crop alone keeps
     // the can and the table under it, and --segment then drops the table.
-    let out = ok(&xtask()
-        .arg("complete")
-        .arg("--checkpoint")
-        .arg(&ckpt)
-        .arg("--input")
-        .arg(&bag)
-        .args(["--topic", "/camera/depth/points", "--json", "--segment"])
-        .args(["--crop-box", "-0.3,-0.3,0.3,0.3,0.3,1.2", "--output"])
-        .arg(dir.path().join("cropped.ply"))
-        .output()
-        .unwrap());
+    let out = ok(&complete(
+        &[
+            "--json",
+            "--segment",
+            "--crop-box",
+            "-0.3,-0.3,0.3,0.3,0.3,1.2",
+        ],
+        &dir.path().join("cropped.ply"),
+    ));
     let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     let kept = v["cut"]["crop_box_points"].as_u64().unwrap();
     assert!(kept > can as u64 && kept < scene.len() as u64, "{v}");

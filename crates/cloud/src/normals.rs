@@ -120,14 +120,21 @@ pub fn orient_normals_towards_camera_location(
 /// Smallest-eigenvalue eigenvector of the neighbourhood covariance, or `None` when
 /// it is undefined (fewer than 3 points, or no spread at all).
 fn pca_normal(points: &[Point3<f32>], neighbours: &[(usize, f32)]) -> Option<Vector3<f32>> {
-    if neighbours.len() < 3 {
+    principal_normal(points, neighbours.iter().map(|&(j, _)| j)).map(|(normal, _)| normal)
+}
+
+/// The unit eigenvector of the smallest eigenvalue of the covariance of `points[indices]`
+/// and their mean (f64 sums), or `None` for fewer than 3 points or no spread at all: the
+/// normal of their total-least-squares plane, which passes through the mean.
+pub(crate) fn principal_normal(
+    points: &[Point3<f32>],
+    indices: impl ExactSizeIterator<Item = usize> + Clone,
+) -> Option<(Vector3<f32>, Vector3<f64>)> {
+    if indices.len() < 3 {
         return None;
     }
-    let pts = neighbours
-        .iter()
-        .filter_map(|&(j, _)| points.get(j))
-        .map(|p| p.coords.cast::<f64>());
-    let n = neighbours.len() as f64;
+    let n = indices.len() as f64;
+    let pts = indices.map(|j| points[j].coords.cast::<f64>());
     let mean = pts.clone().sum::<Vector3<f64>>() / n;
     let cov: Matrix3<f64> = pts
         .map(|p| {
@@ -146,7 +153,7 @@ fn pca_normal(points: &[Point3<f32>], neighbours: &[(usize, f32)]) -> Option<Vec
         .enumerate()
         .min_by(|a, b| a.1.total_cmp(b.1))?;
     let v = eigen.eigenvectors.column(smallest).into_owned();
-    v.try_normalize(0.0).map(|v| v.cast::<f32>())
+    v.try_normalize(0.0).map(|v| (v.cast::<f32>(), mean))
 }
 
 #[cfg(test)]

@@ -17,13 +17,14 @@
 //!
 //! Lengths are metres. Indices returned are ascending within each set.
 
-use nalgebra::{Matrix3, Point3, Vector3};
+use nalgebra::{Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::error::{CloudError, Result};
 use crate::kdtree::KdTree;
+use crate::normals::principal_normal;
 use crate::point_cloud::{PointCloud, check_finite_points};
 
 /// The points of `cloud` with `min ≤ p ≤ max` in every coordinate (metres), and their indices.
@@ -183,33 +184,11 @@ fn plane_through(a: &Point3<f32>, b: &Point3<f32>, c: &Point3<f32>) -> Option<(V
     Some((normal, -normal.dot(&a.coords)))
 }
 
-/// The total-least-squares plane of `points[indices]`: through their centroid, normal along
-/// the covariance's smallest eigenvector (f64 sums).
+/// The total-least-squares plane of `points[indices]` (see
+/// [`crate::normals::principal_normal`]).
 fn least_squares_plane(points: &[Point3<f32>], indices: &[usize]) -> Option<(Vector3<f32>, f32)> {
-    if indices.len() < 3 {
-        return None;
-    }
-    let m = indices.len() as f64;
-    let centroid = indices.iter().fold(Vector3::<f64>::zeros(), |s, &i| {
-        s + points[i].coords.cast::<f64>()
-    }) / m;
-    let cov = indices.iter().fold(Matrix3::<f64>::zeros(), |s, &i| {
-        let r = points[i].coords.cast::<f64>() - centroid;
-        s + r * r.transpose()
-    });
-    let eigen = cov.symmetric_eigen();
-    let (k, _) = eigen
-        .eigenvalues
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.total_cmp(b.1))?;
-    let normal = eigen.eigenvectors.column(k).into_owned();
-    let len = normal.norm();
-    if len.is_nan() || len == 0.0 {
-        return None;
-    }
-    let normal = normal / len;
-    Some((normal.cast::<f32>(), (-normal.dot(&centroid)) as f32))
+    let (normal, mean) = principal_normal(points, indices.iter().copied())?;
+    Some((normal, (-normal.cast::<f64>().dot(&mean)) as f32))
 }
 
 fn oriented(mut plane: PlaneFit) -> PlaneFit {
