@@ -10,7 +10,7 @@ use clap::Args;
 use cloud::PointCloud;
 use cloud::io::ros2::{PointCloud2, Ros2Header, write_point_cloud2_messages_mcap};
 use cloud::nalgebra::Point3;
-use cloud::segmentation::{TabletopSegmentation, crop_box, segment_tabletop_object};
+use cloud::segmentation::{PlaneRansac, TabletopSegmentation, crop_box, segment_tabletop_object};
 use completion::{CompletionNet, InferenceSettings, complete_cloud};
 
 use crate::cmd_bench_pipeline::checkpoint_or_shipped;
@@ -70,9 +70,17 @@ pub struct CompleteArgs {
     crop_box: Option<Vec<f32>>,
     /// Cut the object out of a whole camera view: remove the dominant plane (the table, if it
     /// holds at least 10 % of the points) and all behind it, then keep the largest cluster of
-    /// points closer than 1 cm. The cloud must be in the camera's frame (origin at the sensor).
+    /// points closer than --cluster-tolerance. The cloud must be in the camera's frame
+    /// (origin at the sensor).
     #[arg(long)]
     segment: bool,
+    /// --segment: RANSAC's inlier distance to the table, metres; the band removed above the
+    /// table is the larger of this and three times the table's measured depth noise.
+    #[arg(long, default_value_t = 0.005, requires = "segment")]
+    plane_threshold: f32,
+    /// --segment: points closer than this are one object, metres.
+    #[arg(long, default_value_t = 0.01, requires = "segment")]
+    cluster_tolerance: f32,
     /// Print one JSON object (input, output, point counts, frame, topics, bounds in metres,
     /// what --crop-box and --segment kept).
     #[arg(long)]
@@ -162,7 +170,15 @@ fn cut_object(
         cloud = cropped;
     }
     if args.segment {
-        let settings = TabletopSegmentation::default();
+        let defaults = TabletopSegmentation::default();
+        let settings = TabletopSegmentation {
+            plane: PlaneRansac {
+                distance_threshold_m: args.plane_threshold,
+                ..defaults.plane
+            },
+            cluster_tolerance_m: args.cluster_tolerance,
+            ..defaults
+        };
         let found = segment_tabletop_object(&cloud, &settings)
             .with_context(|| format!("segmenting {source}"))?;
         let Some(found) = found else {
@@ -182,13 +198,14 @@ fn cut_object(
         });
         match &found.plane {
             Some(p) => eprintln!(
-                "segment: table plane n = [{:.3}, {:.3}, {:.3}], d = {:.3} m ({} points) removed; \
-                 {} clusters, the largest ({} points) is the object",
+                "segment: table plane n = [{:.3}, {:.3}, {:.3}], d = {:.3} m ({} points) removed \
+                 with a {:.1} mm band; {} clusters, the largest ({} points) is the object",
                 p.normal.x,
                 p.normal.y,
                 p.normal.z,
                 p.d,
                 p.inliers.len(),
+                found.table_band_m * 1e3,
                 found.cluster_sizes.len(),
                 found.indices.len()
             ),
@@ -201,6 +218,9 @@ fn cut_object(
             ),
         }
         account.insert("plane".into(), plane.into());
+        account.insert("plane_threshold_m".into(), args.plane_threshold.into());
+        account.insert("table_band_m".into(), found.table_band_m.into());
+        account.insert("cluster_tolerance_m".into(), args.cluster_tolerance.into());
         account.insert("cluster_sizes".into(), found.cluster_sizes.clone().into());
         cloud = cloud.select(&found.indices);
     }

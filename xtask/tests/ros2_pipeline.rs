@@ -416,6 +416,22 @@ fn complete_segments_the_object_out_of_a_whole_camera_view() {
     let kept = v["cut"]["crop_box_points"].as_u64().unwrap();
     assert!(kept > can as u64 && kept < scene.len() as u64, "{v}");
     assert_eq!(v["object_points"].as_u64(), Some(can as u64), "{v}");
+    // A wider table band (a noisier sensor) takes the can's lowest ring with the table:
+    // rings sit every 3 mm from 1.5 mm up, so a 9 mm band removes those at 7.5 mm too.
+    let out = ok(&complete(
+        &["--json", "--segment", "--plane-threshold", "0.009"],
+        &dir.path().join("wide.ply"),
+    ));
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(
+        v["cut"]["plane_threshold_m"].as_f64(),
+        Some(0.009f32 as f64)
+    );
+    assert_eq!(
+        v["cut"]["cluster_tolerance_m"].as_f64(),
+        Some(0.01f32 as f64)
+    );
+    assert_eq!(v["object_points"].as_u64(), Some(can as u64 - 72), "{v}");
 }
 
 #[test]

@@ -286,12 +286,16 @@ pub struct TabletopObject {
     pub plane: Option<PlaneFit>,
     /// Points left after the table and everything behind it were removed.
     pub above_plane: usize,
+    /// How far above the plane a point had to be to stay, metres: the larger of the RANSAC
+    /// threshold and three times the table's measured noise ([`table_noise_sigma`]).
+    pub table_band_m: f32,
     /// Sizes of all clusters found, largest (the object) first.
     pub cluster_sizes: Vec<usize>,
 }
 
 /// The largest object standing on the dominant plane of a camera-frame cloud: removes the
-/// plane (when it holds at least `min_plane_fraction` of the points) and every point on its
+/// plane (when it holds at least `min_plane_fraction` of the points) with a band of three
+/// times its measured noise (at least the RANSAC threshold) and every point on its
 /// far side from the sensor, clusters the rest, and keeps the largest cluster. `None` when
 /// no cluster has `min_cluster_points` points.
 ///
@@ -311,12 +315,17 @@ pub fn segment_tabletop_object(
     let plane = segment_plane(cloud, &settings.plane)?
         .filter(|p| p.inliers.len() as f32 >= f * cloud.len() as f32);
     let t = settings.plane.distance_threshold_m;
+    // A noisy sensor scatters table points past a fixed band, densely enough at a few mm of
+    // noise to join into one cluster with the object; three measured σ keep ~0.1 % of them.
+    let band = plane.as_ref().map_or(t, |p| {
+        t.max(3.0 * table_noise_sigma(cloud.points(), p, 3.0 * t))
+    });
     let candidates: Vec<usize> = match &plane {
         Some(plane) => cloud
             .points()
             .iter()
             .enumerate()
-            .filter(|(_, p)| plane.signed_distance(p) > t)
+            .filter(|(_, p)| plane.signed_distance(p) > band)
             .map(|(i, _)| i)
             .collect(),
         None => (0..cloud.len()).collect(),
@@ -334,6 +343,24 @@ pub fn segment_tabletop_object(
         indices: largest.iter().map(|&i| candidates[i]).collect(),
         plane,
         above_plane: candidates.len(),
+        table_band_m: band,
         cluster_sizes: clusters.iter().map(Vec::len).collect(),
     }))
+}
+
+/// A robust estimate of the depth noise of `plane`'s points, metres: 1.4826 × the median
+/// absolute distance to the plane of the points within `window_m` of it (the MAD, which is σ
+/// for Gaussian noise and ignores the few object points inside the window). 0 when none is.
+pub fn table_noise_sigma(points: &[Point3<f32>], plane: &PlaneFit, window_m: f32) -> f32 {
+    let mut residuals: Vec<f32> = points
+        .iter()
+        .map(|p| plane.signed_distance(p).abs())
+        .filter(|r| *r <= window_m)
+        .collect();
+    if residuals.is_empty() {
+        return 0.0;
+    }
+    let mid = residuals.len() / 2;
+    let (_, median, _) = residuals.select_nth_unstable_by(mid, f32::total_cmp);
+    1.482_6 * *median
 }

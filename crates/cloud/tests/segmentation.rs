@@ -334,3 +334,60 @@ fn tabletop_recipe_cuts_out_the_largest_object() {
         None
     );
 }
+
+#[test]
+fn tabletop_recipe_survives_sensor_noise_on_a_dense_table() {
+    // A 2 mm pixel grid of table (as a VGA depth camera sees it from about a metre) with
+    // depth noise σ, and a can with the same noise: points of the table beyond the 5 mm band
+    // are scattered, too sparse to join into a cluster or onto the can.
+    // The band removed is 3 σ (6 and 15 mm), so the can is checked from 1 and 2 cm up; at
+    // 5 mm a few of its own points are thrown more than a cluster tolerance from the rest.
+    for (sigma, from_z, must_keep) in [(0.002f32, 0.01f32, 1.0f64), (0.005, 0.02, 0.995)] {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let noise = Normal::new(0.0f32, sigma).unwrap();
+        let mut points = Vec::new();
+        let mut is_can = Vec::new();
+        for i in 0..400 {
+            for j in 0..300 {
+                let (x, y) = (-0.4 + i as f32 * 0.002, -0.3 + j as f32 * 0.002);
+                if x.hypot(y) > 0.035 {
+                    points.push(Point3::new(x, y, noise.sample(&mut rng)));
+                    is_can.push(false);
+                }
+            }
+        }
+        for p in cylinder(&mut rng, 0.0, 0.0, 0.035, 0.12, 4000) {
+            let n = Vector3::new(p.x, p.y, 0.0).normalize() * noise.sample(&mut rng);
+            points.push(p + n);
+            is_can.push(true);
+        }
+        let camera_from_world = Isometry3::face_towards(
+            &Point3::new(0.0, -0.6, 0.8),
+            &Point3::origin(),
+            &Vector3::z(),
+        )
+        .inverse();
+        let cloud = PointCloud::new(points.clone()).transformed(&camera_from_world);
+        let found = segment_tabletop_object(&cloud, &TabletopSegmentation::default())
+            .unwrap()
+            .expect("the can");
+        let high = |i: usize| is_can[i] && points[i].z > from_z;
+        let can_high = (0..points.len()).filter(|&i| high(i)).count();
+        let high_kept = found.indices.iter().filter(|&&i| high(i)).count();
+        let table_kept = found.indices.iter().filter(|&&i| !is_can[i]).count();
+        assert!(
+            high_kept as f64 >= must_keep * can_high as f64,
+            "σ {sigma}: {high_kept} of the {can_high} can points {from_z} m up kept"
+        );
+        let band = found.table_band_m;
+        assert!(
+            (band - 3.0 * sigma).abs() < 0.1 * 3.0 * sigma,
+            "σ {sigma}: band {band} m, not 3σ"
+        );
+        assert!(
+            table_kept * 100 <= found.indices.len(),
+            "σ {sigma}: {table_kept} table points among {}",
+            found.indices.len()
+        );
+    }
+}
