@@ -16,6 +16,17 @@ fn xtask() -> Command {
     Command::new(env!("CARGO_BIN_EXE_xtask"))
 }
 
+/// `cargo xtask complete --checkpoint CKPT --input INPUT`, for more flags to be added.
+fn complete_cmd(checkpoint: &Path, input: &Path) -> Command {
+    let mut cmd = xtask();
+    cmd.arg("complete")
+        .arg("--checkpoint")
+        .arg(checkpoint)
+        .arg("--input")
+        .arg(input);
+    cmd
+}
+
 fn ok(out: &Output) -> String {
     assert!(
         out.status.success(),
@@ -86,12 +97,7 @@ fn complete_reads_a_bag_message_and_writes_the_completion_with_its_header() {
     let out_mcap = dir.path().join("full.mcap");
     let out_ply = dir.path().join("full.ply");
     for out in [&out_mcap, &out_ply] {
-        ok(&xtask()
-            .arg("complete")
-            .arg("--checkpoint")
-            .arg(&ckpt)
-            .arg("--input")
-            .arg(&bag)
+        ok(&complete_cmd(&ckpt, &bag)
             .args(["--topic", "/camera/points", "--message", "1", "--output"])
             .arg(out)
             .output()
@@ -130,12 +136,7 @@ fn complete_on_a_bag_explains_topics_and_message_indices() {
     let bag = dir.path().join("bag.mcap");
     write_point_cloud2_mcap(&bag, "/camera/points", &[(header(1), &camera_partial(0.0))]).unwrap();
     let run = |extra: &[&str]| {
-        xtask()
-            .arg("complete")
-            .arg("--checkpoint")
-            .arg(&ckpt)
-            .arg("--input")
-            .arg(&bag)
+        complete_cmd(&ckpt, &bag)
             .args(["--output", "/nonexistent/never-written.ply"])
             .args(extra)
             .output()
@@ -317,12 +318,7 @@ fn complete_segments_the_object_out_of_a_whole_camera_view() {
     write_point_cloud2_mcap(&bag, "/camera/depth/points", &[(header(5), &scene)]).unwrap();
     // `complete` on the scene's topic with `extra` flags, into `output`.
     let complete = |extra: &[&str], output: &Path| {
-        xtask()
-            .arg("complete")
-            .arg("--checkpoint")
-            .arg(&ckpt)
-            .arg("--input")
-            .arg(&bag)
+        complete_cmd(&ckpt, &bag)
             .args(["--topic", "/camera/depth/points"])
             .args(extra)
             .arg("--output")
