@@ -282,8 +282,8 @@ fn cpu_seconds() -> anyhow::Result<f64> {
     Ok((tick(11)? + tick(12)?) / 100.0)
 }
 
-/// Peak resident set size of this process, MiB.
-fn vm_hwm_mb() -> anyhow::Result<f64> {
+/// Peak resident set size of this process (the kernel's VmHWM, Linux), MiB.
+pub fn vm_hwm_mb() -> anyhow::Result<f64> {
     let status =
         std::fs::read_to_string("/proc/self/status").context("reading /proc/self/status")?;
     let line = status

@@ -296,14 +296,10 @@ fn print_skips(skipped: &[SkipRecord], rejected: &RejectedCounts) {
     }
 }
 
-/// The kernel's high-water mark of this process's resident memory (Linux), MiB.
+/// The kernel's high-water mark of this process's resident memory, MiB; `None` where it
+/// does not say (not Linux).
 fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmHWM:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
-        .map(|kib| kib as f64 / 1024.0)
+    crate::cmd_bench_completion::vm_hwm_mb().ok()
 }
 
 /// `; peak RSS N MiB`, or nothing where the kernel does not say.

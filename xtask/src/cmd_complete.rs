@@ -245,17 +245,11 @@ fn header_message(args: &CompleteArgs) -> Option<usize> {
     is_mcap(&args.input).then_some(args.message)
 }
 
-/// `{min: [x, y, z], max: [x, y, z]}` of a non-empty cloud, metres.
+/// `{min: [x, y, z], max: [x, y, z]}` of a cloud, metres (`null` when it is empty).
 fn bounds(cloud: &PointCloud) -> serde_json::Value {
-    let mut min = [f32::INFINITY; 3];
-    let mut max = [f32::NEG_INFINITY; 3];
-    for p in cloud.points() {
-        for k in 0..3 {
-            min[k] = min[k].min(p[k]);
-            max[k] = max[k].max(p[k]);
-        }
-    }
-    serde_json::json!({"min": min, "max": max})
+    cloud.aabb().map_or(serde_json::Value::Null, |(min, max)| {
+        serde_json::json!({"min": [min.x, min.y, min.z], "max": [max.x, max.y, max.z]})
+    })
 }
 
 pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
