@@ -76,10 +76,18 @@ pub struct CompleteArgs {
     segment: bool,
     /// --segment: RANSAC's inlier distance to the table, metres; the band removed above the
     /// table is the larger of this and three times the table's measured depth noise.
-    #[arg(long, default_value_t = 0.005, requires = "segment")]
+    #[arg(
+        long,
+        default_value_t = TabletopSegmentation::default().plane.distance_threshold_m,
+        requires = "segment"
+    )]
     plane_threshold: f32,
     /// --segment: points closer than this are one object, metres.
-    #[arg(long, default_value_t = 0.01, requires = "segment")]
+    #[arg(
+        long,
+        default_value_t = TabletopSegmentation::default().cluster_tolerance_m,
+        requires = "segment"
+    )]
     cluster_tolerance: f32,
     /// Print one JSON object (input, output, point counts, frame, topics, bounds in metres,
     /// what --crop-box and --segment kept).
@@ -128,17 +136,17 @@ fn read_input(args: &CompleteArgs) -> anyhow::Result<(PointCloud, Option<Ros2Hea
     Ok((cloud, Some(header)))
 }
 
-/// Applies --crop-box and --segment to the input: the object cloud to complete and, when
-/// either ran, a JSON account of what each kept.
+/// Applies --crop-box and --segment to the input: the object cloud to complete and a JSON
+/// account of what each kept; `None` when neither was asked for (the input is the object).
 fn cut_object(
     args: &CompleteArgs,
     scene: &PointCloud,
     source: &str,
-) -> anyhow::Result<(PointCloud, Option<serde_json::Value>)> {
+) -> anyhow::Result<Option<(PointCloud, serde_json::Value)>> {
     if args.crop_box.is_none() && !args.segment {
-        return Ok((scene.clone(), None));
+        return Ok(None);
     }
-    let mut cloud = scene.clone();
+    let mut cloud = std::borrow::Cow::Borrowed(scene);
     let mut account = serde_json::Map::new();
     if let Some(b) = &args.crop_box {
         if b.len() != 6 {
@@ -167,7 +175,7 @@ fn cut_object(
             );
         }
         account.insert("crop_box_points".into(), cropped.len().into());
-        cloud = cropped;
+        cloud = std::borrow::Cow::Owned(cropped);
     }
     if args.segment {
         let defaults = TabletopSegmentation::default();
@@ -222,9 +230,9 @@ fn cut_object(
         account.insert("table_band_m".into(), found.table_band_m.into());
         account.insert("cluster_tolerance_m".into(), args.cluster_tolerance.into());
         account.insert("cluster_sizes".into(), found.cluster_sizes.clone().into());
-        cloud = cloud.select(&found.indices);
+        cloud = std::borrow::Cow::Owned(cloud.select(&found.indices));
     }
-    Ok((cloud, Some(account.into())))
+    Ok(Some((cloud.into_owned(), account.into())))
 }
 
 /// --output, or `INPUT_STEM.completed.mcap` (bag input) / `.ply` in the current directory.
@@ -283,13 +291,14 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
         .build()
         .context("starting the worker threads")?;
     let scene = partial;
-    let (partial, cut) = pool.install(|| cut_object(&args, &scene, &source))?;
+    let cut = pool.install(|| cut_object(&args, &scene, &source))?;
+    let partial = cut.as_ref().map_or(&scene, |(object, _)| object);
     let checkpoint = checkpoint_or_shipped(args.checkpoint.as_deref())?;
     let (net, meta) = CompletionNet::load(&checkpoint, Par::rayon(args.threads))
         .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
     let settings = InferenceSettings::from_metadata(&meta, &checkpoint)?;
     let completed = pool
-        .install(|| complete_cloud(&net, &settings, &partial, args.seed))
+        .install(|| complete_cloud(&net, &settings, partial, args.seed))
         .with_context(|| format!("completing {source}"))?;
     let mut output_topic = None;
     let mut frame_id = header.as_ref().map(|h| h.frame_id.clone());
@@ -298,14 +307,17 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
         let topic = args.topic.as_deref().unwrap_or("/transsc");
         let header = header.unwrap_or_default();
         let input = PointCloud2::from_point_cloud(header.clone(), &scene)?;
-        let object = PointCloud2::from_point_cloud(header.clone(), &partial)?;
+        let object = match &cut {
+            Some((object, _)) => Some(PointCloud2::from_point_cloud(header.clone(), object)?),
+            None => None,
+        };
         let output = PointCloud2::from_point_cloud(header, &completed)?;
         let base = topic.trim_end_matches('/');
         let completed_topic = format!("{base}/completed");
         let object_topic = format!("{base}/object");
         let mut messages = vec![(topic, &input)];
-        if cut.is_some() {
-            messages.push((object_topic.as_str(), &object));
+        if let Some(object) = &object {
+            messages.push((object_topic.as_str(), object));
         }
         messages.push((completed_topic.as_str(), &output));
         write_point_cloud2_messages_mcap(&output_path, &messages)
@@ -337,13 +349,13 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
             "frame_id": frame_id,
             "input_points": scene.len(),
             "object_points": partial.len(),
-            "cut": cut,
+            "cut": cut.as_ref().map(|(_, account)| account),
             "checkpoint": checkpoint,
             "output": output_path,
             "output_topic": output_topic,
             "output_points": completed.len(),
             "input_bounds_m": bounds(&scene),
-            "object_bounds_m": bounds(&partial),
+            "object_bounds_m": bounds(partial),
             "output_bounds_m": bounds(&completed),
         });
         println!("{}", serde_json::to_string_pretty(&summary)?);
