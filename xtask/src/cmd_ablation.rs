@@ -13,7 +13,7 @@ use clap::{Args, ValueEnum};
 use dataset::reader::DatasetReader;
 
 use crate::cmd_eval_completion::{CD_SCALE, EMD_SCALE, ObjectScores, average, evaluate_checkpoint};
-use crate::output::MarkdownTable;
+use crate::output::{MarkdownTable, worker_pool};
 use crate::train_config::{Overrides, TrainConfig};
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -175,10 +175,7 @@ pub fn run(args: AblationArgs) -> anyhow::Result<()> {
         let resume = crate::cmd_train::checkpoint_path(&run_dir).exists();
         eprintln!("{study} {name}: training into {}", run_dir.display());
         let outcome = crate::cmd_train::train(&config, &args.data, &run_dir, resume, true)?;
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(config.threads)
-            .build()
-            .context("starting the worker threads")?;
+        let pool = worker_pool(config.threads)?;
         let scores = pool.install(|| {
             evaluate_checkpoint(
                 &outcome.checkpoint,

@@ -18,7 +18,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::output::MarkdownTable;
+use crate::output::{MarkdownTable, worker_pool};
 
 #[derive(Args)]
 #[command(after_help = "Example:\n  cargo xtask bench-completion --json\n  \
@@ -319,10 +319,7 @@ fn run_phase(args: &BenchCompletionArgs, phase: Phase) -> anyhow::Result<PhaseRe
         SeedArg::Gauss => SeedKind::Gauss,
         SeedArg::Zero => SeedKind::Zero,
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()
-        .context("building the thread pool")?;
+    let pool = worker_pool(args.threads)?;
     let par = if args.threads == 1 {
         Par::Seq
     } else {

@@ -22,7 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
 use crate::cmd_grasps::Scorer;
-use crate::output::MarkdownTable;
+use crate::output::{MarkdownTable, worker_pool};
 
 /// Where the project's shipped checkpoint lives, relative to the workspace root.
 pub const SHIPPED_CHECKPOINT: &str = "models/transsc-cpu.safetensors";
@@ -300,10 +300,7 @@ pub fn run(args: BenchPipelineArgs) -> anyhow::Result<()> {
     let (net, meta) = CompletionNet::load(&checkpoint, Par::rayon(args.threads))
         .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
     let settings = InferenceSettings::from_metadata(&meta, &checkpoint)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()
-        .context("starting the worker threads")?;
+    let pool = worker_pool(args.threads)?;
 
     let (load, input_name): (Box<dyn Fn() -> anyhow::Result<PointCloud> + Sync>, String) =
         match &args.input {

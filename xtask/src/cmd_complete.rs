@@ -14,6 +14,7 @@ use cloud::segmentation::{PlaneRansac, TabletopSegmentation, crop_box, segment_t
 use completion::{CompletionNet, InferenceSettings, complete_cloud};
 
 use crate::cmd_bench_pipeline::checkpoint_or_shipped;
+use crate::output::worker_pool;
 use nn::Par;
 
 #[derive(Args)]
@@ -286,10 +287,7 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
             partial.points()[i]
         );
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()
-        .context("starting the worker threads")?;
+    let pool = worker_pool(args.threads)?;
     let scene = partial;
     let cut = pool.install(|| cut_object(&args, &scene, &source))?;
     let partial = cut.as_ref().map_or(&scene, |(object, _)| object);

@@ -50,6 +50,7 @@ use crate::demo_report::{
 use crate::grasp_eval::{
     Completer, GripperTrials, Method, RestView, builtin_gripper, planning_hand, try_gpg_grasps,
 };
+use crate::output::worker_pool;
 
 #[derive(Args, Clone)]
 #[command(after_help = "Examples:\n  \
@@ -160,10 +161,7 @@ fn fingerprint(text: &str) -> String {
 }
 
 pub fn run(args: DemoArgs) -> anyhow::Result<()> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.max(1))
-        .build()
-        .context("starting the worker threads")?;
+    let pool = worker_pool(args.threads)?;
     let report = pool.install(|| demo(&args))?;
     let files = write_demo_report(&report, &args.out)?;
     if args.json {

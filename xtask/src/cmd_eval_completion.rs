@@ -31,7 +31,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::output::MarkdownTable;
+use crate::output::{MarkdownTable, worker_pool};
 
 /// EMD table scale (the paper's tables).
 pub const EMD_SCALE: f64 = 1e2;
@@ -337,10 +337,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     for path in &args.checkpoint {
         completion::read_config(path).with_context(|| format!("checkpoint {}", path.display()))?;
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()
-        .context("starting the worker threads")?;
+    let pool = worker_pool(args.threads)?;
     let models = pool.install(|| -> anyhow::Result<Vec<(String, ObjectScores)>> {
         let mut models = vec![(
             "Oracle (resampled GT)".to_string(),

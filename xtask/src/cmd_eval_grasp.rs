@@ -22,6 +22,7 @@ use crate::grasp_eval::{
     success_view,
 };
 use crate::grasp_eval_report::{EvalReport, write_report};
+use crate::output::worker_pool;
 
 #[derive(Args, Clone)]
 #[command(after_help = "Examples:\n  \
@@ -86,10 +87,7 @@ pub fn run(args: EvalGraspArgs) -> anyhow::Result<()> {
     if args.views == 0 {
         bail!("--views must be at least 1");
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()
-        .context("starting the worker threads")?;
+    let pool = worker_pool(args.threads)?;
     let report = pool.install(|| evaluate(&args))?;
     write_report(&report, &args.out)?;
     if args.json {

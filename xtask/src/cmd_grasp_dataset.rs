@@ -14,6 +14,8 @@ use grasp_quality::ClassThresholds;
 use grasp_quality::dataset::{DatasetConfig, DatasetObject, generate_grasp_dataset};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::output::worker_pool;
+
 #[derive(Args)]
 #[command(after_help = "Examples:\n  \
 cargo xtask grasp-dataset --out datasets/grasps --procedural --per-family 4\n  \
@@ -81,10 +83,7 @@ pub fn run(args: GraspDatasetArgs) -> anyhow::Result<()> {
         ProgressStyle::with_template("grasp-dataset [{bar:30}] {pos}/{len} objects {msg} [{eta}]")
             .context("progress bar template")?,
     );
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()
-        .context("starting the worker threads")?;
+    let pool = worker_pool(args.threads)?;
     let summary = pool
         .install(|| {
             generate_grasp_dataset(&objects, &args.out, &config, &mut |p| {

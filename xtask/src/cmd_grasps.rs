@@ -8,7 +8,7 @@ use clap::{Args, ValueEnum};
 use grasp_proposal::json::{GraspRecord, GraspsFile, write_grasps_json};
 use grasp_proposal::{GpgConfig, Grasp, HandGeometry, NormalOrientation, propose_gpg};
 
-use crate::output::MarkdownTable;
+use crate::output::{MarkdownTable, worker_pool};
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Scorer {
@@ -107,10 +107,7 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
         seed: args.seed,
         ..GpgConfig::default()
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()
-        .context("starting the worker threads")?;
+    let pool = worker_pool(args.threads)?;
     let proposals = pool
         .install(|| propose_gpg(&cloud, &hand, &config))
         .with_context(|| format!("proposing grasps on {}", args.input.display()))?;

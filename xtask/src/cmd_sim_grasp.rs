@@ -31,7 +31,7 @@ use grasp_sim::{
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
-use crate::output::MarkdownTable;
+use crate::output::{MarkdownTable, worker_pool};
 
 #[derive(Args)]
 #[command(
@@ -111,10 +111,7 @@ pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
     if args.threads == 0 {
         bail!("--threads must be at least 1");
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()
-        .context("starting the worker threads")?;
+    let pool = worker_pool(args.threads)?;
     pool.install(|| run_trials(args))
 }
 

@@ -32,7 +32,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
-use crate::output::write_text_atomically;
+use crate::output::{worker_pool, write_text_atomically};
 use crate::train_config::{Overrides, TrainConfig};
 
 /// Metadata keys of the training state.
@@ -150,10 +150,7 @@ pub fn train(
     resume: bool,
     progress: bool,
 ) -> anyhow::Result<TrainOutcome> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(config.threads)
-        .build()
-        .context("starting the worker threads")?;
+    let pool = worker_pool(config.threads)?;
     pool.install(|| train_in_pool(config, data, out, resume, progress))
 }
 

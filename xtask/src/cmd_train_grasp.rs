@@ -13,7 +13,7 @@ use grasp_quality::pointnetgpd::{
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Point3;
 
-use crate::output::{MarkdownTable, write_text_atomically};
+use crate::output::{MarkdownTable, worker_pool, write_text_atomically};
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum GpdSize {
@@ -142,10 +142,7 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
         ProgressStyle::with_template("train-grasp [{bar:30}] epoch {pos}/{len} {msg} [{eta}]")
             .context("progress bar template")?,
     );
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()
-        .context("starting the worker threads")?;
+    let pool = worker_pool(args.threads)?;
     let (_, report) = pool
         .install(|| {
             train_pointnetgpd(&samples, &config, &mut |p| match p {

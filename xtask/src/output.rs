@@ -1,4 +1,4 @@
-//! Printing helpers shared by commands: markdown tables and atomic file output.
+//! Helpers shared by commands: markdown tables, atomic file output, the worker pool.
 
 use std::path::Path;
 
@@ -50,6 +50,15 @@ impl MarkdownTable {
         }
         out
     }
+}
+
+/// A rayon pool of `threads` workers for a command to `install` its work in (the caller has
+/// checked `threads ≥ 1`: rayon would take 0 for "all cores").
+pub fn worker_pool(threads: usize) -> anyhow::Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("starting the worker threads")
 }
 
 /// Writes `text` to `path` through a temporary file and a rename, so a reader never
