@@ -4,7 +4,11 @@
 //! metres) by simulation in rapier, as the paper's GraspIt! experiment does
 //! with a Barrett hand: the hand starts 20 cm back along the approach,
 //! approaches until contact, closes with force-limited motors, lifts 10 cm,
-//! shakes and holds ([`trial`]). Grippers come from URDF ([`urdf`],
+//! shakes and holds ([`trial`]). A trial passes, as real-robot protocols
+//! count it, when the object is still lifted (lowest point ≥ 5 cm over the
+//! table) and in the fingers at the end; its slip in the hand is reported
+//! beside, and the earlier rule (slip under 2 cm throughout) is an option
+//! ([`pass_rule`]). Grippers come from URDF ([`urdf`],
 //! resolved without ROS by [`package`]): a Robotiq 2F-85-like parallel jaw,
 //! a Robotiq 3F-like underactuated 3-finger gripper and a Barrett-like hand
 //! ship with the crate ([`BuiltinGripper`]); real URDFs with STL/OBJ meshes
@@ -27,6 +31,7 @@ pub mod error;
 pub mod gripper;
 pub mod object;
 pub mod package;
+pub mod pass_rule;
 pub mod planning;
 pub mod record;
 pub mod scene;
@@ -39,6 +44,7 @@ pub use error::{Result, SimError};
 pub use gripper::{BuiltinGripper, GripperModel, LoadReport};
 pub use object::{ObjectCollision, ObjectOptions, SimObject};
 pub use package::PackageMap;
+pub use pass_rule::{FrictionModel, PassRule};
 pub use record::McapRecorder;
 pub use trial::{
     FingerContacts, JointValue, TrialConfig, TrialOutcome, TrialPhase, TrialReport, simulate_grasp,

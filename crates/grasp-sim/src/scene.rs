@@ -112,6 +112,7 @@ impl Scene {
         world.integration_parameters.num_solver_iterations = config.solver_iterations;
         world.integration_parameters.num_internal_pgs_iterations = config.pgs_iterations;
         world.integration_parameters.friction_in_bias_pass = config.friction_in_bias_pass;
+        world.integration_parameters.friction_model = config.friction_model.to_rapier();
         // Rapier keeps a pair's contact points when the pair moved less than
         // this since its last narrow-phase update; its default (5 mm at our
         // length unit) left a finger pressed on a fixed box reading as
@@ -346,6 +347,28 @@ impl Scene {
         counts
     }
 
+    /// How many fingers have a touching contact point with the object.
+    pub fn fingers_touching_object(&self, gripper: &GripperModel) -> u32 {
+        let per_body = self.object_contacts_per_body(gripper.bodies.len());
+        let mut fingers = vec![false; gripper.fingers.len()];
+        for (b, &n) in gripper.bodies.iter().zip(&per_body) {
+            if let (Some(f), true) = (b.finger, n > 0) {
+                fingers[f] = true;
+            }
+        }
+        fingers.iter().filter(|&&t| t).count() as u32
+    }
+
+    /// Height of the object collider's lowest point above the table top
+    /// (world z), metres: exact for convex pieces (their support point
+    /// straight down), where a rotated piece's world AABB would sit lower.
+    pub fn object_lowest_z(&self) -> f32 {
+        let Some(c) = self.world.colliders.get(self.object_collider) else {
+            return f32::NAN;
+        };
+        lowest_z(c.shape(), c.position())
+    }
+
     /// How far the whole gripper can move along the unit world `direction`,
     /// up to `max` metres, before any of its colliders comes within
     /// `clearance` metres of the object or the table, or within half its
@@ -444,5 +467,21 @@ impl Scene {
                     .any(|p| p.dist <= TOUCH_DISTANCE_M)
             })
         })
+    }
+}
+
+/// Lowest world z of `shape` at `pose`: each convex piece's support point
+/// along −z, else its world AABB's bottom.
+fn lowest_z(shape: &dyn rapier3d::parry::shape::Shape, pose: &rapier3d::math::Pose) -> f32 {
+    if let Some(compound) = shape.as_compound() {
+        return compound
+            .shapes()
+            .iter()
+            .map(|(p, s)| lowest_z(s.as_ref(), &(*pose * *p)))
+            .fold(f32::INFINITY, f32::min);
+    }
+    match shape.as_support_map() {
+        Some(m) => m.support_point(pose, -rapier3d::math::Vector::Z).z,
+        None => shape.compute_aabb(pose).mins.z,
     }
 }

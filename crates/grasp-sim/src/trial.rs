@@ -27,12 +27,26 @@
 //! 5. **Hold** still for [`TrialConfig::hold_s`].
 //!
 //! *Slip* is how far the object's centre of mass moved in the hand's frame
-//! since the end of closing. From the start of the lift on, a slip above
-//! [`TrialConfig::slip_threshold_m`] (2 cm) fails the trial at once
-//! ([`TrialOutcome::Slipped`]); a trial passes when it reaches the end of the
-//! hold within it. The gripper's root body is kinematic: it follows this
-//! trajectory exactly whatever the object does. Time step 1/240 s (at 1/60 s
-//! held objects drop). Same inputs and seed ⇒ the same report, bit for bit.
+//! since the end of closing, measured every step and reported
+//! ([`TrialReport::slip_m`], [`TrialReport::max_slip_m`]). What passes is
+//! [`TrialConfig::pass_rule`] ([`crate::pass_rule`]):
+//!
+//! - [`PassRule::Lifted`] (default), a lift that holds, as real-robot
+//!   protocols count it: at the end of the hold the object's lowest point
+//!   is at least [`TrialConfig::min_lift_height_m`] (5 cm) above the table
+//!   and at least min(2, fingers) fingers touch it; otherwise
+//!   [`TrialOutcome::Dropped`]. A trial is cut short as `Dropped` once, after
+//!   the lift started, no finger has touched the object for
+//!   [`crate::pass_rule::DROP_NO_CONTACT_S`]. With no lift phase
+//!   (`lift_m == 0`) only the fingers count.
+//! - [`PassRule::Slip`], the earlier rule: from the start of the lift on, a
+//!   slip above [`TrialConfig::slip_threshold_m`] (2 cm) fails the trial at
+//!   once ([`TrialOutcome::Slipped`]); a trial passes when it reaches the end
+//!   of the hold within it.
+//!
+//! The gripper's root body is kinematic: it follows this trajectory exactly
+//! whatever the object does. Time step 1/240 s (at 1/60 s held objects
+//! drop). Same inputs and seed ⇒ the same report, bit for bit.
 
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -44,6 +58,7 @@ use crate::coupling::{Coupling, joint_targets};
 use crate::error::{Result, SimError};
 use crate::gripper::GripperModel;
 use crate::object::SimObject;
+use crate::pass_rule::{DROP_NO_CONTACT_S, FrictionModel, PassRule, lifted_verdict};
 use crate::record::McapRecorder;
 use crate::scene::Scene;
 use crate::trial_record::{StepRecorder, TrialRecording};
@@ -105,8 +120,54 @@ pub struct TrialConfig {
     pub shake_amplitude_m: f32,
     pub shake_frequency_hz: f32,
     pub hold_s: f32,
-    /// Largest allowed slip of the object in the hand, metres.
+    /// Largest allowed slip of the object in the hand under
+    /// [`PassRule::Slip`], metres.
     pub slip_threshold_m: f32,
+    /// What counts as a pass ([`crate::pass_rule`]); default
+    /// [`PassRule::Lifted`].
+    pub pass_rule: PassRule,
+    /// Under [`PassRule::Lifted`], how high the object's lowest point must
+    /// be above the table top at the end of the hold, metres (default
+    /// 0.05, half the default lift: an object that slid down the pads but
+    /// is still carried counts, one resting on the table does not).
+    /// Ignored when `lift_m == 0`.
+    pub min_lift_height_m: f32,
+    /// Contact friction model (rapier's). Default
+    /// [`FrictionModel::Simplified`], chosen on measurement: slip in mm at
+    /// the start of the hold → after 0.2 s → 2 s → 4 s of hold (default
+    /// trial otherwise; 5 × 5 × 10 cm box of 0.2 kg, a 6.6 × 10 cm
+    /// 32-sided cylinder hull of 0.35 kg, centred side grasps):
+    ///
+    /// | case | Simplified | Coulomb |
+    /// |---|---|---|
+    /// | box, parallel jaw | 0.6 → 0.7 → 0.6 → 0.9 | 7.2 → 8.8 → 20.5 → 35.2 |
+    /// | box, parallel jaw, 10-ball pads | 0.1 → 0.1 → 0.2 → 0.2 | 0.3 → 0.2 → 0.2 → 0.2 |
+    /// | box, 3-finger | 3.1 → 3.2 → 3.9 → 5.5 | 0.3 → 0.3 → 0.3 → 0.4 |
+    /// | cylinder, parallel jaw | 0.6 → 0.5 → 1.6 → 2.5 | 1.4 → 1.6 → 3.7 → 3.3 |
+    /// | cylinder, parallel jaw, pads | 1.3 → 1.4 → 2.1 → 3.1 | 1.0 → 1.3 → 3.1 → 3.3 |
+    /// | cylinder, 3-finger | 0.9 → 0.9 → 1.4 → 2.1 | 0.5 → 0.6 → 0.9 → 1.2 |
+    /// | 0.5 kg box, parallel jaw | 1.5 → 1.4 → 2.4 → 5.0 | 1.6 → 1.7 → 4.1 → 11.6 |
+    /// | 0.5 kg box, parallel jaw, pads | 1.0 → 1.4 → 1.9 → 1.8 | 0.8 → 1.0 → 2.5 → 3.1 |
+    /// | 1 kg box, parallel jaw | 7.4 → 8.8 → 35.7 → 42.6 | 5.1 → 6.7 → 18.6 → 27.5 |
+    /// | 1 kg box, parallel jaw, pads | 2.2 → 2.8 → 7.5 → 12.1 | 2.1 → 2.6 → 9.1 → 15.7 |
+    /// | 0.5 kg box, 3-finger | 0.9 → 0.9 → 1.1 → 2.5 | 0.1 → 0.1 → 0.1 → 0.1 |
+    /// | 1 kg box, 3-finger | 0.9 → 0.9 → 1.1 → 1.4 | 0.7 → 0.8 → 0.8 → 0.8 |
+    ///
+    /// (Rows without a mass are the 0.2 kg box.) Neither model wins
+    /// everywhere: Coulomb (one friction row per contact point, no twist
+    /// row) holds the 3-finger hand's three pads still but lets the
+    /// parallel jaw's 0.2 kg box creep 35 mm in 4 s where Simplified (one
+    /// row per four points plus a twist row) creeps 0.3 mm, and the parallel
+    /// jaw is the hand most trials use. Pads of several contact points
+    /// (ten 1.5 mm balls proud of each jaw's face, tried in a scratch test,
+    /// not shipped) cut creep under either model but cost ~45 % more time a
+    /// trial, and a 1 kg box still creeps 12 mm in 4 s with them though
+    /// 96 N of friction holds its 9.8 N: what remains is soft-contact
+    /// drift, not the friction model. On 12 hand-made grasps each of three
+    /// YCB meshes (hull, V-HACD 32 and 64 colliders: 108 trials) the two
+    /// models agreed on every Lifted verdict but one; every trial in the
+    /// table held under [`PassRule::Lifted`].
+    pub friction_model: FrictionModel,
     /// Friction coefficients; rapier uses the mean of the two surfaces'.
     pub object_friction: f32,
     pub finger_friction: f32,
@@ -150,6 +211,9 @@ impl Default for TrialConfig {
             shake_frequency_hz: 5.0,
             hold_s: 0.2,
             slip_threshold_m: 0.02,
+            pass_rule: PassRule::Lifted,
+            min_lift_height_m: 0.05,
+            friction_model: FrictionModel::Simplified,
             object_friction: 0.6,
             finger_friction: 1.0,
             table_friction: 0.5,
@@ -214,6 +278,7 @@ impl TrialConfig {
             ("shake_amplitude_m", self.shake_amplitude_m),
             ("shake_frequency_hz", self.shake_frequency_hz),
             ("hold_s", self.hold_s),
+            ("min_lift_height_m", self.min_lift_height_m),
             ("object_friction", self.object_friction),
             ("finger_friction", self.finger_friction),
             ("table_friction", self.table_friction),
@@ -276,12 +341,15 @@ pub enum TrialPhase {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TrialOutcome {
-    /// Held through the hold phase within the slip threshold.
+    /// Passed: held through the hold phase by [`TrialConfig::pass_rule`].
     Held,
     /// No finger touched the object after closing.
     NoContact,
-    /// The object slipped more than the threshold.
+    /// The object slipped more than the threshold ([`PassRule::Slip`] only).
     Slipped,
+    /// [`PassRule::Lifted`] only: the object left the fingers after the lift
+    /// started, or ended the hold too low or with too few fingers on it.
+    Dropped,
     /// The simulation produced non-finite poses.
     Unstable,
 }
@@ -326,6 +394,12 @@ pub struct TrialReport {
     pub fingers_in_contact: u32,
     /// Height the object's centre of mass gained from the end of closing.
     pub object_lift_m: f32,
+    /// Height of the object's lowest point above the table top at the end
+    /// of the trial.
+    pub object_height_m: f32,
+    /// How many fingers touched the object at the end of the trial (the
+    /// test of `fingers_in_contact`).
+    pub fingers_in_contact_end: u32,
     pub final_joint_values: Vec<JointValue>,
     /// Time steps of simulated time, jumped ones included.
     pub steps: u32,
@@ -351,6 +425,10 @@ struct Run<'a> {
     reference: Option<Point3<f32>>,
     slip: f32,
     max_slip: f32,
+    /// Fingers touching the object as the last step began.
+    fingers_touching: u32,
+    /// Consecutive measured steps with no finger touching the object.
+    untouched_steps: u32,
 }
 
 impl Run<'_> {
@@ -366,6 +444,13 @@ impl Run<'_> {
             .iter()
             .map(|j| per_body[j.child_body] > 0)
             .collect();
+        let mut fingers = 0u64;
+        for (b, &n) in self.gripper.bodies.iter().zip(&per_body) {
+            if let (Some(f), true) = (b.finger, n > 0) {
+                fingers |= 1 << (f % 64);
+            }
+        }
+        self.fingers_touching = fingers.count_ones();
         let targets = self
             .coupling
             .targets(self.gripper, self.command, &current, &touches);
@@ -383,8 +468,9 @@ impl Run<'_> {
         }
     }
 
-    /// Updates the slip; false when the object is lost or poses are non-finite.
-    fn measure(&mut self, threshold: f32) -> std::result::Result<(), TrialOutcome> {
+    /// Updates the slip; the outcome that ends the trial when the object is
+    /// lost (by `config`'s rule) or poses are non-finite.
+    fn measure(&mut self, config: &TrialConfig) -> std::result::Result<(), TrialOutcome> {
         let Some(reference) = self.reference else {
             return Ok(());
         };
@@ -396,10 +482,22 @@ impl Run<'_> {
         }
         self.slip = (in_hand - reference).norm();
         self.max_slip = self.max_slip.max(self.slip);
-        if self.slip > threshold {
-            return Err(TrialOutcome::Slipped);
+        match config.pass_rule {
+            PassRule::Slip if self.slip > config.slip_threshold_m => Err(TrialOutcome::Slipped),
+            PassRule::Slip => Ok(()),
+            PassRule::Lifted => {
+                if self.fingers_touching > 0 {
+                    self.untouched_steps = 0;
+                } else {
+                    self.untouched_steps += 1;
+                }
+                if self.untouched_steps >= config.steps(DROP_NO_CONTACT_S).max(1) {
+                    Err(TrialOutcome::Dropped)
+                } else {
+                    Ok(())
+                }
+            }
         }
-        Ok(())
     }
 }
 
@@ -480,6 +578,8 @@ fn run_trial(
         reference: None,
         slip: 0.0,
         max_slip: 0.0,
+        fingers_touching: 0,
+        untouched_steps: 0,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
 
@@ -568,6 +668,17 @@ fn run_trial(
         outcome = lift_shake_hold(&mut run, &grasp_root, config, &mut rng, &mut phase);
     }
     let object_lift_m = run.scene.object_com().z - com_closed.z;
+    let object_height_m = run.scene.object_lowest_z();
+    let fingers_in_contact_end = run.scene.fingers_touching_object(gripper);
+    if outcome == TrialOutcome::Held && config.pass_rule == PassRule::Lifted {
+        outcome = lifted_verdict(
+            config.lift_m > 0.0,
+            config.min_lift_height_m,
+            object_height_m,
+            fingers_in_contact_end,
+            gripper.fingers.len(),
+        );
+    }
     let final_joint_values = gripper
         .joints
         .iter()
@@ -590,6 +701,8 @@ fn run_trial(
         contact_count,
         fingers_in_contact,
         object_lift_m,
+        object_height_m,
+        fingers_in_contact_end,
         final_joint_values,
         steps: run.steps,
     };
@@ -606,7 +719,6 @@ fn lift_shake_hold(
     rng: &mut ChaCha8Rng,
     phase: &mut TrialPhase,
 ) -> TrialOutcome {
-    let threshold = config.slip_threshold_m;
     let lifted = |dz: f32, d: Vector3<f32>| Translation3::from(Vector3::z() * dz + d) * grasp_root;
     *phase = TrialPhase::Lift;
     let lift_steps = config.steps(config.lift_s).max(1);
@@ -614,7 +726,7 @@ fn lift_shake_hold(
         let u = k as f32 / lift_steps as f32;
         let h = config.lift_m * 0.5 * (1.0 - (std::f32::consts::PI * u).cos());
         run.step(&lifted(h, Vector3::zeros()));
-        if let Err(o) = run.measure(threshold) {
+        if let Err(o) = run.measure(config) {
             return o;
         }
     }
@@ -627,7 +739,7 @@ fn lift_shake_hold(
                 let t = k as f32 / cycle_steps as f32;
                 let d = dir * (config.shake_amplitude_m * (std::f32::consts::TAU * t).sin());
                 run.step(&lifted(config.lift_m, d));
-                if let Err(o) = run.measure(threshold) {
+                if let Err(o) = run.measure(config) {
                     return o;
                 }
             }
@@ -636,7 +748,7 @@ fn lift_shake_hold(
     *phase = TrialPhase::Hold;
     for _ in 0..config.steps(config.hold_s) {
         run.step(&lifted(config.lift_m, Vector3::zeros()));
-        if let Err(o) = run.measure(threshold) {
+        if let Err(o) = run.measure(config) {
             return o;
         }
     }

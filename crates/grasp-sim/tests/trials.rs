@@ -5,7 +5,7 @@ mod common;
 
 use common::{side_grasp, test_box};
 use grasp_sim::{
-    BuiltinGripper, GripperModel, TrialConfig, TrialOutcome, TrialPhase, simulate_grasp,
+    BuiltinGripper, GripperModel, PassRule, TrialConfig, TrialOutcome, TrialPhase, simulate_grasp,
     simulate_grasps,
 };
 
@@ -28,6 +28,9 @@ fn centred_grasp_holds_with_the_parallel_jaw() {
     // Lifted with the hand, not left on the table.
     assert!(r.object_lift_m > 0.08, "{r:#?}");
     assert!(r.max_slip_m < 0.02);
+    // Lifted (the box's bottom 10 cm up) and still in both jaws.
+    assert!((0.09..0.11).contains(&r.object_height_m), "{r:#?}");
+    assert_eq!(r.fingers_in_contact_end, 2, "{r:#?}");
     // Both fingers stopped on the box, not at their closed limit: the opening
     // left between them is the box's width across, between its face width
     // (5 cm, less up to 2 mm of contact penetration per finger under 60 N)
@@ -38,6 +41,28 @@ fn centred_grasp_holds_with_the_parallel_jaw() {
     for j in &r.final_joint_values {
         assert!(j.value < 0.04, "{j:?}");
     }
+}
+
+#[test]
+fn centred_grasp_holds_four_seconds_without_creeping() {
+    // The artefact: a held object creeping in the pads until it
+    // drops. Measured slip 0.6 mm at the start of the hold, 0.9 mm after
+    // 4 s (largest 2.1 mm, in the shake).
+    let config = TrialConfig {
+        hold_s: 4.0,
+        ..TrialConfig::default()
+    };
+    let r = simulate_grasp(
+        &test_box(0.2),
+        &side_grasp(0.0, 0.0),
+        &gripper(BuiltinGripper::ParallelJaw),
+        &config,
+    )
+    .unwrap();
+    assert!(r.passed, "{r:#?}");
+    assert_eq!(r.phase_reached, TrialPhase::Done);
+    assert!(r.max_slip_m < 0.005, "{r:#?}");
+    assert!(r.object_height_m > 0.09, "{r:#?}");
 }
 
 #[test]
@@ -86,38 +111,109 @@ fn grasp_beside_the_object_fails() {
     }
 }
 
-#[test]
-fn grasp_beyond_the_friction_limit_slips() {
-    // Two contacts of µ = 0.01 under ≤ 60 N hold at most ~1.2 N; the box weighs 1.96 N.
-    let config = TrialConfig {
+/// Two contacts of µ = 0.01 under ≤ 60 N hold at most ~1.2 N; the box weighs 1.96 N.
+fn slippery(pass_rule: PassRule) -> TrialConfig {
+    TrialConfig {
         object_friction: 0.01,
         finger_friction: 0.01,
+        pass_rule,
         ..TrialConfig::default()
-    };
+    }
+}
+
+#[test]
+fn grasp_beyond_the_friction_limit_drops() {
     let r = simulate_grasp(
         &test_box(0.2),
         &side_grasp(0.0, 0.0),
         &gripper(BuiltinGripper::ParallelJaw),
-        &config,
+        &slippery(PassRule::Lifted),
+    )
+    .unwrap();
+    assert!(!r.passed, "{r:#?}");
+    assert_eq!(r.outcome, TrialOutcome::Dropped, "{r:#?}");
+    assert_eq!(r.fingers_in_contact, 2, "it was touched, then lost: {r:#?}");
+    assert!(r.phase_reached >= TrialPhase::Lift);
+    assert!(r.object_height_m < 0.05, "{r:#?}");
+    // Cut short once the fingers lost it, not run to the end of the hold.
+    let full = simulate_grasp(
+        &test_box(0.2),
+        &side_grasp(0.0, 0.0),
+        &gripper(BuiltinGripper::ParallelJaw),
+        &TrialConfig::default(),
+    )
+    .unwrap();
+    assert!(r.steps < full.steps, "{} {}", r.steps, full.steps);
+}
+
+#[test]
+fn grasp_beyond_the_friction_limit_slips_under_the_slip_rule() {
+    let r = simulate_grasp(
+        &test_box(0.2),
+        &side_grasp(0.0, 0.0),
+        &gripper(BuiltinGripper::ParallelJaw),
+        &slippery(PassRule::Slip),
     )
     .unwrap();
     assert!(!r.passed, "{r:#?}");
     assert_eq!(r.outcome, TrialOutcome::Slipped);
     assert_eq!(r.fingers_in_contact, 2, "it was touched, then lost: {r:#?}");
     assert!(r.phase_reached >= TrialPhase::Lift);
+    assert!(r.slip_m > 0.02, "{r:#?}");
 }
 
 #[test]
-fn heavy_object_with_a_weak_grip_slips() {
+fn heavy_object_with_a_weak_grip_drops() {
     // 2 kg (19.6 N) against a 1.2 N squeeze at µ 0.8: at most ~1.9 N of friction.
+    let hand = gripper(BuiltinGripper::ParallelJaw);
+    for (rule, outcome) in [
+        (PassRule::Lifted, TrialOutcome::Dropped),
+        (PassRule::Slip, TrialOutcome::Slipped),
+    ] {
+        let config = TrialConfig {
+            effort_scale: 0.02,
+            pass_rule: rule,
+            ..TrialConfig::default()
+        };
+        let r = simulate_grasp(&test_box(2.0), &side_grasp(0.0, 0.0), &hand, &config).unwrap();
+        assert!(!r.passed, "{r:#?}");
+        assert_eq!(r.outcome, outcome, "{rule:?} {r:#?}");
+    }
+}
+
+#[test]
+fn close_only_trials_pass_on_finger_contact_alone() {
+    // No lift phase: the height condition is skipped, two jaws on the box pass.
     let config = TrialConfig {
-        effort_scale: 0.02,
+        lift_m: 0.0,
+        lift_s: 0.0,
+        shake_count: 0,
+        hold_s: 0.0,
+        fix_object: true,
         ..TrialConfig::default()
     };
     let hand = gripper(BuiltinGripper::ParallelJaw);
-    let r = simulate_grasp(&test_box(2.0), &side_grasp(0.0, 0.0), &hand, &config).unwrap();
-    assert!(!r.passed, "{r:#?}");
-    assert_eq!(r.outcome, TrialOutcome::Slipped);
+    let r = simulate_grasp(&test_box(0.2), &side_grasp(0.0, 0.0), &hand, &config).unwrap();
+    assert!(r.passed, "{r:#?}");
+    assert_eq!(r.fingers_in_contact_end, 2, "{r:#?}");
+    assert!(r.object_height_m.abs() < 1e-3, "on the table: {r:#?}");
+}
+
+#[test]
+fn negative_lift_height_is_refused() {
+    let config = TrialConfig {
+        min_lift_height_m: -0.01,
+        ..TrialConfig::default()
+    };
+    let e = simulate_grasp(
+        &test_box(0.2),
+        &side_grasp(0.0, 0.0),
+        &gripper(BuiltinGripper::ParallelJaw),
+        &config,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("min_lift_height_m"), "{e}");
 }
 
 #[test]
