@@ -335,7 +335,22 @@ fn scan(
     let mut scanned = Scanned { topics: Vec::new() };
     let mut by_id: HashMap<u16, usize> = HashMap::new();
     loop {
-        let need = match reader.next_event() {
+        // mcap 0.26's linear reader subtracts a chunk's inner record length from what is
+        // left of the chunk unchecked: a corrupt length panics on overflow in debug builds
+        // (and wraps in release). A reader must not panic on input, so that becomes an error.
+        let reader_ref = &mut reader;
+        let event = std::panic::catch_unwind(std::panic::AssertUnwindSafe(move || {
+            let r = reader_ref;
+            r.next_event()
+        }))
+        .map_err(|_| {
+            CloudError::parse(
+                path,
+                Location::File,
+                "MCAP: a record runs past the end of its chunk (corrupt or truncated file)",
+            )
+        })?;
+        let need = match event {
             None => break,
             Some(Err(e)) => return Err(mcap_error(path, e)),
             Some(Ok(LinearReadEvent::ReadRequest(need))) => need,
