@@ -87,7 +87,8 @@ fn the_quick_demo_writes_a_report_figures_and_a_readable_recording() {
         );
     }
 
-    // Success: every rate inside its interval, intervals inside [0, 1]; trials = views × K.
+    // Success: every rate inside its interval, intervals inside [0, 1]; each view is tried,
+    // counted unfit or found without a grasp, and tries at most K grasps.
     let success = json["success"].as_array().unwrap();
     assert_eq!(
         success.len(),
@@ -95,17 +96,24 @@ fn the_quick_demo_writes_a_report_figures_and_a_readable_recording() {
         "objects+all × sources × grippers"
     );
     for s in success {
-        let (rate, lo, hi) = (
-            s["success_rate"].as_f64().unwrap(),
+        let (lo, hi) = (
             s["ci95"][0].as_f64().unwrap(),
             s["ci95"][1].as_f64().unwrap(),
         );
-        assert!(
-            (0.0..=1.0).contains(&rate) && lo <= rate && rate <= hi && hi <= 1.0,
-            "{s}"
+        if let Some(rate) = s["success_rate"].as_f64() {
+            assert!(
+                (0.0..=1.0).contains(&rate) && lo <= rate && rate <= hi && hi <= 1.0,
+                "{s}"
+            );
+        }
+        let views = if s["object"] == "all" { 2 } else { 1 };
+        let (tried, unfit) = (
+            s["views"].as_u64().unwrap(),
+            s["views_unfit"].as_u64().unwrap(),
         );
-        let expected = if s["object"] == "all" { 2 * 4 } else { 4 };
-        assert_eq!(s["trials"].as_u64().unwrap(), expected, "{s}");
+        assert_eq!(tried + unfit, views, "{s}");
+        assert!(s["views_without_grasp"].as_u64().unwrap() <= tried, "{s}");
+        assert!(s["trials"].as_u64().unwrap() <= 4 * tried, "{s}");
     }
 
     // Completion: better than its input, not better than a resampling of the truth.

@@ -48,7 +48,8 @@ use crate::demo_report::{
     CloudScores, DemoReport, GRIPPERS, SOURCES, SuccessRow, ViewScores, write_demo_report,
 };
 use crate::grasp_eval::{
-    Completer, GripperTrials, Method, RestView, builtin_gripper, planning_hand, try_gpg_grasps,
+    Completer, Method, RestView, TrialTally, builtin_gripper, planning_hand, try_gpg_grasps,
+    unfit_reason,
 };
 use crate::output::worker_pool;
 
@@ -262,12 +263,23 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
             for (s, method) in SOURCES.iter().enumerate() {
                 let viewpoint = (*method == Method::Partial).then(|| rest.viewpoint());
                 for (g, (gripper_name, gripper)) in grippers.iter().enumerate() {
+                    // A view whose object cannot fit this gripper as it rests is counted
+                    // apart and not tried, as in eval-grasp.
+                    if let Some(why) = unfit_reason(&rest, &planning_hand(gripper, &hand))? {
+                        success.push(SuccessRow {
+                            object: name.clone(),
+                            view: v,
+                            source: *method,
+                            gripper: gripper_name.to_string(),
+                            tally: TrialTally::unfit(why),
+                        });
+                        if g == 0 {
+                            grasps_per_source.push(Vec::new());
+                        }
+                        continue;
+                    }
                     // Each gripper plans for its own open fingers.
-                    let GripperTrials {
-                        hand: hand_g,
-                        grasps,
-                        passed,
-                    } = try_gpg_grasps(
+                    let trials = try_gpg_grasps(
                         &rest, &clouds[s], viewpoint, &hand, gripper, &trial, plan.top, seed,
                     )
                     .with_context(|| {
@@ -276,20 +288,18 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
                             method.name()
                         )
                     })?;
+                    let grasps = trials.grasps.clone();
                     if record {
                         let topic = format!("/demo/grasps/{}/{gripper_name}", method.name());
-                        recorder.log_grasps(&topic, clock_ns, &grasps, &hand_g, "world")?;
+                        recorder.log_grasps(&topic, clock_ns, &grasps, &trials.hand, "world")?;
                     }
                     success.push(SuccessRow {
                         object: name.clone(),
                         view: v,
                         source: *method,
                         gripper: gripper_name.to_string(),
-                        grasps_found: grasps.len(),
-                        // A source without K grasps fails the missing trials: the robot had
-                        // nothing to try.
-                        trials: plan.top,
-                        passed,
+                        // A view without a grasp adds no trial and fails as a view.
+                        tally: trials.tally(),
                     });
                     if record && let Some(best) = grasps.first() {
                         let recording = TrialRecording {

@@ -67,6 +67,12 @@ pub struct EvalGraspArgs {
     /// Which experiments to run.
     #[arg(long, value_delimiter = ',', default_value = "graspit,success", value_parser = ["graspit", "success"])]
     pub experiments: Vec<String>,
+    /// With/without completion: also try views where the object, as it came to rest, cannot
+    /// fit the gripper (the antipodal sampler finds no grasp on the true mesh within the
+    /// opening that clears the table); by default they are counted apart, with the reason,
+    /// and not tried.
+    #[arg(long)]
+    pub include_unfit: bool,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Worker threads.
@@ -134,6 +140,7 @@ pub fn evaluate(args: &EvalGraspArgs) -> anyhow::Result<EvalReport> {
             ..TrialConfig::default()
         },
         seed: args.seed,
+        try_unfit: args.include_unfit,
     };
     let graspit_gripper = builtin_gripper(&args.graspit_gripper)?;
     let success_grippers: Vec<(String, GripperModel)> = args
@@ -215,15 +222,12 @@ pub fn evaluate(args: &EvalGraspArgs) -> anyhow::Result<EvalReport> {
                         args.top,
                     )
                     .with_context(|| format!("{name} view {v}, {}", method.name()))?;
-                    for (gripper, (trials, passed)) in result.per_gripper {
-                        let found = result.grasps_per_gripper.get(&gripper).copied();
-                        let cell = report
+                    for (gripper, tally) in result.per_gripper {
+                        report
                             .success
                             .entry((method, gripper, name.clone()))
-                            .or_default();
-                        cell.trials += trials;
-                        cell.passed += passed;
-                        cell.grasps_found += found.unwrap_or(0);
+                            .or_default()
+                            .add(&tally);
                     }
                 }
             }

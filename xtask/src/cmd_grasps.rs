@@ -6,14 +6,18 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use grasp_proposal::json::{GraspRecord, GraspsFile, write_grasps_json};
-use grasp_proposal::{GpgConfig, Grasp, HandGeometry, NormalOrientation, propose_gpg};
+use grasp_proposal::{
+    GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane, propose_gpg,
+};
 
 use crate::output::{MarkdownTable, worker_pool};
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Scorer {
-    /// Force closure over PointNetGPD's friction steps + 0.01·Ferrari–Canny, from contacts
-    /// found on the cloud (or on `--mesh` when given).
+    /// A continuous score from force closure over PointNetGPD's friction steps, Ferrari–Canny
+    /// ε, the object centre's distance from the grasp axis, the contacts' depth between the
+    /// fingers and the contact count (`grasp_quality::ranking`), from contacts found on the
+    /// cloud (or on `--mesh` when given).
     Analytic,
     /// A PointNetGPD classifier trained by `cargo xtask train-grasp` (`--checkpoint`).
     Pointnetgpd,
@@ -24,6 +28,7 @@ pub enum Scorer {
 #[derive(Args)]
 #[command(after_help = "Examples:\n  \
 cargo xtask grasps --input completed.ply --top 10 --json\n  \
+cargo xtask grasps --input object.ply --table 0,0,1,0 --top 10   # standing on z = 0\n  \
 cargo xtask grasps --input partial.pcd --viewpoint 0,0,0 --scorer pointnetgpd --checkpoint runs/gpd/pointnetgpd.safetensors --png grasps.png\n\n\
 Grasp position is the palm centre between the finger bases, rotation the hand frame\n\
 (x approach, y closing) as a [w, x, y, z] quaternion, width the finger opening; metres.")]
@@ -50,6 +55,16 @@ pub struct GraspsArgs {
     /// Without it normals point away from the cloud's centroid (complete clouds).
     #[arg(long, value_parser = parse_point)]
     viewpoint: Option<[f32; 3]>,
+    /// The table the object stands on, `A,B,C,D`: the plane A·x + B·y + C·z + D = 0 in the
+    /// cloud's frame, its normal (A, B, C) pointing to the free side. GPG places and deepens
+    /// the hand around it and approaches only from that side; candidates it removes count as
+    /// `table`.
+    #[arg(long, value_parser = parse_plane, allow_hyphen_values = true)]
+    table: Option<[f32; 4]>,
+    /// With `--table`: largest angle (radians) between the direction the hand comes from and
+    /// the table normal; the default π/2 allows the whole free half-space.
+    #[arg(long, requires = "table")]
+    approach_cone: Option<f32>,
     /// GPG seed points.
     #[arg(long, default_value_t = 100)]
     samples: usize,
@@ -82,6 +97,18 @@ fn parse_point(s: &str) -> Result<[f32; 3], String> {
     }
 }
 
+fn parse_plane(s: &str) -> Result<[f32; 4], String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("expected A,B,C,D (the plane A·x + B·y + C·z + D = 0): {e}"))?;
+    match v.as_slice() {
+        &[a, b, c, d] if v.iter().all(|c| c.is_finite()) => Ok([a, b, c, d]),
+        _ => Err(format!("expected four finite numbers A,B,C,D, found {s:?}")),
+    }
+}
+
 pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
     if args.threads == 0 {
         bail!("--threads must be at least 1");
@@ -98,7 +125,19 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
     };
     let cloud = cloud::io::read_point_cloud(&args.input)
         .with_context(|| format!("reading {}", args.input.display()))?;
+    let support = match args.table {
+        Some(plane) => {
+            let mut t = SupportPlane::from_coefficients(plane).context("--table")?;
+            if let Some(cone) = args.approach_cone {
+                t.approach_cone_rad = cone;
+            }
+            t.validate().context("--table / --approach-cone")?;
+            Some(t)
+        }
+        None => None,
+    };
     let config = GpgConfig {
+        support,
         num_samples: args.samples,
         normal_orientation: match args.viewpoint {
             Some(v) => NormalOrientation::TowardsViewpoint(v),

@@ -18,7 +18,7 @@ use serde::Serialize;
 use serde_json::{Value, json};
 
 use crate::cmd_eval_completion::{ObjectScores, render_tables};
-use crate::grasp_eval::{Method, wilson_interval};
+use crate::grasp_eval::{Method, TrialTally, wilson_interval};
 use crate::output::{MarkdownTable, write_text_atomically};
 use crate::plot::{Bar, render_clouds, write_bar_chart};
 use crate::plot_grasps::render_grasps;
@@ -52,9 +52,8 @@ pub struct SuccessRow {
     pub view: usize,
     pub source: Method,
     pub gripper: String,
-    pub grasps_found: usize,
-    pub trials: usize,
-    pub passed: usize,
+    #[serde(flatten)]
+    pub tally: TrialTally,
 }
 
 /// Clouds (partial, completed, truth; rest frame, metres) and ranked grasps per source.
@@ -90,33 +89,30 @@ pub struct DemoFiles {
     pub figures: Vec<String>,
 }
 
-/// Sum of trials and passes.
-#[derive(Debug, Clone, Copy, Default)]
-struct Tally {
-    trials: usize,
-    passed: usize,
+/// A table cell: passed/tried = rate [95 % interval], then the views whose top grasp held.
+fn tally_cell(t: &TrialTally) -> String {
+    let (lo, hi) = wilson_interval(t.passed, t.trials);
+    let (vlo, vhi) = wilson_interval(t.views_top_held, t.views);
+    format!(
+        "{}/{} = {:.0} % [{:.0}, {:.0}]; views {}/{} = {:.0} % [{:.0}, {:.0}], {} without a grasp",
+        t.passed,
+        t.trials,
+        100.0 * t.passed as f64 / t.trials.max(1) as f64,
+        100.0 * lo,
+        100.0 * hi,
+        t.views_top_held,
+        t.views,
+        100.0 * t.views_top_held as f64 / t.views.max(1) as f64,
+        100.0 * vlo,
+        100.0 * vhi,
+        t.views_without_grasp
+    )
 }
 
-impl Tally {
-    fn rate(self) -> f64 {
-        self.passed as f64 / self.trials.max(1) as f64
-    }
-    fn cell(self) -> String {
-        let (lo, hi) = wilson_interval(self.passed, self.trials);
-        format!(
-            "{}/{} = {:.0} % [{:.0}, {:.0}]",
-            self.passed,
-            self.trials,
-            100.0 * self.rate(),
-            100.0 * lo,
-            100.0 * hi
-        )
-    }
-    fn bar(self) -> Bar {
-        Bar {
-            value: self.rate(),
-            interval: Some(wilson_interval(self.passed, self.trials)),
-        }
+fn tally_bar(t: &TrialTally) -> Bar {
+    Bar {
+        value: t.passed as f64 / t.trials.max(1) as f64,
+        interval: Some(wilson_interval(t.passed, t.trials)),
     }
 }
 
@@ -135,15 +131,13 @@ fn file_stem(name: &str) -> String {
 
 impl DemoReport {
     /// Trials summed over views: (object or `all`, source, gripper) → tally.
-    fn tallies(&self) -> BTreeMap<(String, Method, String), Tally> {
-        let mut out: BTreeMap<(String, Method, String), Tally> = BTreeMap::new();
+    fn tallies(&self) -> BTreeMap<(String, Method, String), TrialTally> {
+        let mut out: BTreeMap<(String, Method, String), TrialTally> = BTreeMap::new();
         for r in &self.success {
             for object in [r.object.clone(), "all".to_string()] {
-                let t = out
-                    .entry((object, r.source, r.gripper.clone()))
-                    .or_default();
-                t.trials += r.trials;
-                t.passed += r.passed;
+                out.entry((object, r.source, r.gripper.clone()))
+                    .or_default()
+                    .add(&r.tally);
             }
         }
         out
@@ -162,9 +156,9 @@ impl DemoReport {
                 for source in SOURCES {
                     let t = tallies
                         .get(&(object.clone(), source, gripper.to_string()))
-                        .copied()
+                        .cloned()
                         .unwrap_or_default();
-                    row.push(t.cell());
+                    row.push(tally_cell(&t));
                 }
                 table.push(row);
             }
@@ -221,14 +215,24 @@ impl DemoReport {
             .into_iter()
             .map(|((object, source, gripper), t)| {
                 let (lo, hi) = wilson_interval(t.passed, t.trials);
+                let (vlo, vhi) = wilson_interval(t.views_top_held, t.views);
+                let num = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
                 json!({
                     "object": object,
                     "source": source,
                     "gripper": gripper,
                     "trials": t.trials,
                     "passed": t.passed,
-                    "success_rate": t.rate(),
+                    "success_rate": num(t.rate()),
                     "ci95": [lo, hi],
+                    "views": t.views,
+                    "views_unfit": t.views_unfit,
+                    "views_without_grasp": t.views_without_grasp,
+                    "views_top_held": t.views_top_held,
+                    "view_success_rate": num(t.view_rate()),
+                    "view_ci95": [vlo, vhi],
+                    "mean_held_slip_mm": num(t.mean_held_slip_mm()),
+                    "ranking_auc": t.auc(),
                 })
             })
             .collect();
@@ -395,8 +399,10 @@ pub fn write_demo_report(report: &DemoReport, out: &Path) -> anyhow::Result<Demo
     md.push_str(
         "GPG grasps proposed on each source cloud, ranked by the analytic score; the top K run \
          in the simulator on the true object (approach from 20 cm, close, lift, shake, hold). \
-         A source with fewer than K grasps fails the missing trials. Cells: passed/tried = \
-         rate [95 % Wilson interval].\n\n",
+         A trial passes when, after the hold, the object is at least 5 cm above the table and \
+         touched by at least two fingers. Cells: passed/tried = rate [95 % Wilson interval] \
+         over the trials tried, then the views whose top-ranked grasp held (a view without a \
+         grasp is a failed view, and adds no trial).\n\n",
     );
     md.push_str(&report.success_table());
     md.push_str(
@@ -413,11 +419,12 @@ pub fn write_demo_report(report: &DemoReport, out: &Path) -> anyhow::Result<Demo
                 SOURCES
                     .iter()
                     .map(|&s| {
-                        tallies
-                            .get(&(o.clone(), s, gripper.to_string()))
-                            .copied()
-                            .unwrap_or_default()
-                            .bar()
+                        tally_bar(
+                            &tallies
+                                .get(&(o.clone(), s, gripper.to_string()))
+                                .cloned()
+                                .unwrap_or_default(),
+                        )
                     })
                     .collect()
             })

@@ -24,8 +24,10 @@
 //! Every planner plans for the gripper that executes: its hand boxes are the
 //! gripper's own ([`planning_hand`]), not one hand for all.
 //!
-//! Grasps whose hand would pass through the table at the grasp or where a
-//! trial starts (20 cm back) are dropped before ranking, for every method.
+//! Every planner knows the table top (z = 0 of the rest frame, or where the
+//! method's mesh rests): GPG and the antipodal sampler place and deepen the
+//! hand around it, so no hand passes through it at the grasp or where a
+//! trial starts (20 cm back), and approaches come from above.
 
 use std::collections::BTreeMap;
 
@@ -37,7 +39,6 @@ use completion::{
     snap_to_partial,
 };
 use dataset::views::ObjectView;
-use grasp_proposal::collision::hand_clears_plane;
 use grasp_proposal::{
     AntipodalConfig, GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane,
     propose_antipodal, propose_gpg,
@@ -53,6 +54,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use serde::Serialize;
 
 use crate::grasp_scoring::{analytic_scores_on_cloud, analytic_scores_on_mesh};
+pub use crate::success_tally::TrialTally;
 
 /// Start of a trial behind the grasp along the approach (the protocol's 20 cm).
 const APPROACH_BACK_M: f32 = 0.20;
@@ -62,10 +64,9 @@ const TABLE_MARGIN_M: f32 = 0.002;
 /// keeps [`TABLE_MARGIN_M`] above it over its last `approach_back_m` of approach.
 pub(crate) fn table_plane(z_m: f32, approach_back_m: f32) -> SupportPlane {
     SupportPlane {
-        point_m: [0.0, 0.0, z_m],
-        up: [0.0, 0.0, 1.0],
         approach_back_m,
         margin_m: TABLE_MARGIN_M,
+        ..SupportPlane::new(Point3::new(0.0, 0.0, z_m), Vector3::z())
     }
 }
 
@@ -238,21 +239,20 @@ pub fn builtin_gripper(name: &str) -> anyhow::Result<GripperModel> {
     Ok(GripperModel::builtin(kind)?)
 }
 
-/// The grasps that keep the hand above the table top at height `table_z` ([`table_plane`]).
-fn above_table(grasps: Vec<Grasp>, hand: &HandGeometry, table_z: f32) -> Vec<Grasp> {
-    let t = table_plane(table_z, APPROACH_BACK_M);
-    let (point, up) = (Point3::from(t.point_m), Vector3::from(t.up));
-    grasps
-        .into_iter()
-        .filter(|g| hand_clears_plane(g, hand, &point, &up, t.approach_back_m, t.margin_m))
-        .collect()
+/// Indices of the `k` best scores, best first (ties keep the proposal order).
+fn top_k_order(scores: &[f32], k: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+    order.truncate(k);
+    order
 }
 
 /// The `k` best grasps by score (ties keep the proposal order).
 fn top_k(grasps: Vec<Grasp>, scores: &[f32], k: usize) -> Vec<Grasp> {
-    let mut order: Vec<usize> = (0..grasps.len()).collect();
-    order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
-    order.into_iter().take(k).map(|i| grasps[i]).collect()
+    top_k_order(scores, k)
+        .into_iter()
+        .map(|i| grasps[i])
+        .collect()
 }
 
 /// What every experiment shares: the hand the planners fall back on, the
@@ -263,6 +263,9 @@ pub struct Protocol<'a> {
     pub hand: &'a HandGeometry,
     pub trial: TrialConfig,
     pub seed: u64,
+    /// Try grasps also on views where the object, as it rests, cannot fit the gripper
+    /// ([`unfit_reason`]); by default such views are counted apart and not tried.
+    pub try_unfit: bool,
 }
 
 /// The hand to plan `gripper`'s grasps for: its own box model
@@ -421,14 +424,14 @@ pub fn graspit_view(
     })
 }
 
-/// Top-K GPG grasps of one cloud, ranked by the analytic cloud score.
+/// Top-K GPG grasps of one cloud, ranked by the analytic cloud score, with their scores.
 pub fn ranked_gpg_grasps(
     points: &[Point3<f32>],
     viewpoint: Option<Point3<f32>>,
     hand: &HandGeometry,
     k: usize,
     seed: u64,
-) -> anyhow::Result<Vec<Grasp>> {
+) -> anyhow::Result<(Vec<Grasp>, Vec<f32>)> {
     let config = GpgConfig {
         normal_orientation: match viewpoint {
             Some(v) => NormalOrientation::TowardsViewpoint([v.x, v.y, v.z]),
@@ -440,23 +443,105 @@ pub fn ranked_gpg_grasps(
         // only across its narrow side.
         normal_rotations: 8,
         seed,
+        // The table top of the rest frame: GPG places and deepens the hand around it.
+        support: Some(table_plane(0.0, APPROACH_BACK_M)),
         ..GpgConfig::default()
     };
     let proposals = propose_gpg(&PointCloud::new(points.to_vec()), hand, &config)?;
-    let candidates = above_table(proposals.grasps, hand, 0.0);
+    let candidates = proposals.grasps;
     if candidates.is_empty() {
-        return Ok(Vec::new());
+        return Ok((Vec::new(), Vec::new()));
     }
     let prepared = CloudForQuality::new(points).context("preparing the cloud for scoring")?;
     let scores = analytic_scores_on_cloud(&candidates, &prepared, hand)?;
-    Ok(top_k(candidates, &scores, k))
+    let order = top_k_order(&scores, k);
+    Ok((
+        order.iter().map(|&i| candidates[i]).collect(),
+        order.iter().map(|&i| scores[i]).collect(),
+    ))
+}
+
+/// The narrowest width of the object's horizontal outline as it rests (over closing
+/// directions in the table plane, 0.5° apart), and its height, metres (rest frame).
+pub fn rest_extent(rest: &RestView) -> (f32, f32) {
+    let vertices: Vec<Point3<f32>> = rest
+        .view
+        .mesh
+        .vertices()
+        .iter()
+        .map(|p| rest.rest_from_object * p)
+        .collect();
+    let height = vertices.iter().map(|p| p.z).fold(0.0, f32::max);
+    let narrowest = (0..360)
+        .map(|k| {
+            let (s, c) = (std::f32::consts::PI * k as f32 / 360.0).sin_cos();
+            let (lo, hi) = vertices
+                .iter()
+                .map(|p| c * p.x + s * p.y)
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), v| {
+                    (lo.min(v), hi.max(v))
+                });
+            hi - lo
+        })
+        .fold(f32::INFINITY, f32::min);
+    (narrowest, height)
+}
+
+/// The bite of the fit test's hand past its contacts, metres ([`unfit_reason`]).
+const MIN_FIT_BITE_M: f32 = 0.005;
+/// The fit test's least contact distance, metres ([`unfit_reason`]).
+const MIN_FIT_WIDTH_M: f32 = 0.01;
+
+/// Why the object of this view cannot fit `hand` as it rests, or `None` when it fits: it
+/// fits when the antipodal sampler finds, on the true mesh, at least one grasp for `hand`
+/// (contacts within the friction cone of μ = 0.5, 1 cm to the opening apart) whose hand
+/// clears the table. With the table under it no finger can close from below, so a box lying
+/// flat wider than the opening has none, while a clamp too wide overall has one across its
+/// handle. The reason names the narrowest horizontal width and the sampler's counts.
+pub fn unfit_reason(rest: &RestView, hand: &HandGeometry) -> anyhow::Result<Option<String>> {
+    let mesh = rest.view.mesh.transformed(&rest.rest_from_object);
+    let config = AntipodalConfig {
+        num_samples: 400,
+        num_cone_samples: 2,
+        seed: 0,
+        support: Some(table_plane(0.0, APPROACH_BACK_M)),
+        ..AntipodalConfig::default()
+    };
+    // Fingertips 5 mm past the contacts rather than GPG's 1 cm bite: a marker lying on the
+    // table is held by contacts a centimetre up, which a hand biting 1 cm past them cannot
+    // reach without touching the table. Contacts at least 1 cm apart: a pinch across a can's
+    // 3 mm top rim is a pair within the opening that no planner grasps.
+    let reach = HandGeometry {
+        init_bite: MIN_FIT_BITE_M,
+        min_width: hand.min_width.max(MIN_FIT_WIDTH_M),
+        ..*hand
+    };
+    let found = propose_antipodal(&mesh, &reach, &config)
+        .with_context(|| format!("checking that {} fits the hand", rest.view.object))?;
+    if !found.grasps.is_empty() {
+        return Ok(None);
+    }
+    let (narrowest, height) = rest_extent(rest);
+    let counts: Vec<String> = found
+        .rejected
+        .iter()
+        .map(|(k, v)| format!("{k} {v}"))
+        .collect();
+    Ok(Some(format!(
+        "no antipodal grasp within the {:.0} mm opening clears the table (narrowest \
+         horizontal width {:.0} mm, {:.0} mm tall; rejected: {})",
+        hand.max_width * 1e3,
+        narrowest * 1e3,
+        height * 1e3,
+        counts.join(", ")
+    )))
 }
 
 /// Trials of one source's top grasps on the true object, per gripper name.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct SuccessView {
-    /// Gripper name → (trials, passed).
-    pub per_gripper: BTreeMap<String, (usize, usize)>,
+    /// Gripper name → its trials on this view.
+    pub per_gripper: BTreeMap<String, TrialTally>,
     /// Gripper name → grasps planned for it that reached the trials (fewer
     /// than K when GPG found fewer).
     pub grasps_per_gripper: BTreeMap<String, usize>,
@@ -471,7 +556,21 @@ pub struct GripperTrials {
     pub hand: HandGeometry,
     /// Best first; fewer than K when GPG found fewer.
     pub grasps: Vec<Grasp>,
-    pub passed: usize,
+    /// The ranking score of each grasp.
+    pub scores: Vec<f32>,
+    /// One trial per grasp, same order.
+    pub reports: Vec<TrialReport>,
+}
+
+impl GripperTrials {
+    pub fn passed(&self) -> usize {
+        self.reports.iter().filter(|r| r.passed).count()
+    }
+
+    /// This view's tally ([`TrialTally::of_view`]).
+    pub fn tally(&self) -> TrialTally {
+        TrialTally::of_view(&self.scores, &self.reports)
+    }
 }
 
 /// GPG grasps planned on `points` for `gripper`'s own hand, the top `k` run
@@ -488,17 +587,16 @@ pub fn try_gpg_grasps(
     seed: u64,
 ) -> anyhow::Result<GripperTrials> {
     let hand = planning_hand(gripper, base_hand);
-    let grasps = ranked_gpg_grasps(points, viewpoint, &hand, k, seed)?;
-    let mut passed = 0;
-    for r in simulate_grasps(&rest.truth, &grasps, gripper, trial, &|| {}) {
-        if r.context("a trial")?.passed {
-            passed += 1;
-        }
-    }
+    let (grasps, scores) = ranked_gpg_grasps(points, viewpoint, &hand, k, seed)?;
+    let reports = simulate_grasps(&rest.truth, &grasps, gripper, trial, &|| {})
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()
+        .context("a trial")?;
     Ok(GripperTrials {
         hand,
         grasps,
-        passed,
+        scores,
+        reports,
     })
 }
 
@@ -514,6 +612,13 @@ pub fn success_view(
 ) -> anyhow::Result<SuccessView> {
     let mut out = SuccessView::default();
     for (name, gripper) in grippers {
+        if !protocol.try_unfit
+            && let Some(why) = unfit_reason(rest, &planning_hand(gripper, protocol.hand))?
+        {
+            out.per_gripper.insert(name.clone(), TrialTally::unfit(why));
+            out.grasps_per_gripper.insert(name.clone(), 0);
+            continue;
+        }
         let t = try_gpg_grasps(
             rest,
             points,
@@ -524,8 +629,8 @@ pub fn success_view(
             k,
             protocol.seed,
         )?;
-        // A source that yields no grasp fails its K trials: the robot had nothing to try.
-        out.per_gripper.insert(name.clone(), (k, t.passed));
+        // A view without a grasp adds no trial but counts as a failed view (TrialTally).
+        out.per_gripper.insert(name.clone(), t.tally());
         out.grasps_per_gripper.insert(name.clone(), t.grasps.len());
     }
     out.grasps = out.grasps_per_gripper.values().copied().min().unwrap_or(0);
@@ -605,12 +710,13 @@ mod tests {
                 ..TrialConfig::default()
             },
             seed: 1,
+            try_unfit: false,
         };
         let view = success_view(&rest, &points, None, &protocol, &grippers, 10).unwrap();
-        for (name, &(trials, passed)) in &view.per_gripper {
-            assert_eq!(trials, 10);
+        for (name, tally) in &view.per_gripper {
+            assert_eq!(tally.trials, 10);
             assert_eq!(view.grasps_per_gripper[name], 10, "{name}");
-            assert!(passed >= 7, "{name}: {passed}/10 held");
+            assert!(tally.passed >= 7, "{name}: {}/10 held", tally.passed);
         }
     }
 

@@ -10,7 +10,25 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
 
-use crate::grasp_eval::{GraspItRecord, GraspItView, Method, wilson_interval};
+use crate::grasp_eval::{GraspItRecord, GraspItView, Method, TrialTally, wilson_interval};
+
+/// How a trial passes, as the tables say it.
+pub const PASS_RULE: &str = "A trial passes when, after the hold, the object is at least 5 cm above \
+     the table and touched by at least two fingers (grasp_sim::PassRule::Lifted).";
+
+/// `passed/tried = rate [95 % Wilson interval]`, or `–` without trials.
+fn rate_cell(passed: usize, tried: usize) -> String {
+    if tried == 0 {
+        return "–".into();
+    }
+    let (lo, hi) = wilson_interval(passed, tried);
+    format!(
+        "{:.1} % [{:.1}, {:.1}] ({passed}/{tried})",
+        100.0 * passed as f64 / tried as f64,
+        100.0 * lo,
+        100.0 * hi
+    )
+}
 use crate::output::{MarkdownTable, write_text_atomically};
 use crate::plot::{Bar, write_bar_chart};
 
@@ -109,33 +127,32 @@ impl Summary {
 }
 
 /// Trials of one source's grasps with one gripper on one object.
-#[derive(Debug, Clone, Default)]
-pub struct SuccessCell {
-    pub trials: usize,
-    pub passed: usize,
-    /// Grasps the source actually produced (at most trials; a missing one counts as a failure).
-    pub grasps_found: usize,
+pub type SuccessCell = TrialTally;
+
+/// A finite number, or JSON null.
+fn num(v: f64) -> Value {
+    if v.is_finite() { json!(v) } else { Value::Null }
 }
 
-impl SuccessCell {
-    fn rate(&self) -> f64 {
-        if self.trials == 0 {
-            f64::NAN
-        } else {
-            self.passed as f64 / self.trials as f64
-        }
-    }
-
-    fn json(&self) -> Value {
-        let (lo, hi) = wilson_interval(self.passed, self.trials);
-        json!({
-            "trials": self.trials,
-            "passed": self.passed,
-            "success_rate": if self.trials > 0 { json!(self.rate()) } else { Value::Null },
-            "ci95": [lo, hi],
-            "grasps_found": self.grasps_found,
-        })
-    }
+/// The JSON of one cell: the rate over trials tried and over views, with intervals.
+fn cell_json(c: &SuccessCell) -> Value {
+    let (lo, hi) = wilson_interval(c.passed, c.trials);
+    let (vlo, vhi) = wilson_interval(c.views_top_held, c.views);
+    json!({
+        "trials": c.trials,
+        "passed": c.passed,
+        "success_rate": num(c.rate()),
+        "ci95": [lo, hi],
+        "grasps_found": c.trials,
+        "views": c.views,
+        "views_unfit": c.views_unfit,
+        "unfit_reasons": c.unfit_reasons,
+        "views_without_grasp": c.views_without_grasp,
+        "views_top_held": c.views_top_held,
+        "view_success_rate": num(c.view_rate()),
+        "view_ci95": [vlo, vhi],
+        "mean_held_slip_mm": num(c.mean_held_slip_mm()),
+    })
 }
 
 /// The whole evaluation.
@@ -182,12 +199,21 @@ impl EvalReport {
         let mut total = SuccessCell::default();
         for ((m, g, _), c) in &self.success {
             if *m == source && g == gripper {
-                total.trials += c.trials;
-                total.passed += c.passed;
-                total.grasps_found += c.grasps_found;
+                total.add(c);
             }
         }
         total
+    }
+
+    /// AUC of the ranking score against the trial outcome over every trial of `gripper`.
+    pub fn ranking_auc(&self, gripper: &str) -> Option<f64> {
+        let mut all = SuccessCell::default();
+        for ((_, g, _), c) in &self.success {
+            if g == gripper {
+                all.add(c);
+            }
+        }
+        all.auc()
     }
 
     pub fn to_json(&self) -> Value {
@@ -219,16 +245,26 @@ impl EvalReport {
                 let mut objects = serde_json::Map::new();
                 for object in &self.objects {
                     if let Some(c) = self.success.get(&(source, gripper.clone(), object.clone())) {
-                        objects.insert(object.clone(), c.json());
+                        objects.insert(object.clone(), cell_json(c));
                     }
                 }
                 per_gripper.insert(
                     gripper.clone(),
-                    json!({"objects": objects, "all": self.success_total(source, gripper).json()}),
+                    json!({"objects": objects, "all": cell_json(&self.success_total(source, gripper))}),
                 );
             }
             success.insert(source.name().into(), Value::Object(per_gripper));
         }
+        let auc: serde_json::Map<String, Value> = self
+            .grippers
+            .iter()
+            .map(|g| {
+                (
+                    g.clone(),
+                    self.ranking_auc(g).map_or(Value::Null, |a| json!(a)),
+                )
+            })
+            .collect();
         let paper_success: Vec<Value> = PAPER_SUCCESS
             .iter()
             .map(|(o, without, with)| json!({"object": o, "without_completion": without, "with_completion": with}))
@@ -240,7 +276,7 @@ impl EvalReport {
             "checkpoint": self.checkpoint,
             "units": {"joint_error": "degrees (driven revolute joints; null without any)", "joint_error_mm": "mm (driven prismatic joints; null without any)", "pose_error": "mm", "success_rate": "fraction"},
             "graspit": {"gripper": self.graspit_gripper, "grasps_per_object": self.grasps_per_object, "methods": graspit},
-            "success": {"top_per_view": self.top_per_view, "grippers": self.grippers, "sources": success, "paper": paper_success},
+            "success": {"top_per_view": self.top_per_view, "grippers": self.grippers, "pass_rule": PASS_RULE, "ranking_auc": auc, "sources": success, "paper": paper_success},
         })
     }
 
@@ -291,10 +327,56 @@ impl EvalReport {
         t
     }
 
+    /// Which objects had views not tried with which gripper, and why (the ground truth's
+    /// cells; every source shares the view).
+    fn unfit_lines(&self) -> String {
+        let mut lines = String::new();
+        for ((source, gripper, object), c) in &self.success {
+            if *source != Method::GroundTruth || c.views_unfit == 0 {
+                continue;
+            }
+            let mut reasons = c.unfit_reasons.clone();
+            reasons.dedup();
+            lines.push_str(&format!(
+                "- {object}, {gripper}: {} of {} views not tried: {}\n",
+                c.views_unfit,
+                c.views + c.views_unfit,
+                reasons.join("; ")
+            ));
+        }
+        if lines.is_empty() {
+            return lines;
+        }
+        format!(
+            "\nViews where the object, as it came to rest, cannot fit the gripper (not tried; \
+             `--include-unfit` tries them):\n\n{lines}"
+        )
+    }
+
+    /// One line per gripper: the ranking score's AUC over all its trials.
+    fn auc_lines(&self) -> String {
+        let mut s = String::new();
+        for g in &self.grippers {
+            match self.ranking_auc(g) {
+                Some(a) => s.push_str(&format!(
+                    "- {g}: AUC of the ranking score against the trial outcome {a:.3}\n"
+                )),
+                None => s.push_str(&format!("- {g}: AUC undefined (one outcome only)\n")),
+            }
+        }
+        s
+    }
+
     fn success_table(&self) -> MarkdownTable {
         let mut header = vec!["source".to_string(), "gripper".to_string()];
         header.extend(self.objects.iter().cloned());
-        header.push("all (95 % CI)".into());
+        header.extend([
+            "all trials (95 % CI)".to_string(),
+            "views: top grasp held (95 % CI)".to_string(),
+            "views with no grasp".to_string(),
+            "views unfit".to_string(),
+            "mean slip, held (mm)".to_string(),
+        ]);
         let mut t = MarkdownTable::new(header);
         for source in self.success_sources() {
             for gripper in &self.grippers {
@@ -305,20 +387,26 @@ impl EvalReport {
                             Some(c) if c.trials > 0 => {
                                 format!("{:.0} % ({}/{})", 100.0 * c.rate(), c.passed, c.trials)
                             }
+                            Some(c) if c.views == 0 && c.views_unfit > 0 => "unfit".into(),
                             _ => "–".into(),
                         },
                     );
                 }
                 let total = self.success_total(source, gripper);
-                let (lo, hi) = wilson_interval(total.passed, total.trials);
+                row.push(rate_cell(total.passed, total.trials));
+                row.push(rate_cell(total.views_top_held, total.views));
+                row.push(format!("{}/{}", total.views_without_grasp, total.views));
                 row.push(format!(
-                    "{:.1} % [{:.1}, {:.1}] ({}/{})",
-                    100.0 * total.rate(),
-                    100.0 * lo,
-                    100.0 * hi,
-                    total.passed,
-                    total.trials
+                    "{}/{}",
+                    total.views_unfit,
+                    total.views + total.views_unfit
                 ));
+                let slip = total.mean_held_slip_mm();
+                row.push(if slip.is_finite() {
+                    format!("{slip:.1}")
+                } else {
+                    "–".into()
+                });
                 t.push(row);
             }
         }
@@ -343,11 +431,15 @@ impl EvalReport {
         if !self.success.is_empty() {
             s.push_str(&format!(
                 "## Grasp success with and without completion (top {} GPG grasps per view, {} views per object)\n\n\
-                 Full trials (approach, close, lift 10 cm, shake, hold) on the true object. A view \
-                 where a source yields fewer than {} grasps counts the missing ones as failures.\n\n",
-                self.top_per_view, self.views_per_object, self.top_per_view
+                 Full trials (approach, close, lift 10 cm, shake, hold) on the true object. {PASS_RULE} \
+                 Rates are over the trials tried (a view without a grasp adds none) and over views \
+                 (a view passes when its top-ranked grasp held; a view without a grasp fails).\n\n",
+                self.top_per_view, self.views_per_object
             ));
             s.push_str(&self.success_table().render());
+            s.push_str(&self.unfit_lines());
+            s.push_str("\nRanking (grasp_quality::ranking):\n\n");
+            s.push_str(&self.auc_lines());
             s.push_str(
                 "\nThe paper (real UR5 + Robotiq 3-finger, PointNetGPD, 10 trials per object):\n\n",
             );
@@ -389,12 +481,13 @@ impl EvalReport {
     }
 
     fn success_csv(&self) -> String {
-        let mut s =
-            String::from("source,gripper,object,trials,passed,success_rate,ci95_low,ci95_high\n");
+        let mut s = String::from(
+            "source,gripper,object,trials,passed,success_rate,ci95_low,ci95_high,views,views_without_grasp,views_top_held,view_success_rate,mean_held_slip_mm\n",
+        );
         for ((source, gripper, object), c) in &self.success {
             let (lo, hi) = wilson_interval(c.passed, c.trials);
             s.push_str(&format!(
-                "{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
                 source.name(),
                 gripper,
                 object,
@@ -402,7 +495,12 @@ impl EvalReport {
                 c.passed,
                 c.rate(),
                 lo,
-                hi
+                hi,
+                c.views,
+                c.views_without_grasp,
+                c.views_top_held,
+                c.view_rate(),
+                c.mean_held_slip_mm()
             ));
         }
         s

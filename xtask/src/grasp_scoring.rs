@@ -46,30 +46,6 @@ pub fn score(
     }
 }
 
-/// Weight of Ferrari–Canny ε (clamped to [0, 1]) in the ranking: below the smallest gap
-/// between PointNetGPD's friction steps (0.05), so the friction a grasp needs ranks first
-/// and ε only orders grasps that need the same.
-const RANK_EPSILON_WEIGHT: f64 = 0.04;
-
-/// A higher-better score in [0, 1] from the analytic quality: 0 without closure, else
-/// `1 − (μ + w·(1 − ε)) / (μ_max + w)` with μ the lowest friction step in closure, ε the
-/// Ferrari–Canny margin there (clamped to [0, 1]), w = [`RANK_EPSILON_WEIGHT`] and μ_max
-/// the widest step. Less friction needed ranks higher, and among grasps that need the same
-/// μ a larger ε does. PointNetGPD's label `μ + 0.01·ε` is not used for ranking: its ε term
-/// *raises* a lower-better score (a quirk its classes keep, see `grasp_quality::label`), so
-/// ranking by it put the grasps of least wrench margin first, on a box the pinches at its
-/// far end where gravity's torque turns it out of the fingers.
-fn analytic_score(q: &grasp_quality::GraspQuality, mu_max: f64) -> f32 {
-    match q.force_closure_mu {
-        Some(mu) if q.label_score.is_some() => {
-            let eps = q.ferrari_canny.clamp(0.0, 1.0);
-            let penalty = mu as f64 + RANK_EPSILON_WEIGHT * (1.0 - eps);
-            (1.0 - penalty / (mu_max + RANK_EPSILON_WEIGHT)).clamp(0.0, 1.0) as f32
-        }
-        _ => 0.0,
-    }
-}
-
 fn analytic(
     grasps: &[Grasp],
     cloud: &[Point3<f32>],
@@ -94,7 +70,7 @@ fn analytic(
     Ok(scores.into_iter().map(Some).collect())
 }
 
-/// The analytic score (see [`score`]) of each grasp on a mesh: contacts by ray casts.
+/// The analytic ranking score (`grasp_quality::ranking`) of each grasp on a mesh: contacts by ray casts.
 pub fn analytic_scores_on_mesh(
     grasps: &[Grasp],
     object: &grasp_quality::ObjectForQuality,
@@ -106,14 +82,15 @@ pub fn analytic_scores_on_mesh(
     grasps
         .par_iter()
         .map(|g| {
-            grasp_quality::evaluate_grasp(object, g, hand, &config)
-                .map(|q| analytic_score(&q, mu_max))
+            grasp_quality::evaluate_grasp(object, g, hand, &config).map(|q| {
+                grasp_quality::RankTerms::new(&q, g, hand, &object.center_of_mass(), mu_max).score()
+            })
         })
         .collect::<Result<_, _>>()
         .context("scoring grasps on the mesh")
 }
 
-/// The analytic score (see [`score`]) of each grasp on a bare cloud: contacts read off the
+/// The analytic ranking score (`grasp_quality::ranking`) of each grasp on a bare cloud: contacts read off the
 /// points between the fingers.
 pub fn analytic_scores_on_cloud(
     grasps: &[Grasp],
@@ -127,8 +104,9 @@ pub fn analytic_scores_on_cloud(
     grasps
         .par_iter()
         .map(|g| {
-            grasp_quality::evaluate_grasp_on_cloud(prepared, g, hand, &contacts, &config)
-                .map(|q| analytic_score(&q, mu_max))
+            grasp_quality::evaluate_grasp_on_cloud(prepared, g, hand, &contacts, &config).map(|q| {
+                grasp_quality::RankTerms::new(&q, g, hand, &prepared.centroid(), mu_max).score()
+            })
         })
         .collect::<Result<_, _>>()
         .context("scoring grasps on the cloud")

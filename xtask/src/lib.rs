@@ -30,6 +30,7 @@ pub mod grasp_scoring;
 pub mod output;
 pub mod plot;
 pub mod plot_grasps;
+pub mod success_tally;
 pub mod train_config;
 
 use clap::{Parser, Subcommand};

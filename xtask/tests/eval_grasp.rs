@@ -77,11 +77,21 @@ fn smallest_run_writes_consistent_tables_json_and_figures() {
             all["trials"].as_u64().unwrap(),
             all["passed"].as_u64().unwrap(),
         );
-        assert_eq!(trials, 2, "{name}: --top 2 on one view");
+        // One view: tried with at most --top 2 grasps, or counted unfit.
+        let (views, unfit) = (
+            all["views"].as_u64().unwrap(),
+            all["views_unfit"].as_u64().unwrap(),
+        );
+        assert_eq!(views + unfit, 1, "{name}");
+        assert!(trials <= 2 * views, "{name}: --top 2 on one view");
         assert!(passed <= trials);
         let ci = all["ci95"].as_array().unwrap();
         let (lo, hi) = (ci[0].as_f64().unwrap(), ci[1].as_f64().unwrap());
-        let rate = passed as f64 / trials as f64;
+        let rate = if trials > 0 {
+            passed as f64 / trials as f64
+        } else {
+            0.0
+        };
         assert!(lo <= rate && rate <= hi && lo >= 0.0 && hi <= 1.0, "{name}");
     }
 

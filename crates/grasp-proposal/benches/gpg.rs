@@ -47,9 +47,19 @@ fn bench_gpg(c: &mut Criterion) {
     let mut group = c.benchmark_group("gpg_candidates");
     group.throughput(Throughput::Elements(candidates));
     group.sample_size(10);
+    // The same with the table z = 0 the objects stand on (issue 17: planning around it).
+    let on_table = GpgConfig {
+        support: Some(
+            grasp_proposal::SupportPlane::from_coefficients([0.0, 0.0, 1.0, 0.0]).unwrap(),
+        ),
+        ..config.clone()
+    };
     for (name, cloud) in &objects {
         group.bench_function(*name, |b| {
             b.iter(|| propose_gpg(black_box(cloud), &hand, &config).expect("valid input"))
+        });
+        group.bench_function(format!("{name}_on_table"), |b| {
+            b.iter(|| propose_gpg(black_box(cloud), &hand, &on_table).expect("valid input"))
         });
     }
     group.finish();

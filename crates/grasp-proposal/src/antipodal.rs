@@ -23,12 +23,14 @@
 //!   seeded phase), the hand centred on the contacts with its fingertips
 //!   `init_bite` past them intersects the mesh (exact box–triangle tests);
 //!   otherwise it is deepened in [`AntipodalConfig::deepen_step`] steps while it
-//!   stays clear, at most until the palm reaches the contacts. With a
-//!   [`AntipodalConfig::support`] plane (the table the object stands on), a
-//!   hand that comes within its margin of the plane, at the grasp or on the
-//!   straight approach from `approach_back_m` behind it, collides as well, so
-//!   the deepening stops above the table and another approach about the axis
-//!   gets its turn instead of every grasp being filtered out afterwards.
+//!   stays clear, at most until the palm reaches the contacts;
+//! - `table`: with a [`AntipodalConfig::support`] plane (the table the object
+//!   stands on, [`crate::support`]), an approach from outside its cone, or a
+//!   hand that comes within its margin of the plane at the grasp or on the
+//!   straight approach from `approach_back_m` behind it even at the
+//!   shallowest depth; the deepening stops above the table, so another
+//!   approach about the axis gets its turn instead of every grasp being
+//!   filtered out afterwards.
 //!
 //! The grasp's closing axis points from the sampled contact to the opposite
 //! one; its width is the contact distance plus
@@ -53,12 +55,13 @@ use serde::{Deserialize, Serialize};
 use cloud::TriangleMesh;
 use cloud::parry_interop::{point_from_parry, point_to_parry, vector_to_parry};
 
-use crate::collision::{HandBoxes, hand_clears_plane};
+use crate::collision::HandBoxes;
 use crate::error::{GraspError, Result};
 use crate::gpg::MIN_DEEPEN_STEP_M;
 use crate::grasp::Grasp;
 use crate::hand::HandGeometry;
 use crate::proposals::{Filter, GraspOrigin, GraspProposals};
+pub use crate::support::SupportPlane;
 
 /// The ray starts this far inside the surface so that it cannot hit its own
 /// triangle; objects thinner than this are not graspable by this sampler.
@@ -92,20 +95,6 @@ pub struct AntipodalConfig {
     pub seed: u64,
     /// A plane the hand must stay above (module doc). Default none.
     pub support: Option<SupportPlane>,
-}
-
-/// A plane the hand may not reach: a table top in the mesh's frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SupportPlane {
-    /// A point on the plane, metres.
-    pub point_m: [f32; 3],
-    /// The side the hand must stay on (need not be unit length).
-    pub up: [f32; 3],
-    /// Checked also this far back along the approach, where a trial starts, metres.
-    pub approach_back_m: f32,
-    /// Least distance every hand box corner keeps from the plane, metres.
-    pub margin_m: f32,
 }
 
 impl Default for AntipodalConfig {
@@ -165,24 +154,7 @@ impl AntipodalConfig {
             );
         }
         if let Some(plane) = &self.support {
-            let finite = plane.point_m.iter().chain(&plane.up).all(|v| v.is_finite());
-            if !finite || Vector3::from(plane.up).norm() < 1e-9 {
-                return bad(
-                    "support",
-                    "a finite point and a non-zero up direction",
-                    format!("{plane:?}"),
-                );
-            }
-            if !(plane.approach_back_m.is_finite()
-                && plane.approach_back_m >= 0.0
-                && plane.margin_m.is_finite())
-            {
-                return bad(
-                    "support",
-                    "approach_back_m >= 0 and a finite margin_m (metres)",
-                    format!("{plane:?}"),
-                );
-            }
+            plane.validate()?;
         }
         Ok(())
     }
@@ -353,8 +325,14 @@ impl Context<'_> {
         for k in 0..per_pair {
             let phi = seed.phase + TAU * k as f32 / per_pair as f32;
             let approach = e1 * phi.cos() + e2 * phi.sin();
+            if let Some(plane) = &self.config.support
+                && !plane.admits_approach(&approach)
+            {
+                out.reject(Filter::Table, 1);
+                continue;
+            }
             match self.deepest_clear(center, approach, axis, width)? {
-                Some(grasp) => out.keep(
+                Ok(grasp) => out.keep(
                     grasp,
                     GraspOrigin {
                         sample: p,
@@ -362,55 +340,53 @@ impl Context<'_> {
                         points_between_fingers: 0,
                     },
                 ),
-                None => out.reject(Filter::Collision, 1),
+                Err(filter) => out.reject(filter, 1),
             }
         }
         Ok(())
     }
 
-    /// The deepest collision-free hand with the contact midpoint between the
-    /// fingers, or `None` when even the shallowest collides.
+    /// The deepest hand clear of the mesh and the support plane with the
+    /// contact midpoint between the fingers, or the filter that stops even
+    /// the shallowest (`collision` before `table`).
     fn deepest_clear(
         &self,
         center: Point3<f32>,
         approach: Vector3<f32>,
         closing: Vector3<f32>,
         width: f32,
-    ) -> Result<Option<Grasp>> {
+    ) -> Result<std::result::Result<Grasp, Filter>> {
         let hand = self.hand;
         let shallowest = hand.hand_depth - hand.init_bite;
         let at = |depth: f32| Grasp::from_axes(center - approach * depth, approach, closing, width);
         let first = at(shallowest)?;
         if self.collides(&first) {
-            return Ok(None);
+            return Ok(Err(Filter::Collision));
+        }
+        if !self.clears_support(&first) {
+            return Ok(Err(Filter::Table));
         }
         let mut best = first;
         let steps = (shallowest / self.config.deepen_step + 1e-4).floor() as usize;
         for k in 1..=steps {
             let g = at(shallowest - k as f32 * self.config.deepen_step)?;
-            if self.collides(&g) {
+            if !self.clears_support(&g) || self.collides(&g) {
                 break;
             }
             best = g;
         }
-        Ok(Some(best))
+        Ok(Ok(best))
     }
 
+    fn clears_support(&self, grasp: &Grasp) -> bool {
+        self.config
+            .support
+            .as_ref()
+            .is_none_or(|plane| plane.hand_clears(grasp, self.hand))
+    }
+
+    /// Whether the hand boxes intersect the mesh.
     fn collides(&self, grasp: &Grasp) -> bool {
-        if let Some(plane) = &self.config.support {
-            let up = Vector3::from(plane.up).normalize();
-            let clear = hand_clears_plane(
-                grasp,
-                self.hand,
-                &Point3::from(plane.point_m),
-                &up,
-                plane.approach_back_m,
-                plane.margin_m,
-            );
-            if !clear {
-                return true;
-            }
-        }
         let boxes = HandBoxes::new(self.hand, grasp.width);
         let q = grasp.pose.rotation.quaternion();
         let rotation = Rotation::from_xyzw(q.i, q.j, q.k, q.w);

@@ -26,6 +26,13 @@
 //! 7. deepen the hand along the approach in [`GpgConfig::deepen_step`] steps
 //!    while it stays collision-free, at most until the palm reaches the seed
 //!    (fingertips `hand_depth` past it), as GPG's `deepenHand`;
+//!
+//! With a [`GpgConfig::support`] plane (the table, [`crate::support`]) the
+//! plane is an obstacle in steps 6, 7 and 9 like the points, so deepening
+//! stops above it; approaches from outside its cone and seeds below it are
+//! dropped first. All of these count as `table` (a placement is `collision`
+//! only when the points alone leave none free).
+//!
 //! 8. require [`GpgConfig::min_points_between_fingers`] points in the closing
 //!    region (`too_few_points_between_fingers`), and an object span of at
 //!    least `min_width` (`too_narrow`);
@@ -64,6 +71,7 @@ use crate::frames::{self, LocalFrame, NormalOrientation};
 use crate::grasp::Grasp;
 use crate::hand::HandGeometry;
 use crate::proposals::{Filter, GraspOrigin, GraspProposals};
+use crate::support::{PlaneInHandAxes, SupportPlane};
 
 /// Smallest deepening step accepted (0.1 mm).
 pub const MIN_DEEPEN_STEP_M: f32 = 1e-4;
@@ -114,6 +122,10 @@ pub struct GpgConfig {
     pub min_cloud_points: usize,
     /// Seed of the ChaCha8 stream that draws the seed points. Default 0.
     pub seed: u64,
+    /// The table the object stands on, an obstacle while the hand is placed
+    /// and deepened, and the half-space approaches come from
+    /// ([`crate::support`]). Default none: the cloud alone.
+    pub support: Option<SupportPlane>,
 }
 
 impl Default for GpgConfig {
@@ -133,6 +145,7 @@ impl Default for GpgConfig {
             width_clearance: 0.005,
             min_cloud_points: 20,
             seed: 0,
+            support: None,
         }
     }
 }
@@ -209,6 +222,9 @@ impl GpgConfig {
             && !v.iter().all(|c| c.is_finite())
         {
             return bad("normal_orientation", "a finite viewpoint", format!("{v:?}"));
+        }
+        if let Some(plane) = &self.support {
+            plane.validate()?;
         }
         Ok(())
     }
@@ -333,6 +349,13 @@ impl<'a> HandSearch<'a> {
     ) -> Result<GraspProposals> {
         let mut out = GraspProposals::default();
         let turns = self.config.normal_rotations;
+        if let Some(plane) = &self.config.support
+            && plane.signed_distance(&sample) < -plane.margin_m
+        {
+            // Below the table: a sensor's noise, or the wrong side of a user's plane.
+            out.reject(Filter::Table, self.angles.len() * turns);
+            return Ok(out);
+        }
         let Some(seed_frame) = frames::local_frame(sample, tree, normals, self.config.frame_radius)
         else {
             out.reject(Filter::NoNormal, self.angles.len() * turns);
@@ -364,6 +387,14 @@ impl<'a> HandSearch<'a> {
     ) -> Result<()> {
         for &angle in &self.angles {
             let (approach, closing) = hand_axes(frame, angle);
+            let table = match &self.config.support {
+                Some(plane) if !plane.admits_approach(&approach) => {
+                    out.reject(Filter::Table, 1);
+                    continue;
+                }
+                Some(plane) => Some(PlaneInHandAxes::new(plane, &sample, &approach, &closing)),
+                None => None,
+            };
             let z_axis = approach.cross(&closing);
             let half_height = 0.5 * self.hand.hand_height + self.config.collision_margin;
             slab.clear();
@@ -372,7 +403,7 @@ impl<'a> HandSearch<'a> {
                     .map(|d| Vector3::new(d.dot(&approach), d.dot(&closing), d.dot(&z_axis)))
                     .filter(|q| q.z.abs() <= half_height),
             );
-            match self.place(slab) {
+            match self.place(slab, table.as_ref()) {
                 Ok(p) => {
                     let bottom = sample + approach * p.bottom_x + closing * p.center_y;
                     let grasp = Grasp::from_axes(bottom, approach, closing, p.width)?;
@@ -393,29 +424,47 @@ impl<'a> HandSearch<'a> {
 
     /// Steps 6–9 of the module doc for one orientation; `slab` holds the
     /// nearby points in the rotated seed frame (x approach, y closing), cropped
-    /// to the hand's height plus the margin.
-    fn place(&self, slab: &[Vector3<f32>]) -> std::result::Result<Placement, Filter> {
+    /// to the hand's height plus the margin; `table` is the support plane in
+    /// that frame, an obstacle like the points.
+    fn place(
+        &self,
+        slab: &[Vector3<f32>],
+        table: Option<&PlaneInHandAxes>,
+    ) -> std::result::Result<Placement, Filter> {
         let hand = self.hand;
         let m = self.config.collision_margin;
         let open = HandBoxes::new(hand, hand.max_width);
         let at = |q: &Vector3<f32>, bottom_x: f32, center_y: f32| {
             Vector3::new(q.x - bottom_x, q.y - center_y, q.z)
         };
-        let collides = |boxes: &HandBoxes, bottom_x: f32, center_y: f32| {
+        let hits_points = |boxes: &HandBoxes, bottom_x: f32, center_y: f32| {
             slab.iter()
                 .any(|q| boxes.collides(&at(q, bottom_x, center_y), m))
         };
+        let hits_table = |boxes: &HandBoxes, bottom_x: f32, center_y: f32| {
+            table.is_some_and(|t| !t.clears(boxes, bottom_x, center_y))
+        };
+        let collides = |boxes: &HandBoxes, bottom_x: f32, center_y: f32| {
+            hits_table(boxes, bottom_x, center_y) || hits_points(boxes, bottom_x, center_y)
+        };
         let start = hand.init_bite - hand.hand_depth;
-        let free: Vec<f32> = self
+        let clear_of_points: Vec<f32> = self
             .offsets
             .iter()
             .copied()
-            .filter(|&c| !collides(&open, start, c))
+            .filter(|&c| !hits_points(&open, start, c))
+            .collect();
+        if clear_of_points.is_empty() {
+            return Err(Filter::Collision);
+        }
+        let free: Vec<f32> = clear_of_points
+            .into_iter()
+            .filter(|&c| !hits_table(&open, start, c))
             .collect();
         // GPG's chooseMiddleHand. The seed itself lies between the fingers of
         // every placement, so each free one has a point to close on.
         let Some(&center_y) = free.get(free.len().div_ceil(2).saturating_sub(1)) else {
-            return Err(Filter::Collision);
+            return Err(Filter::Table);
         };
 
         let mut bottom_x = start;

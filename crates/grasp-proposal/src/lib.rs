@@ -25,8 +25,9 @@ pub mod grasp;
 pub mod hand;
 pub mod json;
 pub mod proposals;
+pub mod support;
 
-pub use antipodal::{AntipodalConfig, SupportPlane, propose_antipodal};
+pub use antipodal::{AntipodalConfig, propose_antipodal};
 pub use collision::HandBoxes;
 pub use error::{GraspError, Result};
 pub use frames::NormalOrientation;
@@ -34,3 +35,4 @@ pub use gpg::{GpgConfig, propose_gpg};
 pub use grasp::Grasp;
 pub use hand::HandGeometry;
 pub use proposals::{Filter, GraspOrigin, GraspProposals};
+pub use support::SupportPlane;

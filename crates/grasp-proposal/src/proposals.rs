@@ -39,10 +39,14 @@ pub enum Filter {
     NoOppositeContact,
     /// Antipodal: a contact normal lies outside the friction cone.
     OutsideFrictionCone,
+    /// The support plane: the hand would reach into it at every depth and
+    /// placement tried, the approach comes from outside the approach cone,
+    /// or the seed lies below the plane ([`crate::support`]).
+    Table,
 }
 
 impl Filter {
-    pub const ALL: [Filter; 9] = [
+    pub const ALL: [Filter; 10] = [
         Filter::TooFewPointsInCloud,
         Filter::DegenerateCloud,
         Filter::NoNormal,
@@ -52,6 +56,7 @@ impl Filter {
         Filter::TooWide,
         Filter::NoOppositeContact,
         Filter::OutsideFrictionCone,
+        Filter::Table,
     ];
 
     /// The snake_case key of this filter in [`GraspProposals::rejected`].
@@ -66,6 +71,7 @@ impl Filter {
             Filter::TooWide => "too_wide",
             Filter::NoOppositeContact => "no_opposite_contact",
             Filter::OutsideFrictionCone => "outside_friction_cone",
+            Filter::Table => "table",
         }
     }
 }

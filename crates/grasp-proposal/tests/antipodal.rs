@@ -195,12 +195,7 @@ fn a_support_plane_keeps_every_hand_above_the_table_and_plans_more_than_filterin
     ));
     let (lo, _) = mesh.aabb().unwrap();
     let hand = HandGeometry::default();
-    let plane = grasp_proposal::SupportPlane {
-        point_m: [0.0, 0.0, lo.z],
-        up: [0.0, 0.0, 2.0],
-        approach_back_m: 0.2,
-        margin_m: 0.002,
-    };
+    let plane = grasp_proposal::SupportPlane::new(Point3::new(0.0, 0.0, lo.z), Vector3::z() * 2.0);
     let base = AntipodalConfig {
         num_samples: 150,
         seed: 2,
@@ -228,6 +223,9 @@ fn a_support_plane_keeps_every_hand_above_the_table_and_plans_more_than_filterin
     )
     .unwrap();
     assert!(supported.grasps.iter().all(clears));
+    // Nothing approaches from below, and the plane's removals are counted as `table`.
+    assert!(supported.grasps.iter().all(|g| g.approach().z <= 1e-4));
+    assert!(supported.rejected_by(grasp_proposal::Filter::Table) > 0);
     assert!(
         supported.grasps.len() > filtered_after,
         "{} with the plane, {filtered_after} filtered afterwards",

@@ -364,3 +364,90 @@ fn bad_input_is_a_typed_error_naming_what_is_wrong() {
     .to_string();
     assert!(e.contains("normal_radius"), "{e}");
 }
+
+/// The box standing on the table z = 0, sampled on every face (the bottom
+/// face too, as a completed or true cloud has it).
+fn standing_box_cloud() -> PointCloud {
+    sampled(&box_mesh(), 4000, 3)
+}
+
+#[test]
+fn with_the_table_no_grasp_comes_from_below_or_reaches_into_it() {
+    let cloud = standing_box_cloud();
+    let hand = HandGeometry::default();
+    let table = grasp_proposal::SupportPlane::from_coefficients([0.0, 0.0, 1.0, 0.0]).unwrap();
+    let base = GpgConfig {
+        num_samples: 150,
+        normal_rotations: 4,
+        seed: 4,
+        ..GpgConfig::default()
+    };
+    let free = propose_gpg(&cloud, &hand, &base).unwrap();
+    // Without the table GPG plans from below the box: the example of the issue.
+    assert!(free.grasps.iter().any(|g| g.approach().z > 0.3));
+    let config = GpgConfig {
+        support: Some(table),
+        ..base
+    };
+    let out = propose_gpg(&cloud, &hand, &config).unwrap();
+    let rejected: usize = out.rejected.values().sum();
+    assert_eq!(out.candidates, out.grasps.len() + rejected);
+    assert!(out.rejected_by(Filter::Table) > 0, "{:?}", out.rejected);
+    assert!(!out.grasps.is_empty(), "{:?}", out.rejected);
+    // An independent check of every hand: the corners of the three boxes written out from
+    // hand.rs's documentation stay above z = margin, at the grasp and 20 cm back.
+    for g in &out.grasps {
+        assert!(g.approach().z <= 1e-4, "from below: {:?}", g.approach());
+        let w = g.width;
+        let (d, f, h) = (hand.hand_depth, hand.finger_width, hand.hand_height / 2.0);
+        for x in [-f, d] {
+            for y in [-(w / 2.0 + f), w / 2.0 + f] {
+                for z in [-h, h] {
+                    let p = g.pose * Point3::new(x, y, z);
+                    let back = p - g.approach() * 0.2;
+                    assert!(
+                        p.z >= 0.002 - 1e-5 && back.z >= 0.002 - 1e-5,
+                        "hand corner {p:?} of {g:?} reaches the table"
+                    );
+                }
+            }
+        }
+    }
+    // Top-down grasps survive: the table stops the deepening, it does not forbid them.
+    assert!(out.grasps.iter().any(|g| g.approach().z < -0.9));
+}
+
+#[test]
+fn a_table_above_the_object_or_through_its_cloud_gives_no_grasp_and_says_why() {
+    let cloud = standing_box_cloud();
+    let hand = HandGeometry::default();
+    let config = |plane: [f32; 4]| GpgConfig {
+        num_samples: 50,
+        support: Some(grasp_proposal::SupportPlane::from_coefficients(plane).unwrap()),
+        ..GpgConfig::default()
+    };
+    // The plane z = 0.5 leaves the whole box below it.
+    let above = propose_gpg(&cloud, &hand, &config([0.0, 0.0, 1.0, -0.5])).unwrap();
+    assert!(above.grasps.is_empty());
+    assert_eq!(above.rejected_by(Filter::Table), above.candidates);
+    // A cloud that is all table: a flat patch in the plane z = 0.
+    let patch: Vec<Point3<f32>> = (0..900)
+        .map(|i| Point3::new((i % 30) as f32 * 0.003, (i / 30) as f32 * 0.003, 0.0))
+        .collect();
+    let flat = propose_gpg(
+        &PointCloud::new(patch),
+        &hand,
+        &config([0.0, 0.0, 1.0, 0.0]),
+    )
+    .unwrap();
+    assert!(flat.grasps.is_empty(), "{:?}", flat.rejected);
+    let rejected: usize = flat.rejected.values().sum();
+    assert_eq!(flat.candidates, rejected);
+    // A zero-width approach cone is refused by name.
+    let mut narrow = config([0.0, 0.0, 1.0, 0.0]);
+    if let Some(t) = narrow.support.as_mut() {
+        t.approach_cone_rad = 0.0;
+    }
+    let e = propose_gpg(&cloud, &hand, &narrow).unwrap_err().to_string();
+    assert!(e.contains("approach_cone_rad"), "{e}");
+}

@@ -18,6 +18,7 @@
 //! cones and wrenches; [`closure`] tests force closure (antipodal and by
 //! wrench hull); [`ferrari_canny`] computes ε; [`label`] forms PointNetGPD's
 //! score and classes; [`quality`] ties them into [`evaluate_grasp`];
+//! [`ranking`] turns a quality into the continuous score grasps are ranked by;
 //! [`dataset`] writes labelled grasp datasets; [`pointnetgpd`] crops the
 //! points between the fingers (`crop_closing_region`) and is the classifier
 //! that learns the labels from them.
@@ -33,6 +34,7 @@ pub mod label;
 pub mod object;
 pub mod pointnetgpd;
 pub mod quality;
+pub mod ranking;
 mod sampler;
 pub mod wrench;
 
@@ -43,3 +45,4 @@ pub use label::{ClassThresholds, FRICTION_STEPS};
 pub use object::ObjectForQuality;
 pub use pointnetgpd::{crop_closing_region, resample_to};
 pub use quality::{GraspQuality, QualityConfig, evaluate_grasp};
+pub use ranking::{RANK_WEIGHTS, RankTerms};

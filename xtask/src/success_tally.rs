@@ -1,0 +1,198 @@
+//! How grasp trials add up: per view, per object, per source and gripper.
+//!
+//! Two rates, because "the planner found nothing" and "the grasp failed" are
+//! different failures: the rate over *trials tried* (a view without a grasp
+//! adds no trial), and the rate over *views* — a view passes when its
+//! top-ranked grasp held, as a robot that executes its best grasp sees it, and
+//! a view without any grasp is a failed view. Slip (how far the object moved
+//! in the hand, metres) is summarised over the trials that held. Scores and
+//! outcomes are kept so the ranking's AUC can be measured.
+
+use grasp_sim::TrialReport;
+use serde::Serialize;
+
+/// Trials of one source's ranked grasps with one gripper, over one view or many.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct TrialTally {
+    /// Views tried (the object fitted the gripper as it rested).
+    pub views: usize,
+    /// Views not tried because the object, as it rested, could not fit the gripper.
+    pub views_unfit: usize,
+    /// Why, one entry per unfit view.
+    pub unfit_reasons: Vec<String>,
+    /// Views on which the planner found no grasp.
+    pub views_without_grasp: usize,
+    /// Views whose top-ranked grasp held.
+    pub views_top_held: usize,
+    /// Trials run (grasps found and tried).
+    pub trials: usize,
+    pub passed: usize,
+    /// Sum of the final slip over the trials that passed, metres.
+    pub held_slip_sum_m: f64,
+    /// (ranking score, passed) of every trial, best-ranked first per view.
+    #[serde(skip)]
+    pub scored: Vec<(f32, bool)>,
+}
+
+impl TrialTally {
+    /// One view's tally: `scores[i]` ranked `reports[i]`'s grasp, best first.
+    pub fn of_view(scores: &[f32], reports: &[TrialReport]) -> TrialTally {
+        let passed = reports.iter().filter(|r| r.passed).count();
+        TrialTally {
+            views: 1,
+            views_unfit: 0,
+            unfit_reasons: Vec::new(),
+            views_without_grasp: usize::from(reports.is_empty()),
+            views_top_held: usize::from(reports.first().is_some_and(|r| r.passed)),
+            trials: reports.len(),
+            passed,
+            held_slip_sum_m: reports
+                .iter()
+                .filter(|r| r.passed)
+                .map(|r| r.slip_m as f64)
+                .sum(),
+            scored: scores
+                .iter()
+                .zip(reports)
+                .map(|(&s, r)| (s, r.passed))
+                .collect(),
+        }
+    }
+
+    /// A view not tried: the object did not fit the gripper, for `reason`.
+    pub fn unfit(reason: String) -> TrialTally {
+        TrialTally {
+            views_unfit: 1,
+            unfit_reasons: vec![reason],
+            ..TrialTally::default()
+        }
+    }
+
+    pub fn add(&mut self, other: &TrialTally) {
+        self.views += other.views;
+        self.views_unfit += other.views_unfit;
+        self.unfit_reasons.extend_from_slice(&other.unfit_reasons);
+        self.views_without_grasp += other.views_without_grasp;
+        self.views_top_held += other.views_top_held;
+        self.trials += other.trials;
+        self.passed += other.passed;
+        self.held_slip_sum_m += other.held_slip_sum_m;
+        self.scored.extend_from_slice(&other.scored);
+    }
+
+    /// Passed / tried; NaN without trials.
+    pub fn rate(&self) -> f64 {
+        ratio(self.passed, self.trials)
+    }
+
+    /// Views whose top grasp held / views; NaN without views.
+    pub fn view_rate(&self) -> f64 {
+        ratio(self.views_top_held, self.views)
+    }
+
+    /// Mean final slip of the trials that held, millimetres; NaN without any.
+    pub fn mean_held_slip_mm(&self) -> f64 {
+        if self.passed == 0 {
+            f64::NAN
+        } else {
+            1e3 * self.held_slip_sum_m / self.passed as f64
+        }
+    }
+
+    /// AUC of the ranking score against the outcome ([`auc`]).
+    pub fn auc(&self) -> Option<f64> {
+        auc(&self.scored)
+    }
+}
+
+fn ratio(a: usize, b: usize) -> f64 {
+    if b == 0 {
+        f64::NAN
+    } else {
+        a as f64 / b as f64
+    }
+}
+
+/// Area under the ROC curve of `score` predicting `passed`: the chance that a
+/// passing trial outscores a failing one, ties counted half (Mann–Whitney U
+/// over n₊·n₋). `None` unless both outcomes occur.
+pub fn auc(scored: &[(f32, bool)]) -> Option<f64> {
+    let mut sorted: Vec<(f32, bool)> = scored.to_vec();
+    sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let positives = sorted.iter().filter(|s| s.1).count();
+    let negatives = sorted.len() - positives;
+    if positives == 0 || negatives == 0 {
+        return None;
+    }
+    // Walk groups of equal scores: each positive beats the negatives below
+    // its group and ties half of the negatives in it.
+    let (mut below, mut wins, mut i) = (0usize, 0.0f64, 0usize);
+    while i < sorted.len() {
+        let j = i + sorted[i..]
+            .iter()
+            .take_while(|s| s.0.total_cmp(&sorted[i].0).is_eq())
+            .count();
+        let pos = sorted[i..j].iter().filter(|s| s.1).count();
+        let neg = (j - i) - pos;
+        wins += pos as f64 * (below as f64 + 0.5 * neg as f64);
+        below += neg;
+        i = j;
+    }
+    Some(wins / (positives as f64 * negatives as f64))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The definition, pair by pair.
+    fn auc_brute_force(scored: &[(f32, bool)]) -> Option<f64> {
+        let (mut wins, mut pairs) = (0.0, 0usize);
+        for p in scored.iter().filter(|s| s.1) {
+            for n in scored.iter().filter(|s| !s.1) {
+                pairs += 1;
+                wins += if p.0 > n.0 {
+                    1.0
+                } else if p.0 == n.0 {
+                    0.5
+                } else {
+                    0.0
+                };
+            }
+        }
+        (pairs > 0).then(|| wins / pairs as f64)
+    }
+
+    #[test]
+    fn auc_equals_the_pairwise_definition() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        for n in [2usize, 5, 17, 200] {
+            let scored: Vec<(f32, bool)> = (0..n)
+                .map(|_| {
+                    // Few distinct values, so ties are common.
+                    let s = (rng.random_range(0..6) as f32) / 5.0;
+                    (s, rng.random_bool(0.2 + 0.6 * s as f64))
+                })
+                .collect();
+            let (a, b) = (auc(&scored), auc_brute_force(&scored));
+            match (a, b) {
+                (Some(a), Some(b)) => assert!((a - b).abs() < 1e-12, "{a} {b} {scored:?}"),
+                (a, b) => assert_eq!(a, b),
+            }
+        }
+        assert_eq!(auc(&[(0.1, false), (0.9, true)]), Some(1.0));
+        assert_eq!(auc(&[(0.1, true), (0.9, false)]), Some(0.0));
+        assert_eq!(auc(&[(0.5, true), (0.5, false)]), Some(0.5));
+        assert_eq!(auc(&[(0.5, true), (0.7, true)]), None);
+    }
+
+    #[test]
+    fn views_without_grasps_fail_the_view_rate_not_the_trial_rate() {
+        let mut all = TrialTally::default();
+        all.add(&TrialTally::of_view(&[], &[]));
+        assert_eq!((all.views, all.views_without_grasp, all.trials), (1, 1, 0));
+        assert!(all.rate().is_nan());
+        assert_eq!(all.view_rate(), 0.0);
+    }
+}
