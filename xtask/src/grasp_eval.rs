@@ -425,10 +425,12 @@ pub fn graspit_view(
 }
 
 /// Top-K GPG grasps of one cloud, ranked by the analytic cloud score, with their scores.
+/// `min_closing_height` is the gripper's ([`GpgConfig::min_closing_height`]).
 pub fn ranked_gpg_grasps(
     points: &[Point3<f32>],
     viewpoint: Option<Point3<f32>>,
     hand: &HandGeometry,
+    min_closing_height: f32,
     k: usize,
     seed: u64,
 ) -> anyhow::Result<(Vec<Grasp>, Vec<f32>)> {
@@ -445,6 +447,7 @@ pub fn ranked_gpg_grasps(
         seed,
         // The table top of the rest frame: GPG places and deepens the hand around it.
         support: Some(table_plane(0.0, APPROACH_BACK_M)),
+        min_closing_height,
         ..GpgConfig::default()
     };
     let proposals = propose_gpg(&PointCloud::new(points.to_vec()), hand, &config)?;
@@ -587,7 +590,10 @@ pub fn try_gpg_grasps(
     seed: u64,
 ) -> anyhow::Result<GripperTrials> {
     let hand = planning_hand(gripper, base_hand);
-    let (grasps, scores) = ranked_gpg_grasps(points, viewpoint, &hand, k, seed)?;
+    // The 3-finger gripper's pair straddles objects shorter than its gap: GPG must see
+    // points under every finger.
+    let min_height = gripper.planning_min_closing_height();
+    let (grasps, scores) = ranked_gpg_grasps(points, viewpoint, &hand, min_height, k, seed)?;
     let reports = simulate_grasps(&rest.truth, &grasps, gripper, trial, &|| {})
         .into_iter()
         .collect::<Result<Vec<_>, _>>()

@@ -34,8 +34,9 @@
 //! only when the points alone leave none free).
 //!
 //! 8. require [`GpgConfig::min_points_between_fingers`] points in the closing
-//!    region (`too_few_points_between_fingers`), and an object span of at
-//!    least `min_width` (`too_narrow`);
+//!    region (`too_few_points_between_fingers`), reaching
+//!    [`GpgConfig::min_closing_height`] along the hand's z axis (`too_short`),
+//!    and an object span of at least `min_width` (`too_narrow`);
 //! 9. close the hand onto the points: width = their span along the closing
 //!    direction + [`GpgConfig::width_clearance`] (capped at max_width), centred
 //!    on them; if that narrower hand would collide, the opened hand is kept.
@@ -120,6 +121,11 @@ pub struct GpgConfig {
     pub width_clearance: f32,
     /// Fewest points the (voxelised) cloud must keep. Default 20.
     pub min_cloud_points: usize,
+    /// How far the points between the fingers must reach along the hand's z axis, metres:
+    /// at least half of it above and half below the seed's plane (`too_short` otherwise).
+    /// For hands whose fingers on one side leave that plane uncovered, such as a 3-finger
+    /// gripper's pair (`grasp_sim::GripperModel::planning_min_closing_height`). Default 0.
+    pub min_closing_height: f32,
     /// Seed of the ChaCha8 stream that draws the seed points. Default 0.
     pub seed: u64,
     /// The table the object stands on, an obstacle while the hand is placed
@@ -144,6 +150,7 @@ impl Default for GpgConfig {
             collision_margin: 0.002,
             width_clearance: 0.005,
             min_cloud_points: 20,
+            min_closing_height: 0.0,
             seed: 0,
             support: None,
         }
@@ -222,6 +229,13 @@ impl GpgConfig {
             && !v.iter().all(|c| c.is_finite())
         {
             return bad("normal_orientation", "a finite viewpoint", format!("{v:?}"));
+        }
+        if !(self.min_closing_height.is_finite() && self.min_closing_height >= 0.0) {
+            return bad(
+                "min_closing_height",
+                "a finite length >= 0 m",
+                self.min_closing_height.to_string(),
+            );
         }
         if let Some(plane) = &self.support {
             plane.validate()?;
@@ -479,16 +493,23 @@ impl<'a> HandSearch<'a> {
 
         let mut count = 0usize;
         let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        let (mut z_lo, mut z_hi) = (f32::INFINITY, f32::NEG_INFINITY);
         for q in slab {
             let local = at(q, bottom_x, center_y);
             if open.in_closing_region(&local) {
                 count += 1;
                 lo = lo.min(q.y);
                 hi = hi.max(q.y);
+                z_lo = z_lo.min(q.z);
+                z_hi = z_hi.max(q.z);
             }
         }
         if count < self.config.min_points_between_fingers {
             return Err(Filter::TooFewPointsBetweenFingers);
+        }
+        let half = 0.5 * self.config.min_closing_height;
+        if half > 0.0 && (z_hi < half || z_lo > -half) {
+            return Err(Filter::TooShort);
         }
         let span = hi - lo;
         if span < hand.min_width {

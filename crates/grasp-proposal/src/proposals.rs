@@ -43,10 +43,13 @@ pub enum Filter {
     /// placement tried, the approach comes from outside the approach cone,
     /// or the seed lies below the plane ([`crate::support`]).
     Table,
+    /// GPG: the points between the fingers do not reach
+    /// [`crate::GpgConfig::min_closing_height`] along the hand's z axis.
+    TooShort,
 }
 
 impl Filter {
-    pub const ALL: [Filter; 10] = [
+    pub const ALL: [Filter; 11] = [
         Filter::TooFewPointsInCloud,
         Filter::DegenerateCloud,
         Filter::NoNormal,
@@ -57,6 +60,7 @@ impl Filter {
         Filter::NoOppositeContact,
         Filter::OutsideFrictionCone,
         Filter::Table,
+        Filter::TooShort,
     ];
 
     /// The snake_case key of this filter in [`GraspProposals::rejected`].
@@ -72,6 +76,7 @@ impl Filter {
             Filter::NoOppositeContact => "no_opposite_contact",
             Filter::OutsideFrictionCone => "outside_friction_cone",
             Filter::Table => "table",
+            Filter::TooShort => "too_short",
         }
     }
 }

@@ -451,3 +451,37 @@ fn a_table_above_the_object_or_through_its_cloud_gives_no_grasp_and_says_why() {
     let e = propose_gpg(&cloud, &hand, &narrow).unwrap_err().to_string();
     assert!(e.contains("approach_cone_rad"), "{e}");
 }
+
+#[test]
+fn a_closing_height_beyond_the_hand_leaves_only_too_short_candidates() {
+    let cloud = sampled(&box_mesh(), 4000, 5);
+    let hand = HandGeometry::default();
+    let base = GpgConfig {
+        num_samples: 60,
+        ..GpgConfig::default()
+    };
+    let free = propose_gpg(&cloud, &hand, &base).unwrap();
+    assert!(!free.grasps.is_empty());
+    // The closing region spans only ±hand_height/2 = ±1.5 cm along hand z: no cloud can
+    // reach ±2.5 cm there, so every candidate that had its points is now too short.
+    let tall = GpgConfig {
+        min_closing_height: 0.05,
+        ..base.clone()
+    };
+    let out = propose_gpg(&cloud, &hand, &tall).unwrap();
+    assert!(out.grasps.is_empty());
+    assert!(out.rejected_by(Filter::TooShort) >= free.grasps.len());
+    // Within the hand's height the box, 4–10 cm across, reaches it wherever GPG held it.
+    let fits = GpgConfig {
+        min_closing_height: 0.02,
+        ..base
+    };
+    let some = propose_gpg(&cloud, &hand, &fits).unwrap();
+    assert!(!some.grasps.is_empty() && some.grasps.len() <= free.grasps.len());
+    let bad = GpgConfig {
+        min_closing_height: -1.0,
+        ..GpgConfig::default()
+    };
+    let e = propose_gpg(&cloud, &hand, &bad).unwrap_err().to_string();
+    assert!(e.contains("min_closing_height"), "{e}");
+}

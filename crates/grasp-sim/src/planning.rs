@@ -39,6 +39,9 @@ use crate::gripper::GripperModel;
 use crate::scene::forward_kinematics;
 use crate::urdf::JointKind;
 
+/// How far past a finger's nearest edge an object must reach to be pressed by it, metres.
+pub const FINGER_OVERLAP_M: f32 = 0.005;
+
 /// GPG's initial bite, metres (its default `init_bite`).
 const INIT_BITE_M: f32 = 0.01;
 
@@ -168,6 +171,43 @@ impl GripperModel {
     }
 }
 
+impl GripperModel {
+    /// How far the object must reach along the hand's z axis, metres, for every finger to
+    /// meet it: on a side whose open fingers leave the hand's centre plane z = 0 uncovered
+    /// (the 3-finger gripper's pair at z = ±3 cm), an object centred there must extend past
+    /// the nearest finger edge on both sides, plus [`FINGER_OVERLAP_M`] to be pressed, or the
+    /// pair straddles it and the lone finger pushes it out. 0 when every side covers z = 0
+    /// (a parallel jaw). A planner requires this span of the points between the fingers.
+    pub fn planning_min_closing_height(&self) -> f32 {
+        let bodies = self.body_bounds(0.0);
+        let open = self.finger_bounds(0.0);
+        // Per side (+y, −y): the z intervals of its fingers' bodies.
+        let mut sides: [Vec<[f32; 2]>; 2] = [Vec::new(), Vec::new()];
+        for (body, b) in self.bodies.iter().zip(&bodies) {
+            let Some(f) = body.finger else { continue };
+            let Some(fb) = open.get(f) else { continue };
+            if !(b[2][0].is_finite() && b[2][1].is_finite()) {
+                continue;
+            }
+            let side = usize::from(fb[1][0] + fb[1][1] < 0.0);
+            sides[side].push(b[2]);
+        }
+        let mut half = 0.0f32;
+        for intervals in &sides {
+            if intervals.is_empty() || intervals.iter().any(|z| z[0] <= 0.0 && z[1] >= 0.0) {
+                continue;
+            }
+            let above = intervals.iter().filter(|z| z[0] > 0.0).map(|z| z[0]);
+            let below = intervals.iter().filter(|z| z[1] < 0.0).map(|z| -z[1]);
+            let reach = above.chain(below).fold(f32::INFINITY, f32::min);
+            if reach.is_finite() {
+                half = half.max(reach + FINGER_OVERLAP_M);
+            }
+        }
+        2.0 * half
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -178,6 +218,23 @@ mod tests {
             .unwrap()
             .planning_hand()
             .unwrap()
+    }
+
+    #[test]
+    fn only_the_three_finger_pair_needs_a_tall_object() {
+        let height = |k| {
+            GripperModel::builtin(k)
+                .unwrap()
+                .planning_min_closing_height()
+        };
+        assert_eq!(height(BuiltinGripper::ParallelJaw), 0.0);
+        // The pair's links (0.025 m along z) sit at z = ±0.03: inner edges at ±0.0175 m,
+        // from `urdf/three_finger.urdf`.
+        let three = height(BuiltinGripper::ThreeFinger);
+        assert!(
+            (three - 2.0 * (0.0175 + FINGER_OVERLAP_M)).abs() < 1e-5,
+            "{three}"
+        );
     }
 
     #[test]
