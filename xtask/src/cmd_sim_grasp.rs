@@ -38,8 +38,9 @@ use crate::output::{MarkdownTable, worker_pool};
     after_help = "Examples:\n  cargo xtask sim-grasp --procedural box --trials 50 --seed 1\n  \
 cargo xtask sim-grasp --mesh mug.obj --grasps grasps.json --gripper three-finger --json\n  \
 cargo xtask sim-grasp --procedural box --trials 5 --record box.mcap   (open in Foxglove)\n\n\
-Lengths are metres. A trial passes when the object stays within 2 cm of where\n\
-the closed hand held it through the lift, shake and hold."
+Lengths are metres. A trial passes when, after the lift, shake and hold, the object is\n\
+still at least 5 cm above the table and touched by at least two fingers; slip (how far it\n\
+moved in the hand) is reported per trial."
 )]
 pub struct SimGraspArgs {
     /// Object mesh (OBJ, STL or PLY; metres).

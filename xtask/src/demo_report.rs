@@ -91,10 +91,16 @@ pub struct DemoFiles {
 
 /// A table cell: passed/tried = rate [95 % interval], then the views whose top grasp held.
 fn tally_cell(t: &TrialTally) -> String {
+    if t.views == 0 && t.views_unfit > 0 {
+        return format!(
+            "unfit ({} views: the object cannot fit the gripper)",
+            t.views_unfit
+        );
+    }
     let (lo, hi) = wilson_interval(t.passed, t.trials);
     let (vlo, vhi) = wilson_interval(t.views_top_held, t.views);
     format!(
-        "{}/{} = {:.0} % [{:.0}, {:.0}]; views {}/{} = {:.0} % [{:.0}, {:.0}], {} without a grasp",
+        "{}/{} = {:.0} % [{:.0}, {:.0}]; views {}/{} = {:.0} % [{:.0}, {:.0}], {} without a grasp, {} unfit",
         t.passed,
         t.trials,
         100.0 * t.passed as f64 / t.trials.max(1) as f64,
@@ -105,7 +111,8 @@ fn tally_cell(t: &TrialTally) -> String {
         100.0 * t.views_top_held as f64 / t.views.max(1) as f64,
         100.0 * vlo,
         100.0 * vhi,
-        t.views_without_grasp
+        t.views_without_grasp,
+        t.views_unfit
     )
 }
 
