@@ -221,26 +221,12 @@ impl DemoReport {
             .tallies()
             .into_iter()
             .map(|((object, source, gripper), t)| {
-                let (lo, hi) = wilson_interval(t.passed, t.trials);
-                let (vlo, vhi) = wilson_interval(t.views_top_held, t.views);
-                let num = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
-                json!({
-                    "object": object,
-                    "source": source,
-                    "gripper": gripper,
-                    "trials": t.trials,
-                    "passed": t.passed,
-                    "success_rate": num(t.rate()),
-                    "ci95": [lo, hi],
-                    "views": t.views,
-                    "views_unfit": t.views_unfit,
-                    "views_without_grasp": t.views_without_grasp,
-                    "views_top_held": t.views_top_held,
-                    "view_success_rate": num(t.view_rate()),
-                    "view_ci95": [vlo, vhi],
-                    "mean_held_slip_mm": num(t.mean_held_slip_mm()),
-                    "ranking_auc": t.auc(),
-                })
+                let mut cell = t.to_json();
+                cell["object"] = json!(object);
+                cell["source"] = json!(source);
+                cell["gripper"] = json!(gripper);
+                cell["ranking_auc"] = json!(t.auc());
+                cell
             })
             .collect();
         json!({

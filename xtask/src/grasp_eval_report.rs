@@ -129,32 +129,6 @@ impl Summary {
 /// Trials of one source's grasps with one gripper on one object.
 pub type SuccessCell = TrialTally;
 
-/// A finite number, or JSON null.
-fn num(v: f64) -> Value {
-    if v.is_finite() { json!(v) } else { Value::Null }
-}
-
-/// The JSON of one cell: the rate over trials tried and over views, with intervals.
-fn cell_json(c: &SuccessCell) -> Value {
-    let (lo, hi) = wilson_interval(c.passed, c.trials);
-    let (vlo, vhi) = wilson_interval(c.views_top_held, c.views);
-    json!({
-        "trials": c.trials,
-        "passed": c.passed,
-        "success_rate": num(c.rate()),
-        "ci95": [lo, hi],
-        "grasps_found": c.trials,
-        "views": c.views,
-        "views_unfit": c.views_unfit,
-        "unfit_reasons": c.unfit_reasons,
-        "views_without_grasp": c.views_without_grasp,
-        "views_top_held": c.views_top_held,
-        "view_success_rate": num(c.view_rate()),
-        "view_ci95": [vlo, vhi],
-        "mean_held_slip_mm": num(c.mean_held_slip_mm()),
-    })
-}
-
 /// The whole evaluation.
 #[derive(Debug, Clone)]
 pub struct EvalReport {
@@ -245,12 +219,12 @@ impl EvalReport {
                 let mut objects = serde_json::Map::new();
                 for object in &self.objects {
                     if let Some(c) = self.success.get(&(source, gripper.clone(), object.clone())) {
-                        objects.insert(object.clone(), cell_json(c));
+                        objects.insert(object.clone(), c.to_json());
                     }
                 }
                 per_gripper.insert(
                     gripper.clone(),
-                    json!({"objects": objects, "all": cell_json(&self.success_total(source, gripper))}),
+                    json!({"objects": objects, "all": self.success_total(source, gripper).to_json()}),
                 );
             }
             success.insert(source.name().into(), Value::Object(per_gripper));

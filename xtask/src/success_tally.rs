@@ -10,6 +10,9 @@
 
 use grasp_sim::TrialReport;
 use serde::Serialize;
+use serde_json::{Value, json};
+
+use crate::grasp_eval::wilson_interval;
 
 /// Trials of one source's ranked grasps with one gripper, over one view or many.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -97,6 +100,29 @@ impl TrialTally {
         } else {
             1e3 * self.held_slip_sum_m / self.passed as f64
         }
+    }
+
+    /// The JSON of `eval.json`'s and `demo.json`'s success cells: both rates with their
+    /// 95 % Wilson intervals, the view counts and the mean slip (null where undefined).
+    pub fn to_json(&self) -> Value {
+        let num = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
+        let (lo, hi) = wilson_interval(self.passed, self.trials);
+        let (vlo, vhi) = wilson_interval(self.views_top_held, self.views);
+        json!({
+            "trials": self.trials,
+            "passed": self.passed,
+            "success_rate": num(self.rate()),
+            "ci95": [lo, hi],
+            "grasps_found": self.trials,
+            "views": self.views,
+            "views_unfit": self.views_unfit,
+            "unfit_reasons": self.unfit_reasons,
+            "views_without_grasp": self.views_without_grasp,
+            "views_top_held": self.views_top_held,
+            "view_success_rate": num(self.view_rate()),
+            "view_ci95": [vlo, vhi],
+            "mean_held_slip_mm": num(self.mean_held_slip_mm()),
+        })
     }
 
     /// AUC of the ranking score against the outcome ([`auc`]).
