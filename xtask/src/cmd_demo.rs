@@ -260,12 +260,17 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
             }
             // Figures show the parallel jaw's grasps (the first gripper).
             let mut grasps_per_source: Vec<Vec<Grasp>> = Vec::new();
+            // One fit test per view and gripper, shared by the three source clouds.
+            let unfit = grippers
+                .iter()
+                .map(|(_, gripper)| unfit_reason(&rest, &planning_hand(gripper, &hand)))
+                .collect::<anyhow::Result<Vec<_>>>()?;
             for (s, method) in SOURCES.iter().enumerate() {
                 let viewpoint = (*method == Method::Partial).then(|| rest.viewpoint());
                 for (g, (gripper_name, gripper)) in grippers.iter().enumerate() {
                     // A view whose object cannot fit this gripper as it rests is counted
                     // apart and not tried, as in eval-grasp.
-                    if let Some(why) = unfit_reason(&rest, &planning_hand(gripper, &hand))? {
+                    if let Some(why) = unfit[g].clone() {
                         success.push(SuccessRow {
                             object: name.clone(),
                             view: v,

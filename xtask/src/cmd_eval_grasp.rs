@@ -19,7 +19,7 @@ use nn::Par;
 
 use crate::grasp_eval::{
     Completer, GraspItView, Method, Protocol, RestView, SuccessView, builtin_gripper, graspit_view,
-    success_view,
+    success_view, unfit_per_gripper,
 };
 use crate::grasp_eval_report::{EvalReport, write_report};
 use crate::output::worker_pool;
@@ -192,6 +192,11 @@ pub fn evaluate(args: &EvalGraspArgs) -> anyhow::Result<EvalReport> {
             let rest = RestView::new(view)?;
             let seed = args.seed ^ ((o as u64) << 32 | v as u64);
             let view_protocol = Protocol { seed, ..protocol };
+            let unfit = if success {
+                unfit_per_gripper(&rest, &view_protocol, &success_grippers)?
+            } else {
+                Vec::new()
+            };
             for &method in &methods {
                 let Some(points) = rest.cloud(method, completer.as_ref(), seed)? else {
                     continue;
@@ -219,6 +224,7 @@ pub fn evaluate(args: &EvalGraspArgs) -> anyhow::Result<EvalReport> {
                         viewpoint,
                         &view_protocol,
                         &success_grippers,
+                        &unfit,
                         args.top,
                     )
                     .with_context(|| format!("{name} view {v}, {}", method.name()))?;

@@ -495,6 +495,22 @@ const MIN_FIT_BITE_M: f32 = 0.005;
 /// The fit test's least contact distance, metres ([`unfit_reason`]).
 const MIN_FIT_WIDTH_M: f32 = 0.01;
 
+/// [`unfit_reason`] for each gripper's own planning hand, or all `None` when `protocol`
+/// tries unfit views: one fit test per view, shared by every source cloud of it.
+pub fn unfit_per_gripper(
+    rest: &RestView,
+    protocol: &Protocol,
+    grippers: &[(String, GripperModel)],
+) -> anyhow::Result<Vec<Option<String>>> {
+    grippers
+        .iter()
+        .map(|(_, gripper)| match protocol.try_unfit {
+            true => Ok(None),
+            false => unfit_reason(rest, &planning_hand(gripper, protocol.hand)),
+        })
+        .collect()
+}
+
 /// Why the object of this view cannot fit `hand` as it rests, or `None` when it fits: it
 /// fits when the antipodal sampler finds, on the true mesh, at least one grasp for `hand`
 /// (contacts within the friction cone of μ = 0.5, 1 cm to the opening apart) whose hand
@@ -614,13 +630,12 @@ pub fn success_view(
     viewpoint: Option<Point3<f32>>,
     protocol: &Protocol,
     grippers: &[(String, GripperModel)],
+    unfit: &[Option<String>],
     k: usize,
 ) -> anyhow::Result<SuccessView> {
     let mut out = SuccessView::default();
-    for (name, gripper) in grippers {
-        if !protocol.try_unfit
-            && let Some(why) = unfit_reason(rest, &planning_hand(gripper, protocol.hand))?
-        {
+    for ((name, gripper), unfit) in grippers.iter().zip(unfit) {
+        if let Some(why) = unfit.clone() {
             out.per_gripper.insert(name.clone(), TrialTally::unfit(why));
             out.grasps_per_gripper.insert(name.clone(), 0);
             continue;
@@ -718,7 +733,8 @@ mod tests {
             seed: 1,
             try_unfit: false,
         };
-        let view = success_view(&rest, &points, None, &protocol, &grippers, 10).unwrap();
+        let unfit = unfit_per_gripper(&rest, &protocol, &grippers).unwrap();
+        let view = success_view(&rest, &points, None, &protocol, &grippers, &unfit, 10).unwrap();
         for (name, tally) in &view.per_gripper {
             assert_eq!(tally.trials, 10);
             assert_eq!(view.grasps_per_gripper[name], 10, "{name}");

@@ -349,14 +349,10 @@ impl Scene {
 
     /// How many fingers have a touching contact point with the object.
     pub fn fingers_touching_object(&self, gripper: &GripperModel) -> u32 {
-        let per_body = self.object_contacts_per_body(gripper.bodies.len());
-        let mut fingers = vec![false; gripper.fingers.len()];
-        for (b, &n) in gripper.bodies.iter().zip(&per_body) {
-            if let (Some(f), true) = (b.finger, n > 0) {
-                fingers[f] = true;
-            }
-        }
-        fingers.iter().filter(|&&t| t).count() as u32
+        fingers_touching(
+            gripper,
+            &self.object_contacts_per_body(gripper.bodies.len()),
+        )
     }
 
     /// Height of the object collider's lowest point above the table top
@@ -468,6 +464,18 @@ impl Scene {
             })
         })
     }
+}
+
+/// How many of `gripper`'s fingers have a body with a touching contact, from the
+/// per-body counts of [`Scene::object_contacts_per_body`].
+pub(crate) fn fingers_touching(gripper: &GripperModel, per_body: &[u32]) -> u32 {
+    let mut fingers = vec![false; gripper.fingers.len()];
+    for (b, &n) in gripper.bodies.iter().zip(per_body) {
+        if let (Some(f), true) = (b.finger, n > 0) {
+            fingers[f] = true;
+        }
+    }
+    fingers.iter().filter(|&&t| t).count() as u32
 }
 
 /// Lowest world z of `shape` at `pose`: each convex piece's support point

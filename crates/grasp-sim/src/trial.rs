@@ -60,7 +60,7 @@ use crate::gripper::GripperModel;
 use crate::object::SimObject;
 use crate::pass_rule::{DROP_NO_CONTACT_S, FrictionModel, PassRule, lifted_verdict};
 use crate::record::McapRecorder;
-use crate::scene::Scene;
+use crate::scene::{Scene, fingers_touching};
 use crate::trial_record::{StepRecorder, TrialRecording};
 
 const CONTACT_HZ: f32 = 120.0;
@@ -444,13 +444,7 @@ impl Run<'_> {
             .iter()
             .map(|j| per_body[j.child_body] > 0)
             .collect();
-        let mut fingers = 0u64;
-        for (b, &n) in self.gripper.bodies.iter().zip(&per_body) {
-            if let (Some(f), true) = (b.finger, n > 0) {
-                fingers |= 1 << (f % 64);
-            }
-        }
-        self.fingers_touching = fingers.count_ones();
+        self.fingers_touching = fingers_touching(self.gripper, &per_body);
         let targets = self
             .coupling
             .targets(self.gripper, self.command, &current, &touches);
