@@ -20,11 +20,15 @@
 //!
 //! score = 0.15·friction + 0.10·epsilon + 0.40·axis + 0.25·depth + 0.10·contacts.
 //!
-//! The weights put the geometric terms first because they predicted the
-//! simulator's verdicts better on the sugar box (AUC 0.93 for the centre's
-//! depth between the fingers against 0.60 for closure alone); closure and ε
-//! still break the remaining ties. `eval-grasp` reports the AUC of this score
-//! against trial outcomes per gripper, so a change of weights is measured.
+//! The weights put the geometric terms first because issue 17 reported them
+//! predicting the simulator's verdicts better on the sugar box (AUC 0.93 for
+//! the centre's depth between the fingers against 0.60 for closure alone);
+//! closure and ε still break the remaining ties. The weights are chosen, not
+//! fitted. `eval-grasp` reports the AUC of this score against trial outcomes
+//! per gripper, so a change of weights is measured: on the true clouds of 2
+//! settled views per object it read 0.83 / 0.67 (parallel / 3-finger) on the
+//! 13 `ycb` scans, 0.66 / 0.62 on the 28 `ycb-extra` ones and 0.41 / 0.72 on
+//! the procedural objects, where the parallel-jaw ranking is worse than chance.
 
 use grasp_proposal::{Grasp, HandGeometry};
 use nalgebra::{Point3, Vector3};

@@ -157,7 +157,7 @@ pub struct TrialConfig {
     /// everywhere: Coulomb (one friction row per contact point, no twist
     /// row) holds the 3-finger hand's three pads still but lets the
     /// parallel jaw's 0.2 kg box creep 35 mm in 4 s where Simplified (one
-    /// row per four points plus a twist row) creeps 0.3 mm, and the parallel
+    /// row per four points plus a twist row) creeps 0.9 mm, and the parallel
     /// jaw is the hand most trials use. Pads of several contact points
     /// (ten 1.5 mm balls proud of each jaw's face, tried in a scratch test,
     /// not shipped) cut creep under either model but cost ~45 % more time a
