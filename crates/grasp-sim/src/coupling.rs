@@ -19,11 +19,15 @@
 //!
 //! Underactuation, simply: a *proximal* joint (a revolute joint with another
 //! movable joint after it on the same finger) stops where it is once its
-//! link touches the object: its target freezes at its current angle plus
-//! [`PROXIMAL_SQUEEZE_RAD`], so it keeps pressing but no longer advances,
-//! while the joints after it follow the command on and wrap around the
-//! object, as a Robotiq 3F's phalanges do. The last joint of each finger and
-//! prismatic joints press with their full force limit.
+//! own link, or its finger's last link (the fingertip), touches the object:
+//! its target freezes at its current angle plus [`PROXIMAL_SQUEEZE_RAD`], so
+//! it keeps pressing but no longer advances. A contact on the proximal
+//! phalanx stops that joint alone and the joints after it wrap on (a Robotiq
+//! 3F's encompassing grip); a contact on the fingertip first stops the whole
+//! finger, whose tip then presses (its fingertip grip, and a Barrett
+//! finger's torque switch). [`ProximalStop`] has the measurements and the
+//! alternatives. The last joint of each finger and prismatic joints press
+//! with their full force limit.
 
 use crate::gripper::{GripperModel, JointDrive};
 
@@ -39,8 +43,65 @@ pub const MIMIC_LEAD_RAD: f32 = 0.01;
 pub const MIMIC_GAIN: f32 = 4.0;
 
 /// How far past its angle at first contact a stopped proximal joint keeps
-/// pushing, radians: enough to keep pressing, too little to pass through.
-pub const PROXIMAL_SQUEEZE_RAD: f32 = 0.05;
+/// pushing, radians. At the default revolute stiffness (20 N·m/rad) 0.2 rad
+/// asks 4 N·m, over every shipped proximal joint's effort cap (2 N·m on the
+/// 3-finger gripper), so a stopped joint presses with its actuator's full
+/// torque, as a real motor behind a blocked phalanx does; 0.05 rad (1 N·m)
+/// left a fingertip grip too weak to lift a box (docs/PERFORMANCE.md).
+pub const PROXIMAL_SQUEEZE_RAD: f32 = 0.2;
+
+/// Which contacts stop a proximal joint (module doc). Measured with the
+/// 3-finger gripper (top 10 GPG grasps on the true cloud, 2 views an
+/// object, `eval-grasp --experiments success`; docs/PERFORMANCE.md has the
+/// table): under [`ProximalStop::OwnLink`] a fingertip that meets a short
+/// object first (a top grasp of a lying box or can) is dragged up its side
+/// by the joints behind it and over its top.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProximalStop {
+    /// A contact on the joint's own link, or on its finger's last link (the
+    /// fingertip): a Robotiq 3F's fingertip grip when the tip meets the
+    /// object first, its encompassing grip when a proximal phalanx does.
+    #[default]
+    Fingertip,
+    /// Only a contact on the joint's own child link.
+    OwnLink,
+}
+
+/// Per joint, whether a contact now stops it under `rule`, from the object
+/// contact count of each body ([`GripperModel::bodies`] order).
+pub fn stopping_contacts(
+    gripper: &GripperModel,
+    contacts_per_body: &[u32],
+    rule: ProximalStop,
+) -> Vec<bool> {
+    let mut touches: Vec<bool> = (0..gripper.bodies.len())
+        .map(|b| contacts_per_body.get(b).copied().unwrap_or(0) > 0)
+        .collect();
+    let mut carried: Vec<bool> = (0..touches.len())
+        .map(|b| rule == ProximalStop::Fingertip && touches[b] && is_fingertip(gripper, b))
+        .collect();
+    // A body's parent has a lower index, so one pass from the last joint back
+    // carries a contact to every body before it.
+    for j in gripper.joints.iter().rev() {
+        if carried[j.child_body] {
+            carried[j.parent_body] = true;
+        }
+    }
+    for (t, c) in touches.iter_mut().zip(&carried) {
+        *t |= *c;
+    }
+    gripper
+        .joints
+        .iter()
+        .map(|j| touches[j.child_body])
+        .collect()
+}
+
+/// Whether body `b` is the last link of a finger (no joint leaves it).
+pub fn is_fingertip(gripper: &GripperModel, b: usize) -> bool {
+    gripper.bodies[b].finger.is_some() && !gripper.joints.iter().any(|j| j.parent_body == b)
+}
 
 /// The motor target of every movable joint of `gripper` for command `c`
 /// with every joint where the command puts it (mimic joints following
@@ -155,6 +216,33 @@ mod tests {
         let half = joint_targets(&g, 0.5);
         assert!((half[0] - 0.02125).abs() < 1e-6 && (half[1] - half[0]).abs() < 1e-7);
         assert_eq!(joint_targets(&g, 7.0), joint_targets(&g, 1.0));
+    }
+
+    #[test]
+    fn a_fingertip_contact_stops_its_whole_finger_only_under_the_fingertip_rule() {
+        let g = GripperModel::builtin(BuiltinGripper::ThreeFinger).unwrap();
+        let joint = |n: &str| g.joint_index(n).unwrap();
+        let (m1, m2, m3) = (
+            joint("finger_middle_joint_1"),
+            joint("finger_middle_joint_2"),
+            joint("finger_middle_joint_3"),
+        );
+        let other = joint("finger_1_joint_1");
+        let mut per_body = vec![0; g.bodies.len()];
+        per_body[g.joints[m3].child_body] = 2;
+        let own = stopping_contacts(&g, &per_body, ProximalStop::OwnLink);
+        assert!(!own[m1] && !own[m2] && own[m3] && !own[other]);
+        let tip = stopping_contacts(&g, &per_body, ProximalStop::Fingertip);
+        assert!(tip[m1] && tip[m2] && tip[m3] && !tip[other]);
+        // A contact between stops its own joint alone under either rule.
+        let mut per_body = vec![0; g.bodies.len()];
+        per_body[g.joints[m2].child_body] = 1;
+        for rule in [ProximalStop::Fingertip, ProximalStop::OwnLink] {
+            let s = stopping_contacts(&g, &per_body, rule);
+            assert!(!s[m1] && s[m2] && !s[m3], "{rule:?}");
+        }
+        assert!(is_fingertip(&g, g.joints[m3].child_body));
+        assert!(!is_fingertip(&g, g.joints[m2].child_body) && !is_fingertip(&g, 0));
     }
 
     #[test]

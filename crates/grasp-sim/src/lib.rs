@@ -40,6 +40,7 @@ pub mod trial_record;
 pub mod urdf;
 
 pub use batch::{RecordedTrial, simulate_grasps, simulate_grasps_recorded, trial_seed};
+pub use coupling::ProximalStop;
 pub use error::{Result, SimError};
 pub use gripper::{BuiltinGripper, GripperModel, LoadReport};
 pub use object::{ObjectCollision, ObjectOptions, SimObject};

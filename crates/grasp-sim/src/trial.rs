@@ -54,7 +54,7 @@ use rand_chacha::ChaCha8Rng;
 
 use grasp_proposal::Grasp;
 
-use crate::coupling::{Coupling, joint_targets};
+use crate::coupling::{Coupling, ProximalStop, joint_targets, stopping_contacts};
 use crate::error::{Result, SimError};
 use crate::gripper::GripperModel;
 use crate::object::SimObject;
@@ -168,6 +168,9 @@ pub struct TrialConfig {
     /// models agreed on every Lifted verdict but one; every trial in the
     /// table held under [`PassRule::Lifted`].
     pub friction_model: FrictionModel,
+    /// Which contacts stop a proximal finger joint ([`crate::coupling`]);
+    /// default [`ProximalStop::Fingertip`].
+    pub proximal_stop: ProximalStop,
     /// Friction coefficients; rapier uses the mean of the two surfaces'.
     pub object_friction: f32,
     pub finger_friction: f32,
@@ -214,6 +217,7 @@ impl Default for TrialConfig {
             pass_rule: PassRule::Lifted,
             min_lift_height_m: 0.05,
             friction_model: FrictionModel::Simplified,
+            proximal_stop: ProximalStop::Fingertip,
             object_friction: 0.6,
             finger_friction: 1.0,
             table_friction: 0.5,
@@ -419,6 +423,7 @@ struct Run<'a> {
     solver_iterations: usize,
     free_motion_iterations: usize,
     coupling: Coupling,
+    proximal_stop: ProximalStop,
     command: f32,
     steps: u32,
     /// Object centre of mass in the root frame at the end of closing.
@@ -438,12 +443,7 @@ impl Run<'_> {
         let per_body = self
             .scene
             .object_contacts_per_body(self.gripper.bodies.len());
-        let touches: Vec<bool> = self
-            .gripper
-            .joints
-            .iter()
-            .map(|j| per_body[j.child_body] > 0)
-            .collect();
+        let touches = stopping_contacts(self.gripper, &per_body, self.proximal_stop);
         self.fingers_touching = fingers_touching(self.gripper, &per_body);
         let targets = self
             .coupling
@@ -567,6 +567,7 @@ fn run_trial(
         solver_iterations: config.solver_iterations,
         free_motion_iterations: config.free_motion_iterations,
         coupling: Coupling::new(gripper),
+        proximal_stop: config.proximal_stop,
         command: 0.0,
         steps: 0,
         reference: None,

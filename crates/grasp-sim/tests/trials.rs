@@ -4,10 +4,12 @@
 mod common;
 
 use common::{side_grasp, test_box};
+use grasp_proposal::Grasp;
 use grasp_sim::{
-    BuiltinGripper, GripperModel, PassRule, TrialConfig, TrialOutcome, TrialPhase, simulate_grasp,
-    simulate_grasps,
+    BuiltinGripper, GripperModel, ObjectOptions, PassRule, ProximalStop, SimObject, TrialConfig,
+    TrialOutcome, TrialPhase, simulate_grasp, simulate_grasps,
 };
+use nalgebra::{Point3, Vector3};
 
 fn gripper(kind: BuiltinGripper) -> GripperModel {
     GripperModel::builtin(kind).unwrap()
@@ -347,4 +349,66 @@ fn a_fixed_object_stops_the_fingers_where_they_meet_it() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("fix_object"), "{e}");
+}
+
+/// A top grasp of a short lying box with the 3-finger gripper: only the
+/// fingertips (12 cm from the palm) reach it, 1 cm above the table.
+fn fingertip_trial(rule: ProximalStop) -> grasp_sim::TrialReport {
+    let size = [0.10, 0.07, 0.04];
+    let object = SimObject::from_mesh(
+        &common::box_mesh(size),
+        &ObjectOptions {
+            density_kg_m3: 0.15 / (size[0] * size[1] * size[2]),
+            ..ObjectOptions::default()
+        },
+    )
+    .unwrap();
+    let palm_z = -0.5 * size[2] + 0.01 + 0.12;
+    let grasp = Grasp::from_axes(
+        Point3::new(0.0, 0.0, palm_z),
+        -Vector3::z(),
+        Vector3::y(),
+        0.07,
+    )
+    .unwrap();
+    let config = TrialConfig {
+        proximal_stop: rule,
+        ..TrialConfig::default()
+    };
+    simulate_grasp(
+        &object,
+        &grasp,
+        &gripper(BuiltinGripper::ThreeFinger),
+        &config,
+    )
+    .unwrap()
+}
+
+#[test]
+fn a_fingertip_contact_stops_the_finger_and_the_tips_lift_a_short_box() {
+    let r = fingertip_trial(ProximalStop::Fingertip);
+    assert!(r.passed, "{r:#?}");
+    // Under the own-link rule the joints behind the tips curl on and drag
+    // them up the box's sides and over its top.
+    let r = fingertip_trial(ProximalStop::OwnLink);
+    assert!(!r.passed, "{r:#?}");
+}
+
+#[test]
+fn a_centred_side_grasp_wraps_under_either_proximal_rule() {
+    // Its phalanges meet the box's sides before the tips can: no fingertip grip.
+    for rule in [ProximalStop::Fingertip, ProximalStop::OwnLink] {
+        let config = TrialConfig {
+            proximal_stop: rule,
+            ..TrialConfig::default()
+        };
+        let r = simulate_grasp(
+            &test_box(0.2),
+            &side_grasp(0.0, 0.01),
+            &gripper(BuiltinGripper::ThreeFinger),
+            &config,
+        )
+        .unwrap();
+        assert!(r.passed && r.fingers_in_contact == 3, "{rule:?} {r:#?}");
+    }
 }
