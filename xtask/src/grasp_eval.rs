@@ -247,14 +247,6 @@ fn top_k_order(scores: &[f32], k: usize) -> Vec<usize> {
     order
 }
 
-/// The `k` best grasps by score (ties keep the proposal order).
-fn top_k(grasps: Vec<Grasp>, scores: &[f32], k: usize) -> Vec<Grasp> {
-    top_k_order(scores, k)
-        .into_iter()
-        .map(|i| grasps[i])
-        .collect()
-}
-
 /// What every experiment shares: the hand the planners fall back on, the
 /// trial protocol and the seed of the planners and trials.
 pub struct Protocol<'a> {
@@ -293,8 +285,8 @@ pub struct GraspItRecord {
 pub struct GraspItView {
     /// The method's cloud could not be meshed or gave no grasp.
     pub failed: Option<String>,
-    /// Grasps planned (ranked, above the table) and of those, how many
-    /// touched the method's mesh with two fingers.
+    /// Grasps closed on the method's mesh (ranked, above the table) over all
+    /// sampling rounds; `records` holds those that touched it with two fingers.
     pub planned: usize,
     pub records: Vec<GraspItRecord>,
 }
@@ -339,6 +331,9 @@ pub fn joint_errors(
 }
 
 /// The GraspIt!-style experiment of one method on one view (module doc).
+/// Antipodal sampling rounds [`graspit_view`] runs at most to keep the grasps it wants.
+pub const GRASPIT_SAMPLING_ROUNDS: usize = 4;
+
 pub fn graspit_view(
     rest: &RestView,
     points: &[Point3<f32>],
@@ -374,36 +369,62 @@ pub fn graspit_view(
     // above it while it searches approaches and depths (as GraspIt! plans with the table
     // in the world), instead of most grasps being dropped afterwards.
     let table_z = planned_object.aabb_min.z;
-    let config = AntipodalConfig {
-        num_samples: (10 * grasps).max(200),
-        num_cone_samples: 4,
-        seed,
-        support: Some(table_plane(table_z, APPROACH_BACK_M)),
-        ..AntipodalConfig::default()
-    };
-    // Every grasp the sampler returns clears the support plane.
-    let candidates = propose_antipodal(&mesh, hand, &config)?.grasps;
-    if candidates.is_empty() {
+    let quality =
+        ObjectForQuality::new(&mesh).context("preparing the method's mesh for scoring")?;
+    let short = close_only(trial);
+    // GraspIt!'s planner searches until it has the grasps it was asked for; so does this:
+    // sampling rounds with fresh seeds, each round's candidates closed on the method's mesh
+    // best first, until `grasps` of them touch it with two fingers or the rounds run out.
+    let mut kept = Vec::new();
+    let mut kept_plans = Vec::new();
+    let (mut sampled, mut closed) = (0usize, 0usize);
+    for round in 0..GRASPIT_SAMPLING_ROUNDS {
+        let config = AntipodalConfig {
+            num_samples: (10 * grasps).max(200),
+            num_cone_samples: 4,
+            seed: seed ^ (round as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            support: Some(table_plane(table_z, APPROACH_BACK_M)),
+            ..AntipodalConfig::default()
+        };
+        // Every grasp the sampler returns clears the support plane.
+        let candidates = propose_antipodal(&mesh, hand, &config)?.grasps;
+        sampled += candidates.len();
+        if candidates.is_empty() {
+            continue;
+        }
+        let scores = analytic_scores_on_mesh(&candidates, &quality, hand)?;
+        let order = top_k_order(&scores, candidates.len());
+        // Close in batches of what is still missing, so a round that finds enough early
+        // simulates no more than it needs.
+        let mut next = 0;
+        while kept.len() < grasps && next < order.len() {
+            let take = (grasps - kept.len()).min(order.len() - next);
+            let batch: Vec<Grasp> = order[next..next + take]
+                .iter()
+                .map(|&i| candidates[i])
+                .collect();
+            next += take;
+            closed += take;
+            let plans = simulate_grasps(&planned_object, &batch, gripper, &short, &|| {});
+            for (g, p) in batch.iter().zip(plans) {
+                let p = p?;
+                if p.fingers_in_contact >= 2 {
+                    kept.push(*g);
+                    kept_plans.push(p);
+                }
+            }
+        }
+        if kept.len() >= grasps {
+            break;
+        }
+    }
+    if sampled == 0 {
         return Ok(GraspItView {
             failed: Some("no antipodal grasp above the table".into()),
             ..GraspItView::default()
         });
     }
-    let quality =
-        ObjectForQuality::new(&mesh).context("preparing the method's mesh for scoring")?;
-    let scores = analytic_scores_on_mesh(&candidates, &quality, hand)?;
-    let ranked = top_k(candidates, &scores, grasps);
-    let short = close_only(trial);
-    let plans = simulate_grasps(&planned_object, &ranked, gripper, &short, &|| {});
-    let mut kept = Vec::new();
-    let mut kept_plans = Vec::new();
-    for (g, p) in ranked.iter().zip(plans) {
-        let p = p?;
-        if p.fingers_in_contact >= 2 {
-            kept.push(*g);
-            kept_plans.push(p);
-        }
-    }
+    let planned = closed;
     let executed = simulate_grasps(&rest.truth, &kept, gripper, &short, &|| {});
     let full = simulate_grasps(&rest.truth, &kept, gripper, trial, &|| {});
     let mut records = Vec::with_capacity(kept.len());
@@ -419,7 +440,7 @@ pub fn graspit_view(
     }
     Ok(GraspItView {
         failed: None,
-        planned: ranked.len(),
+        planned,
         records,
     })
 }
@@ -744,12 +765,7 @@ mod tests {
 
     #[test]
     fn top_k_keeps_the_best_in_proposal_order_on_ties() {
-        let g = |x: f32| {
-            Grasp::from_axes(Point3::new(x, 0.0, 0.0), Vector3::x(), Vector3::y(), 0.05).unwrap()
-        };
-        let grasps = vec![g(0.0), g(1.0), g(2.0), g(3.0)];
-        let best = top_k(grasps, &[0.5, 0.9, 0.5, 0.1], 3);
-        let xs: Vec<f32> = best.iter().map(|g| g.pose.translation.x).collect();
-        assert_eq!(xs, vec![1.0, 0.0, 2.0]);
+        assert_eq!(top_k_order(&[0.5, 0.9, 0.5, 0.1], 3), vec![1, 0, 2]);
+        assert_eq!(top_k_order(&[0.5, 0.9], 5), vec![1, 0]);
     }
 }

@@ -64,6 +64,9 @@ fn smallest_run_writes_consistent_tables_json_and_figures() {
             assert!((0.0..=200.0).contains(&pose), "{name}: {pose}");
         }
     }
+    // The planner samples again until it has the grasps it was asked for, and a
+    // standing can has plenty.
+    assert_eq!(methods["ground-truth"]["all"]["grasps"].as_u64(), Some(4));
     assert_eq!(
         methods["partial"]["paper"]["joint_error_deg"].as_f64(),
         Some(6.27)
