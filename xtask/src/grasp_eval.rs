@@ -515,6 +515,9 @@ pub fn rest_extent(rest: &RestView) -> (f32, f32) {
 const MIN_FIT_BITE_M: f32 = 0.005;
 /// The fit test's least contact distance, metres ([`unfit_reason`]).
 const MIN_FIT_WIDTH_M: f32 = 0.01;
+/// The fit test's clearance between each open finger and the object, metres
+/// ([`unfit_reason`]).
+const FIT_CLEARANCE_M: f32 = 0.005;
 
 /// [`unfit_reason`] for each gripper's own planning hand, or all `None` when `protocol`
 /// tries unfit views: one fit test per view, shared by every source cloud of it.
@@ -534,10 +537,11 @@ pub fn unfit_per_gripper(
 
 /// Why the object of this view cannot fit `hand` as it rests, or `None` when it fits: it
 /// fits when the antipodal sampler finds, on the true mesh, at least one grasp for `hand`
-/// (contacts within the friction cone of μ = 0.5, 1 cm to the opening apart) whose hand
-/// clears the table. With the table under it no finger can close from below, so a box lying
-/// flat wider than the opening has none, while a clamp too wide overall has one across its
-/// handle. The reason names the narrowest horizontal width and the sampler's counts.
+/// (contacts within the friction cone of μ = 0.5, from 1 cm apart to the opening less
+/// 5 mm a side) whose hand clears the table. With the table under it no finger can close
+/// from below, so a box lying flat wider than the opening has none, while a clamp too wide
+/// overall has one across its handle. The reason names the narrowest horizontal width and
+/// the sampler's counts.
 pub fn unfit_reason(rest: &RestView, hand: &HandGeometry) -> anyhow::Result<Option<String>> {
     let mesh = rest.view.mesh.transformed(&rest.rest_from_object);
     let config = AntipodalConfig {
@@ -551,9 +555,13 @@ pub fn unfit_reason(rest: &RestView, hand: &HandGeometry) -> anyhow::Result<Opti
     // table is held by contacts a centimetre up, which a hand biting 1 cm past them cannot
     // reach without touching the table. Contacts at least 1 cm apart: a pinch across a can's
     // 3 mm top rim is a pair within the opening that no planner grasps.
+    // And 5 mm between each open finger and the object: a hand whose open fingers
+    // just touch the object's sides cannot be placed around it by any robot that
+    // errs by a few millimetres (a tuna can 85.6 mm across, lying, in an 85 mm jaw).
     let reach = HandGeometry {
         init_bite: MIN_FIT_BITE_M,
         min_width: hand.min_width.max(MIN_FIT_WIDTH_M),
+        max_width: hand.max_width - 2.0 * FIT_CLEARANCE_M,
         ..*hand
     };
     let found = propose_antipodal(&mesh, &reach, &config)
@@ -568,9 +576,10 @@ pub fn unfit_reason(rest: &RestView, hand: &HandGeometry) -> anyhow::Result<Opti
         .map(|(k, v)| format!("{k} {v}"))
         .collect();
     Ok(Some(format!(
-        "no antipodal grasp within the {:.0} mm opening clears the table (narrowest \
-         horizontal width {:.0} mm, {:.0} mm tall; rejected: {})",
+        "no antipodal grasp within the {:.0} mm opening (less {:.0} mm a side) clears the \
+         table (narrowest horizontal width {:.0} mm, {:.0} mm tall; rejected: {})",
         hand.max_width * 1e3,
+        FIT_CLEARANCE_M * 1e3,
         narrowest * 1e3,
         height * 1e3,
         counts.join(", ")
