@@ -116,10 +116,12 @@ fn tally_cell(t: &TrialTally) -> String {
     )
 }
 
+/// A cell with no trial (the object did not fit, or no grasp was found) has no bar and
+/// no whisker: the 0–100 % interval of 0/0 would read as a measurement.
 fn tally_bar(t: &TrialTally) -> Bar {
     Bar {
         value: t.passed as f64 / t.trials.max(1) as f64,
-        interval: Some(wilson_interval(t.passed, t.trials)),
+        interval: (t.trials > 0).then(|| wilson_interval(t.passed, t.trials)),
     }
 }
 
