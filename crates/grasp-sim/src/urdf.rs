@@ -7,9 +7,9 @@
 //! [`PackageMap`], and each collision mesh becomes its convex hull (a
 //! gripper link is near-convex and hulls are what rapier collides fastest).
 //!
-//! Mesh formats: STL (our vertex reader, [`crate::stl`], which ignores the
-//! broken normals real gripper STLs carry), OBJ and PLY through
-//! [`cloud::io::read_triangle_mesh`].
+//! Mesh formats: STL (the cloud crate's reader, [`cloud::io::stl`], which
+//! ignores the broken normals real gripper STLs carry), OBJ and PLY, all
+//! through [`cloud::io::read_triangle_mesh`].
 //! COLLADA (`.dae`) is not read: a sibling `NAME.dae.convex.stl` is used
 //! when present (the Robotiq 2F-85 description ships them), else the link's
 //! primitive collision shapes, else it is an error naming the file and link.
