@@ -9,9 +9,11 @@
 //! mode and touches no training state.
 //!
 //! Files in `RUN`: `config.toml` (the resolved configuration), `checkpoint.safetensors`
-//! (weights, optimiser, metadata; written atomically), `log.jsonl` (one line per step
-//! `{step, loss, terms…, samples_per_s, lr, epoch}`, one per validation `{step, val_emd,
-//! val_cd}`), `loss.png` with `loss.md` (the curve and its axis ranges).
+//! (weights, optimiser, metadata; written atomically), `best.safetensors` (the same, at the
+//! validation with the lowest EMD so far, its EMD under `train.best_val_emd`), `log.jsonl`
+//! (one line per step `{step, loss, terms…, samples_per_s, lr, epoch}`, one per validation
+//! `{step, val_emd, val_cd}`), `loss.png` with `loss.md` (loss, validation EMD and learning
+//! rate against steps, and their axis ranges).
 
 use std::collections::HashMap;
 use std::io::Write;
@@ -41,6 +43,8 @@ const EPOCH_KEY: &str = "train.epoch";
 const POSITION_KEY: &str = "train.position";
 const CONFIG_KEY: &str = "train.config";
 const SAMPLES_KEY: &str = "train.train_samples";
+/// Metadata key of `best.safetensors`: the validation EMD it was kept for.
+pub const BEST_VAL_EMD_KEY: &str = "train.best_val_emd";
 /// Training pairs used to estimate the partial → complete normalisation.
 const NORMALISATION_SAMPLES: usize = 512;
 
@@ -94,6 +98,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         max_steps: args.max_steps,
     };
     let config = TrainConfig::load(&args.config, &overrides)?;
+    if let Some(steps) = args.max_steps
+        && let Some(warning) = schedule_warning(&config.lr_schedule()?, steps)
+    {
+        eprintln!("warning: {warning}");
+    }
     let outcome = train(&config, &args.data, &args.out, args.resume, true)?;
     if args.json {
         let summary = json!({
@@ -105,6 +114,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             "last_validation": outcome
                 .last_validation
                 .map(|(emd, cd)| json!({"val_emd": emd, "val_cd": cd})),
+            "best_checkpoint": outcome.best.map(|_| best_path(&args.out)),
+            "best_validation": outcome
+                .best
+                .map(|(step, emd)| json!({"step": step, "val_emd": emd})),
         });
         println!("{}", serde_json::to_string_pretty(&summary)?);
         return Ok(());
@@ -118,6 +131,12 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if let Some((emd, cd)) = outcome.last_validation {
         println!("last validation: EMD {emd:.5}, CD-L2 {cd:.6} (normalised units)");
     }
+    if let Some((step, emd)) = outcome.best {
+        println!(
+            "best validation: EMD {emd:.5} at step {step}; kept in {}",
+            best_path(&args.out).display()
+        );
+    }
     Ok(())
 }
 
@@ -127,11 +146,50 @@ pub struct TrainOutcome {
     pub epochs_done: u64,
     pub checkpoint: PathBuf,
     pub last_validation: Option<(f64, f64)>,
+    /// Step and validation EMD of `best.safetensors`, if any validation ran.
+    pub best: Option<(u64, f64)>,
 }
 
 /// The checkpoint of a run directory.
 pub fn checkpoint_path(run: &Path) -> PathBuf {
     run.join("checkpoint.safetensors")
+}
+
+/// The checkpoint of a run's lowest validation EMD.
+pub fn best_path(run: &Path) -> PathBuf {
+    run.join("best.safetensors")
+}
+
+/// Why `--max-steps` `steps` does not end a cosine schedule where it was meant to end, or
+/// `None` when it does (or the rate is constant). The schedule is not rescaled: a run's
+/// schedule is part of it, and resuming with a longer `--max-steps` must continue it.
+pub fn schedule_warning(schedule: &crate::train_config::LrSchedule, steps: u64) -> Option<String> {
+    let crate::train_config::LrSchedule::Cosine {
+        lr_min,
+        decay_steps,
+        ..
+    } = *schedule
+    else {
+        return None;
+    };
+    if steps < decay_steps {
+        Some(format!(
+            "--max-steps {steps} stops the cosine schedule at {:.0} % of its {decay_steps} \
+             decay steps: the last step runs at learning rate {:.3e}, not lr_min {lr_min:.1e} \
+             (set optimizer.decay_steps = {steps} in the config to decay fully)",
+            100.0 * steps as f64 / decay_steps as f64,
+            schedule.lr_at(steps - 1)
+        ))
+    } else if steps > decay_steps {
+        Some(format!(
+            "--max-steps {steps} runs {} steps past the cosine schedule's {decay_steps} decay \
+             steps, at lr_min {lr_min:.1e} (set optimizer.decay_steps = {steps} to spread the \
+             decay over the run)",
+            steps - decay_steps
+        ))
+    } else {
+        None
+    }
 }
 
 fn step_seed(seed: u64, step: u64) -> u64 {
@@ -173,6 +231,7 @@ fn train_in_pool(
         val_set.truncate(config.validation_samples);
     }
     let ckpt = checkpoint_path(out);
+    let best_ckpt = best_path(out);
     let log_path = out.join("log.jsonl");
     let adam_config = config.adam()?;
     let schedule = config.lr_schedule()?;
@@ -223,6 +282,9 @@ fn train_in_pool(
             .with_context(|| format!("creating {}", log_path.display()))?;
         (net, adam, 0, settings, true)
     };
+    // The best validation so far is the log's (truncated to the checkpoint on resume): a
+    // validation after the checkpoint runs again and rewrites best.safetensors identically.
+    let mut best = best_in_log(&log_path);
     // New runs train in the frame inference will use; a run begun before that resumes as it began.
     let frame = estimated.then_some(&settings);
     write_text_atomically(&out.join("config.toml"), &config.to_toml())?;
@@ -251,8 +313,16 @@ fn train_in_pool(
     );
     bar.set_position(start);
     let (input_points, output_points) = (config.model.input_points, config.model.output_points);
-    let save = |net: &CompletionNet, adam: &Adam, step: u64| -> anyhow::Result<()> {
+    let save_to = |path: &Path,
+                   net: &CompletionNet,
+                   adam: &Adam,
+                   step: u64,
+                   best_emd: Option<f64>|
+     -> anyhow::Result<()> {
         let mut meta = settings.to_metadata();
+        if let Some(emd) = best_emd {
+            meta.insert(BEST_VAL_EMD_KEY.to_string(), emd.to_string());
+        }
         if estimated {
             meta.insert(
                 completion::INPUT_FRAME_KEY.to_string(),
@@ -269,9 +339,10 @@ fn train_in_pool(
             (CONFIG_KEY.to_string(), config.to_json()),
             (SAMPLES_KEY.to_string(), train_set.len().to_string()),
         ]));
-        net.save_training(adam, &ckpt, Some(meta))
-            .with_context(|| format!("writing {}", ckpt.display()))
+        net.save_training(adam, path, Some(meta))
+            .with_context(|| format!("writing {}", path.display()))
     };
+    let save = |net: &CompletionNet, adam: &Adam, step: u64| save_to(&ckpt, net, adam, step, None);
     let mut last_validation = None;
     let mut order_epoch = u64::MAX;
     let mut order = Vec::new();
@@ -365,6 +436,10 @@ fn train_in_pool(
                 "step {done}: validation EMD {emd:.5}, CD-L2 {cd:.6}"
             ));
             last_validation = Some((emd, cd));
+            if best.is_none_or(|(_, b)| emd < b) {
+                save_to(&best_ckpt, &net, &adam, done, Some(emd))?;
+                best = Some((done, emd));
+            }
         }
         if done % config.checkpoint_interval == 0 || done == end {
             save(&net, &adam, done)?;
@@ -381,7 +456,25 @@ fn train_in_pool(
         epochs_done: end.max(start) / steps_per_epoch,
         checkpoint: ckpt,
         last_validation,
+        best,
     })
+}
+
+/// The step and EMD of the lowest validation EMD in a run's log (the first on ties).
+fn best_in_log(path: &Path) -> Option<(u64, f64)> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut best: Option<(u64, f64)> = None;
+    for v in text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+    {
+        if let (Some(step), Some(emd)) = (v["step"].as_u64(), v["val_emd"].as_f64())
+            && best.is_none_or(|(_, b)| emd < b)
+        {
+            best = Some((step, emd));
+        }
+    }
+    best
 }
 
 fn last_checkpoint(ckpt: &Path) -> String {

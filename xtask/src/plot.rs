@@ -98,14 +98,16 @@ impl Canvas {
 
 const LOSS_COLOR: [u8; 3] = [31, 119, 180];
 const VAL_COLOR: [u8; 3] = [214, 39, 40];
+const LR_COLOR: [u8; 3] = [44, 160, 44];
 pub(crate) const AXIS_COLOR: [u8; 3] = [0, 0, 0];
 
 /// Draws `log.jsonl`'s per-step `loss` (blue) and validation `val_emd` (red dots) against the
-/// step, log-scaled loss axis, into `png`; writes the axis ranges and tick values to `md`.
+/// step on a log-scaled axis, and below them its per-step learning rate `lr` (green) on its
+/// own, into `png`; writes the axis ranges and tick values to `md`.
 pub fn write_loss_curve(log: &Path, png: &Path, md: &Path) -> anyhow::Result<()> {
     let text =
         std::fs::read_to_string(log).with_context(|| format!("reading {}", log.display()))?;
-    let (mut train, mut val) = (Vec::new(), Vec::new());
+    let (mut train, mut val, mut lr) = (Vec::new(), Vec::new(), Vec::new());
     for line in text.lines() {
         let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
             continue;
@@ -113,75 +115,83 @@ pub fn write_loss_curve(log: &Path, png: &Path, md: &Path) -> anyhow::Result<()>
         let Some(step) = v["step"].as_f64() else {
             continue;
         };
-        if let Some(l) = v["loss"].as_f64().filter(|l| l.is_finite() && *l > 0.0) {
+        let positive = |key: &str| v[key].as_f64().filter(|l| l.is_finite() && *l > 0.0);
+        if let Some(l) = positive("loss") {
             train.push((step, l));
         }
-        if let Some(l) = v["val_emd"].as_f64().filter(|l| l.is_finite() && *l > 0.0) {
+        if let Some(l) = positive("val_emd") {
             val.push((step, l));
         }
+        if let Some(l) = positive("lr") {
+            lr.push((step, l));
+        }
     }
-    let (w, h, margin) = (800usize, 500usize, 40i64);
+    // Loss and validation EMD share the upper panel; the learning rate, decades apart
+    // from them, has the lower one. Both panels share the step axis.
+    let (w, margin) = (800usize, 40i64);
+    let (upper_h, lower_h) = (420i64, 160i64);
+    let h = (margin + upper_h + margin + lower_h + margin) as usize;
     let mut canvas = Canvas::new(w, h);
-    let all = train.iter().chain(&val);
-    let x_max = all.clone().map(|p| p.0).fold(1.0, f64::max);
-    let (y_lo, y_hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-        (lo.min(p.1.log10()), hi.max(p.1.log10()))
-    });
-    let (y_lo, y_hi) = if y_lo.is_finite() {
-        (y_lo.floor(), y_hi.ceil().max(y_lo.floor() + 1.0))
-    } else {
-        (-3.0, 0.0)
-    };
-    let (px_w, px_h) = (w as i64 - 2 * margin, h as i64 - 2 * margin);
-    let to_px = |step: f64, value: f64| {
+    let x_max = train
+        .iter()
+        .chain(&val)
+        .chain(&lr)
+        .map(|p| p.0)
+        .fold(1.0, f64::max);
+    let px_w = w as i64 - 2 * margin;
+    let upper = Panel::new(margin, upper_h, train.iter().chain(&val), (-3.0, 0.0));
+    let lower = Panel::new(2 * margin + upper_h, lower_h, lr.iter(), (-5.0, -2.0));
+    for panel in [&upper, &lower] {
+        panel.axes(&mut canvas, margin, px_w);
+    }
+    let to_px = |panel: &Panel, step: f64, value: f64| {
         let x = margin + (step / x_max * px_w as f64).round() as i64;
-        let y =
-            margin + px_h - ((value.log10() - y_lo) / (y_hi - y_lo) * px_h as f64).round() as i64;
-        (x, y)
+        (x, panel.y(value))
     };
-    let origin = (margin, margin + px_h);
-    canvas.line(origin, (margin + px_w, margin + px_h), AXIS_COLOR);
-    canvas.line(origin, (margin, margin), AXIS_COLOR);
-    // Ticks: 10 along the step axis, one per decade on the loss axis.
-    for k in 0..=10 {
-        let x = margin + px_w * k / 10;
-        canvas.line((x, margin + px_h), (x, margin + px_h + 6), AXIS_COLOR);
-    }
-    let decades = (y_hi - y_lo) as i64;
-    for k in 0..=decades {
-        let y = margin + px_h - px_h * k / decades.max(1);
-        canvas.line((margin - 6, y), (margin, y), AXIS_COLOR);
-    }
-    for pair in train.windows(2) {
-        canvas.line(
-            to_px(pair[0].0, pair[0].1),
-            to_px(pair[1].0, pair[1].1),
-            LOSS_COLOR,
-        );
-    }
-    if let [only] = train.as_slice() {
-        let (x, y) = to_px(only.0, only.1);
-        canvas.dot(x, y, 2, LOSS_COLOR);
+    for (panel, series, color) in [(&upper, &train, LOSS_COLOR), (&lower, &lr, LR_COLOR)] {
+        for pair in series.windows(2) {
+            canvas.line(
+                to_px(panel, pair[0].0, pair[0].1),
+                to_px(panel, pair[1].0, pair[1].1),
+                color,
+            );
+        }
+        if let [only] = series.as_slice() {
+            let (x, y) = to_px(panel, only.0, only.1);
+            canvas.dot(x, y, 2, color);
+        }
     }
     for &(s, v) in &val {
-        let (x, y) = to_px(s, v);
+        let (x, y) = to_px(&upper, s, v);
         canvas.dot(x, y, 3, VAL_COLOR);
     }
     canvas.write_png(png)?;
     let mut sidecar = format!(
         "# Loss curve ({})\n\n\
-         - x axis: step, 0 to {x_max}; ticks every {}\n\
-         - y axis: log10 scale, 10^{y_lo} to 10^{y_hi}; one tick per decade\n\
-         - blue line: training loss per step (normalised units); red dots: validation EMD\n\n",
+         - x axis (both panels): step, 0 to {x_max}; ticks every {}\n\
+         - upper panel, y axis: log10 scale, 10^{} to 10^{}; one tick per decade; blue line: \
+         training loss per step (normalised units); red dots: validation EMD\n\
+         - lower panel, y axis: log10 scale, 10^{} to 10^{}; one tick per decade; green line: \
+         learning rate per step\n\n",
         png.file_name()
             .map(|f| f.to_string_lossy())
             .unwrap_or_default(),
-        x_max / 10.0
+        x_max / 10.0,
+        upper.lo,
+        upper.hi,
+        lower.lo,
+        lower.hi,
     );
     if let (Some(first), Some(last)) = (train.first(), train.last()) {
         sidecar.push_str(&format!(
             "First step {}: loss {:.6}. Last step {}: loss {:.6}.\n",
             first.0, first.1, last.0, last.1
+        ));
+    }
+    if let (Some(first), Some(last)) = (lr.first(), lr.last()) {
+        sidecar.push_str(&format!(
+            "Learning rate: {:e} at step {}, {:e} at step {}.\n",
+            first.1, first.0, last.1, last.0
         ));
     }
     if let Some(v) = val.last() {
@@ -190,7 +200,67 @@ pub fn write_loss_curve(log: &Path, png: &Path, md: &Path) -> anyhow::Result<()>
             v.0, v.1
         ));
     }
+    if let Some(best) = val.iter().min_by(|a, b| a.1.total_cmp(&b.1)) {
+        sidecar.push_str(&format!(
+            "Best validation (step {}): EMD {:.6}.\n",
+            best.0, best.1
+        ));
+    }
     crate::output::write_text_atomically(md, &sidecar)
+}
+
+/// One panel of [`write_loss_curve`]: `height` pixels from `top`, a log10 axis from
+/// decade `lo` to `hi` covering its values.
+struct Panel {
+    top: i64,
+    height: i64,
+    lo: f64,
+    hi: f64,
+}
+
+impl Panel {
+    fn new<'a>(
+        top: i64,
+        height: i64,
+        values: impl Iterator<Item = &'a (f64, f64)>,
+        empty: (f64, f64),
+    ) -> Panel {
+        let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.1.log10()), hi.max(p.1.log10()))
+        });
+        let (lo, hi) = if lo.is_finite() {
+            (lo.floor(), hi.ceil().max(lo.floor() + 1.0))
+        } else {
+            empty
+        };
+        Panel {
+            top,
+            height,
+            lo,
+            hi,
+        }
+    }
+
+    fn y(&self, value: f64) -> i64 {
+        self.top + self.height
+            - ((value.log10() - self.lo) / (self.hi - self.lo) * self.height as f64).round() as i64
+    }
+
+    /// Axes and ticks: 10 along the step axis, one per decade up the value axis.
+    fn axes(&self, canvas: &mut Canvas, left: i64, width: i64) {
+        let bottom = self.top + self.height;
+        canvas.line((left, bottom), (left + width, bottom), AXIS_COLOR);
+        canvas.line((left, bottom), (left, self.top), AXIS_COLOR);
+        for k in 0..=10 {
+            let x = left + width * k / 10;
+            canvas.line((x, bottom), (x, bottom + 6), AXIS_COLOR);
+        }
+        let decades = (self.hi - self.lo) as i64;
+        for k in 0..=decades {
+            let y = bottom - self.height * k / decades.max(1);
+            canvas.line((left - 6, y), (left, y), AXIS_COLOR);
+        }
+    }
 }
 
 /// Renders clouds side by side (normalised coordinates, looking along −y with z up), each

@@ -3,6 +3,7 @@
 //! checkpoint, bit-identical resumption, the JSON shape, the metres round trip, and clear
 //! errors for bad checkpoints and clouds.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
@@ -123,12 +124,31 @@ fn train_logs_every_step_and_writes_a_checkpoint_and_curve() {
         .collect();
     assert_eq!(vals, want);
     assert!(run.join("checkpoint.safetensors").is_file());
+    // best.safetensors is the checkpoint of the lowest validation EMD in the log.
+    let (best_step, best_emd) = log
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter_map(|v| Some((v["step"].as_u64()?, v.get("val_emd")?.as_f64()?)))
+        .fold(None, |best: Option<(u64, f64)>, (s, e)| match best {
+            Some((_, b)) if b <= e => best,
+            _ => Some((s, e)),
+        })
+        .unwrap();
+    let meta = safetensors_metadata(&run.join("best.safetensors"));
+    assert_eq!(meta["train.step"], best_step.to_string());
+    assert_eq!(meta["train.best_val_emd"].parse::<f64>().unwrap(), best_emd);
     let png = std::fs::read(run.join("loss.png")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let md = std::fs::read_to_string(run.join("loss.md")).unwrap();
+    assert!(md.contains("Last step 5"), "{md}");
+    // The learning-rate panel: tiny.toml's constant 1e-3 from the first step to the last.
     assert!(
-        std::fs::read_to_string(run.join("loss.md"))
-            .unwrap()
-            .contains("Last step 5")
+        md.contains("Learning rate: 1e-3 at step 1, 1e-3 at step 5."),
+        "{md}"
+    );
+    assert!(
+        md.contains(&format!("Best validation (step {best_step})")),
+        "{md}"
     );
     // A second plain run into the same directory is refused rather than overwriting it.
     assert!(failed(&train(&run, &[])).contains("--resume"));
@@ -473,6 +493,14 @@ fn config_errors_name_the_field() {
 }
 
 /// tiny.toml with `extra` lines added to its `[optimizer]` section.
+/// The `__metadata__` map of a safetensors file's header.
+fn safetensors_metadata(path: &Path) -> HashMap<String, String> {
+    let bytes = std::fs::read(path).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    serde_json::from_value(header["__metadata__"].clone()).unwrap()
+}
+
 fn tiny_with_optimizer(dir: &Path, extra: &str) -> PathBuf {
     let text = std::fs::read_to_string(tiny_config()).unwrap().replace(
         "weight_decay = 0.0\n",
@@ -512,10 +540,11 @@ fn cosine_schedule_logs_each_steps_rate_resumes_identically_and_json_reports_the
     ));
     let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     assert_eq!(v["steps"], 6);
-    for key in ["checkpoint", "log", "loss_png"] {
+    for key in ["checkpoint", "log", "loss_png", "best_checkpoint"] {
         let path = PathBuf::from(v[key].as_str().unwrap());
         assert!(path.is_file(), "{key}: {}", path.display());
     }
+    assert!(v["best_validation"]["step"].as_u64().is_some(), "{v}");
     let last = &v["last_validation"];
     assert!(last["val_emd"].as_f64().is_some_and(|e| e > 0.0), "{v}");
     assert!(last["val_cd"].as_f64().is_some_and(|c| c > 0.0), "{v}");
@@ -539,16 +568,48 @@ fn cosine_schedule_logs_each_steps_rate_resumes_identically_and_json_reports_the
     assert_eq!(logged[0], 1e-3);
     assert_eq!(logged[4], 1e-4);
 
-    ok(&train_with(&config, &split, &["--max-steps", "3"]));
-    ok(&train_with(
-        &config,
-        &split,
-        &["--max-steps", "6", "--resume"],
-    ));
+    // --max-steps does not rescale the schedule; it says where the schedule ends up.
+    let short = train_with(&config, &split, &["--max-steps", "3"]);
+    ok(&short);
+    let warning = String::from_utf8_lossy(&short.stderr);
+    assert!(
+        warning.contains("warning: --max-steps 3 stops the cosine schedule at 75 % of its 4"),
+        "{warning}"
+    );
+    let long = train_with(&config, &split, &["--max-steps", "6", "--resume"]);
+    ok(&long);
+    let warning = String::from_utf8_lossy(&long.stderr);
+    assert!(warning.contains("runs 2 steps past"), "{warning}");
     assert!(
         std::fs::read(whole.join("checkpoint.safetensors")).unwrap()
             == std::fs::read(split.join("checkpoint.safetensors")).unwrap(),
         "a resumed cosine run differs from the uninterrupted one"
+    );
+    // So does the best checkpoint, but for the `--max-steps` its run was started with,
+    // which its configuration records.
+    let tensors = |path: &Path| {
+        let bytes = std::fs::read(path).unwrap();
+        let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+        bytes[8 + n..].to_vec()
+    };
+    let (a, b) = (
+        whole.join("best.safetensors"),
+        split.join("best.safetensors"),
+    );
+    assert!(
+        tensors(&a) == tensors(&b),
+        "best.safetensors' tensors differ"
+    );
+    let (mut ma, mut mb) = (safetensors_metadata(&a), safetensors_metadata(&b));
+    ma.remove("train.config");
+    mb.remove("train.config");
+    assert_eq!(ma, mb);
+    let exact = train_with(&config, &dir.path().join("exact"), &["--max-steps", "4"]);
+    ok(&exact);
+    assert!(
+        !String::from_utf8_lossy(&exact.stderr).contains("warning"),
+        "{}",
+        String::from_utf8_lossy(&exact.stderr)
     );
     // The schedule is part of the run: resuming under another one is refused.
     let other_dir = dir.path().join("other");
