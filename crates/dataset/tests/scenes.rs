@@ -244,6 +244,36 @@ fn a_broken_mesh_is_an_error_naming_its_file() {
 }
 
 #[test]
+fn a_model_in_millimetres_or_far_too_small_is_refused_naming_file_and_extent() {
+    let dir = models_dir(false);
+    let root = dir.path();
+    // The 4 cm cube written in millimetres, and one of 1 mm.
+    for (name, side) in [("c_in_mm", 40.0), ("d_tiny", 0.001)] {
+        std::fs::create_dir(root.join(name)).unwrap();
+        cloud::io::write_triangle_mesh(
+            &root.join(format!("{name}/textured.obj")),
+            &cube(side, Vector3::zeros()),
+        )
+        .unwrap();
+    }
+    let (catalog, failures) = ObjectCatalog::load_dir_skipping_failures(root).unwrap();
+    let names: Vec<&str> = catalog.entries().iter().map(|e| e.name.as_str()).collect();
+    assert_eq!(names, ["a_cube", "b_slab"]);
+    assert_eq!(failures.len(), 2);
+    let mm = failures[0].to_string();
+    assert!(
+        mm.contains("c_in_mm/textured.obj") && mm.contains("`extent`") && mm.contains("80 m"),
+        "{mm}"
+    );
+    assert!(mm.contains("80 mm"), "{mm}");
+    let tiny = failures[1].to_string();
+    assert!(
+        tiny.contains("d_tiny/textured.obj") && tiny.contains("`extent`"),
+        "{tiny}"
+    );
+}
+
+#[test]
 fn a_models_directory_gives_labelled_settled_scenes_and_ground_truth() {
     let dir = models_dir(false);
     let catalog = ObjectCatalog::load_dir(dir.path()).unwrap();

@@ -11,7 +11,10 @@
 //! `textured_vhacd.stl` when present (one convex hull per connected
 //! component of that mesh, as V-HACD writes its pieces), else the convex
 //! hull of the render mesh. Rapier computes mass and centre of mass from that
-//! shape, so the object's own frame may be anywhere.
+//! shape, so the object's own frame may be anywhere. A render mesh whose
+//! largest bounding-box side is over 2 m or under 5 mm is refused as a model
+//! in the wrong unit ([`MAX_MODEL_EXTENT_M`], [`MIN_MODEL_EXTENT_M`]); a
+//! build skips it and records it in the manifest's `skipped`.
 //!
 //! Class index = 1 + the subdirectory's position among all subdirectories of
 //! the models directory sorted by name (YCB-Video's `classes.txt` is in name
@@ -34,6 +37,12 @@ use crate::pairs::{ModelLibrary, sample_seed};
 
 /// Render mesh file preferred in an object directory.
 pub const PREFERRED_MESH: &str = "textured.obj";
+/// The largest side of a model's bounding box that reads as metres: a table-top
+/// object over 2 m across is a scan in millimetres or centimetres.
+pub const MAX_MODEL_EXTENT_M: f32 = 2.0;
+/// The smallest: under 5 mm across, a YCB-sized object was read from metres it
+/// was not in (or is too small to give a depth camera any points).
+pub const MIN_MODEL_EXTENT_M: f32 = 0.005;
 /// Convex decomposition used for collision when present.
 pub const COLLISION_MESH: &str = "textured_vhacd.stl";
 
@@ -169,6 +178,44 @@ fn decomposition_collider(mesh: &TriangleMesh, path: &Path) -> Result<SharedShap
     })
 }
 
+/// Refuses a mesh whose bounding box's largest side is outside
+/// [`MIN_MODEL_EXTENT_M`]..=[`MAX_MODEL_EXTENT_M`]: a scan in the wrong unit would give
+/// pairs of a 100 m or a 0.1 mm object, each silently broken.
+fn check_extent(mesh: &TriangleMesh, path: &Path) -> Result<()> {
+    let (lo, hi) = mesh.vertices().iter().fold(
+        ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
+        |(mut lo, mut hi), p| {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+            (lo, hi)
+        },
+    );
+    let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f32, f32::max);
+    if (MIN_MODEL_EXTENT_M..=MAX_MODEL_EXTENT_M).contains(&extent) {
+        return Ok(());
+    }
+    let hint = if extent > MAX_MODEL_EXTENT_M {
+        format!(
+            "; in millimetres it would be {:.0} mm, in centimetres {:.1} cm: scale it to metres",
+            extent, extent
+        )
+    } else {
+        String::new()
+    };
+    Err(DatasetError::bad_field(
+        path,
+        "extent",
+        format!(
+            "a largest bounding-box side between {} mm and {} m (models are in metres)",
+            MIN_MODEL_EXTENT_M * 1e3,
+            MAX_MODEL_EXTENT_M
+        ),
+        format!("{extent} m{hint}"),
+    ))
+}
+
 fn is_mesh_file(path: &Path) -> bool {
     path.extension()
         .and_then(|e| e.to_str())
@@ -210,6 +257,7 @@ impl MeshModel {
                 "none",
             ));
         }
+        check_extent(&mesh, &mesh_path)?;
         let collision_path = object_dir.join(COLLISION_MESH);
         let collider = if collision_path.is_file() {
             let pieces = cloud::io::read_triangle_mesh(&collision_path)?;
