@@ -161,7 +161,7 @@ pub fn best_path(run: &Path) -> PathBuf {
 }
 
 /// Why `--max-steps` `steps` does not end a cosine schedule where it was meant to end, or
-/// `None` when it does (or the rate is constant). The schedule is not rescaled: a run's
+/// `None` when it does (or the rate is constant, or `steps` is 0: epochs decide). The schedule is not rescaled: a run's
 /// schedule is part of it, and resuming with a longer `--max-steps` must continue it.
 pub fn schedule_warning(schedule: &crate::train_config::LrSchedule, steps: u64) -> Option<String> {
     let crate::train_config::LrSchedule::Cosine {
@@ -172,6 +172,10 @@ pub fn schedule_warning(schedule: &crate::train_config::LrSchedule, steps: u64) 
     else {
         return None;
     };
+    // `--max-steps 0` leaves the length to `epochs`: nothing to compare.
+    if steps == 0 {
+        return None;
+    }
     if steps < decay_steps {
         Some(format!(
             "--max-steps {steps} stops the cosine schedule at {:.0} % of its {decay_steps} \

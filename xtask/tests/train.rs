@@ -604,6 +604,18 @@ fn cosine_schedule_logs_each_steps_rate_resumes_identically_and_json_reports_the
     ma.remove("train.config");
     mb.remove("train.config");
     assert_eq!(ma, mb);
+    // --max-steps 0 leaves the length to `epochs`; the warning used to underflow here.
+    let by_epochs = dir.path().join("by_epochs.toml");
+    let text = std::fs::read_to_string(&config).unwrap();
+    assert!(text.contains("epochs = 0\n"));
+    std::fs::write(&by_epochs, text.replace("epochs = 0\n", "epochs = 1\n")).unwrap();
+    let zero = train_with(&by_epochs, &dir.path().join("zero"), &["--max-steps", "0"]);
+    ok(&zero);
+    assert!(
+        !String::from_utf8_lossy(&zero.stderr).contains("warning"),
+        "{}",
+        String::from_utf8_lossy(&zero.stderr)
+    );
     let exact = train_with(&config, &dir.path().join("exact"), &["--max-steps", "4"]);
     ok(&exact);
     assert!(
