@@ -181,6 +181,9 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
         peak_rss_text(),
     );
     print_skips(&report.skipped, &report.rejected);
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
     if args.json {
         let summary = serde_json::json!({
             "manifest": report.manifest,
@@ -194,6 +197,7 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
             "peak_rss_mb": peak_rss_mib(),
             "skipped": skips_json(&report.skipped),
             "rejected": report.rejected,
+            "warnings": report.warnings,
         });
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {

@@ -58,10 +58,13 @@ use rayon::prelude::*;
 use crate::bop::load_bop_models_skipping;
 use crate::error::{DatasetError, Result};
 pub use crate::manifest::SampleRecord;
-use crate::manifest::{MANIFEST_FILE, Manifest, PieceInfo, ShardRecord, piece_manifest_name};
+use crate::manifest::{
+    BuildWarning, MANIFEST_FILE, Manifest, PieceInfo, ShardRecord, piece_manifest_name,
+};
 use crate::pairs::{ModelLibrary, PairConfig, PairFrame, PairSample, SCHEMA_VERSION, sample_seed};
 use crate::shards::CloudBatchWriter;
 use crate::skips::{RejectedCounts, SkipPolicy, SkipRecord};
+use crate::synthetic::models::ObjectSource;
 use crate::synthetic::{ObjectCatalog, SceneConfig, SensorModel};
 
 /// Share of scenes in the training split.
@@ -183,6 +186,8 @@ pub struct BuildReport {
     pub rejected: RejectedCounts,
     /// Bad inputs skipped (empty under [`SkipPolicy::Strict`]).
     pub skipped: Vec<SkipRecord>,
+    /// Models used with a caveat (also in the manifest's `warnings`).
+    pub warnings: Vec<BuildWarning>,
     /// The manifest written: `manifest.json` or the piece's manifest.
     pub manifest: PathBuf,
 }
@@ -355,9 +360,11 @@ pub fn build_dataset_with(
         shards: Vec::new(),
         rejected: RejectedCounts::default(),
         skipped: Vec::new(),
+        warnings: Vec::new(),
         samples: Vec::new(),
     };
     manifest.set_contents(model_skips, shards);
+    manifest.warnings = model_warnings(&catalog, &manifest.samples, config);
     let path = config.out.join(match piece {
         Some(p) => piece_manifest_name(p.index, p.count),
         None => MANIFEST_FILE.to_string(),
@@ -370,8 +377,52 @@ pub fn build_dataset_with(
         shards_skipped: skipped,
         rejected: manifest.rejected,
         skipped: manifest.skipped,
+        warnings: manifest.warnings,
         manifest: path,
     })
+}
+
+/// The caveats of a models build: each render mesh that is not a closed surface (its ground
+/// truth has the scan's holes) and each object no view of which kept enough points for a
+/// pair (too small, or always hidden), in catalogue order. A piece lists the objects without
+/// a pair among its own samples; [`crate::merge`] keeps those without one in any piece.
+fn model_warnings(
+    catalog: &ObjectCatalog,
+    samples: &[SampleRecord],
+    config: &BuildConfig,
+) -> Vec<BuildWarning> {
+    let mut warnings = Vec::new();
+    for entry in catalog.entries() {
+        let ObjectSource::Mesh(model) = &entry.source else {
+            continue;
+        };
+        let d = model.defects;
+        if !d.is_closed() {
+            warnings.push(BuildWarning {
+                object: entry.name.clone(),
+                file: model.mesh_path.clone(),
+                kind: "open_surface".into(),
+                message: format!(
+                    "not a closed surface ({} boundary edges, {} edges of more than two \
+                     triangles): its ground truth has the scan's holes",
+                    d.boundary_edges, d.non_manifold_edges
+                ),
+            });
+        }
+        if !samples.iter().any(|s| s.object == entry.name) {
+            warnings.push(BuildWarning {
+                object: entry.name.clone(),
+                file: model.mesh_path.clone(),
+                kind: "no_pairs".into(),
+                message: format!(
+                    "no pair in any view: every view of it kept fewer than {} points \
+                     (too small for the camera at this distance, or always hidden)",
+                    config.pair.min_visible_points
+                ),
+            });
+        }
+    }
+    warnings
 }
 
 /// One scene's shard being written: its arrays stream to disk, its records

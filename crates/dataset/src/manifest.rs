@@ -111,7 +111,34 @@ pub struct Manifest {
     pub rejected: RejectedCounts,
     /// Bad inputs skipped: models (`scene: null`) first, then by scene and frame.
     pub skipped: Vec<SkipRecord>,
+    /// Inputs used with a caveat: an open or non-manifold scan, an object that gave no
+    /// pair in any view. Absent when there is none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<BuildWarning>,
     pub samples: Vec<SampleRecord>,
+}
+
+/// A model the build used, or meant to use, with a caveat.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BuildWarning {
+    pub object: String,
+    /// The model's mesh file.
+    pub file: PathBuf,
+    /// `open_surface` or `no_pairs`.
+    pub kind: String,
+    pub message: String,
+}
+
+impl std::fmt::Display for BuildWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} ({}): {}",
+            self.object,
+            self.file.display(),
+            self.message
+        )
+    }
 }
 
 /// File name of the one-shot (or merged) manifest.

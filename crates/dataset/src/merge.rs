@@ -114,6 +114,12 @@ pub fn merge_pieces(out: &Path, piece_dirs: &[PathBuf]) -> Result<MergeReport> {
     let mut manifest = first.manifest.clone();
     manifest.piece = None;
     manifest.set_contents(model_skips, records);
+    // An object without a pair in every piece has none in the whole build; each piece lists
+    // it, the first in catalogue order as a whole build would.
+    let samples = &manifest.samples;
+    manifest
+        .warnings
+        .retain(|w| w.kind != "no_pairs" || !samples.iter().any(|s| s.object == w.object));
     let path = out.join(MANIFEST_FILE);
     manifest.write(&path)?;
     Ok(MergeReport {
@@ -177,7 +183,9 @@ fn parameters(m: &Manifest) -> Result<BTreeMap<String, serde_json::Value>> {
         Some(map) => std::mem::take(map).into_iter().collect(),
         None => BTreeMap::new(),
     };
-    for key in ["piece", "shards", "samples", "skipped", "rejected"] {
+    for key in [
+        "piece", "shards", "samples", "skipped", "rejected", "warnings",
+    ] {
         fields.remove(key);
     }
     fields.insert(

@@ -360,31 +360,41 @@ fn ycb_scans_load_settle_and_render_with_labels() {
     }
 }
 
-#[test]
-fn a_dataset_builds_from_a_models_directory() {
-    use dataset::build::{BuildConfig, Source, build_dataset};
-    use dataset::pairs::{PairConfig, PairFrame};
-    let models = models_dir(false);
-    let out = tempfile::tempdir().unwrap();
-    let config = BuildConfig {
-        out: out.path().to_path_buf(),
-        source: Source::Models {
-            dir: models.path().to_path_buf(),
+/// Two one-frame scenes of `objects` objects each from the meshes in `models`, seed 4.
+fn two_scene_models_build(
+    models: &Path,
+    out: &Path,
+    objects: usize,
+    frame: dataset::pairs::PairFrame,
+) -> dataset::build::BuildConfig {
+    dataset::build::BuildConfig {
+        out: out.to_path_buf(),
+        source: dataset::build::Source::Models {
+            dir: models.to_path_buf(),
         },
         scenes: 2,
         every: 1,
-        variants: vec![PairFrame::Canonical],
+        variants: vec![frame],
         seed: 4,
-        pair: PairConfig::default(),
+        pair: dataset::pairs::PairConfig::default(),
         scene: SceneConfig {
-            objects: (2, 2),
+            objects: (objects, objects),
             frames: 1,
             ..SceneConfig::default()
         },
         sensor: SensorModel::default(),
         objects: Vec::new(),
         jobs: 1,
-    };
+    }
+}
+
+#[test]
+fn a_dataset_builds_from_a_models_directory() {
+    use dataset::build::build_dataset;
+    use dataset::pairs::PairFrame;
+    let models = models_dir(false);
+    let out = tempfile::tempdir().unwrap();
+    let config = two_scene_models_build(models.path(), out.path(), 2, PairFrame::Canonical);
     let report = build_dataset(&config, &|| {}).unwrap();
     assert!(report.samples >= 2, "{report:?}");
     let manifest: serde_json::Value =
@@ -400,4 +410,65 @@ fn a_dataset_builds_from_a_models_directory() {
             "{name} {class}"
         );
     }
+}
+
+#[test]
+fn a_convex_decomposition_keeps_one_hull_per_written_piece() {
+    // The shipped hammer's collision.stl has 54 pieces (tools/simplify_scans.py counts them as
+    // written); they touch, so grouping by connectivity fused them into one hull.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/ycb-val/048_hammer");
+    let model = dataset::synthetic::models::MeshModel::load(&dir).unwrap();
+    assert!(
+        model.mesh_path.ends_with("mesh.ply"),
+        "{}",
+        model.mesh_path.display()
+    );
+    let compound = model.collider.as_compound().expect("a compound of pieces");
+    assert_eq!(compound.shapes().len(), 54);
+    if let Some(ycb) = common::shared_data("ycb") {
+        // V-HACD's own file for a training object: 64 pieces, written one after another.
+        let clamp = dataset::synthetic::models::MeshModel::load(&ycb.join("051_large_clamp"));
+        let compound = clamp.unwrap().collider;
+        assert_eq!(compound.as_compound().unwrap().shapes().len(), 64);
+    }
+}
+
+#[test]
+fn an_open_scan_and_an_object_too_small_to_see_are_warned_about_by_name() {
+    use dataset::build::build_dataset;
+    use dataset::pairs::PairFrame;
+    let models = tempfile::tempdir().unwrap();
+    let root = models.path();
+    let write = |name: &str, mesh: &TriangleMesh| {
+        std::fs::create_dir(root.join(name)).unwrap();
+        cloud::io::write_triangle_mesh(&root.join(name).join("mesh.obj"), mesh).unwrap();
+    };
+    write("a_cube", &cube(0.04, Vector3::new(0.0, 0.0, 0.04)));
+    // The cube without its top: the rim of the hole is four edges of one triangle each.
+    let (v, mut t) = cube(0.04, Vector3::new(0.0, 0.0, 0.04)).into_parts();
+    t.retain(|tri| !matches!(tri, [4, 5, 6] | [5, 7, 6]));
+    write("b_open", &TriangleMesh::new(v, t).unwrap());
+    // 6 mm across (in metres, so not refused): some 30 pixels at 0.6 m, below 100 points.
+    write("c_tiny", &cube(0.003, Vector3::new(0.0, 0.0, 0.003)));
+    let out = tempfile::tempdir().unwrap();
+    let config = two_scene_models_build(root, out.path(), 3, PairFrame::Camera);
+    let report = build_dataset(&config, &|| {}).unwrap();
+    let kinds: Vec<(&str, &str)> = report
+        .warnings
+        .iter()
+        .map(|w| (w.object.as_str(), w.kind.as_str()))
+        .collect();
+    assert!(kinds.contains(&("b_open", "open_surface")), "{kinds:?}");
+    assert!(kinds.contains(&("c_tiny", "no_pairs")), "{kinds:?}");
+    assert!(!kinds.contains(&("a_cube", "open_surface")), "{kinds:?}");
+    let open = report
+        .warnings
+        .iter()
+        .find(|w| w.object == "b_open")
+        .unwrap();
+    assert!(open.message.contains("4 boundary edges"), "{open}");
+    assert!(open.to_string().contains("mesh.obj"), "{open}");
+    let manifest = dataset::manifest::Manifest::read(&out.path().join("manifest.json")).unwrap();
+    assert_eq!(manifest.warnings, report.warnings);
+    assert!(manifest.samples.iter().all(|s| s.object != "c_tiny"));
 }

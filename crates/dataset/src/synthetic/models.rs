@@ -8,9 +8,10 @@
 //! in name order (read by [`cloud::io::read_triangle_mesh`]; metres, any
 //! origin: YCB's Google 16k scans have theirs near the base, not at the
 //! centre). Its collision shape for settling is the convex decomposition in
-//! `textured_vhacd.stl` when present (one convex hull per connected
-//! component of that mesh, as V-HACD writes its pieces), else the convex
-//! hull of the render mesh. Rapier computes mass and centre of mass from that
+//! `textured_vhacd.stl` (or `collision.stl`) when present (one convex hull per
+//! piece, the pieces found where the triangles written so far close up, as
+//! V-HACD writes them one after another), else the convex hull of the render
+//! mesh. Rapier computes mass and centre of mass from that
 //! shape, so the object's own frame may be anywhere. A render mesh whose
 //! largest bounding-box side is over 2 m or under 5 mm is refused as a model
 //! in the wrong unit ([`MAX_MODEL_EXTENT_M`], [`MIN_MODEL_EXTENT_M`]); a
@@ -43,8 +44,11 @@ pub const MAX_MODEL_EXTENT_M: f32 = 2.0;
 /// The smallest: under 5 mm across, a YCB-sized object was read from metres it
 /// was not in (or is too small to give a depth camera any points).
 pub const MIN_MODEL_EXTENT_M: f32 = 0.005;
-/// Convex decomposition used for collision when present.
+/// Convex decomposition used for collision when present (YCB's V-HACD file).
 pub const COLLISION_MESH: &str = "textured_vhacd.stl";
+/// The same for the simplified scans this repository ships (`datasets/ycb-val`), read when
+/// [`COLLISION_MESH`] is absent.
+pub const SIMPLIFIED_COLLISION_MESH: &str = "collision.stl";
 
 /// A mesh model: render mesh and collision shape, both in the object frame.
 #[derive(Debug, Clone)]
@@ -54,6 +58,38 @@ pub struct MeshModel {
     pub mesh: Arc<TriangleMesh>,
     /// Convex hull(s) for rigid-body settling.
     pub collider: SharedShape,
+    /// Holes and pinches in the render mesh (a scan that is not closed).
+    pub defects: SurfaceDefects,
+}
+
+/// Edges of a triangle mesh that a closed surface does not have.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SurfaceDefects {
+    /// Edges of one triangle only: the rims of holes (an open scan).
+    pub boundary_edges: usize,
+    /// Edges of three or more triangles (non-manifold).
+    pub non_manifold_edges: usize,
+}
+
+impl SurfaceDefects {
+    /// Counts the edges of `triangles` (by vertex index) by how many triangles share them.
+    pub fn of(triangles: &[[u32; 3]]) -> SurfaceDefects {
+        let mut uses: std::collections::HashMap<(u32, u32), u32> = Default::default();
+        for t in triangles {
+            for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                *uses.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        SurfaceDefects {
+            boundary_edges: uses.values().filter(|&&n| n == 1).count(),
+            non_manifold_edges: uses.values().filter(|&&n| n > 2).count(),
+        }
+    }
+
+    /// Whether the surface is closed and manifold.
+    pub fn is_closed(&self) -> bool {
+        self.boundary_edges == 0 && self.non_manifold_edges == 0
+    }
 }
 
 /// Where a catalogue entry's geometry comes from.
@@ -136,33 +172,26 @@ fn clean_convex_hull(points: &[Vector]) -> Option<SharedShape> {
     SharedShape::convex_hull(&kept)
 }
 
-/// One convex hull per connected component of `mesh` (vertices shared by
-/// index; the STL reader merges identical vertices), as a compound.
+/// One convex hull per piece of a convex decomposition, as a compound.
+///
+/// V-HACD writes its pieces one after another, each a closed surface, and they touch: pieces
+/// share vertices (the STL reader merges identical ones) and even edges, so grouping by
+/// connectivity fuses them (a hammer's 54 pieces into one hull, a cup's 64 into a solid
+/// block). A piece therefore ends where the triangles read so far close up: every edge used
+/// by exactly two of them ([`closed_pieces`]). Triangles after the last closed piece (a file
+/// not written piece by piece) are grouped by shared vertices instead.
 fn decomposition_collider(mesh: &TriangleMesh, path: &Path) -> Result<SharedShape> {
-    let n = mesh.vertices().len();
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn root(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
-        }
-        i
-    }
-    for t in mesh.triangles() {
-        let a = root(&mut parent, t[0] as usize);
-        for &v in &t[1..] {
-            let b = root(&mut parent, v as usize);
-            parent[b] = a;
-        }
-    }
-    let mut groups: std::collections::BTreeMap<usize, Vec<_>> = Default::default();
-    for (i, p) in mesh.vertices().iter().enumerate() {
-        let r = root(&mut parent, i);
-        groups.entry(r).or_default().push(point_to_parry(p));
-    }
+    let (mut groups, rest) = closed_pieces(mesh.triangles());
+    groups.extend(vertex_components(&mesh.triangles()[rest..]));
     let mut parts: Vec<(Pose, SharedShape)> = groups
-        .values()
-        .filter_map(|pts| clean_convex_hull(pts))
+        .iter()
+        .filter_map(|vertices| {
+            let pts: Vec<Vector> = vertices
+                .iter()
+                .map(|&i| point_to_parry(&mesh.vertices()[i as usize]))
+                .collect();
+            clean_convex_hull(&pts)
+        })
         .map(|s| (Pose::IDENTITY, s))
         .collect();
     if parts.len() > 1 {
@@ -176,6 +205,60 @@ fn decomposition_collider(mesh: &TriangleMesh, path: &Path) -> Result<SharedShap
             "none",
         )
     })
+}
+
+/// The vertex sets of the consecutive runs of `triangles` that each form a closed surface
+/// (every edge in two of the run's triangles), and where the unclosed remainder begins.
+pub fn closed_pieces(triangles: &[[u32; 3]]) -> (Vec<Vec<u32>>, usize) {
+    let mut pieces = Vec::new();
+    let mut open: std::collections::HashSet<(u32, u32)> = Default::default();
+    let mut start = 0;
+    for (k, t) in triangles.iter().enumerate() {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            let edge = (a.min(b), a.max(b));
+            if !open.remove(&edge) {
+                open.insert(edge);
+            }
+        }
+        if open.is_empty() {
+            let mut vertices: Vec<u32> = triangles[start..=k].iter().flatten().copied().collect();
+            vertices.sort_unstable();
+            vertices.dedup();
+            pieces.push(vertices);
+            start = k + 1;
+        }
+    }
+    (pieces, start)
+}
+
+/// The vertex sets of the components of `triangles` joined by shared vertices.
+fn vertex_components(triangles: &[[u32; 3]]) -> Vec<Vec<u32>> {
+    let mut parent: std::collections::BTreeMap<u32, u32> = Default::default();
+    fn root(parent: &mut std::collections::BTreeMap<u32, u32>, mut i: u32) -> u32 {
+        loop {
+            let p = *parent.entry(i).or_insert(i);
+            if p == i {
+                return i;
+            }
+            let grand = *parent.entry(p).or_insert(p);
+            parent.insert(i, grand);
+            i = grand;
+        }
+    }
+    for t in triangles {
+        let a = root(&mut parent, t[0]);
+        for &v in &t[1..] {
+            let b = root(&mut parent, v);
+            parent.insert(b, a);
+        }
+    }
+    let mut groups: std::collections::BTreeMap<u32, Vec<u32>> = Default::default();
+    let vertices: Vec<u32> = parent.keys().copied().collect();
+    for v in vertices {
+        let r = root(&mut parent, v);
+        groups.entry(r).or_default().push(v);
+    }
+    groups.into_values().collect()
 }
 
 /// Refuses a mesh whose bounding box's largest side is outside
@@ -242,7 +325,10 @@ impl MeshModel {
             sorted_entries(object_dir)?
                 .into_iter()
                 .filter(|p| p.is_file() && is_mesh_file(p))
-                .find(|p| p.file_name().and_then(|n| n.to_str()) != Some(COLLISION_MESH))
+                .find(|p| {
+                    let name = p.file_name().and_then(|n| n.to_str());
+                    name != Some(COLLISION_MESH) && name != Some(SIMPLIFIED_COLLISION_MESH)
+                })
                 .ok_or_else(|| DatasetError::MissingField {
                     path: object_dir.to_path_buf(),
                     field: format!("{PREFERRED_MESH} or a *.obj/*.ply/*.stl mesh"),
@@ -258,14 +344,18 @@ impl MeshModel {
             ));
         }
         check_extent(&mesh, &mesh_path)?;
-        let collision_path = object_dir.join(COLLISION_MESH);
-        let collider = if collision_path.is_file() {
+        let collision_path = [COLLISION_MESH, SIMPLIFIED_COLLISION_MESH]
+            .map(|name| object_dir.join(name))
+            .into_iter()
+            .find(|p| p.is_file());
+        let collider = if let Some(collision_path) = collision_path {
             let pieces = cloud::io::read_triangle_mesh(&collision_path)?;
             decomposition_collider(&pieces, &collision_path)?
         } else {
             convex_hull_collider(&mesh, &mesh_path)?
         };
         Ok(MeshModel {
+            defects: SurfaceDefects::of(mesh.triangles()),
             mesh_path,
             mesh: Arc::new(mesh),
             collider,
@@ -420,5 +510,38 @@ fn no_objects(dir: &Path) -> DatasetError {
     DatasetError::MissingField {
         path: dir.to_path_buf(),
         field: "object subdirectories with a mesh".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A tetrahedron's four faces on vertices `v`.
+    fn tetra(v: [u32; 4]) -> Vec<[u32; 3]> {
+        let [a, b, c, d] = v;
+        vec![[a, b, c], [a, d, b], [b, d, c], [c, d, a]]
+    }
+
+    #[test]
+    fn touching_pieces_stay_apart_and_an_open_tail_falls_back_to_connectivity() {
+        // Two tetrahedra sharing the edge (1, 2), a third sharing vertex 5 with the second:
+        // connectivity would fuse all three.
+        let mut triangles = tetra([0, 1, 2, 3]);
+        triangles.extend(tetra([1, 2, 4, 5]));
+        triangles.extend(tetra([5, 6, 7, 8]));
+        let (pieces, rest) = closed_pieces(&triangles);
+        assert_eq!(rest, triangles.len());
+        assert_eq!(
+            pieces,
+            vec![vec![0, 1, 2, 3], vec![1, 2, 4, 5], vec![5, 6, 7, 8]]
+        );
+        assert_eq!(vertex_components(&triangles).len(), 1);
+        // A surface that never closes is left to the fallback.
+        let open = vec![[0, 1, 2], [0, 2, 3]];
+        let (pieces, rest) = closed_pieces(&open);
+        assert!(pieces.is_empty());
+        assert_eq!(rest, 0);
+        assert_eq!(vertex_components(&open), vec![vec![0, 1, 2, 3]]);
     }
 }
