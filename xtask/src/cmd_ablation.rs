@@ -174,7 +174,7 @@ pub fn run(args: AblationArgs) -> anyhow::Result<()> {
         let run_dir = args.out.join(format!("{study}-{name}"));
         let resume = crate::cmd_train::checkpoint_path(&run_dir).exists();
         eprintln!("{study} {name}: training into {}", run_dir.display());
-        let outcome = crate::cmd_train::train(&config, &args.data, &run_dir, resume, true)?;
+        let outcome = crate::cmd_train::train(&config, &args.data, None, &run_dir, resume, true)?;
         let pool = worker_pool(config.threads)?;
         let scores = pool.install(|| {
             evaluate_checkpoint(

@@ -26,6 +26,7 @@ use cloud::PointCloud;
 use cloud::fps::resample_to_count;
 use cloud::normalize::UnitSphereNormalization;
 use completion::{CompletionNet, InferenceSettings};
+use dataset::augment::{ViewAugmentation, transform_flat};
 use dataset::reader::{DatasetReader, Half, epoch_order};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Vector3;
@@ -83,6 +84,11 @@ pub struct TrainArgs {
     /// Continue the run in --out from its checkpoint.
     #[arg(long)]
     resume: bool,
+    /// Validate on this dataset (every sample, both splits) instead of the test split of
+    /// --data: e.g. views of objects never trained on, so best.safetensors is the checkpoint
+    /// that generalises best.
+    #[arg(long, value_name = "DIR")]
+    validation_data: Option<PathBuf>,
     /// Print one JSON object (steps, epochs, files written, last validation) at the end
     /// instead of two lines.
     #[arg(long)]
@@ -103,7 +109,14 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     {
         eprintln!("warning: {warning}");
     }
-    let outcome = train(&config, &args.data, &args.out, args.resume, true)?;
+    let outcome = train(
+        &config,
+        &args.data,
+        args.validation_data.as_deref(),
+        &args.out,
+        args.resume,
+        true,
+    )?;
     if args.json {
         let summary = json!({
             "steps": outcome.steps,
@@ -205,20 +218,29 @@ fn step_seed(seed: u64, step: u64) -> u64 {
 }
 
 /// Trains `config` on `data` into `out`.
+/// `validation_data`: validate on every sample of that dataset instead of `data`'s test split.
 pub fn train(
     config: &TrainConfig,
     data: &Path,
+    validation_data: Option<&Path>,
     out: &Path,
     resume: bool,
     progress: bool,
 ) -> anyhow::Result<TrainOutcome> {
     let pool = worker_pool(config.threads)?;
-    pool.install(|| train_in_pool(config, data, out, resume, progress))
+    pool.install(|| train_in_pool(config, data, validation_data, out, resume, progress))
 }
+
+/// Metadata key: where the run validates (`test split` or the `--validation-data` path).
+const VALIDATION_DATA_KEY: &str = "train.validation_data";
+
+/// Salt of the augmentation generator, so its draws are unrelated to the step's own.
+const AUGMENT_SALT: u64 = 0xA06_4E47;
 
 fn train_in_pool(
     config: &TrainConfig,
     data: &Path,
+    validation_data: Option<&Path>,
     out: &Path,
     resume: bool,
     progress: bool,
@@ -230,9 +252,47 @@ fn train_in_pool(
     if train_set.is_empty() {
         bail!("dataset {} has no `train` samples", data.display());
     }
-    let mut val_set = reader.split("test");
-    if config.validation_samples > 0 {
-        val_set.truncate(config.validation_samples);
+    let validation_name =
+        validation_data.map_or("test split".to_string(), |p| p.display().to_string());
+    let (mut val_reader, val_set) = match validation_data {
+        None => {
+            let mut set = reader.split("test");
+            if config.validation_samples > 0 {
+                set.truncate(config.validation_samples);
+            }
+            (None, set)
+        }
+        Some(dir) => {
+            let r = DatasetReader::open(dir)
+                .with_context(|| format!("opening --validation-data {}", dir.display()))?;
+            let n = r.samples().len();
+            if n == 0 {
+                bail!("--validation-data {} has no samples", dir.display());
+            }
+            // Spread over the whole set (scenes are in manifest order), not its first scenes.
+            let m = if config.validation_samples == 0 {
+                n
+            } else {
+                config.validation_samples.min(n)
+            };
+            let set = (0..m).map(|k| k * n / m).collect();
+            (Some(r), set)
+        }
+    };
+    let augmentation = config.augmentation()?;
+    if augmentation.is_some() {
+        let canonical = train_set
+            .iter()
+            .filter(|&&i| reader.samples()[i].frame_variant != "camera")
+            .count();
+        if canonical > 0 {
+            eprintln!(
+                "note: {canonical} of {} training pairs are in the object frame; they are augmented \
+                 about their camera too, but inference sees camera-frame partials \
+                 (build the dataset with --frame camera)",
+                train_set.len()
+            );
+        }
     }
     let ckpt = checkpoint_path(out);
     let best_ckpt = best_path(out);
@@ -269,6 +329,15 @@ fn train_in_pool(
             .with_context(|| format!("{}: no readable `{STEP_KEY}`", ckpt.display()))?;
         let settings = InferenceSettings::from_metadata(&meta, &ckpt)?;
         let estimated = completion::trained_in_estimated_frame(&meta);
+        let validated_on = meta
+            .get(VALIDATION_DATA_KEY)
+            .map_or("test split", String::as_str);
+        if validated_on != validation_name {
+            bail!(
+                "--resume: {} validated on {validated_on}, this run would validate on {validation_name}",
+                out.display()
+            );
+        }
         truncate_log(&log_path, step)?;
         (net, adam, step, settings, estimated)
     } else {
@@ -342,6 +411,7 @@ fn train_in_pool(
             ),
             (CONFIG_KEY.to_string(), config.to_json()),
             (SAMPLES_KEY.to_string(), train_set.len().to_string()),
+            (VALIDATION_DATA_KEY.to_string(), validation_name.clone()),
         ]));
         net.save_training(adam, path, Some(meta))
             .with_context(|| format!("writing {}", path.display()))
@@ -361,8 +431,17 @@ fn train_in_pool(
             .map(|k| order[k % order.len()])
             .collect();
         let began = Instant::now();
-        let Batch { input, target, .. } =
-            load_batch_in(&mut reader, &indices, input_points, output_points, frame)?;
+        let augment = augmentation
+            .as_ref()
+            .map(|a| (a, step_seed(config.seed ^ AUGMENT_SALT, step)));
+        let Batch { input, target, .. } = load_batch_augmented(
+            &mut reader,
+            &indices,
+            input_points,
+            output_points,
+            frame,
+            augment,
+        )?;
         let mut rng = ChaCha8Rng::seed_from_u64(step_seed(config.seed, step));
         adam.config.lr = schedule.lr_at(step);
         let losses = net.train_step(
@@ -429,7 +508,13 @@ fn train_in_pool(
         let epoch_end = done % steps_per_epoch == 0;
         let interval = config.validation_interval > 0 && done % config.validation_interval == 0;
         if (epoch_end || interval) && !val_set.is_empty() {
-            let (emd, cd) = validate(&mut net, &mut reader, &val_set, config, frame)?;
+            let (emd, cd) = validate(
+                &mut net,
+                val_reader.as_mut().unwrap_or(&mut reader),
+                &val_set,
+                config,
+                frame,
+            )?;
             writeln!(
                 log,
                 "{}",
@@ -531,12 +616,36 @@ pub fn load_batch_in(
     output_points: usize,
     frame: Option<&InferenceSettings>,
 ) -> anyhow::Result<Batch> {
+    load_batch_augmented(reader, indices, input_points, output_points, frame, None)
+}
+
+/// [`load_batch_in`], each pair first moved by a draw of `augment` (the generator seeded by
+/// its `u64`, drawn in batch order) in its stored units.
+pub fn load_batch_augmented(
+    reader: &mut DatasetReader,
+    indices: &[usize],
+    input_points: usize,
+    output_points: usize,
+    frame: Option<&InferenceSettings>,
+    augment: Option<(&ViewAugmentation, u64)>,
+) -> anyhow::Result<Batch> {
     let mut input = Vec::with_capacity(indices.len() * input_points * 3);
     let mut target = Vec::with_capacity(indices.len() * output_points * 3);
     let mut frames = Vec::with_capacity(indices.len());
+    let mut augment = augment.map(|(a, seed)| (a, ChaCha8Rng::seed_from_u64(seed)));
     for &i in indices {
-        let partial = PointCloud::from_flat(&reader.read_cloud(i, Half::Partial)?)?;
-        let complete = PointCloud::from_flat(&reader.read_cloud(i, Half::Complete)?)?;
+        let mut partial = reader.read_cloud(i, Half::Partial)?;
+        let mut complete = reader.read_cloud(i, Half::Complete)?;
+        if let Some((aug, rng)) = augment.as_mut() {
+            let affine = aug
+                .draw(rng)
+                .stored_affine(&reader.samples()[i])
+                .with_context(|| format!("augmenting sample {i}"))?;
+            transform_flat(&affine, &mut partial);
+            transform_flat(&affine, &mut complete);
+        }
+        let partial = PointCloud::from_flat(&partial)?;
+        let complete = PointCloud::from_flat(&complete)?;
         // Estimated on the whole partial before resampling, as `complete_cloud` does.
         let normalisation = match frame {
             Some(settings) => Some(

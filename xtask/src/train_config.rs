@@ -13,6 +13,7 @@ use anyhow::{Context, bail};
 use completion::{
     Architecture, DecoderConfig, EncoderKind, EncoderWidths, Loss, ModelConfig, NetConfig, SeedKind,
 };
+use dataset::augment::ViewAugmentation;
 use serde::{Deserialize, Serialize};
 
 /// A whole training run's settings.
@@ -38,6 +39,22 @@ pub struct TrainConfig {
     pub model: ModelSection,
     pub optimizer: OptimizerSection,
     pub loss: LossSection,
+    /// Training-time view augmentation ([`dataset::augment`]); absent: none, as in
+    /// configurations written before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub augment: Option<AugmentSection>,
+}
+
+/// `[augment]`: random transforms of each training pair that keep it a camera's view.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AugmentSection {
+    /// Each camera axis scaled by a factor log-uniform in `[1/s, s]` (1: none).
+    pub axis_scale: f32,
+    /// Probability of mirroring across the plane of the viewing ray and the image's vertical.
+    pub mirror_probability: f32,
+    /// Roll about the viewing ray, uniform in `[-r, r]` radians.
+    pub roll_rad: f32,
 }
 
 /// The network.
@@ -204,7 +221,22 @@ impl TrainConfig {
         self.loss()?;
         self.adam()?;
         self.lr_schedule()?;
+        self.augmentation()?;
         Ok(())
+    }
+
+    /// The `[augment]` section as the dataset crate's augmentation (none when absent).
+    pub fn augmentation(&self) -> anyhow::Result<Option<ViewAugmentation>> {
+        let Some(a) = &self.augment else {
+            return Ok(None);
+        };
+        let aug = ViewAugmentation {
+            axis_scale: a.axis_scale,
+            mirror_probability: a.mirror_probability,
+            roll_rad: a.roll_rad,
+        };
+        aug.validate().context("`[augment]`")?;
+        Ok(Some(aug))
     }
 
     /// The network the `[model]` section describes.

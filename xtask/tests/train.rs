@@ -840,3 +840,67 @@ fn batches_in_the_estimated_frame_are_the_stored_pairs_moved_as_inference_moves_
         completion::CompletionNet::load(&run.join("checkpoint.safetensors"), nn::Par::Seq).unwrap();
     assert!(completion::trained_in_estimated_frame(&meta), "{meta:?}");
 }
+
+#[test]
+fn augmented_runs_validate_on_other_data_repeat_bit_for_bit_and_resume_only_there() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(tiny_config()).unwrap()
+        + "\n[augment]\naxis_scale = 1.3\nmirror_probability = 0.5\nroll_rad = 0.3\n";
+    let config = dir.path().join("augment.toml");
+    std::fs::write(&config, text).unwrap();
+    // Validating on the training data itself stands in for a second dataset here.
+    let run = |name: &str| {
+        let out = dir.path().join(name);
+        let flags = [
+            "--validation-data",
+            dataset().to_str().unwrap(),
+            "--max-steps",
+            "2",
+        ];
+        ok(&train_with(&config, &out, &flags));
+        out
+    };
+    let (a, b) = (run("a"), run("b"));
+    let ckpt = |r: &Path| std::fs::read(r.join("checkpoint.safetensors")).unwrap();
+    assert_eq!(ckpt(&a), ckpt(&b), "same seed, same augmented run");
+    let meta = safetensors_metadata(&a.join("checkpoint.safetensors"));
+    assert_eq!(
+        meta["train.validation_data"],
+        dataset().display().to_string()
+    );
+    // Every validation sample of the other dataset counts (tiny.toml takes 2).
+    let vals: Vec<_> = std::fs::read_to_string(a.join("log.jsonl"))
+        .unwrap()
+        .lines()
+        .filter(|l| l.contains("val_emd"))
+        .map(String::from)
+        .collect();
+    assert!(!vals.is_empty());
+    // The augmentation changes what is trained on: the plain run ends elsewhere.
+    let plain = dir.path().join("plain");
+    let flags = [
+        "--validation-data",
+        dataset().to_str().unwrap(),
+        "--max-steps",
+        "2",
+    ];
+    ok(&train_with(&tiny_config(), &plain, &flags));
+    assert_ne!(ckpt(&a), ckpt(&plain));
+    // Resuming without the validation data it began with is refused, naming both.
+    let err = failed(&train_with(&config, &a, &["--resume", "--max-steps", "3"]));
+    assert!(
+        err.contains("validated on") && err.contains("test split"),
+        "{err}"
+    );
+    // A bad range names the field.
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(&config)
+            .unwrap()
+            .replace("axis_scale = 1.3", "axis_scale = 0.5"),
+    )
+    .unwrap();
+    let err = failed(&train_with(&bad, &dir.path().join("c"), &[]));
+    assert!(err.contains("axis_scale"), "{err}");
+}

@@ -19,6 +19,7 @@
 //! Poses are named `a_from_b`: applied to a point in frame `b` they give it in
 //! frame `a`; YCB-Video's `poses` are `camera_from_object`.
 
+pub mod augment;
 pub mod bop;
 pub mod build;
 pub mod error;
