@@ -11,6 +11,7 @@ pub mod cmd_ablation;
 pub mod cmd_bench_completion;
 pub mod cmd_bench_pipeline;
 pub mod cmd_build_dataset;
+pub mod cmd_compare_runs;
 pub mod cmd_complete;
 pub mod cmd_dataset_stats;
 pub mod cmd_demo;
@@ -30,6 +31,7 @@ pub mod grasp_scoring;
 pub mod output;
 pub mod plot;
 pub mod plot_grasps;
+pub mod plot_runs;
 pub mod success_tally;
 pub mod train_config;
 
@@ -66,6 +68,8 @@ pub enum Command {
     Metrics(cmd_metrics::MetricsArgs),
     /// Train a completion network on a dataset directory (resumable).
     Train(cmd_train::TrainArgs),
+    /// Validation curves of training runs side by side (PNG + markdown table).
+    CompareRuns(cmd_compare_runs::CompareRunsArgs),
     /// Per-object EMD and CD of checkpoints on the test split, beside the Oracle.
     EvalCompletion(cmd_eval_completion::EvalArgs),
     /// Write a training checkpoint's weights alone (no optimiser state): the file to ship.
@@ -97,6 +101,7 @@ pub fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Demo(args) => cmd_demo::run(args),
         Command::Metrics(args) => cmd_metrics::run(args),
         Command::Train(args) => cmd_train::run(args),
+        Command::CompareRuns(args) => cmd_compare_runs::run(args),
         Command::EvalCompletion(args) => cmd_eval_completion::run(args),
         Command::ExportModel(args) => cmd_export_model::run(args),
         Command::Complete(args) => cmd_complete::run(args),
