@@ -182,7 +182,7 @@ pub fn run(args: AblationArgs) -> anyhow::Result<()> {
                 &mut reader,
                 &test,
                 config.loss.epsilon,
-                config.threads,
+                (config.threads, None),
                 None,
                 true,
             )

@@ -9,7 +9,12 @@
 //!   table prints EMD ×10² and CD ×10³ (the scale that makes our Oracle row and the paper's
 //!   comparable); `--json` prints unscaled values.
 //! - A network is compared with the ground truth FPS-sampled to its own output size (the
-//!   paper's 2048 for `configs/paper.toml`).
+//!   paper's 2048 for `configs/paper.toml`). With `--dense` every row is at the dataset's
+//!   size (2048) instead, as the paper reports: a network that outputs fewer points is run
+//!   again with fresh decoder seeds (each run a new sample of the same learned surfaces)
+//!   until it has that many, and the partial row uses the stored partial whole.
+//! - Partial (input): the network's input itself against the ground truth (resampled to the
+//!   ground truth's size), what a completion has to improve on.
 //! - Oracle: the ground truth against a second sampling of it. The paper resamples the object's
 //!   mesh surface; a dataset stores one 2048-point sampling only, so the row uses
 //!   `completion::oracle_from_points` (a seeded draw with replacement from the ground truth), a
@@ -75,6 +80,10 @@ pub struct EvalArgs {
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// Score every row at the dataset's cloud size (2048), densifying a smaller network
+    /// output with further decoder draws, as the paper reports.
+    #[arg(long)]
+    dense: bool,
 }
 
 /// Per-object mean scores, normalised units.
@@ -158,7 +167,7 @@ pub fn evaluate_checkpoint(
     reader: &mut DatasetReader,
     samples: &[usize],
     epsilon: f32,
-    threads: usize,
+    (threads, dense): (usize, Option<usize>),
     renders: Option<(&Path, &str, usize)>,
     show_progress: bool,
 ) -> anyhow::Result<ObjectScores> {
@@ -172,6 +181,7 @@ pub fn evaluate_checkpoint(
         settings: &settings,
         estimated_frame,
         label: &label,
+        dense,
     };
     evaluate_net(&loaded, reader, samples, epsilon, renders, show_progress)
 }
@@ -184,6 +194,39 @@ pub struct LoadedNet<'a> {
     pub estimated_frame: bool,
     /// Shown on the progress bar.
     pub label: &'a str,
+    /// Score at this many points, drawing the decoder again until it has them (`None`: the
+    /// network's own output size).
+    pub dense: Option<usize>,
+}
+
+/// `net`'s completions of a batch at `n` points each, flat `[batch][n][3]`: its output, and
+/// while short of `n`, further outputs with fresh decoder seeds (draw `r` seeded by
+/// `seed + r·φ`, so draw 0 is the plain inference).
+fn infer_dense(
+    net: &CompletionNet,
+    input: &[f32],
+    (batch, inp): (usize, usize),
+    n: usize,
+    seed: u64,
+) -> anyhow::Result<Vec<f32>> {
+    let outp = net.output_points();
+    let draws = n.div_ceil(outp).max(1);
+    let mut per_sample: Vec<Vec<f32>> = vec![Vec::with_capacity(draws * outp * 3); batch];
+    for r in 0..draws as u64 {
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(seed.wrapping_add(r.wrapping_mul(0x9E37_79B9_7F4A_7C15)));
+        let pred = net.infer(input, batch, inp, &mut rng)?;
+        for (b, out) in per_sample.iter_mut().enumerate() {
+            out.extend_from_slice(&pred[b * outp * 3..(b + 1) * outp * 3]);
+        }
+    }
+    Ok(per_sample
+        .into_iter()
+        .flat_map(|mut v| {
+            v.truncate(n * 3);
+            v
+        })
+        .collect())
 }
 
 /// [`evaluate_checkpoint`] for a network already in memory.
@@ -198,7 +241,8 @@ pub fn evaluate_net(
     let (net, settings) = (loaded.net, loaded.settings);
     // Fed as the checkpoint was trained; scored in the stored units either way.
     let frame = loaded.estimated_frame.then_some(settings);
-    let (inp, outp) = (settings.input_points, net.output_points());
+    let inp = settings.input_points;
+    let outp = loaded.dense.unwrap_or(net.output_points());
     let auction = metrics::AuctionEmd::new(epsilon)?;
     let mut sums = Sums::default();
     let bar = progress(samples.len(), loaded.label, show_progress);
@@ -207,8 +251,7 @@ pub fn evaluate_net(
     for chunk in samples.chunks(batch) {
         let batch = crate::cmd_train::load_batch_in(reader, chunk, inp, outp, frame)?;
         // One generator per chunk start: scores do not depend on what was evaluated before.
-        let mut rng = ChaCha8Rng::seed_from_u64(chunk[0] as u64);
-        let pred = net.infer(&batch.input, chunk.len(), inp, &mut rng)?;
+        let pred = infer_dense(net, &batch.input, (chunk.len(), inp), outp, chunk[0] as u64)?;
         for (b, &i) in chunk.iter().enumerate() {
             let p = batch.stored(&pred, b, outp)?;
             let t = batch.stored(&batch.target, b, outp)?;
@@ -247,6 +290,31 @@ pub fn evaluate_oracle(
         let second = completion::oracle_from_points(gt.points(), gt.len(), 0x0AC1E ^ i as u64)?;
         let (emd, cd) = score_pair(&auction, &second, gt.points())?;
         sums.add(&reader.samples()[i].object, emd, cd);
+    }
+    Ok(sums.means())
+}
+
+/// The partial inputs themselves against the ground truth, the input resampled to the
+/// ground truth's `outp` points (`inp` points first, the network's input size): what
+/// completion has to improve on.
+pub fn score_partial_inputs(
+    reader: &mut DatasetReader,
+    samples: &[usize],
+    (inp, outp): (usize, usize),
+    epsilon: f32,
+) -> anyhow::Result<ObjectScores> {
+    let auction = metrics::AuctionEmd::new(epsilon)?;
+    let mut sums = Sums::default();
+    for chunk in samples.chunks(8) {
+        let (input, target) = crate::cmd_train::load_batch(reader, chunk, inp, outp)?;
+        for (b, &i) in chunk.iter().enumerate() {
+            let x = PointCloud::from_flat(&input[b * inp * 3..(b + 1) * inp * 3])?;
+            let t = PointCloud::from_flat(&target[b * outp * 3..(b + 1) * outp * 3])?;
+            // EMD needs equal sizes: resample the input to the target's.
+            let x = cloud::fps::resample_to_count(&x, outp, i as u64)?;
+            let (emd, cd) = score_pair(&auction, x.points(), t.points())?;
+            sums.add(&reader.samples()[i].object, emd, cd);
+        }
     }
     Ok(sums.means())
 }
@@ -338,11 +406,29 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         completion::read_config(path).with_context(|| format!("checkpoint {}", path.display()))?;
     }
     let pool = worker_pool(args.threads)?;
+    let dense = args.dense.then(|| reader.points());
+    // The partial row at the first network's sizes (or, dense, the stored clouds whole).
+    let (inp, outp) = match dense {
+        Some(n) => (n, n),
+        None => {
+            let path = &args.checkpoint[0];
+            let (net, meta) = CompletionNet::load(path, Par::Seq)
+                .with_context(|| format!("loading checkpoint {}", path.display()))?;
+            let settings = InferenceSettings::from_metadata(&meta, path)?;
+            (settings.input_points, net.output_points())
+        }
+    };
     let models = pool.install(|| -> anyhow::Result<Vec<(String, ObjectScores)>> {
-        let mut models = vec![(
-            "Oracle (resampled GT)".to_string(),
-            evaluate_oracle(&mut reader, &test, args.epsilon)?,
-        )];
+        let mut models = vec![
+            (
+                "Oracle (resampled GT)".to_string(),
+                evaluate_oracle(&mut reader, &test, args.epsilon)?,
+            ),
+            (
+                "Partial (input)".to_string(),
+                score_partial_inputs(&mut reader, &test, (inp, outp), args.epsilon)?,
+            ),
+        ];
         for (k, path) in args.checkpoint.iter().enumerate() {
             let name = args
                 .name
@@ -361,7 +447,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                 &mut reader,
                 &test,
                 args.epsilon,
-                args.threads,
+                (args.threads, dense),
                 renders,
                 !args.json,
             )?;

@@ -3,7 +3,8 @@
 //! `demo` and `bench-pipeline` load the same way. The header keeps the network
 //! configuration, the inference settings and the training metadata (`train.*`), and adds
 //! `export.source` and `export.training_step`; the optimiser's step count is dropped with
-//! its moments, so the file cannot be resumed from by mistake.
+//! its moments, so the file cannot be resumed from by mistake, and so is the path of the
+//! run's validation set (`train.validation_data`).
 
 use std::path::PathBuf;
 
@@ -42,6 +43,9 @@ pub fn run(args: ExportModelArgs) -> anyhow::Result<()> {
     let (net, mut meta) = CompletionNet::load(&args.checkpoint, Par::Seq)
         .with_context(|| format!("loading checkpoint {}", args.checkpoint.display()))?;
     let step = meta.remove(OPTIMIZER_STEP_KEY);
+    // Where the run's validation set lay matters to --resume only, and would tie the model's
+    // bytes to that path.
+    meta.remove(crate::train_config::VALIDATION_DATA_KEY);
     meta.insert(
         "export.source".into(),
         args.checkpoint.display().to_string(),

@@ -36,7 +36,7 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
 use crate::output::{worker_pool, write_text_atomically};
-use crate::train_config::{Overrides, TrainConfig};
+use crate::train_config::{Overrides, TrainConfig, VALIDATION_DATA_KEY};
 
 /// Metadata keys of the training state.
 pub const STEP_KEY: &str = "train.step";
@@ -230,9 +230,6 @@ pub fn train(
     let pool = worker_pool(config.threads)?;
     pool.install(|| train_in_pool(config, data, validation_data, out, resume, progress))
 }
-
-/// Metadata key: where the run validates (`test split` or the `--validation-data` path).
-const VALIDATION_DATA_KEY: &str = "train.validation_data";
 
 /// Salt of the augmentation generator, so its draws are unrelated to the step's own.
 const AUGMENT_SALT: u64 = 0xA06_4E47;

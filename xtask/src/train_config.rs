@@ -16,6 +16,11 @@ use completion::{
 use dataset::augment::ViewAugmentation;
 use serde::{Deserialize, Serialize};
 
+/// Checkpoint metadata key: where the run validates (`test split` or the
+/// `--validation-data` path). A resume-only key, dropped by `export-model` so a model's
+/// bytes do not depend on where its validation set lay.
+pub const VALIDATION_DATA_KEY: &str = "train.validation_data";
+
 /// A whole training run's settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

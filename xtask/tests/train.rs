@@ -205,7 +205,10 @@ fn eval_json_has_every_model_and_object_with_counts_summing_to_the_test_split() 
     let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     let models = v["models"].as_object().unwrap();
     let names: Vec<&String> = models.keys().collect();
-    assert_eq!(names, vec!["Oracle (resampled GT)", "tiny"]);
+    assert_eq!(
+        names,
+        vec!["Oracle (resampled GT)", "Partial (input)", "tiny"]
+    );
     let m = manifest();
     let test: Vec<&serde_json::Value> = m["samples"]
         .as_array()
@@ -767,6 +770,8 @@ fn export_model_keeps_the_weights_and_settings_drops_adam_and_refuses_resuming()
         Some("3")
     );
     assert!(!meta_b.contains_key("optimizer.step"));
+    assert!(meta_a.contains_key("train.validation_data"));
+    assert!(!meta_b.contains_key("train.validation_data"));
     let (points, _, _) = partial_in_metres();
     let partial = cloud::PointCloud::new(
         points
@@ -903,4 +908,51 @@ fn augmented_runs_validate_on_other_data_repeat_bit_for_bit_and_resume_only_ther
     .unwrap();
     let err = failed(&train_with(&bad, &dir.path().join("c"), &[]));
     assert!(err.contains("axis_scale"), "{err}");
+}
+
+#[test]
+fn dense_evaluation_scores_every_row_at_the_stored_size() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("tiny");
+    ok(&train(&run, &["--max-steps", "2"]));
+    let out = ok(&xtask()
+        .args(["eval-completion", "--json", "--dense", "--data"])
+        .arg(dataset())
+        .arg("--checkpoint")
+        .arg(run.join("checkpoint.safetensors"))
+        .output()
+        .unwrap());
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    // The partial row, dense: each stored partial (2048 points) against its stored complete
+    // cloud, averaged per object; computed here directly.
+    let mut reader = dataset::reader::DatasetReader::open(dataset()).unwrap();
+    let auction = metrics::AuctionEmd::new(1e-3).unwrap();
+    let mut sums: HashMap<String, (f64, usize)> = HashMap::new();
+    for i in reader.split("test") {
+        let cloud = |r: &mut dataset::reader::DatasetReader, half| {
+            cloud::PointCloud::from_flat(&r.read_cloud(i, half).unwrap()).unwrap()
+        };
+        let p = cloud(&mut reader, dataset::reader::Half::Partial);
+        let c = cloud(&mut reader, dataset::reader::Half::Complete);
+        let e = sums.entry(reader.samples()[i].object.clone()).or_default();
+        e.0 += auction.solve(p.points(), c.points()).unwrap().cost;
+        e.1 += 1;
+    }
+    let partial = v["models"]["Partial (input)"].as_object().unwrap();
+    assert_eq!(partial.len(), sums.len());
+    for (object, (sum, n)) in &sums {
+        let got = partial[object]["emd"].as_f64().unwrap();
+        let want = sum / *n as f64;
+        assert!(
+            (got - want).abs() < 1e-4 * want.max(1.0),
+            "{object}: {got} vs {want}"
+        );
+    }
+    // The 32-point tiny network is drawn 64 times to reach 2048: still a finite score per
+    // object, and each test sample counted once.
+    let tiny = v["models"]["tiny"].as_object().unwrap();
+    for (object, (_, n)) in &sums {
+        assert_eq!(tiny[object]["n"].as_u64(), Some(*n as u64));
+        assert!(tiny[object]["emd"].as_f64().unwrap().is_finite());
+    }
 }
