@@ -1,5 +1,7 @@
-//! `cargo xtask demo`: the main job end to end, on the project's procedural objects or on
-//! the meshes in `--models DIR`, with the shipped checkpoint.
+//! `cargo xtask demo`: the main job end to end, with the shipped checkpoint, on real scans:
+//! by default the simplified YCB validation objects the repository ships
+//! (`datasets/ycb-val`, never trained on), or the meshes in `--models DIR`; `--procedural`
+//! runs on the project's procedural objects instead.
 //!
 //! 1. **Dataset**: a small synthetic dataset (camera-frame pairs) of the chosen objects,
 //!    seeded apart from training (`--seed` feeds the scenes; training used seed 0), so its
@@ -43,7 +45,9 @@ use nalgebra::Point3;
 use nn::Par;
 
 use crate::cmd_bench_pipeline::shipped_checkpoint;
-use crate::cmd_eval_completion::{LoadedNet, ObjectScores, Sums, evaluate_net, evaluate_oracle};
+use crate::cmd_eval_completion::{
+    LoadedNet, ObjectScores, evaluate_net, evaluate_oracle, score_partial_inputs,
+};
 use crate::demo_report::{
     CloudScores, DemoReport, GRIPPERS, SOURCES, SuccessRow, ViewScores, write_demo_report,
 };
@@ -55,8 +59,9 @@ use crate::output::worker_pool;
 
 #[derive(Args, Clone)]
 #[command(after_help = "Examples:\n  \
-cargo xtask demo                              # procedural objects, shipped checkpoint\n  \
-cargo xtask demo --quick                      # the CI smoke version (2 objects, 1 view)\n  \
+cargo xtask demo                              # the shipped real scans (datasets/ycb-val)\n  \
+cargo xtask demo --procedural                 # the procedural objects\n  \
+cargo xtask demo --quick                      # the smoke version (2 objects, 1 view)\n  \
 cargo xtask demo --models ../shared/data/ycb --objects 004_sugar_box,006_mustard_bottle\n\n\
 Builds a small held-out dataset, completes it with the checkpoint, proposes and scores GPG\n\
 grasps on the partial, completed and true clouds of held-out views, runs the top K of each in\n\
@@ -68,9 +73,12 @@ pub struct DemoArgs {
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
     /// Objects: the meshes in DIR (one subdirectory per object, as `build-dataset --models`);
-    /// default the procedural families.
+    /// default the simplified YCB validation scans in datasets/ycb-val.
     #[arg(long, value_name = "DIR")]
     pub models: Option<PathBuf>,
+    /// Run on the procedural families instead of real scans.
+    #[arg(long, conflicts_with = "models")]
+    pub procedural: bool,
     /// Only these objects (comma-separated names; --quick defaults to the first two).
     #[arg(long, value_delimiter = ',', value_name = "NAMES")]
     pub objects: Vec<String>,
@@ -179,6 +187,11 @@ pub fn run(args: DemoArgs) -> anyhow::Result<()> {
 /// Runs every stage; the report is written by the caller.
 pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
     let start = Instant::now();
+    let mut args = args.clone();
+    if !args.procedural && args.models.is_none() {
+        args.models = Some(shipped_scans());
+    }
+    let args = &args;
     let catalog = match &args.models {
         Some(dir) => ObjectCatalog::load_dir(dir)
             .with_context(|| format!("loading the models in {}", dir.display()))?,
@@ -360,6 +373,12 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
     })
 }
 
+/// The simplified real scans the repository ships, the demo's default objects.
+pub fn shipped_scans() -> PathBuf {
+    let xtask = Path::new(env!("CARGO_MANIFEST_DIR"));
+    xtask.parent().unwrap_or(xtask).join("datasets/ycb-val")
+}
+
 /// Builds (or resumes) the held-out dataset; returns its directory.
 fn build_heldout_dataset(args: &DemoArgs, plan: &Plan) -> anyhow::Result<PathBuf> {
     let source = match &args.models {
@@ -422,6 +441,7 @@ fn score_completion(
         settings: &completer.settings,
         estimated_frame,
         label: "completion",
+        dense: None,
     };
     let ours = evaluate_net(&loaded, &mut reader, &samples, epsilon, None, true)?;
     let oracle = evaluate_oracle(&mut reader, &samples, epsilon)?;
@@ -434,31 +454,6 @@ fn score_completion(
         ],
         mean_scale,
     ))
-}
-
-/// The partial inputs themselves against the ground truth, at the network's sizes: what
-/// completion has to improve on.
-fn score_partial_inputs(
-    reader: &mut DatasetReader,
-    samples: &[usize],
-    (inp, outp): (usize, usize),
-    epsilon: f32,
-) -> anyhow::Result<ObjectScores> {
-    let auction = AuctionEmd::new(epsilon)?;
-    let mut sums = Sums::default();
-    for chunk in samples.chunks(8) {
-        let (input, target) = crate::cmd_train::load_batch(reader, chunk, inp, outp)?;
-        for (b, &i) in chunk.iter().enumerate() {
-            let x = PointCloud::from_flat(&input[b * inp * 3..(b + 1) * inp * 3])?;
-            let t = PointCloud::from_flat(&target[b * outp * 3..(b + 1) * outp * 3])?;
-            // EMD needs equal sizes: resample the input to the target's.
-            let x = cloud::fps::resample_to_count(&x, outp, i as u64)?;
-            let emd = auction.solve(x.points(), t.points())?.cost;
-            let cd = metrics::chamfer::chamfer_distance(x.points(), t.points())?.l2();
-            sums.add(&reader.samples()[i].object, emd, cd);
-        }
-    }
-    Ok(sums.means())
 }
 
 /// EMD (m) and CD-L2 (m²) of `cloud` against `truth`, both FPS-sampled to `n` points.

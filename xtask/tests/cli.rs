@@ -141,6 +141,7 @@ fn demo_is_deterministic_and_names_a_missing_checkpoint() {
             .args([
                 "demo",
                 "--quick",
+                "--procedural",
                 "--objects",
                 "box",
                 "--top",
@@ -196,13 +197,26 @@ fn demo_is_deterministic_and_names_a_missing_checkpoint() {
 
 #[test]
 fn unknown_object_lists_the_valid_ones() {
+    // By default the demo's objects are the shipped real scans; --procedural the families.
+    for (flags, valid) in [
+        (&["demo", "--objects", "teapot"][..], "048_hammer"),
+        (&["demo", "--procedural", "--objects", "teapot"][..], "mug"),
+    ] {
+        let out = xtask().args(flags).output().unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("teapot") && err.contains(valid), "{err}");
+    }
     let out = xtask()
-        .args(["demo", "--objects", "teapot"])
+        .args(["demo", "--procedural", "--models", "somewhere"])
         .output()
         .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("teapot") && err.contains("mug"), "{err}");
+    assert!(
+        err.contains("--procedural") && err.contains("--models"),
+        "{err}"
+    );
 }
 
 #[test]
