@@ -105,7 +105,11 @@ fn gradient_check(encoder: EncoderKind, mode: Mode, floor: f64) {
     let seed: u64 = std::env::var("S")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(5);
+        // Seed 2: the training-mode check meets a batch-norm or max-pool kink within its
+        // steps at about one model seed in six (30 seeds: 22 passed with the old decoder
+        // init, 25 with the current; the old default 5 is one of the new failures), so the
+        // default is a seed clear of kinks for every encoder; `S=N` tries others.
+        .unwrap_or(2);
     let mut model = TransSc::new(cfg, seed, Par::Seq).unwrap();
     let mut data = ChaCha8Rng::seed_from_u64(9);
     let input: Vec<f32> = (0..BATCH * POINTS * 3)

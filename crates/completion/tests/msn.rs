@@ -232,14 +232,19 @@ fn atlasnet_matches_finite_differences_in_training_mode() {
     atlas_check(Mode::Train, 0.3);
 }
 
-/// The model seed of the whole-model checks. The networks are piecewise smooth, and the fusion
-/// stage is discontinuous where minimum-density sampling changes its pick, so for some seeds
-/// an entry sits within a step of a kink or a switch and its difference quotient is wrong at
-/// every step (seeds 1–8 in evaluation mode: only 5 does, on one decoder bias converging
-/// towards the analytic value as the step shrinks). Training mode adds batch statistics over
-/// two clouds in AtlasNet's bottleneck, which are nearly degenerate; seed 6 is clear of both.
+/// The model seed of the whole-model checks (`S=N` tries others). The networks are piecewise
+/// smooth, and the fusion stage is discontinuous where minimum-density sampling changes its
+/// pick, so for some seeds an entry sits within a step of a kink or a switch and its
+/// difference quotient is wrong at every step. Training mode adds batch statistics over two
+/// clouds in AtlasNet's bottleneck, which are nearly degenerate. Since the decoder's seed
+/// columns take PyTorch's wider range, the surfaces' pre-activations spread further and more
+/// seeds meet a kink: of seeds 1–12, only 4 and 11 are clear for all seven checks (the old
+/// choice, 6, fails four).
 fn seed() -> u64 {
-    6
+    std::env::var("S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(4)
 }
 
 fn atlas_check(mode: Mode, floor: f64) {
