@@ -192,11 +192,12 @@ pub struct ManifoldDecoder {
 
 /// Rescales the seed columns of a surface's first layer from `U(±1/√(latent + seed))`, the
 /// concatenated layer's PyTorch default, to `U(±1/√seed)`, the default of a layer over the
-/// seeds alone (the PyTorch reference's `W_s`, tools/bench_pytorch.py). With the narrow
-/// range the seeds move a fresh surface's output by a few per cent of what the latent does,
-/// so every surface starts as nearly one point and the EMD must first pull it open: trained
-/// side by side on the same real-scan pairs (docs/LEARNING.md), the narrow init reached
-/// validation EMD 0.310 at step 250 where the reference reached 0.251, and the wide one 0.249.
+/// seeds alone (the PyTorch reference's `W_s`, tools/bench_pytorch.py), eight times wider
+/// for 2-d seeds and a 128-d latent. Trained side by side on the same real-scan pairs
+/// (docs/LEARNING.md), the narrow init reached validation EMD 0.310 at step 250 where the
+/// reference reached 0.251, and the wide one 0.249. Why (not measured): with narrow seed
+/// weights a fresh surface's output presumably varies little over its seeds, so its points
+/// start bunched and the EMD must first spread them.
 fn widen_seed_columns(store: &mut ParamStore, layer: &BroadcastConcatLinear) -> Result<()> {
     let (cg, cl) = (layer.cg, layer.cl);
     if cl == 0 {
