@@ -66,6 +66,16 @@ pub enum CloudError {
     /// A coordinate (or normal, or colour) is NaN or infinite.
     #[error("{what} {index} is not finite")]
     NonFinite { what: &'static str, index: usize },
+    /// A value from a file is outside the range the caller needs, e.g. a cloud
+    /// too large or too small to be in metres ([`crate::check_metric_extent`]).
+    /// `value` is the offending number (NaN for a non-finite coordinate).
+    #[error("{}: {what}; expected {expected}", path.display())]
+    OutOfRange {
+        path: PathBuf,
+        what: String,
+        value: f64,
+        expected: String,
+    },
     /// A triangle refers to a vertex that does not exist.
     #[error(
         "triangle {triangle} refers to vertex {vertex} but the mesh has {vertex_count} vertices"

@@ -34,8 +34,10 @@ pub mod procedural;
 pub mod reconstruction;
 pub mod sampling;
 pub mod segmentation;
+pub mod validate;
 
 pub use error::{CloudError, Location, Result};
 pub use mesh::TriangleMesh;
 pub use nalgebra;
 pub use point_cloud::{Color, PointCloud};
+pub use validate::{MAX_EXTENT_M, MIN_EXTENT_M, check_metric_extent};

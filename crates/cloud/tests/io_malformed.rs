@@ -103,7 +103,7 @@ fn ply_malformed_inputs() {
     assert_parse(
         ply::parse_ply_cloud(format!("{header}0 0 0\n1 1 1\n").as_bytes(), path()),
         Location::Line(10),
-        "expected 3, got 2",
+        "file ends after 2 of the 3 vertex entries the header declares",
     );
     // Bad number on the second data line.
     assert_parse(
@@ -112,7 +112,7 @@ fn ply_malformed_inputs() {
             path(),
         ),
         Location::Line(9),
-        "element",
+        "vertex 1, property y: expected a number (float), found \"abc\"",
     );
     // Missing coordinate property.
     assert_unsupported(
@@ -561,8 +561,8 @@ fn stl_malformed_inputs() {
     let ascii = b"solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 oops\nendloop\nendfacet\nendsolid t\n";
     assert_parse(
         stl::parse_stl_mesh(ascii, path()),
-        Location::File,
-        "ascii STL",
+        Location::Line(6),
+        "ascii STL: vertex coordinate \"oops\" is not a number",
     );
     let mut nan = binary.clone();
     nan[84 + 12..84 + 16].copy_from_slice(&f32::NAN.to_le_bytes());

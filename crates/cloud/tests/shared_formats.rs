@@ -44,7 +44,24 @@ fn every_ply_file_parses_except_the_truncated_one() {
     assert_eq!(files.len(), 24, "expected the 24 PLY files of SOURCES.md");
     for path in files {
         let result = read_ply(&path);
-        if path.ends_with("plyrs_single_elements_err_ascii.ply") {
+        if path.ends_with("plyrs_leading_spaces_ok_ascii.ply") {
+            // ply-rs calls it "ok", but its header declares 4 points and the
+            // file holds 5: reading 4 would silently drop one.
+            match result {
+                Err(CloudError::Parse {
+                    location: Location::Line(13),
+                    message,
+                    ..
+                }) => assert!(
+                    message.contains(
+                        "1 more data line(s) follow the last entry; the header \
+                                      declares 4 point entries"
+                    ),
+                    "{message}"
+                ),
+                other => panic!("5 points under a count of 4 gave {other:?}"),
+            }
+        } else if path.ends_with("plyrs_single_elements_err_ascii.ply") {
             match result {
                 Err(CloudError::Parse {
                     path: p,
@@ -52,7 +69,10 @@ fn every_ply_file_parses_except_the_truncated_one() {
                     message,
                 }) => {
                     assert_eq!(p, path);
-                    assert!(message.contains("expected 2, got 1"), "{message}");
+                    assert!(
+                        message.contains("file ends after 1 of the 2 point entries"),
+                        "{message}"
+                    );
                 }
                 other => panic!("truncated PLY gave {other:?}"),
             }
@@ -179,10 +199,16 @@ fn ply_ascii_syntax_cases_give_the_written_values() {
             .collect()
     };
     let f = |v: &[f32]| v.iter().map(|&x| f64::from(x)).collect::<Vec<_>>();
+    // Leading whitespace on data lines is fine once the count is made honest.
     let leading = "plyrs_leading_spaces_ok_ascii.ply";
-    // The header declares 4 points; the fifth line is trailing data.
-    assert_eq!(column(leading, "point", "x"), f(&[21.0, 1.0, 11.0, 1.2]));
-    assert_eq!(column(leading, "point", "y"), f(&[14.0, 3.0, 12.0, 3.4]));
+    let text = std::fs::read_to_string(dir.join(leading)).unwrap();
+    let honest = text.replace("element point 4", "element point 5");
+    let data = cloud::io::ply::parse_ply(honest.as_bytes(), Path::new(leading)).unwrap();
+    let point = data.element("point").unwrap();
+    let x: Vec<f64> = point.scalar("x").unwrap().collect();
+    assert_eq!(x, f(&[21.0, 1.0, 11.0, 1.2, 42.0]));
+    let y: Vec<f64> = point.scalar("y").unwrap().collect();
+    assert_eq!(y, f(&[14.0, 3.0, 12.0, 3.4, 17.0]));
     let exponent = "plyrs_exponent_values_ok_ascii.ply";
     assert_eq!(column(exponent, "point", "x"), f(&[-7e-2]));
     assert_eq!(column(exponent, "point", "y"), f(&[5e2]));
@@ -201,7 +227,7 @@ fn ply_ascii_syntax_cases_give_the_written_values() {
     assert!(header_min.elements.is_empty());
     // Files without a vertex element are not point clouds.
     assert!(matches!(
-        read_point_cloud(&dir.join(leading)),
+        read_point_cloud(&dir.join("plyrs_exponent_values_ok_ascii.ply")),
         Err(CloudError::Unsupported { message, .. }) if message.contains("vertex")
     ));
 }

@@ -75,7 +75,14 @@ impl TempFileBeside {
             temp_name.push(name);
             temp_name.push(format!(".{}.{n}.tmp", std::process::id()));
             let temp = dir.join(temp_name);
-            match OpenOptions::new().write(true).create_new(true).open(&temp) {
+            let mut options = OpenOptions::new();
+            options.write(true).create_new(true);
+            // The same mode as `fs::write` (0o666 less the umask), which is
+            // already std's default; spelled out so it cannot drift, and
+            // unlike tempfile's 0o600.
+            #[cfg(unix)]
+            std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o666);
+            match options.open(&temp) {
                 Ok(f) => return Ok((f, TempFileBeside { path: Some(temp) })),
                 Err(e) if e.kind() == io::ErrorKind::AlreadyExists => last_err = Some(e),
                 Err(e) => return Err(e),
@@ -107,6 +114,103 @@ impl Drop for TempFileBeside {
             let _ = fs::remove_file(p);
         }
     }
+}
+
+/// Removes, in `dir` only (not below it), the temporary files that writers
+/// killed mid-write left behind; returns how many it removed.
+///
+/// Two name patterns count as temporary: ours, `.<name>.<pid>.<n>.tmp`, and
+/// the `tempfile` crate's `.tmp` plus six letters or digits (what earlier
+/// versions of the dataset writer used). One of ours is removed only when its
+/// process is gone: on Linux when `/proc/<pid>` does not exist (so a
+/// concurrent writer's file is never touched), elsewhere when it is also older
+/// than [`STALE_TEMP_AGE`]. A `tempfile` name carries no pid, so it is removed
+/// only when older than [`STALE_TEMP_AGE`]. Nothing else is touched; a file
+/// that vanishes meanwhile is not an error.
+pub fn remove_stale_temp_files(dir: &Path) -> Result<usize> {
+    let entries = fs::read_dir(dir).map_err(|e| CloudError::io(dir, e))?;
+    let mut removed = 0;
+    for entry in entries {
+        let entry = entry.map_err(|e| CloudError::io(dir, e))?;
+        let name = entry.file_name();
+        let Some(name) = name.to_str() else {
+            continue;
+        };
+        let stale = match temp_kind(name) {
+            Some(TempKind::Ours { pid }) => !process_alive(pid) && old_enough(&entry, !LINUX),
+            Some(TempKind::Legacy) => old_enough(&entry, true),
+            None => false,
+        };
+        // Only plain files: never a directory that happens to match.
+        if stale && entry.file_type().is_ok_and(|t| t.is_file()) {
+            match fs::remove_file(entry.path()) {
+                Ok(()) => removed += 1,
+                Err(e) if e.kind() == io::ErrorKind::NotFound => {}
+                Err(e) => return Err(CloudError::io(entry.path(), e)),
+            }
+        }
+    }
+    Ok(removed)
+}
+
+/// How old a temporary file without a checkable pid must be before
+/// [`remove_stale_temp_files`] removes it: no write takes a day.
+pub const STALE_TEMP_AGE: std::time::Duration = std::time::Duration::from_secs(24 * 3600);
+
+const LINUX: bool = cfg!(target_os = "linux");
+
+#[derive(Debug, PartialEq, Eq)]
+enum TempKind {
+    Ours { pid: u64 },
+    Legacy,
+}
+
+fn temp_kind(name: &str) -> Option<TempKind> {
+    if let Some(suffix) = name.strip_prefix(".tmp")
+        && suffix.len() == 6
+        && suffix.bytes().all(|b| b.is_ascii_alphanumeric())
+    {
+        return Some(TempKind::Legacy);
+    }
+    // `.<name>.<pid>.<n>.tmp`, where <name> may itself contain dots.
+    let inner = name.strip_prefix('.')?.strip_suffix(".tmp")?;
+    let mut parts = inner.rsplitn(3, '.');
+    let n = parts.next()?;
+    let pid = parts.next()?;
+    let target = parts.next()?;
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    if target.is_empty() || !digits(n) || !digits(pid) {
+        return None;
+    }
+    Some(TempKind::Ours {
+        pid: pid.parse().ok()?,
+    })
+}
+
+fn process_alive(pid: u64) -> bool {
+    if u64::from(std::process::id()) == pid {
+        return true;
+    }
+    if LINUX {
+        Path::new("/proc").join(pid.to_string()).exists()
+    } else {
+        // No portable liveness check: the caller then requires the age.
+        false
+    }
+}
+
+/// Whether the file's age (by modification time) passes [`STALE_TEMP_AGE`];
+/// `true` without looking when `check` is false.
+fn old_enough(entry: &fs::DirEntry, check: bool) -> bool {
+    if !check {
+        return true;
+    }
+    entry
+        .metadata()
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| t.elapsed().ok())
+        .is_some_and(|age| age >= STALE_TEMP_AGE)
 }
 
 fn parent_dir(path: &Path) -> &Path {
@@ -170,6 +274,81 @@ mod tests {
         assert_eq!(fs::read(&target).unwrap(), b"new");
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
         assert!(TempFileBeside::create(Path::new("/")).is_err());
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn temp_files_get_the_mode_of_fs_write() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let plain = dir.path().join("plain");
+        fs::write(&plain, b"x").unwrap();
+        let target = dir.path().join("atomic");
+        write_file_atomically(&target, |w| w.write_all(b"x")).unwrap();
+        let (_f, temp) = TempFileBeside::create(&target).unwrap();
+        let mode = |p: &Path| fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&target), mode(&plain));
+        assert_eq!(mode(temp.path()), mode(&plain));
+        // tempfile's 0o600 would differ from 0o666 & !umask for any usual umask.
+        assert_ne!(mode(&plain) & 0o044, 0, "umask hides group/other read");
+    }
+
+    #[test]
+    fn stale_temp_files_are_removed_and_live_ones_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let day_ago = std::time::SystemTime::now() - 2 * STALE_TEMP_AGE;
+        let make = |name: &str, old: bool| {
+            let p = d.join(name);
+            let f = File::create(&p).unwrap();
+            if old {
+                f.set_modified(day_ago).unwrap();
+            }
+            p
+        };
+        // A pid no process can have (Linux pids stop at 2^22).
+        let dead = make(&format!(".shard.bin.{}.3.tmp", u32::MAX), true);
+        let dead_dotted = make(".a.b.c.ply.4194305.0.tmp", true);
+        let live = make(&format!(".shard.bin.{}.7.tmp", std::process::id()), true);
+        let legacy_old = make(".tmpAbC123", true);
+        let legacy_new = make(".tmpXyZ789", false);
+        let normal = make("shard.bin", true);
+        let lookalikes = [
+            make(".tmpAbC12", true),
+            make(".shard.bin.12x.3.tmp", true),
+            make(".shard.bin.5.tmp", true),
+            make("shard.bin.4194305.0.tmp", true),
+        ];
+        fs::create_dir(d.join(".tmpDir123")).unwrap();
+        assert_eq!(remove_stale_temp_files(d).unwrap(), 3);
+        assert!(!dead.exists() && !dead_dotted.exists() && !legacy_old.exists());
+        assert!(live.exists() && legacy_new.exists() && normal.exists());
+        assert!(lookalikes.iter().all(|p| p.exists()));
+        assert!(d.join(".tmpDir123").is_dir());
+        assert_eq!(remove_stale_temp_files(d).unwrap(), 0);
+        assert!(matches!(
+            remove_stale_temp_files(&d.join("missing")),
+            Err(CloudError::Io { .. })
+        ));
+    }
+
+    #[test]
+    fn temp_names_are_recognised_exactly() {
+        assert_eq!(
+            temp_kind(".x.ply.12.0.tmp"),
+            Some(TempKind::Ours { pid: 12 })
+        );
+        assert_eq!(temp_kind(".tmp0a9ZzQ"), Some(TempKind::Legacy));
+        for other in [
+            "x.tmp",
+            ".x.ply.tmp",
+            "..1.2.tmp",
+            ".tmp12345",
+            ".tmp1234567",
+            ".x.-1.2.tmp",
+        ] {
+            assert_eq!(temp_kind(other), None, "{other}");
+        }
     }
 
     #[test]

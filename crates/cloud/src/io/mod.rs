@@ -7,21 +7,34 @@
 //! | `.ply` | `vertex` element | vertices + faces | ascii, binary LE (default), binary BE | binary LE |
 //! | `.pcd` | `x y z [normal_x normal_y normal_z] [rgb\|rgba]` | – | ascii, binary (default), binary_compressed | – |
 //! | `.npy` | N×3 or N×6 (xyz + normals) | – | N×3 `<f4` | – |
-//! | `.xyz` `.txt` | `x y z [nx ny nz]` lines | – | ascii | – |
+//! | `.xyz` `.txt` | `x y z [nx ny nz \| r g b]` lines (decided by the values, [`xyz`]) | – | ascii | – |
+//! | `.xyzn` | `x y z nx ny nz` lines | – | ascii (normals required) | – |
+//! | `.xyzrgb` | `x y z r g b` lines | – | ascii, `[0, 1]` colours (required) | – |
 //! | `.pts` | `[count]` then `x y z [i] [r g b]` lines | – | ascii | – |
 //! | `.obj` | every `v` record | tobj, triangulated | – | ascii |
-//! | `.stl` | de-duplicated vertices | stl_io, ascii or binary | – | binary |
+//! | `.stl` | de-duplicated vertices | ascii (every `solid`) or binary | – | binary |
 //!
 //! Coordinates are whatever the file holds; the crate's convention is metres,
 //! and nothing here rescales. Colours are `[0, 1]` floats in memory and 8-bit
 //! channels in PLY, PCD and PTS files.
 //!
-//! [`read_point_cloud`] drops points with a NaN or infinite coordinate (what
-//! Open3D's `read_point_cloud` does with `remove_nan_points=True,
-//! remove_infinite_points=True`, and PCL's `removeNaNFromPointCloud`): organized
-//! PCD files mark missing depth with NaN. The format modules ([`pcd`], [`ply`],
-//! ...) expose the raw contents, e.g. [`pcd::PcdFile`] keeps width, height,
-//! viewpoint and the NaN points.
+//! Non-finite points, one policy for every format: a point with a NaN or
+//! infinite coordinate is **dropped and counted**. [`read_point_cloud`] drops
+//! them (what Open3D's `read_point_cloud` does with `remove_nan_points=True,
+//! remove_infinite_points=True`, and PCL's `removeNaNFromPointCloud`);
+//! [`read_point_cloud_reporting`] also says how many, for callers that must
+//! report it. Organized PCD files mark missing depth with NaN, and ascii PLY,
+//! PCD, XYZ and PTS may spell them `nan`, `inf`, `-inf` (any case). STL and
+//! OBJ meshes reject non-finite vertices instead (a triangle cannot lose a
+//! corner). The format modules ([`pcd`], [`ply`], ...) expose the raw
+//! contents, e.g. [`pcd::PcdFile`] keeps width, height, viewpoint and the NaN
+//! points.
+//!
+//! No reader returns less than the file holds without saying so: a header
+//! count lower than the data (PLY, binary STL, NPY shape, ascii PCD) is an
+//! error giving both numbers, as is one higher than the data; so are non-zero
+//! bytes after the points of a binary PCD (PCL pads its files with zeros,
+//! which are ignored).
 //!
 //! ROS 2 bags: [`ros2`] reads and writes `sensor_msgs/msg/PointCloud2` messages in MCAP
 //! files ([`read_point_cloud2_mcap`], [`list_point_cloud2_topics`],
@@ -42,7 +55,7 @@ pub mod xyz;
 
 use std::path::Path;
 
-pub use atomic::{TempFileBeside, write_file_atomically};
+pub use atomic::{STALE_TEMP_AGE, TempFileBeside, remove_stale_temp_files, write_file_atomically};
 pub use ros2::{
     Ros2Header, Ros2Time, list_point_cloud2_topics, read_point_cloud2_mcap, write_point_cloud2_mcap,
 };
@@ -71,14 +84,18 @@ pub enum FileFormat {
     Ply,
     Pcd,
     Npy,
-    /// `.xyz` and `.txt`.
+    /// `.xyz` and `.txt`: normals or colours decided by the values.
     Xyz,
+    /// `.xyzn`: `x y z nx ny nz`.
+    Xyzn,
+    /// `.xyzrgb`: `x y z r g b`, colours in `[0, 1]`.
+    Xyzrgb,
     Pts,
     Obj,
     Stl,
 }
 
-const CLOUD_EXTENSIONS: &str = ".ply, .pcd, .npy, .xyz, .txt, .pts, .obj, .stl";
+const CLOUD_EXTENSIONS: &str = ".ply, .pcd, .npy, .xyz, .txt, .xyzn, .xyzrgb, .pts, .obj, .stl";
 const MESH_EXTENSIONS: &str = ".ply, .obj, .stl";
 
 impl FileFormat {
@@ -90,6 +107,8 @@ impl FileFormat {
             "pcd" => FileFormat::Pcd,
             "npy" => FileFormat::Npy,
             "xyz" | "txt" => FileFormat::Xyz,
+            "xyzn" => FileFormat::Xyzn,
+            "xyzrgb" => FileFormat::Xyzrgb,
             "pts" => FileFormat::Pts,
             "obj" => FileFormat::Obj,
             "stl" => FileFormat::Stl,
@@ -108,29 +127,63 @@ impl FileFormat {
     pub fn default_encoding(self) -> Encoding {
         match self {
             FileFormat::Ply | FileFormat::Pcd | FileFormat::Npy => Encoding::BinaryLittleEndian,
-            FileFormat::Xyz | FileFormat::Pts | FileFormat::Obj => Encoding::Ascii,
+            FileFormat::Xyz
+            | FileFormat::Xyzn
+            | FileFormat::Xyzrgb
+            | FileFormat::Pts
+            | FileFormat::Obj => Encoding::Ascii,
             FileFormat::Stl => Encoding::BinaryLittleEndian,
         }
     }
 }
 
+/// A point cloud as read from a file, with what reading it dropped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CloudFileReport {
+    /// The finite points, in file order (with their normals and colours).
+    pub cloud: PointCloud,
+    /// How many points had a NaN or infinite coordinate and were dropped.
+    pub non_finite_dropped: usize,
+}
+
 /// Reads a point cloud, choosing the format by extension (see the module
-/// table). Points with a non-finite coordinate are dropped; use the format
-/// modules for the raw contents.
+/// table). Points with a non-finite coordinate are dropped without a word;
+/// callers that must report them use [`read_point_cloud_reporting`], and the
+/// format modules give the raw contents.
 pub fn read_point_cloud(path: &Path) -> Result<PointCloud> {
+    read_point_cloud_reporting(path).map(|r| r.cloud)
+}
+
+/// [`read_point_cloud`], also counting the points dropped for a NaN or
+/// infinite coordinate.
+pub fn read_point_cloud_reporting(path: &Path) -> Result<CloudFileReport> {
     let format = FileFormat::of(path, CLOUD_EXTENSIONS)?;
-    let bytes = read_bytes(path)?;
+    parse_point_cloud_reporting(&read_bytes(path)?, path, format)
+}
+
+/// [`read_point_cloud_reporting`] on bytes in memory, in a given format;
+/// `path` is only used in errors.
+pub fn parse_point_cloud_reporting(
+    bytes: &[u8],
+    path: &Path,
+    format: FileFormat,
+) -> Result<CloudFileReport> {
     let mut cloud = match format {
-        FileFormat::Ply => ply::parse_ply_cloud(&bytes, path)?,
-        FileFormat::Pcd => pcd::parse_pcd(&bytes, path)?.cloud,
-        FileFormat::Npy => npy::parse_npy_cloud(&bytes, path)?,
-        FileFormat::Xyz => xyz::parse_xyz(&bytes, path)?,
-        FileFormat::Pts => xyz::parse_pts(&bytes, path)?,
-        FileFormat::Obj => obj::parse_obj_vertices(&bytes, path)?,
-        FileFormat::Stl => PointCloud::new(stl::parse_stl_mesh(&bytes, path)?.into_parts().0),
+        FileFormat::Ply => ply::parse_ply_cloud(bytes, path)?,
+        FileFormat::Pcd => pcd::parse_pcd(bytes, path)?.cloud,
+        FileFormat::Npy => npy::parse_npy_cloud(bytes, path)?,
+        FileFormat::Xyz => xyz::parse_xyz(bytes, path)?,
+        FileFormat::Xyzn => xyz::parse_xyz_with(bytes, path, xyz::XyzColumns::Normals)?,
+        FileFormat::Xyzrgb => xyz::parse_xyz_with(bytes, path, xyz::XyzColumns::Colors)?,
+        FileFormat::Pts => xyz::parse_pts(bytes, path)?,
+        FileFormat::Obj => obj::parse_obj_vertices(bytes, path)?,
+        FileFormat::Stl => PointCloud::new(stl::parse_stl_mesh(bytes, path)?.into_parts().0),
     };
-    cloud.remove_non_finite();
-    Ok(cloud)
+    let non_finite_dropped = cloud.remove_non_finite();
+    Ok(CloudFileReport {
+        cloud,
+        non_finite_dropped,
+    })
 }
 
 /// Writes a point cloud in the format named by the extension, with that
@@ -168,6 +221,30 @@ pub fn write_point_cloud_with(path: &Path, cloud: &PointCloud, encoding: Encodin
         }
         (FileFormat::Npy, Encoding::BinaryLittleEndian) => npy::write_npy(path, cloud),
         (FileFormat::Xyz, Encoding::Ascii) => xyz::write_xyz(path, cloud),
+        (FileFormat::Xyzn, Encoding::Ascii) => {
+            if cloud.normals().is_none() {
+                return Err(CloudError::invalid(
+                    "cloud",
+                    format!(
+                        "{} is an .xyzn file but the cloud has no normals",
+                        path.display()
+                    ),
+                ));
+            }
+            xyz::write_xyz(path, cloud)
+        }
+        (FileFormat::Xyzrgb, Encoding::Ascii) => {
+            if cloud.colors().is_none() {
+                return Err(CloudError::invalid(
+                    "cloud",
+                    format!(
+                        "{} is an .xyzrgb file but the cloud has no colours",
+                        path.display()
+                    ),
+                ));
+            }
+            write_file_atomically(path, |w| xyz::write_xyzrgb_to(w, cloud))
+        }
         (FileFormat::Pts, Encoding::Ascii) => xyz::write_pts(path, cloud),
         (FileFormat::Obj | FileFormat::Stl, _) => Err(CloudError::Unsupported {
             path: path.to_path_buf(),

@@ -29,8 +29,16 @@ pub fn read_npy_cloud(path: &Path) -> Result<PointCloud> {
 /// Decodes an N×3 or N×6 float array held in memory; `path` is only used in errors.
 pub fn parse_npy_cloud(bytes: &[u8], path: &Path) -> Result<PointCloud> {
     let data_start = check_before_npyz(bytes, path)?;
-    let npy = NpyFile::new(bytes)
-        .map_err(|e| CloudError::parse(path, Location::File, format!("bad NPY header: {e}")))?;
+    let npy = NpyFile::new(bytes).map_err(|e| {
+        CloudError::parse(
+            path,
+            Location::File,
+            format!(
+                "the NPY header is not a valid dictionary like \
+                     {{'descr': '<f4', 'fortran_order': False, 'shape': (N, 3), }} ({e})"
+            ),
+        )
+    })?;
     let shape = npy.shape().to_vec();
     let shape_text = format!(
         "({})",
@@ -70,7 +78,29 @@ pub fn parse_npy_cloud(bytes: &[u8], path: &Path) -> Result<PointCloud> {
         return Err(CloudError::parse(
             path,
             Location::Byte(data_start as u64),
-            format!("shape {shape_text} needs {need:?} data bytes but the file has {available}"),
+            match need {
+                Some(need) => format!(
+                    "shape {shape_text} needs {need} data bytes but the file has {available} \
+                     (truncated file?)"
+                ),
+                None => format!("shape {shape_text} is too large to address"),
+            },
+        ));
+    }
+    // A shape smaller than the data would silently drop rows.
+    if let Some(need) = need
+        && need < available
+    {
+        let row = cols * size;
+        return Err(CloudError::parse(
+            path,
+            Location::Byte(data_start as u64 + need),
+            format!(
+                "shape {shape_text} needs {need} data bytes but the file has {available}: \
+                 {} more bytes ({} more rows of {row} bytes) than the shape declares",
+                available - need,
+                (available - need) / row
+            ),
         ));
     }
     let order = npy.order();
@@ -119,16 +149,20 @@ fn collect<T: npyz::Deserialize + Into<f64>>(
     data_start: usize,
 ) -> Result<Vec<f64>> {
     let len = npy.len() as usize;
-    let reader = npy
-        .data::<T>()
-        .map_err(|e| CloudError::parse(path, Location::File, format!("bad NPY dtype: {e}")))?;
+    let reader = npy.data::<T>().map_err(|e| {
+        CloudError::parse(
+            path,
+            Location::File,
+            format!("the NPY dtype cannot be read as float ({e})"),
+        )
+    })?;
     let mut values = Vec::with_capacity(len);
     for v in reader {
         let v = v.map_err(|e| {
             CloudError::parse(
                 path,
                 Location::Byte(data_start as u64),
-                format!("bad NPY data: {e}"),
+                format!("the NPY data cannot be read ({e})"),
             )
         })?;
         values.push(v.into());

@@ -52,7 +52,7 @@ pub fn parse_obj_mesh(bytes: &[u8], path: &Path) -> Result<TriangleMesh> {
     let (models, _) = tobj::load_obj_buf(&mut reader, &options, |_| {
         Err(tobj::LoadError::OpenFileFailed)
     })
-    .map_err(|e| CloudError::parse(path, Location::Line(reader.line()), format!("OBJ: {e}")))?;
+    .map_err(|e| CloudError::parse(path, Location::Line(reader.line()), tobj_words(&e)))?;
     let mut vertices: Vec<Point3<f32>> = Vec::new();
     let mut triangles = Vec::new();
     for model in models {
@@ -231,4 +231,26 @@ impl BufRead for LineCounter<'_> {
     fn consume(&mut self, amount: usize) {
         self.pos = (self.pos + amount).min(self.data.len());
     }
+}
+
+/// tobj's error in words a user can act on (tobj's own text is terse).
+fn tobj_words(e: &tobj::LoadError) -> String {
+    use tobj::LoadError as E;
+    let what = match e {
+        E::PositionParseError => "a `v` record (vertex position) is not 3 or 4 numbers (x y z [w])",
+        E::NormalParseError => "a `vn` record (normal) is not 3 numbers",
+        E::TexcoordParseError => "a `vt` record (texture coordinate) is not 1 to 3 numbers",
+        E::ColorParseError => "a vertex colour is not 3 numbers",
+        E::FaceParseError => "an `f` record is not a list of v, v/vt, v//vn or v/vt/vn corners",
+        E::InvalidPolygon => "a face has fewer than 3 corners",
+        E::FaceVertexOutOfBounds => "a face refers to a vertex that does not exist",
+        E::FaceTexCoordOutOfBounds => "a face refers to a texture coordinate that does not exist",
+        E::FaceNormalOutOfBounds => "a face refers to a normal that does not exist",
+        E::FaceColorOutOfBounds => "a face refers to a vertex colour that does not exist",
+        E::InvalidObjectName => "an `o` or `g` record has no name",
+        E::UnrecognizedCharacter => "the line holds a character OBJ does not allow",
+        E::ReadError | E::OpenFileFailed => "the file could not be read as text",
+        _ => return format!("the OBJ reader failed ({e})"),
+    };
+    format!("OBJ: {what}")
 }

@@ -18,8 +18,10 @@
 //!
 //! `binary_compressed` is a u32 compressed size, a u32 uncompressed size, then
 //! one LZF block holding the fields one after another (structure of arrays).
-//! Bytes after the data (after the points of a `binary` body, after the LZF
-//! block) are ignored, as PCL does: real files carry such padding.
+//! Zero bytes after the points of a `binary` body are PCL's padding (its writer
+//! pads to a page) and are ignored; any other bytes there, a whole point or
+//! more, are an error, since they mean WIDTH and POINTS were set too low.
+//! Bytes after the LZF block of `binary_compressed` are ignored.
 //!
 //! ASCII `rgb`: PCL writes a float-packed `rgb` as its `uint32` bit pattern in
 //! decimal, because the float value may be NaN; older writers printed the

@@ -1,19 +1,22 @@
-//! STL meshes through the `stl_io` crate: ascii and binary read, binary write.
+//! STL meshes: ascii and binary read (our own parsers), binary write (`stl_io`).
 //!
-//! STL stores each triangle's three corners separately; `stl_io` merges
-//! corners with bit-identical coordinates, which is how the vertices of a
-//! [`TriangleMesh`] (and of the point cloud [`super::read_point_cloud`] makes
-//! from an STL) are de-duplicated. Facet normals in the file are ignored (an
-//! ascii file's may even be `-nan`, as Assimp writes them);
-//! the writer computes them by the right-hand rule.
+//! STL stores each triangle's three corners separately; corners with
+//! bit-identical coordinates are merged (in order of first use), which is how
+//! the vertices of a [`TriangleMesh`] (and of the point cloud
+//! [`super::read_point_cloud`] makes from an STL) are de-duplicated. Facet
+//! normals in the file are ignored (an ascii file's may even be `-nan`, as
+//! Assimp writes them); the writer computes them by the right-hand rule.
 //!
-//! Around the crate: `stl_io` treats any file starting with `solid ` as ascii,
-//! but many binary STL headers start with that word too. A file whose size is
-//! exactly `84 + 50 × triangle count` is therefore read as binary (with the
-//! header word masked). A binary file too short for its triangle count is
-//! rejected up front with the sizes involved.
+//! An ascii file may hold several `solid ... endsolid` blocks (trimesh's
+//! `multibody.stl`); all of them are read into one mesh. Many binary headers
+//! also start with the word `solid`, so a file is read as ascii only when it
+//! starts with `solid` and is text, and is not exactly `84 + 50 × count`
+//! bytes long. A binary file must hold exactly the triangles its header
+//! declares: fewer bytes, or at least one whole 50-byte record more, is an
+//! error giving both counts (a few trailing bytes are tolerated).
 
-use std::io::{self, Cursor, Write};
+use std::collections::HashMap;
+use std::io::{self, Write};
 use std::path::Path;
 
 use nalgebra::Point3;
@@ -31,80 +34,168 @@ pub fn parse_stl_mesh(bytes: &[u8], path: &Path) -> Result<TriangleMesh> {
     let declared = bytes
         .get(80..84)
         .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64);
-    let binary_size = declared.map(|n| 84 + 50 * n);
-    let exact_binary = binary_size == Some(bytes.len() as u64);
-    let ascii = bytes.starts_with(b"solid ") && !exact_binary;
-    let indexed = if ascii {
-        stl_io::read_stl(&mut Cursor::new(blank_facet_normals(bytes)))
-            .map_err(|e| CloudError::parse(path, Location::File, format!("ascii STL: {e}")))?
+    let exact_binary = declared.map(|n| 84 + 50 * n) == Some(bytes.len() as u64);
+    let starts_solid = bytes.len() >= 5 && bytes[..5].eq_ignore_ascii_case(b"solid");
+    let text = !bytes.contains(&0) && std::str::from_utf8(bytes).is_ok();
+    let corners = if starts_solid && text && !exact_binary {
+        ascii_corners(bytes, path)?
     } else {
-        let (Some(n), Some(need)) = (declared, binary_size) else {
-            return Err(CloudError::parse(
-                path,
-                Location::Byte(bytes.len() as u64),
-                format!(
-                    "{} bytes is too short for a binary STL (84-byte header) and it does not \
-                     start with \"solid \"",
-                    bytes.len()
-                ),
-            ));
-        };
-        if (bytes.len() as u64) < need {
-            return Err(CloudError::parse(
-                path,
-                Location::Byte(bytes.len() as u64),
-                format!(
-                    "binary STL declares {n} triangles ({need} bytes) but the file has {} bytes",
-                    bytes.len()
-                ),
-            ));
-        }
-        let mut owned;
-        let mut data = bytes;
-        if bytes.starts_with(b"solid ") {
-            owned = bytes.to_vec();
-            owned[..6].fill(0);
-            data = &owned;
-        }
-        stl_io::read_stl(&mut Cursor::new(data))
-            .map_err(|e| CloudError::parse(path, Location::File, format!("binary STL: {e}")))?
+        binary_corners(bytes, declared, path)?
     };
-    let vertices: Vec<Point3<f32>> = indexed
-        .vertices
-        .iter()
-        .map(|v| Point3::new(v.0[0], v.0[1], v.0[2]))
-        .collect();
-    let mut triangles = Vec::with_capacity(indexed.faces.len());
-    for face in &indexed.faces {
-        let [a, b, c] = face.vertices.map(u32::try_from);
-        let (Ok(a), Ok(b), Ok(c)) = (a, b, c) else {
-            return Err(CloudError::Unsupported {
+    let mut index: HashMap<[u32; 3], u32> = HashMap::new();
+    let mut vertices = Vec::new();
+    let mut triangles = Vec::with_capacity(corners.len() / 3);
+    for tri in corners.chunks_exact(3) {
+        let mut t = [0u32; 3];
+        for (slot, c) in t.iter_mut().zip(tri) {
+            let key = c.map(f32::to_bits);
+            let next = u32::try_from(vertices.len()).map_err(|_| CloudError::Unsupported {
                 path: path.to_path_buf(),
                 message: "more than 2^32 vertices".to_owned(),
+            })?;
+            *slot = *index.entry(key).or_insert_with(|| {
+                vertices.push(Point3::from(*c));
+                next
             });
-        };
-        triangles.push([a, b, c]);
+        }
+        triangles.push(t);
     }
     TriangleMesh::new(vertices, triangles).map_err(|e| mesh_error(path, e))
 }
 
-/// The ascii text with every `facet normal` line's numbers replaced by `0 0 0`. The normals
-/// are ignored anyway, and real files carry unparsable ones: Assimp writes
-/// `facet normal -nan -nan -nan` for degenerate facets (e.g. the Robotiq 2F-85's convex
-/// collision meshes), which `stl_io` rejects.
-fn blank_facet_normals(bytes: &[u8]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(bytes.len());
-    for line in bytes.split_inclusive(|&b| b == b'\n') {
-        let start = line.iter().position(|b| !b.is_ascii_whitespace());
-        match start {
-            Some(i) if line[i..].starts_with(b"facet normal") => {
-                out.extend_from_slice(&line[..i]);
-                out.extend_from_slice(b"facet normal 0 0 0\n");
-            }
-            _ => out.extend_from_slice(line),
+/// The corners of every triangle of a binary STL, three per triangle.
+fn binary_corners(bytes: &[u8], declared: Option<u64>, path: &Path) -> Result<Vec<[f32; 3]>> {
+    let Some(n) = declared else {
+        return Err(CloudError::parse(
+            path,
+            Location::Byte(bytes.len() as u64),
+            format!(
+                "{} bytes is too short for a binary STL (84-byte header) and it does not \
+                 start with \"solid\"",
+                bytes.len()
+            ),
+        ));
+    };
+    let need = 84 + 50 * n;
+    let len = bytes.len() as u64;
+    let holds = (len - 84) / 50;
+    if len < need {
+        return Err(CloudError::parse(
+            path,
+            Location::Byte(len),
+            format!(
+                "binary STL declares {n} triangles ({need} bytes) but the file has {len} bytes, \
+                 room for {holds} triangles (truncated file?)"
+            ),
+        ));
+    }
+    if holds > n {
+        return Err(CloudError::parse(
+            path,
+            Location::Byte(need),
+            format!(
+                "binary STL declares {n} triangles but the file's {len} bytes hold {holds} \
+                 triangle records; the count in the header is too low"
+            ),
+        ));
+    }
+    let mut corners = Vec::with_capacity(3 * n as usize);
+    for record in bytes[84..need as usize].chunks_exact(50) {
+        for v in 0..3 {
+            let at = 12 + 12 * v;
+            let f = |k: usize| {
+                let b = &record[at + 4 * k..at + 4 * k + 4];
+                f32::from_le_bytes([b[0], b[1], b[2], b[3]])
+            };
+            corners.push([f(0), f(1), f(2)]);
         }
     }
-    out
+    Ok(corners)
+}
+
+/// The corners of every facet of every `solid` block of an ascii STL.
+fn ascii_corners(bytes: &[u8], path: &Path) -> Result<Vec<[f32; 3]>> {
+    // The caller checked that the bytes are UTF-8.
+    let text = std::str::from_utf8(bytes).unwrap_or_default();
+    let mut corners = Vec::new();
+    let mut in_solid = false;
+    let mut in_facet = None;
+    let mut facet_corners = 0;
+    let mut last_line = 1;
+    for (i, line) in text.lines().enumerate() {
+        let line_no = i + 1;
+        last_line = line_no;
+        let err =
+            |m: String| CloudError::parse(path, Location::Line(line_no), format!("ascii STL: {m}"));
+        let mut words = line.split_whitespace();
+        let Some(keyword) = words.next() else {
+            continue;
+        };
+        match keyword.to_ascii_lowercase().as_str() {
+            "solid" if !in_solid => in_solid = true,
+            "endsolid" if in_solid && in_facet.is_none() => in_solid = false,
+            // Normals are ignored, so unparsable ones (`-nan`) do not matter.
+            "facet" if in_solid && in_facet.is_none() => {
+                in_facet = Some(line_no);
+                facet_corners = 0;
+            }
+            "outer" | "endloop" if in_facet.is_some() => {}
+            "vertex" if in_facet.is_some() => {
+                let values: Vec<&str> = words.collect();
+                let [x, y, z] = values[..] else {
+                    return Err(err(format!(
+                        "vertex has {} values; expected 3 (x y z)",
+                        values.len()
+                    )));
+                };
+                let mut c = [0f32; 3];
+                for (slot, t) in c.iter_mut().zip([x, y, z]) {
+                    *slot = t
+                        .parse()
+                        .map_err(|_| err(format!("vertex coordinate {t:?} is not a number")))?;
+                }
+                facet_corners += 1;
+                if facet_corners > 3 {
+                    return Err(err("a facet with more than 3 vertices".to_owned()));
+                }
+                corners.push(c);
+            }
+            "endfacet" if in_facet.is_some() => {
+                if facet_corners != 3 {
+                    return Err(err(format!(
+                        "the facet has {facet_corners} vertices; expected 3"
+                    )));
+                }
+                in_facet = None;
+            }
+            _ => {
+                let expected = match (in_solid, in_facet) {
+                    (false, _) => "solid (or the end of the file)",
+                    (true, None) => "facet or endsolid",
+                    (true, Some(_)) => "outer loop, vertex, endloop or endfacet",
+                };
+                return Err(err(format!(
+                    "unexpected {:?}; expected {expected}",
+                    keyword.chars().take(40).collect::<String>()
+                )));
+            }
+        }
+    }
+    if let Some(start) = in_facet {
+        return Err(CloudError::parse(
+            path,
+            Location::Line(last_line),
+            format!("ascii STL: the file ends inside the facet that starts on line {start}"),
+        ));
+    }
+    if in_solid {
+        return Err(CloudError::parse(
+            path,
+            Location::Line(last_line),
+            "ascii STL: the file ends without \"endsolid\"",
+        ));
+    }
+    Ok(corners)
 }
 
 /// Writes a binary STL with facet normals by the right-hand rule (zero for

@@ -1,8 +1,20 @@
 //! Plain-text point lists.
 //!
-//! XYZ (`.xyz`, `.txt`): one point per line, `x y z` or `x y z nx ny nz`,
+//! XYZ (`.xyz`, `.txt`): one point per line, `x y z` or six columns,
 //! separated by whitespace and/or commas; `#` starts a comment; blank lines
-//! are skipped; every point line must have the same number of columns.
+//! are skipped; every point line must have the same number of columns. The
+//! last three of six columns are read as ([`XyzColumns::Auto`]):
+//!
+//! - normals when every row's triple has length within 0.9..=1.1 or is all
+//!   zero (Open3D writes zero normals for unknown ones); a cloud whose every
+//!   triple is a pure primary colour or black is therefore read as normals,
+//! - otherwise colours when every value is in `[0, 1]` (floats), or every
+//!   value is a whole number in `0..=255` (divided by 255),
+//! - otherwise an error naming the lines that rule out both.
+//!
+//! Rows whose point is not finite are not considered (they are dropped). The
+//! extensions `.xyzn` (always normals) and `.xyzrgb` (always colours, as
+//! Open3D writes them: `[0, 1]` floats) say it explicitly.
 //!
 //! PTS (`.pts`, the Leica/Open3D convention): an optional first line holding
 //! the point count, then `x y z`, `x y z intensity`, `x y z r g b` or
@@ -30,10 +42,141 @@ pub fn read_pts(path: &Path) -> Result<PointCloud> {
     parse_pts(&read_bytes(path)?, path)
 }
 
-/// Decodes XYZ text held in memory; `path` is only used in errors.
+/// What the last three of six XYZ columns hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum XyzColumns {
+    /// Decided from the values (see the module docs).
+    Auto,
+    /// Normals (`.xyzn`); six columns required.
+    Normals,
+    /// Colours in `[0, 1]`, or `0..=255` whole numbers (`.xyzrgb`); six columns required.
+    Colors,
+}
+
+/// Decodes XYZ text held in memory, deciding what six columns hold
+/// ([`XyzColumns::Auto`]); `path` is only used in errors.
 pub fn parse_xyz(bytes: &[u8], path: &Path) -> Result<PointCloud> {
+    parse_xyz_with(bytes, path, XyzColumns::Auto)
+}
+
+/// Decodes XYZ text whose extra columns hold `extra`; `path` is only used in errors.
+pub fn parse_xyz_with(bytes: &[u8], path: &Path, extra: XyzColumns) -> Result<PointCloud> {
+    let (points, triples, cols) = xyz_rows(bytes, path)?;
+    if extra != XyzColumns::Auto && cols == Some(3) {
+        return Err(CloudError::parse(
+            path,
+            Location::Line(triples.first().map_or(1, |t| t.0)),
+            format!(
+                "expected 6 values per line (x y z and {}), found 3",
+                if extra == XyzColumns::Normals {
+                    "nx ny nz"
+                } else {
+                    "r g b"
+                }
+            ),
+        ));
+    }
+    let cloud = PointCloud::new(points);
+    if cols != Some(6) {
+        return Ok(cloud);
+    }
+    // Only rows with a finite point count: the others are dropped later.
+    let considered: Vec<(usize, [f32; 3])> = triples
+        .iter()
+        .zip(cloud.points())
+        .filter(|(_, p)| p.iter().all(|c| c.is_finite()))
+        .map(|(t, _)| *t)
+        .collect();
+    let kind = match extra {
+        XyzColumns::Auto => classify(&considered, path)?,
+        XyzColumns::Normals => XyzColumns::Normals,
+        XyzColumns::Colors => {
+            if let Err(m) = colour_scale(&considered) {
+                return Err(CloudError::parse(path, Location::Line(m.0), m.1));
+            }
+            XyzColumns::Colors
+        }
+    };
+    let values = triples.iter().map(|t| t.1);
+    if kind == XyzColumns::Normals {
+        return cloud.with_normals(values.map(Vector3::from).collect());
+    }
+    let scale = colour_scale(&considered).unwrap_or(1.0);
+    // Non-finite rows are dropped, so their colour only needs to be in range.
+    cloud.with_colors(
+        values
+            .map(|c| c.map(|v| (v / scale).clamp(0.0, 1.0)))
+            .collect(),
+    )
+}
+
+/// Normals or colours, per the rules in the module docs.
+fn classify(rows: &[(usize, [f32; 3])], path: &Path) -> Result<XyzColumns> {
+    let not_normal = rows.iter().find(|(_, t)| {
+        let len = Vector3::from(*t).norm();
+        !(t.iter().all(|&v| v == 0.0) || (0.9..=1.1).contains(&len))
+    });
+    let Some(&(normal_line, n)) = not_normal else {
+        return Ok(XyzColumns::Normals);
+    };
+    match colour_scale(rows) {
+        Ok(_) => Ok(XyzColumns::Colors),
+        Err((line, why)) => Err(CloudError::parse(
+            path,
+            Location::Line(line),
+            format!(
+                "the last three of six columns are neither unit normals (line {normal_line}: \
+                 ({}, {}, {}) has length {}) nor colours ({why}); use x y z, x y z nx ny nz \
+                 or x y z r g b, or the extension .xyzn or .xyzrgb",
+                n[0],
+                n[1],
+                n[2],
+                Vector3::from(n).norm()
+            ),
+        )),
+    }
+}
+
+/// 1 for `[0, 1]` colours, 255 for whole numbers up to 255, else the line and why not.
+fn colour_scale(rows: &[(usize, [f32; 3])]) -> std::result::Result<f32, (usize, String)> {
+    let bad = rows
+        .iter()
+        .find(|(_, t)| t.iter().any(|v| !(0.0..=255.0).contains(v)));
+    if let Some(&(line, t)) = bad {
+        return Err((
+            line,
+            format!(
+                "line {line}: ({}, {}, {}) is outside 0..=255",
+                t[0], t[1], t[2]
+            ),
+        ));
+    }
+    let above_one = rows.iter().find(|(_, t)| t.iter().any(|&v| v > 1.0));
+    let fractional = rows
+        .iter()
+        .find(|(_, t)| t.iter().any(|&v| v.fract() != 0.0));
+    match (above_one, fractional) {
+        (None, _) => Ok(1.0),
+        (Some(_), None) => Ok(255.0),
+        (Some(&(hi, _)), Some(&(fr, t))) => Err((
+            fr,
+            format!(
+                "line {fr} has the fraction ({}, {}, {}) but line {hi} has values above 1, so \
+                 they are neither 0..1 floats nor 0..255 whole numbers",
+                t[0], t[1], t[2]
+            ),
+        )),
+    }
+}
+
+/// Points, the extra triple of each six-column row with its line, and the column count.
+#[allow(clippy::type_complexity)]
+fn xyz_rows(
+    bytes: &[u8],
+    path: &Path,
+) -> Result<(Vec<Point3<f32>>, Vec<(usize, [f32; 3])>, Option<usize>)> {
     let mut points = Vec::new();
-    let mut normals = Vec::new();
+    let mut triples = Vec::new();
     let mut columns = None;
     for (line_no, tokens) in data_lines(bytes, path) {
         let at = Location::Line(line_no);
@@ -44,7 +187,7 @@ pub fn parse_xyz(bytes: &[u8], path: &Path) -> Result<PointCloud> {
                 path,
                 at,
                 format!(
-                    "expected {} values (x y z or x y z nx ny nz), found {}",
+                    "expected {} values (x y z, or x y z and nx ny nz or r g b), found {}",
                     if matches!(cols, 3 | 6) {
                         cols.to_string()
                     } else {
@@ -56,14 +199,10 @@ pub fn parse_xyz(bytes: &[u8], path: &Path) -> Result<PointCloud> {
         }
         points.push(Point3::new(values[0], values[1], values[2]));
         if cols == 6 {
-            normals.push(Vector3::new(values[3], values[4], values[5]));
+            triples.push((line_no, [values[3], values[4], values[5]]));
         }
     }
-    let cloud = PointCloud::new(points);
-    if columns == Some(6) {
-        return cloud.with_normals(normals);
-    }
-    Ok(cloud)
+    Ok((points, triples, columns))
 }
 
 /// Decodes PTS text held in memory; `path` is only used in errors.
@@ -151,6 +290,20 @@ pub fn write_xyz_to(out: &mut dyn Write, cloud: &PointCloud) -> io::Result<()> {
             write!(out, " {} {} {}", n[i].x, n[i].y, n[i].z)?;
         }
         writeln!(out)?;
+    }
+    out.flush()
+}
+
+/// Writes `x y z r g b` lines, colours as `[0, 1]` floats (Open3D's `.xyzrgb`).
+pub fn write_xyzrgb_to(out: &mut dyn Write, cloud: &PointCloud) -> io::Result<()> {
+    let Some(colors) = cloud.colors() else {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            "an .xyzrgb file needs a cloud with colours",
+        ));
+    };
+    for (p, c) in cloud.points().iter().zip(colors) {
+        writeln!(out, "{} {} {} {} {} {}", p.x, p.y, p.z, c[0], c[1], c[2])?;
     }
     out.flush()
 }

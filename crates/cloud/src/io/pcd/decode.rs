@@ -30,6 +30,24 @@ pub(super) fn decode(bytes: &[u8], path: &Path) -> Result<(PcdHeader, PointCloud
                     ),
                 ));
             }
+            let extra = &body[need..];
+            // PCL pads binary files with zeros (to a page); anything else after the declared
+            // points is data a lowered WIDTH/POINTS would silently leave out.
+            if extra.len() >= header.point_step() && extra.iter().any(|&b| b != 0) {
+                return Err(CloudError::parse(
+                    path,
+                    Location::Byte((body_start + need) as u64),
+                    format!(
+                        "{} bytes follow the {} points the header declares and they are not \
+                         PCL's zero padding: room for {} more points of {} bytes (are WIDTH \
+                         and POINTS too low?)",
+                        extra.len(),
+                        header.points,
+                        extra.len() / header.point_step(),
+                        header.point_step()
+                    ),
+                ));
+            }
             decode_binary(&header, &roles, &Layout::rows(&header), body)
         }
         PcdData::BinaryCompressed => {
@@ -490,9 +508,6 @@ fn decode_ascii(
     let mut last_data_line = header_lines;
     let mut tokens = Vec::new();
     for raw in body.split(|&b| b == b'\n') {
-        if cols.points.len() == h.points {
-            break;
-        }
         line_no += 1;
         let at = Location::Line(line_no);
         let line = std::str::from_utf8(raw)
@@ -501,6 +516,23 @@ fn decode_ascii(
         tokens.extend(line.split_whitespace());
         if tokens.is_empty() {
             continue;
+        }
+        if cols.points.len() == h.points {
+            // A POINTS count lower than the data would silently drop points.
+            let extra = body
+                .split(|&b| b == b'\n')
+                .skip(line_no - header_lines - 1)
+                .filter(|l| l.iter().any(|b| !b.is_ascii_whitespace()))
+                .count();
+            return Err(CloudError::parse(
+                path,
+                at,
+                format!(
+                    "the header declares {} points but {extra} more data line(s) follow the \
+                     last one (is POINTS too low?)",
+                    h.points
+                ),
+            ));
         }
         last_data_line = line_no;
         if tokens.len() != total {
