@@ -33,7 +33,9 @@ frame is written in the YCB-Video layout under DIR/frames and cut into 2048-poin
 With --ycb-video ROOT instead, real frames 1, 1+K, ... of ROOT/data/NNNN are cut; with\n\
 --bop SPLIT_DIR (e.g. ycbv/test), every K-th annotated image of its first --scenes scenes,\n\
 one pair per instance, with the models of SPLIT_DIR/../models (or --bop-models DIR).\n\
-Killed builds resume: run the same command again (same flags) and completed shards are kept.\n\n\
+Killed builds resume: run the same command again (same flags) and completed shards are kept\n\
+(each checked against the size and CRC-32 recorded when it was written; a damaged one is built\n\
+again). DIR/build-params.json records the flags; a run with others is refused (--force rebuilds).\n\n\
 Bad input (a missing or corrupt frame file, a MAT file without an expected field, a label\n\
 image of another size than the depth image, a model that fails to load, a BOP image with a\n\
 missing or corrupt depth or mask PNG, a BOP JSON file that does not parse or lacks a field)\n\
@@ -94,6 +96,10 @@ pub struct BuildDatasetArgs {
     /// Stop at the first bad input (exit non-zero) instead of skipping it.
     #[arg(long)]
     strict: bool,
+    /// Remove a build of other parameters found in --out (its shards, frames, manifests and
+    /// build-params.json; nothing else) and build afresh, instead of refusing to resume it.
+    #[arg(long)]
+    force: bool,
     /// Build only piece I of --num-shards K: scenes s with s % K == I.
     #[arg(long, value_name = "I", requires = "num_shards")]
     shard_index: Option<usize>,
@@ -112,6 +118,24 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
         anyhow::bail!(
             "--bop-models DIR needs --bop SPLIT_DIR (it names the models of a BOP split)"
         );
+    }
+    let max_jobs = crate::output::MAX_THREADS;
+    if args.jobs == 0 || args.jobs > max_jobs {
+        anyhow::bail!(
+            "--jobs {}: expected 1 to {max_jobs} worker threads",
+            args.jobs
+        );
+    }
+    // The split and the scene list are allocated up front: a mistyped count must not
+    // exhaust memory before the first scene.
+    for (flag, value, limit) in [
+        ("--scenes", args.scenes as u64, 100_000u64),
+        ("--frames", u64::from(args.frames), 10_000),
+        ("--every", u64::from(args.every), 10_000),
+    ] {
+        if value > limit {
+            anyhow::bail!("{flag} {value}: expected at most {limit}");
+        }
     }
     let variants = match args.frame {
         FrameArg::Canonical => vec![PairFrame::Canonical],
@@ -156,6 +180,7 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
             SkipPolicy::Skip
         },
         piece,
+        force: args.force,
     };
     let scenes_here = (0..args.scenes)
         .filter(|&s| piece.is_none_or(|p| p.contains(s)))
@@ -181,6 +206,12 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
         peak_rss_text(),
     );
     print_skips(&report.skipped, &report.rejected);
+    for r in &report.repaired {
+        eprintln!(
+            "warning: shard {} did not match its record ({}); built it again",
+            r.shard, r.reason
+        );
+    }
     for w in &report.warnings {
         eprintln!("warning: {w}");
     }
@@ -192,6 +223,7 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
             "shards": report.shards_built + report.shards_skipped,
             "shards_built": report.shards_built,
             "shards_already_complete": report.shards_skipped,
+            "shards_repaired": report.repaired,
             "seconds": secs,
             "pairs_per_s": report.samples_built as f64 / secs.max(1e-9),
             "peak_rss_mb": peak_rss_mib(),

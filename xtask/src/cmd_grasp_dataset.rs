@@ -11,7 +11,9 @@ use cloud::procedural::ProceduralObject;
 use dataset::synthetic::models::{ObjectCatalog, ObjectSource};
 use grasp_proposal::HandGeometry;
 use grasp_quality::ClassThresholds;
-use grasp_quality::dataset::{DatasetConfig, DatasetObject, generate_grasp_dataset};
+use grasp_quality::dataset::{
+    DatasetConfig, DatasetObject, generate_grasp_dataset, remove_grasp_dataset,
+};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::output::worker_pool;
@@ -54,6 +56,10 @@ pub struct GraspDatasetArgs {
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// Start afresh: remove a run of other settings found in --out (its grasps_*.jsonl and
+    /// manifest.json; nothing else) instead of refusing to resume it.
+    #[arg(long)]
+    force: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -83,6 +89,10 @@ pub fn run(args: GraspDatasetArgs) -> anyhow::Result<()> {
         ProgressStyle::with_template("grasp-dataset [{bar:30}] {pos}/{len} objects {msg} [{eta}]")
             .context("progress bar template")?,
     );
+    if args.force {
+        remove_grasp_dataset(&args.out)
+            .with_context(|| format!("--force: clearing {}", args.out.display()))?;
+    }
     let pool = worker_pool(args.threads)?;
     let summary = pool
         .install(|| {

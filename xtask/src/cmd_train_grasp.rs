@@ -54,30 +54,61 @@ pub struct TrainGraspArgs {
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// Start afresh: remove a checkpoint in --out of another run instead of refusing to
+    /// resume it.
+    #[arg(long)]
+    force: bool,
     /// Print one JSON object (files written, sample counts, the per-epoch records of
     /// log.jsonl) instead of the markdown report.
     #[arg(long)]
     json: bool,
 }
 
-/// Every record of every `grasps_*.jsonl` in `dir` (in file-name order) with points, and the
-/// number of classes the dataset's labels use.
+/// Every record of the `grasps_*.jsonl` files `dir/manifest.json` lists (in its order) with
+/// points, and the number of classes the dataset's labels use. Other `grasps_*.jsonl` files in
+/// `dir` (left by a run of other settings) are named and left out, never mixed in.
 fn load_samples(dir: &Path) -> anyhow::Result<(Vec<GraspSample>, usize, usize)> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("reading {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("grasps_") && n.ends_with(".jsonl"))
-        })
-        .collect();
-    files.sort();
-    if files.is_empty() {
+    let manifest = dir.join("manifest.json");
+    if !manifest.exists() {
         bail!(
-            "{}: no grasps_*.jsonl files; make them with `cargo xtask grasp-dataset --out {}`",
+            "{}: no manifest.json; make the dataset with `cargo xtask grasp-dataset --out {}`",
             dir.display(),
             dir.display()
+        );
+    }
+    let text = std::fs::read_to_string(&manifest)
+        .with_context(|| format!("reading {}", manifest.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", manifest.display()))?;
+    let listed: Vec<String> = v["objects"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|o| o["file"].as_str().map(str::to_owned))
+                .collect()
+        })
+        .unwrap_or_default();
+    if listed.is_empty() {
+        bail!(
+            "{}: field `objects` lists no grasp file; the run that wrote it ended before its \
+             first object",
+            manifest.display()
+        );
+    }
+    let files: Vec<PathBuf> = listed.iter().map(|f| dir.join(f)).collect();
+    let mut others: Vec<String> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .filter_map(|e| e.ok().and_then(|e| e.file_name().into_string().ok()))
+        .filter(|n| n.starts_with("grasps_") && n.ends_with(".jsonl") && !listed.contains(n))
+        .collect();
+    others.sort();
+    if !others.is_empty() {
+        eprintln!(
+            "warning: {}: {} grasp file(s) not in manifest.json left out ({}{})",
+            dir.display(),
+            others.len(),
+            others[0],
+            if others.len() > 1 { ", ..." } else { "" }
         );
     }
     let (mut samples, mut skipped, mut points) = (Vec::new(), 0usize, 0usize);
@@ -98,11 +129,6 @@ fn load_samples(dir: &Path) -> anyhow::Result<(Vec<GraspSample>, usize, usize)> 
             });
         }
     }
-    let manifest = dir.join("manifest.json");
-    let text = std::fs::read_to_string(&manifest)
-        .with_context(|| format!("reading {}", manifest.display()))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", manifest.display()))?;
     let config: DatasetConfig = serde_json::from_value(v["config"].clone())
         .with_context(|| format!("{}: field `config`", manifest.display()))?;
     let classes = config.quality.classes.class_count();
@@ -128,6 +154,10 @@ pub fn run(args: TrainGraspArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     let checkpoint = args.out.join("pointnetgpd.safetensors");
+    if args.force && checkpoint.exists() {
+        std::fs::remove_file(&checkpoint)
+            .with_context(|| format!("--force: removing {}", checkpoint.display()))?;
+    }
     let config = TrainConfig {
         epochs: args.epochs,
         batch_size: args.batch,

@@ -69,6 +69,40 @@ fn build_dataset_writes_the_manifest_and_resumes() {
     assert_eq!(summary["skipped"]["count"], 0);
     assert_eq!(summary["rejected"], manifest["rejected"]);
     assert!(summary["seconds"].as_f64().is_some_and(|s| s >= 0.0));
+    assert_eq!(summary["shards_repaired"], serde_json::json!([]));
+
+    // The same folder with another seed: refused by name with both values, nothing touched
+    // (it used to say "1 already complete" and keep seed 0's shards under a seed-5 manifest).
+    let other = xtask()
+        .args(args)
+        .args(["--seed", "5", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!other.status.success());
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(
+        err.contains("--seed 0")
+            && err.contains("this run has --seed 5")
+            && err.contains("--force"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(out.join("manifest.json")).unwrap(), first);
+    // --force rebuilds it as seed 5.
+    let forced = xtask()
+        .args(args)
+        .args(["--seed", "5", "--force", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        forced.status.success(),
+        "{}",
+        String::from_utf8_lossy(&forced.stderr)
+    );
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["seed"], 5);
 }
 
 #[test]

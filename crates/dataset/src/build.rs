@@ -72,6 +72,10 @@ pub const TRAIN_FRACTION: f64 = 0.8;
 
 mod procedural;
 mod real;
+mod resume;
+
+pub use resume::{BUILD_PARAMS_FILE, BuildParams};
+pub(crate) use resume::{check_merge_params, shard_damage};
 
 use procedural::procedural_cuts;
 use real::{bop_cuts, bop_scene_names, check_bop_objects, list_scenes, ycb_video_cuts};
@@ -145,6 +149,9 @@ pub struct BuildOptions {
     pub skip_policy: SkipPolicy,
     /// Build only one piece of the scenes; `None`: all of them.
     pub piece: Option<Piece>,
+    /// Remove a build of other parameters found in `out` (its shards, frames, manifests and
+    /// parameter record) instead of refusing to resume it ([`resume`]).
+    pub force: bool,
 }
 
 /// Piece `index` of `count` of a build split across machines: the scenes
@@ -182,6 +189,9 @@ pub struct BuildReport {
     pub shards_built: usize,
     /// Shards found complete and kept (resumption), not bad input.
     pub shards_skipped: usize,
+    /// Shards whose record existed but whose arrays did not match it (cut short or damaged
+    /// after they were written); built again, and counted in `shards_built`.
+    pub repaired: Vec<RepairedShard>,
     /// Objects without a pair although their input was fine.
     pub rejected: RejectedCounts,
     /// Bad inputs skipped (empty under [`SkipPolicy::Strict`]).
@@ -190,6 +200,21 @@ pub struct BuildReport {
     pub warnings: Vec<BuildWarning>,
     /// The manifest written: `manifest.json` or the piece's manifest.
     pub manifest: PathBuf,
+}
+
+/// A shard found damaged on resume and built again.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct RepairedShard {
+    pub shard: String,
+    /// What did not match its record.
+    pub reason: String,
+}
+
+/// How a scene's shard came to be.
+enum ShardOutcome {
+    Built,
+    Kept,
+    Repaired(String),
 }
 
 fn scene_name(i: usize) -> String {
@@ -235,7 +260,6 @@ pub fn build_dataset_with(
     };
     let policy = options.skip_policy;
     let shards_dir = config.out.join("shards");
-    std::fs::create_dir_all(&shards_dir).map_err(|e| DatasetError::io(&shards_dir, e))?;
     let mut model_skips = Vec::new();
     let catalog = match &config.source {
         Source::Models { dir } if policy == SkipPolicy::Strict => ObjectCatalog::load_dir(dir)?,
@@ -285,6 +309,12 @@ pub fn build_dataset_with(
             (names, Some(library))
         }
     };
+    // After the inputs are checked (an unknown object or too many scenes is the better
+    // error), before anything is written.
+    resume::prepare_out_dir(config, options.force)?;
+    std::fs::create_dir_all(&shards_dir).map_err(|e| DatasetError::io(&shards_dir, e))?;
+    // Temporary files of a killed run (manifests are written here); a live run's are kept.
+    cloud::io::remove_stale_temp_files(&config.out)?;
     let split = split_scenes(config.scenes, config.seed);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(config.jobs)
@@ -293,7 +323,7 @@ pub fn build_dataset_with(
     let mine: Vec<usize> = (0..config.scenes)
         .filter(|&s| piece.is_none_or(|p| p.contains(s)))
         .collect();
-    let results: Vec<Result<(ShardRecord, bool)>> = pool.install(|| {
+    let results: Vec<Result<(ShardRecord, ShardOutcome)>> = pool.install(|| {
         mine.par_iter()
             .map(|&s| {
                 let r = build_scene(
@@ -313,13 +343,21 @@ pub fn build_dataset_with(
     });
     let mut shards = Vec::with_capacity(results.len());
     let (mut built, mut skipped, mut samples_built) = (0, 0, 0);
+    let mut repaired = Vec::new();
     for r in results {
-        let (shard, fresh) = r?;
-        if fresh {
-            built += 1;
-            samples_built += shard.samples.len();
-        } else {
-            skipped += 1;
+        let (shard, outcome) = r?;
+        match outcome {
+            ShardOutcome::Kept => skipped += 1,
+            ShardOutcome::Built | ShardOutcome::Repaired(_) => {
+                built += 1;
+                samples_built += shard.samples.len();
+            }
+        }
+        if let ShardOutcome::Repaired(reason) = outcome {
+            repaired.push(RepairedShard {
+                shard: shard.shard.clone(),
+                reason,
+            });
         }
         shards.push(shard);
     }
@@ -375,6 +413,7 @@ pub fn build_dataset_with(
         samples_built,
         shards_built: built,
         shards_skipped: skipped,
+        repaired,
         rejected: manifest.rejected,
         skipped: manifest.skipped,
         warnings: manifest.warnings,
@@ -470,8 +509,8 @@ impl ShardSink<'_> {
     }
 }
 
-/// Builds one scene's shard, or reads it back when its record exists (`false`).
-/// Under [`SkipPolicy::Strict`] a complete shard that recorded skips is built
+/// Builds one scene's shard, or reads it back when its record exists and its arrays match
+/// the record. Under [`SkipPolicy::Strict`] a complete shard that recorded skips is built
 /// again, so that the skipped input is reported as the error.
 // The scene's identity (index, name, split) and the build-wide inputs are all
 // needed; a struct for one private call site would only rename them.
@@ -485,12 +524,24 @@ fn build_scene(
     shards_dir: &Path,
     library: Option<&ModelLibrary>,
     catalog: &ObjectCatalog,
-) -> Result<(ShardRecord, bool)> {
+) -> Result<(ShardRecord, ShardOutcome)> {
     let record_path = ShardRecord::path(shards_dir, name);
+    let mut outcome = ShardOutcome::Built;
     if record_path.exists() {
         let record = ShardRecord::read(&record_path)?;
-        if policy != SkipPolicy::Strict || record.skipped.is_empty() {
-            return Ok((record, false));
+        match resume::shard_damage(shards_dir, &record, config.pair.points) {
+            Some(reason) => outcome = ShardOutcome::Repaired(reason),
+            None if policy != SkipPolicy::Strict || record.skipped.is_empty() => {
+                return Ok((record, ShardOutcome::Kept));
+            }
+            None => {}
+        }
+    }
+    // A run killed while writing this scene may have left its temporary files.
+    let frames_dir = config.out.join("frames").join("data").join(name);
+    for dir in [shards_dir, frames_dir.as_path()] {
+        if dir.is_dir() {
+            cloud::io::remove_stale_temp_files(dir)?;
         }
     }
     let mut sink = ShardSink {
@@ -517,14 +568,20 @@ fn build_scene(
         }
         _ => procedural_cuts(config, s, catalog, library, &mut sink)?,
     }
-    sink.partial.finish()?;
-    sink.complete.finish()?;
+    let partial_path = sink.partial.path().to_path_buf();
+    let complete_path = sink.complete.path().to_path_buf();
+    let partial = sink.partial.finish()?;
+    let complete = sink.complete.finish()?;
     let record = ShardRecord {
         shard: name.to_string(),
         samples: sink.samples,
         rejected: sink.rejected,
         skipped: sink.skipped,
+        files: vec![
+            resume::shard_file(&partial_path, partial),
+            resume::shard_file(&complete_path, complete),
+        ],
     };
     record.write(&record_path)?;
-    Ok((record, true))
+    Ok((record, outcome))
 }

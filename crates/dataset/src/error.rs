@@ -31,6 +31,27 @@ pub enum DatasetError {
         expected: String,
         found: String,
     },
+    /// A build would resume in a directory holding a build of other parameters.
+    #[error(
+        "{}: holds a build with {parameter} {recorded}, but this run has {parameter} {requested}; \
+         its shards would mix with this run's. Rebuild it from scratch with --force, or choose \
+         another --out",
+        dir.display()
+    )]
+    ResumeMismatch {
+        dir: PathBuf,
+        parameter: String,
+        recorded: String,
+        requested: String,
+    },
+    /// A directory holds shards but nothing records the parameters they were built with.
+    #[error(
+        "{}: holds shards but no build-params.json or manifest saying how they were built \
+         (an older version's interrupted build?), so they cannot be resumed safely; rebuild \
+         with --force, or choose another --out",
+        dir.display()
+    )]
+    UnrecordedBuild { dir: PathBuf },
     /// A caller-supplied parameter is out of range.
     #[error("invalid parameter `{name}`: {message}")]
     InvalidParameter { name: &'static str, message: String },

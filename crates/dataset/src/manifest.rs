@@ -55,6 +55,21 @@ pub struct ShardRecord {
     pub rejected: RejectedCounts,
     #[serde(default)]
     pub skipped: Vec<SkipRecord>,
+    /// Size and CRC-32 of each array file as written, checked before a resumed build counts
+    /// the shard complete. Absent in records written before checksums were kept; those are
+    /// checked against the size their header and sample count imply.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub files: Vec<ShardFile>,
+}
+
+/// One array file of a shard as written.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ShardFile {
+    /// File name in `shards/`, e.g. `0003-partial.npy`.
+    pub file: String,
+    pub bytes: u64,
+    /// CRC-32 (IEEE) as 8 lower-case hex digits.
+    pub crc32: String,
 }
 
 impl ShardRecord {

@@ -19,7 +19,9 @@
 //! schema, generator, splits, scene names, skipped models), and each holds
 //! exactly the scenes its index selects, so every scene is present once.
 //! The manifest is then rebuilt from the shard records, as a resumed build
-//! does.
+//! does, after each shard's arrays are checked against the size and CRC-32 its record
+//! keeps, and the pieces' parameter records ([`crate::build::BuildParams`]) against each
+//! other and against any in `out`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -77,6 +79,7 @@ pub fn merge_pieces(out: &Path, piece_dirs: &[PathBuf]) -> Result<MergeReport> {
 
     let shards_dir = out.join("shards");
     std::fs::create_dir_all(&shards_dir).map_err(|e| DatasetError::io(&shards_dir, e))?;
+    crate::build::check_merge_params(out, &dirs)?;
     let out_real = std::fs::canonicalize(out).map_err(|e| DatasetError::io(out, e))?;
     let mut files_copied = 0;
     for piece in &pieces {
@@ -100,6 +103,16 @@ pub fn merge_pieces(out: &Path, piece_dirs: &[PathBuf]) -> Result<MergeReport> {
                 "shard",
                 format!("\"{name}\""),
                 format!("\"{}\"", record.shard),
+            ));
+        }
+        if let Some(reason) =
+            crate::build::shard_damage(&shards_dir, &record, first.manifest.points)
+        {
+            return Err(DatasetError::bad_field(
+                &path,
+                "files",
+                "arrays matching the shard record",
+                format!("{reason}; build that scene's piece again"),
             ));
         }
         records.push(record);

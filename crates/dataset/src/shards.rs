@@ -7,11 +7,16 @@
 //! any size costs one cloud of memory. The header is padded to the length the
 //! largest possible `S` would need (128 bytes for any realistic `N`), which
 //! leaves room for the real `S` without moving the data.
+//!
+//! [`CloudBatchWriter::finish`] returns the file's size and CRC-32 ([`FileDigest`]), which
+//! the shard record keeps so that a resumed build can tell a complete shard from one cut
+//! short or damaged after it was written ([`FileDigest::of_file`]).
 
 use std::fs::File;
 use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
+use cloud::io::TempFileBeside;
 use nalgebra::Point3;
 
 use crate::error::{DatasetError, Result};
@@ -24,7 +29,38 @@ pub fn write_cloud_batch_npy(path: &Path, clouds: &[&[Point3<f32>]]) -> Result<(
     for cloud in clouds {
         writer.push(cloud)?;
     }
-    writer.finish()
+    writer.finish().map(|_| ())
+}
+
+/// Size and CRC-32 (IEEE, as zlib and `cksum -a crc32b`) of a written file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FileDigest {
+    pub bytes: u64,
+    pub crc32: u32,
+}
+
+impl FileDigest {
+    /// Reads `path` whole and digests it.
+    pub fn of_file(path: &Path) -> Result<FileDigest> {
+        let mut file = File::open(path).map_err(|e| DatasetError::io(path, e))?;
+        let mut hasher = crc32fast::Hasher::new();
+        let mut buffer = vec![0u8; 1 << 16];
+        let mut bytes = 0u64;
+        loop {
+            let n = file
+                .read(&mut buffer)
+                .map_err(|e| DatasetError::io(path, e))?;
+            if n == 0 {
+                break;
+            }
+            hasher.update(&buffer[..n]);
+            bytes += n as u64;
+        }
+        Ok(FileDigest {
+            bytes,
+            crc32: hasher.finalize(),
+        })
+    }
 }
 
 /// `.npy` magic, version, header length and header for `[count, points, 3]`,
@@ -50,17 +86,17 @@ pub struct CloudBatchWriter {
     points: usize,
     count: u64,
     prefix_len: usize,
-    out: BufWriter<tempfile::NamedTempFile>,
+    out: BufWriter<File>,
+    temp: TempFileBeside,
+    /// CRC of the data after the header, which is only known at the end.
+    data_crc: crc32fast::Hasher,
 }
 
 impl CloudBatchWriter {
     /// Starts a shard of clouds of `points` points each.
     pub fn create(path: &Path, points: usize) -> Result<Self> {
-        let dir = match path.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d,
-            _ => Path::new("."),
-        };
-        let temp = tempfile::NamedTempFile::new_in(dir).map_err(|e| DatasetError::io(path, e))?;
+        // Named after this process, so a later run can remove it if this one is killed.
+        let (file, temp) = TempFileBeside::create(path).map_err(|e| DatasetError::io(path, e))?;
         // The longest header any count could need, rounded up to 64 as NumPy
         // pads; the real one is padded to the same length.
         let longest = npy_prefix(u64::MAX, points, 0).len();
@@ -68,7 +104,7 @@ impl CloudBatchWriter {
         if prefix_len > 10 + u16::MAX as usize {
             return Err(DatasetError::invalid("points", "npy header too long"));
         }
-        let mut out = BufWriter::new(temp);
+        let mut out = BufWriter::new(file);
         out.write_all(&vec![b' '; prefix_len])
             .map_err(|e| DatasetError::io(path, e))?;
         Ok(CloudBatchWriter {
@@ -77,6 +113,8 @@ impl CloudBatchWriter {
             count: 0,
             prefix_len,
             out,
+            temp,
+            data_crc: crc32fast::Hasher::new(),
         })
     }
 
@@ -102,8 +140,14 @@ impl CloudBatchWriter {
         self.out
             .write_all(&bytes)
             .map_err(|e| DatasetError::io(&self.path, e))?;
+        self.data_crc.update(&bytes);
         self.count += 1;
         Ok(())
+    }
+
+    /// The file this writer creates.
+    pub fn path(&self) -> &Path {
+        &self.path
     }
 
     /// Clouds pushed so far.
@@ -115,17 +159,24 @@ impl CloudBatchWriter {
         self.count == 0
     }
 
-    /// Writes the header, syncs, and renames the file into place.
-    pub fn finish(self) -> Result<()> {
+    /// Writes the header, syncs, and renames the file into place; returns its digest.
+    pub fn finish(self) -> Result<FileDigest> {
         let path = self.path;
         let io = |e: std::io::Error| DatasetError::io(&path, e);
-        let mut temp = self.out.into_inner().map_err(|e| io(e.into_error()))?;
+        let mut file = self.out.into_inner().map_err(|e| io(e.into_error()))?;
         let prefix = npy_prefix(self.count, self.points, self.prefix_len);
-        temp.seek(SeekFrom::Start(0)).map_err(io)?;
-        temp.write_all(&prefix).map_err(io)?;
-        temp.as_file().sync_all().map_err(io)?;
-        temp.persist(&path).map_err(|e| io(e.error))?;
-        Ok(())
+        file.seek(SeekFrom::Start(0)).map_err(io)?;
+        file.write_all(&prefix).map_err(io)?;
+        file.sync_all().map_err(io)?;
+        drop(file);
+        self.temp.persist(&path).map_err(io)?;
+        let mut crc = crc32fast::Hasher::new();
+        crc.update(&prefix);
+        crc.combine(&self.data_crc);
+        Ok(FileDigest {
+            bytes: prefix.len() as u64 + self.count * self.points as u64 * 12,
+            crc32: crc.finalize(),
+        })
     }
 }
 
@@ -151,6 +202,16 @@ mod tests {
         assert_eq!(bytes.len(), 128 + 3 * 2 * 3 * 4);
         assert_eq!(&bytes[128..132], &1.0f32.to_le_bytes());
         assert_eq!(&bytes[132..136], &(-2.0f32).to_le_bytes());
+        // The streamed digest is the file's own (header written last included).
+        let mut again = CloudBatchWriter::create(&dir.path().join("c.npy"), 2).unwrap();
+        for _ in 0..3 {
+            again.push(&cloud).unwrap();
+        }
+        let digest = again.finish().unwrap();
+        assert_eq!(digest, FileDigest::of_file(&path).unwrap());
+        assert_eq!(digest.bytes, bytes.len() as u64);
+        assert_eq!(digest.crc32, crc32fast::hash(&bytes));
+        std::fs::remove_file(dir.path().join("c.npy")).unwrap();
         // Mismatched clouds are refused and leave no file.
         let bad = dir.path().join("b.npy");
         assert!(write_cloud_batch_npy(&bad, &[&cloud, &cloud[..1]]).is_err());

@@ -77,7 +77,10 @@ impl SkipKind {
             DatasetError::Mat { .. } => SkipKind::CorruptMat,
             DatasetError::MissingField { .. } => SkipKind::MissingField,
             DatasetError::BadField { .. } => SkipKind::BadField,
-            DatasetError::InvalidParameter { .. } | DatasetError::Cloud(_) => return None,
+            DatasetError::InvalidParameter { .. }
+            | DatasetError::Cloud(_)
+            | DatasetError::ResumeMismatch { .. }
+            | DatasetError::UnrecordedBuild { .. } => return None,
         })
     }
 }
@@ -133,6 +136,10 @@ impl SkipRecord {
             }
             DatasetError::InvalidParameter { name, .. } => (String::new(), Some(name.to_string())),
             DatasetError::Cloud(_) => (String::new(), None),
+            DatasetError::ResumeMismatch { dir, parameter, .. } => {
+                (dir.display().to_string(), Some(parameter.clone()))
+            }
+            DatasetError::UnrecordedBuild { dir } => (dir.display().to_string(), None),
         };
         SkipRecord {
             scene: scene.map(str::to_string),

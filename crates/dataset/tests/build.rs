@@ -7,6 +7,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use common::snapshot;
 use dataset::build::{BuildConfig, Source, build_dataset};
 use dataset::pairs::{PairConfig, PairFrame};
 use dataset::synthetic::{SceneConfig, SensorModel};
@@ -35,24 +36,6 @@ fn assert_same(a: &BTreeMap<String, Vec<u8>>, b: &BTreeMap<String, Vec<u8>>) {
     let names: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
     let differ: Vec<&&String> = names.iter().filter(|n| a.get(**n) != b.get(**n)).collect();
     assert!(differ.is_empty(), "files differ: {differ:?}");
-}
-
-/// Every file under `dir` with its bytes.
-fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
-                out.insert(rel, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    out
 }
 
 fn read_npy(path: &Path) -> (Vec<u64>, Vec<f32>) {
@@ -226,7 +209,18 @@ fn build_from_real_ycb_video_frames() {
             .iter()
             .all(|s| s["frame"] == 1)
     );
+    // Resuming with other parameters is refused, naming the flag and both values.
+    c.every = 1;
+    let err = build_dataset(&c, &|| {}).unwrap_err().to_string();
+    assert!(
+        err.contains("--every 5")
+            && err.contains("this run has --every 1")
+            && err.contains("--force"),
+        "{err}"
+    );
     // Asking for more scenes than exist names the directory.
+    let out2 = tempfile::tempdir().unwrap();
+    c.out = out2.path().to_path_buf();
     c.scenes = 2;
     let err = build_dataset(&c, &|| {}).unwrap_err();
     assert!(err.to_string().contains("scene directories"), "{err}");
@@ -427,7 +421,7 @@ fn bad_frames_are_skipped_and_counted_or_fatal_with_strict() {
     let before = snapshot(out.path());
     let strict = BuildOptions {
         skip_policy: SkipPolicy::Strict,
-        piece: None,
+        ..BuildOptions::default()
     };
     let err = build_dataset_with(&ycb_config(root.path(), out.path()), &strict, &|| {})
         .unwrap_err()

@@ -4,11 +4,13 @@
 //! byte-identically.
 
 mod bop_fixture;
+mod common;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use bop_fixture::{fixture, meshes, pose, render_frame};
+use common::snapshot;
 use dataset::bop::{BopScene, extract_bop_pairs, load_bop_models, mask_visib_path, write_scene};
 use dataset::build::{BuildConfig, BuildOptions, Source, build_dataset, build_dataset_with};
 use dataset::pairs::{PairConfig, PairFrame};
@@ -168,24 +170,6 @@ fn built(out: &Path) -> Vec<Expected> {
     out_samples
 }
 
-/// Every file under `dir` with its bytes.
-fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
-                out.insert(rel, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    out
-}
-
 #[test]
 fn a_bop_split_builds_the_pairs_extract_bop_pairs_gives() {
     let root = tempfile::tempdir().unwrap();
@@ -275,7 +259,7 @@ fn a_corrupt_bop_mask_is_skipped_and_counted_or_fatal_with_strict() {
 
     let strict = BuildOptions {
         skip_policy: SkipPolicy::Strict,
-        piece: None,
+        ..BuildOptions::default()
     };
     let fresh = tempfile::tempdir().unwrap();
     let e = build_dataset_with(&config(&split, fresh.path(), 1), &strict, &|| {})

@@ -1,7 +1,8 @@
 //! Shared helpers for the dataset crate's integration tests.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 /// The shared real-data directory, or `None` (with a skip message) when absent
 /// outside CI; in CI its absence fails the test.
@@ -22,4 +23,22 @@ pub fn shared_data(sub: &str) -> Option<PathBuf> {
     );
     eprintln!("skipping: shared data {} not found", dir.display());
     None
+}
+
+/// Every file under `dir` with its bytes.
+pub fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
 }

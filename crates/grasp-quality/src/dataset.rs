@@ -203,7 +203,9 @@ pub fn object_file_name(index: usize, name: &str) -> String {
 /// (created if missing), skipping objects whose file is already complete.
 ///
 /// Errors: an invalid config, a mesh that cannot be evaluated (empty, no
-/// area), an unreadable or foreign existing file, an I/O failure.
+/// area), an unreadable or foreign existing file, an I/O failure, and
+/// [`QualityError::ResumeMismatch`] when `out_dir` holds a run of other settings or
+/// objects ([`remove_grasp_dataset`] clears it).
 pub fn generate_grasp_dataset(
     objects: &[DatasetObject],
     out_dir: &Path,
@@ -211,6 +213,7 @@ pub fn generate_grasp_dataset(
     progress: &mut dyn FnMut(&DatasetProgress),
 ) -> Result<DatasetSummary> {
     config.validate()?;
+    check_manifest(out_dir, config, objects)?;
     std::fs::create_dir_all(out_dir).map_err(|source| QualityError::Io {
         path: out_dir.to_path_buf(),
         source,
@@ -423,11 +426,7 @@ fn read_records(
             if let Some(expected) = expected_header
                 && line != expected
             {
-                return Err(corrupt(
-                    1,
-                    "written with another configuration or seed; remove it or use another output directory"
-                        .into(),
-                ));
+                return Err(header_mismatch(path, &line, expected));
             }
             continue;
         }
@@ -445,6 +444,102 @@ fn read_records(
         }
     }
     Ok(records)
+}
+
+/// Names the first field where an existing file's header differs from this run's.
+fn header_mismatch(path: &Path, found: &str, expected: &str) -> QualityError {
+    let parse = |t: &str| serde_json::from_str::<serde_json::Value>(t).unwrap_or_default();
+    let (field, recorded, requested) =
+        crate::resume::first_difference(&parse(found), &parse(expected))
+            .unwrap_or_else(|| ("header".into(), found.into(), expected.into()));
+    QualityError::ResumeMismatch {
+        path: path.to_path_buf(),
+        parameter: crate::resume::with_flag(&field),
+        recorded: recorded.to_string(),
+        requested: requested.to_string(),
+    }
+}
+
+/// Refuses to resume into `out_dir` when its `manifest.json` records other settings or other
+/// objects (fewer, more or others at the same index) than this run: `train-grasp` reads the
+/// objects the manifest lists, so a mix would go unnoticed.
+fn check_manifest(out_dir: &Path, config: &DatasetConfig, objects: &[DatasetObject]) -> Result<()> {
+    let path = out_dir.join("manifest.json");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(source) => return Err(QualityError::Io { path, source }),
+    };
+    let recorded: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| invalid_json(&path, e))?;
+    // Through text, as the recorded side came: f32 fields then compare equal.
+    let requested: serde_json::Value = serde_json::to_string(config)
+        .and_then(|t| serde_json::from_str(&t))
+        .map_err(|e| invalid_json(&path, e))?;
+    let mismatch =
+        |parameter: String, recorded: String, requested: String| QualityError::ResumeMismatch {
+            path: path.clone(),
+            parameter,
+            recorded,
+            requested,
+        };
+    if let Some((field, was, now)) =
+        crate::resume::first_difference(&recorded["config"], &requested)
+    {
+        return Err(mismatch(
+            crate::resume::with_flag(&field),
+            was.to_string(),
+            now.to_string(),
+        ));
+    }
+    let names: Vec<&str> = recorded["objects"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|o| o["name"].as_str()).collect())
+        .unwrap_or_default();
+    let wanted: Vec<&str> = objects.iter().map(|o| o.name.as_str()).collect();
+    // A killed run has recorded a prefix of its objects.
+    if names.len() > wanted.len() || names[..] != wanted[..names.len()] {
+        let show = |v: &[&str]| {
+            let head: Vec<&str> = v.iter().take(4).copied().collect();
+            format!(
+                "{} objects ({}{})",
+                v.len(),
+                head.join(", "),
+                if v.len() > 4 { ", ..." } else { "" }
+            )
+        };
+        return Err(mismatch(
+            crate::resume::with_flag("objects"),
+            show(&names),
+            show(&wanted),
+        ));
+    }
+    Ok(())
+}
+
+/// Removes what [`generate_grasp_dataset`] writes into `out_dir` (every `grasps_*.jsonl` and
+/// `manifest.json`; nothing else), so a run with other settings can start afresh. Returns
+/// the number of files removed.
+pub fn remove_grasp_dataset(out_dir: &Path) -> Result<usize> {
+    let io = |path: &Path, source| QualityError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let entries = match std::fs::read_dir(out_dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(e) => return Err(io(out_dir, e)),
+    };
+    let mut removed = 0;
+    for entry in entries {
+        let path = entry.map_err(|e| io(out_dir, e))?.path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        if name == "manifest.json" || (name.starts_with("grasps_") && name.ends_with(".jsonl")) {
+            std::fs::remove_file(&path).map_err(|e| io(&path, e))?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
 }
 
 fn write_manifest(

@@ -28,6 +28,19 @@ pub enum QualityError {
         line: usize,
         message: String,
     },
+    /// A run would resume over files written with other settings; `parameter` names the
+    /// field (and its flag), the values are JSON.
+    #[error(
+        "{}: written with {parameter} = {recorded}, but this run has {requested}; \
+         rerun with --force to start afresh, or choose another --out",
+        path.display()
+    )]
+    ResumeMismatch {
+        path: PathBuf,
+        parameter: String,
+        recorded: String,
+        requested: String,
+    },
     /// The convex hull of a wrench set could not be built consistently even
     /// after re-joggling (numerically hopeless input).
     #[error("convex hull of {points} wrenches in {dim}-D failed: {message}")]

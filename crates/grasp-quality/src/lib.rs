@@ -35,6 +35,7 @@ pub mod object;
 pub mod pointnetgpd;
 pub mod quality;
 pub mod ranking;
+mod resume;
 mod sampler;
 pub mod wrench;
 

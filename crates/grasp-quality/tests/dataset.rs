@@ -6,6 +6,7 @@ mod common;
 use cloud::procedural::ProceduralObject;
 use grasp_quality::dataset::{
     DatasetConfig, DatasetObject, generate_grasp_dataset, object_file_name, read_grasp_file,
+    remove_grasp_dataset,
 };
 
 fn small_config() -> DatasetConfig {
@@ -108,8 +109,41 @@ fn a_foreign_file_and_bad_config_are_errors() {
         seed: 12,
         ..config.clone()
     };
-    let e = generate_grasp_dataset(&objs, dir.path(), &other, &mut |_| {}).unwrap_err();
-    assert!(e.to_string().contains("another configuration"), "{e}");
+    // The manifest names the setting and both values, before anything is written.
+    let e = generate_grasp_dataset(&objs, dir.path(), &other, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("manifest.json") && e.contains("seed (--seed) = 11") && e.contains("has 12"),
+        "{e}"
+    );
+    // Without the manifest the object file's own header says the same.
+    let manifest = dir.path().join("manifest.json");
+    let kept = std::fs::read(&manifest).unwrap();
+    std::fs::remove_file(&manifest).unwrap();
+    let e = generate_grasp_dataset(&objs, dir.path(), &other, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("grasps_0000_box_1.jsonl") && e.contains("config.seed (--seed) = 11"),
+        "{e}"
+    );
+    std::fs::write(&manifest, kept).unwrap();
+    // Other objects at the same index: refused, the two lists named.
+    let e = generate_grasp_dataset(&objects()[1..2], dir.path(), &config, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("objects") && e.contains("box_1"), "{e}");
+    // One more object after the recorded ones is a resume, not a mismatch.
+    let more = objects()[..2].to_vec();
+    let summary = generate_grasp_dataset(&more, dir.path(), &config, &mut |_| {}).unwrap();
+    assert_eq!((summary.objects_resumed, summary.objects_written), (1, 1));
+    // --force's removal leaves only foreign files; the other seed then builds.
+    let foreign = dir.path().join("notes.txt");
+    std::fs::write(&foreign, "mine").unwrap();
+    assert_eq!(remove_grasp_dataset(dir.path()).unwrap(), 3);
+    assert!(foreign.exists());
+    generate_grasp_dataset(&objs, dir.path(), &other, &mut |_| {}).unwrap();
     let path = dir.path().join(object_file_name(0, &objs[0].name));
     let mut text = std::fs::read_to_string(&path).unwrap();
     text.push_str("{not json\n");
@@ -130,6 +164,7 @@ fn a_foreign_file_and_bad_config_are_errors() {
         name: "empty".into(),
         mesh: cloud::TriangleMesh::default(),
     }];
-    let e = generate_grasp_dataset(&empty, dir.path(), &small_config(), &mut |_| {}).unwrap_err();
+    let fresh = tempfile::tempdir().unwrap();
+    let e = generate_grasp_dataset(&empty, fresh.path(), &small_config(), &mut |_| {}).unwrap_err();
     assert!(e.to_string().contains("no triangles"), "{e}");
 }

@@ -316,22 +316,19 @@ pub fn write_meta(path: &Path, meta: &FrameMeta) -> Result<()> {
         numeric(path, vec![1, 1], vec![meta.factor_depth])?,
     );
 
-    // matrw only writes to a path (and drops I/O errors), so it writes into a
-    // private directory beside the target and the bytes are checked afterwards.
-    let parent = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let scratch = tempfile::Builder::new()
-        .prefix(".meta-")
-        .tempdir_in(parent)
-        .map_err(|e| DatasetError::io(parent, e))?;
-    let scratch_file = scratch.path().join("meta.mat");
+    // matrw only writes to a path (and drops I/O errors), so it writes a scratch file beside
+    // the target, named after this process so that a later run removes it if this one is
+    // killed, and the bytes are checked afterwards.
+    let (scratch_handle, scratch) =
+        cloud::io::TempFileBeside::create(path).map_err(|e| DatasetError::io(path, e))?;
+    drop(scratch_handle);
+    let scratch_file = scratch.path().to_path_buf();
     let scratch_str = scratch_file
         .to_str()
         .ok_or_else(|| mat_err(path, "directory path is not UTF-8 (matrw needs a str path)"))?;
     matrw::save_matfile_v7(scratch_str, mat, true).map_err(|e| mat_err(path, format!("{e:?}")))?;
     let mut bytes = std::fs::read(&scratch_file).map_err(|e| DatasetError::io(&scratch_file, e))?;
+    drop(scratch);
     if bytes.len() < 128 {
         return Err(mat_err(path, "matrw wrote a truncated file"));
     }

@@ -203,11 +203,23 @@ fn start(config: &TrainConfig, print: &str) -> Result<(PointNetGpd, Vec<EpochSta
         message,
     };
     let (net, metadata) = PointNetGpd::load_training(path)?;
-    if metadata.get(FINGERPRINT_KEY).map(String::as_str) != Some(print) {
-        return Err(bad(format!(
-            "was written for other samples or settings (`{FINGERPRINT_KEY}` differs); \
-             remove it to start afresh"
-        )));
+    let recorded = metadata.get(FINGERPRINT_KEY).map(String::as_str);
+    if recorded != Some(print) {
+        let parse = |t: &str| serde_json::from_str::<serde_json::Value>(t).unwrap_or_default();
+        let found = parse(recorded.unwrap_or("{}"));
+        return Err(
+            match crate::resume::first_difference(&found, &parse(print)) {
+                Some((field, was, now)) => bad(format!(
+                    "was written with {} = {was}, but this run has {now}; rerun with --force to \
+                 start afresh, or choose another --out",
+                    crate::resume::with_flag(&field)
+                )),
+                None => bad(format!(
+                    "was written for other samples or settings (`{FINGERPRINT_KEY}` differs); \
+                 remove it to start afresh"
+                )),
+            },
+        );
     }
     let report = metadata
         .get(REPORT_KEY)
