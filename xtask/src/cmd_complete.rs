@@ -14,7 +14,8 @@ use cloud::segmentation::{PlaneRansac, TabletopSegmentation, crop_box, segment_t
 use completion::{CompletionNet, InferenceSettings, complete_cloud};
 
 use crate::cmd_bench_pipeline::checkpoint_or_shipped;
-use crate::output::worker_pool;
+use crate::input::{check_metric, ensure_finite, read_metric_cloud};
+use crate::output::{refuse_overwriting_input, worker_pool};
 use nn::Par;
 
 #[derive(Args)]
@@ -102,8 +103,9 @@ fn is_mcap(path: &Path) -> bool {
         .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
 
-/// Reads the partial cloud and, from a bag, the message header.
-fn read_input(args: &CompleteArgs) -> anyhow::Result<(PointCloud, Option<Ros2Header>)> {
+/// Reads the partial cloud and, from a bag, the message header, checked to be metres
+/// ([`crate::input`]); also the count of non-finite points dropped from a cloud file.
+fn read_input(args: &CompleteArgs) -> anyhow::Result<(PointCloud, Option<Ros2Header>, usize)> {
     if !is_mcap(&args.input) {
         if args.topic.is_some() || args.message != 0 {
             bail!(
@@ -111,9 +113,8 @@ fn read_input(args: &CompleteArgs) -> anyhow::Result<(PointCloud, Option<Ros2Hea
                 args.input.display()
             );
         }
-        let cloud = cloud::io::read_point_cloud(&args.input)
-            .with_context(|| format!("reading {}", args.input.display()))?;
-        return Ok((cloud, None));
+        let input = read_metric_cloud(&args.input, "--input")?;
+        return Ok((input.cloud, None, input.non_finite_dropped));
     }
     let Some(topic) = &args.topic else {
         let topics = cloud::io::list_point_cloud2_topics(&args.input)
@@ -134,7 +135,11 @@ fn read_input(args: &CompleteArgs) -> anyhow::Result<(PointCloud, Option<Ros2Hea
     };
     let (cloud, header) = cloud::io::read_point_cloud2_mcap(&args.input, topic, args.message)
         .with_context(|| format!("reading {}", args.input.display()))?;
-    Ok((cloud, Some(header)))
+    if !cloud.is_empty() {
+        check_metric(&cloud, &args.input)
+            .with_context(|| format!("topic {topic} message {}", args.message))?;
+    }
+    Ok((cloud, Some(header), 0))
 }
 
 /// Applies --crop-box and --segment to the input: the object cloud to complete and a JSON
@@ -265,7 +270,9 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
     if args.threads == 0 {
         bail!("--threads must be at least 1");
     }
-    let (partial, header) = read_input(&args)?;
+    let output_path = output_path(&args);
+    refuse_overwriting_input(&args.input, &output_path)?;
+    let (partial, header, non_finite_dropped) = read_input(&args)?;
     let source = match (&args.topic, &header) {
         (Some(topic), Some(_)) => format!(
             "{} topic {topic} message {}",
@@ -298,9 +305,9 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
     let completed = pool
         .install(|| complete_cloud(&net, &settings, partial, args.seed))
         .with_context(|| format!("completing {source}"))?;
+    ensure_finite(completed.points(), "the completion")?;
     let mut output_topic = None;
     let mut frame_id = header.as_ref().map(|h| h.frame_id.clone());
-    let output_path = output_path(&args);
     if is_mcap(&output_path) {
         let topic = args.topic.as_deref().unwrap_or("/transsc");
         let header = header.unwrap_or_default();
@@ -346,6 +353,7 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
             "message": header_message(&args),
             "frame_id": frame_id,
             "input_points": scene.len(),
+            "non_finite_dropped": non_finite_dropped,
             "object_points": partial.len(),
             "cut": cut.as_ref().map(|(_, account)| account),
             "checkpoint": checkpoint,

@@ -208,6 +208,9 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating output folder {}", args.out.display()))?;
+    // What a killed run left half-written (figures, recordings); a live run's are kept.
+    cloud::io::remove_stale_temp_files(&args.out)
+        .with_context(|| format!("cleaning {}", args.out.display()))?;
 
     let (net, meta) = CompletionNet::load(&checkpoint, Par::rayon(args.threads))
         .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;

@@ -8,7 +8,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use clap::Args;
 use completion::CompletionNet;
 use nn::Par;
@@ -34,12 +34,9 @@ pub struct ExportModelArgs {
 }
 
 pub fn run(args: ExportModelArgs) -> anyhow::Result<()> {
-    if args.out == args.checkpoint {
-        bail!(
-            "--out {} is the checkpoint itself; write the model elsewhere",
-            args.out.display()
-        );
-    }
+    // Through any spelling or link, not only the same string.
+    crate::output::refuse_overwriting_input(&args.checkpoint, &args.out)
+        .context("--out is the --checkpoint itself; write the model elsewhere")?;
     let (net, mut meta) = CompletionNet::load(&args.checkpoint, Par::Seq)
         .with_context(|| format!("loading checkpoint {}", args.checkpoint.display()))?;
     let step = meta.remove(OPTIMIZER_STEP_KEY);

@@ -10,7 +10,8 @@ use grasp_proposal::{
     GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane, propose_gpg,
 };
 
-use crate::output::{MarkdownTable, worker_pool};
+use crate::input::read_metric_cloud;
+use crate::output::{MarkdownTable, refuse_overwriting_input, worker_pool};
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Scorer {
@@ -109,6 +110,12 @@ fn parse_plane(s: &str) -> Result<[f32; 4], String> {
     }
 }
 
+/// The largest cloud `grasps` plans on, and the size above which it warns.
+const MAX_INPUT_POINTS: usize = 2_000_000;
+const WARN_INPUT_POINTS: usize = 200_000;
+/// The most GPG seed points `--samples` asks for.
+const MAX_SAMPLES: usize = 100_000;
+
 pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
     if args.threads == 0 {
         bail!("--threads must be at least 1");
@@ -123,8 +130,33 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
         Some(p) => HandGeometry::from_json_file(p)?,
         None => HandGeometry::default(),
     };
-    let cloud = cloud::io::read_point_cloud(&args.input)
-        .with_context(|| format!("reading {}", args.input.display()))?;
+    for out in args.output.iter().chain(&args.png) {
+        refuse_overwriting_input(&args.input, out)?;
+    }
+    if args.samples == 0 || args.samples > MAX_SAMPLES {
+        bail!(
+            "--samples {}: expected 1 to {MAX_SAMPLES} GPG seed points",
+            args.samples
+        );
+    }
+    let input = read_metric_cloud(&args.input, "--input")?;
+    let cloud = input.cloud;
+    if cloud.len() > MAX_INPUT_POINTS {
+        bail!(
+            "{}: {} points; GPG takes at most {MAX_INPUT_POINTS} (it estimates a normal at \
+             every point): voxel-downsample the cloud first, e.g. to 2 mm",
+            args.input.display(),
+            cloud.len()
+        );
+    }
+    if cloud.len() > WARN_INPUT_POINTS {
+        eprintln!(
+            "{}: {} points; GPG's normal estimation grows with the cloud and may take minutes \
+             (voxel-downsampling to 2 mm keeps the grasps and makes it seconds)",
+            args.input.display(),
+            cloud.len()
+        );
+    }
     let support = match args.table {
         Some(plane) => {
             let mut t = SupportPlane::from_coefficients(plane).context("--table")?;
@@ -175,6 +207,7 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
             .map(|&i| GraspRecord::from_grasp(&proposals.grasps[i], scores[i]))
             .collect(),
         rejected: proposals.rejected.clone(),
+        input_non_finite_dropped: input.non_finite_dropped,
     };
     if let Some(out) = &args.output {
         write_grasps_json(out, &file)?;

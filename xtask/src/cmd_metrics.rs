@@ -43,6 +43,18 @@ pub struct MetricsArgs {
     seed: u64,
 }
 
+/// The most points `--resample` makes.
+const MAX_RESAMPLE: usize = 1_000_000;
+
+/// Clouds above this size get a time estimate and a line per auction phase.
+const EMD_REPORT_ABOVE: usize = 20_000;
+
+/// Seconds the EMD of two `n`-point clouds takes, about: the auction's work grows as `n²`,
+/// and two 100k-point clouds took 49 s on this project's 2-core machine.
+fn emd_seconds_estimate(n: usize) -> f64 {
+    49.0 * (n as f64 / 1e5).powi(2)
+}
+
 /// The JSON printed by `--json`; keys are an interface, keep them.
 #[derive(Serialize)]
 struct MetricsReport {
@@ -56,7 +68,15 @@ struct MetricsReport {
     epsilon: f32,
     a: String,
     b: String,
+    /// Points of each file dropped for a NaN or infinite coordinate before measuring.
+    non_finite_dropped: NonFiniteDropped,
     units: Units,
+}
+
+#[derive(Serialize, Default)]
+struct NonFiniteDropped {
+    a: usize,
+    b: usize,
 }
 
 #[derive(Serialize)]
@@ -70,9 +90,15 @@ struct Units {
 }
 
 pub fn run(args: MetricsArgs) -> anyhow::Result<()> {
-    let mut a = read(&args.a)?;
-    let mut b = read(&args.b)?;
+    let (mut a, dropped_a) = read(&args.a, "A")?;
+    let (mut b, dropped_b) = read(&args.b, "B")?;
     if let Some(n) = args.resample {
+        if n == 0 || n > MAX_RESAMPLE {
+            bail!(
+                "--resample {n}: expected 1 to {MAX_RESAMPLE} points (12 MB a cloud; the EMD of \
+                 two clouds of a million points already takes over an hour)"
+            );
+        }
         a = cloud::fps::resample_to_count(&a, n, args.seed)
             .with_context(|| format!("resampling {}", args.a.display()))?;
         b = cloud::fps::resample_to_count(&b, n, args.seed)
@@ -92,7 +118,11 @@ pub fn run(args: MetricsArgs) -> anyhow::Result<()> {
         Some(e) => AuctionEmd::new(e).context("--epsilon")?,
         None => AuctionEmd::default_for(a.points(), b.points()).context("EMD")?,
     };
-    let report = compute(&a, &b, &solver, &args)?;
+    let mut report = compute(&a, &b, &solver, &args)?;
+    report.non_finite_dropped = NonFiniteDropped {
+        a: dropped_a,
+        b: dropped_b,
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -138,13 +168,9 @@ pub fn run(args: MetricsArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn read(path: &std::path::Path) -> anyhow::Result<PointCloud> {
-    let c = cloud::io::read_point_cloud(path)
-        .with_context(|| format!("reading point cloud {}", path.display()))?;
-    if c.is_empty() {
-        bail!("{} holds no points", path.display());
-    }
-    Ok(c)
+fn read(path: &std::path::Path, what: &str) -> anyhow::Result<(PointCloud, usize)> {
+    let input = crate::input::read_cloud_checked(path, what, crate::input::ExtentPolicy::Warn)?;
+    Ok((input.cloud, input.non_finite_dropped))
 }
 
 fn compute(
@@ -155,7 +181,29 @@ fn compute(
 ) -> anyhow::Result<MetricsReport> {
     let (pa, pb) = (a.points(), b.points());
     let cd = metrics::chamfer::chamfer_distance(pa, pb).context("Chamfer distance")?;
-    let emd = solver.solve(pa, pb).context("EMD")?;
+    let emd = if a.len() > EMD_REPORT_ABOVE {
+        let estimate = emd_seconds_estimate(a.len());
+        eprintln!(
+            "EMD of two {}-point clouds: the auction's work grows about as n², expect \
+             roughly {} (2048 points take 0.03 s); --resample N makes it faster",
+            a.len(),
+            human_seconds(estimate)
+        );
+        let start = std::time::Instant::now();
+        solver
+            .solve_with_progress(pa, pb, &mut |p| {
+                eprintln!(
+                    "EMD phase {} of about {} (ε {:.1e} m) done after {:.0} s",
+                    p.phase,
+                    p.planned_phases,
+                    p.epsilon_m,
+                    start.elapsed().as_secs_f64()
+                )
+            })
+            .context("EMD")?
+    } else {
+        solver.solve(pa, pb).context("EMD")?
+    };
     let f = metrics::fscore::fscore(pa, pb, 0.01).context("F-score")?;
     Ok(MetricsReport {
         n: a.len(),
@@ -167,6 +215,7 @@ fn compute(
         epsilon: solver.epsilon(),
         a: args.a.display().to_string(),
         b: args.b.display().to_string(),
+        non_finite_dropped: NonFiniteDropped::default(),
         units: Units {
             chamfer_l2: "m^2",
             chamfer_l1: "m",
@@ -175,4 +224,14 @@ fn compute(
             fscore_001: "1",
         },
     })
+}
+
+fn human_seconds(s: f64) -> String {
+    if s < 90.0 {
+        format!("{s:.0} s")
+    } else if s < 5400.0 {
+        format!("{:.0} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
 }

@@ -112,6 +112,9 @@ pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
     if args.threads == 0 {
         bail!("--threads must be at least 1");
     }
+    if args.trials == Some(0) {
+        bail!("--trials 0: expected at least 1 trial");
+    }
     let pool = worker_pool(args.threads)?;
     pool.install(|| run_trials(args))
 }
@@ -126,6 +129,16 @@ fn run_trials(args: SimGraspArgs) -> anyhow::Result<()> {
         (None, Some(p)) => (p.name().to_string(), p.generate(args.seed)),
         (None, None) => bail!("give --mesh FILE or --procedural NAME"),
     };
+    let extent = mesh_extent_m(&mesh);
+    if !(MIN_OBJECT_M..=MAX_OBJECT_M).contains(&extent) {
+        bail!(
+            "{name}: the mesh is {extent:.3e} m across; expected an object between \
+             {MIN_OBJECT_M} m and {MAX_OBJECT_M} m in metres (in millimetres it would be \
+             {:.3} m, in centimetres {:.3} m: scale it to metres)",
+            extent * 1e-3,
+            extent * 1e-2
+        );
+    }
     let object = SimObject::from_mesh(
         &mesh,
         &ObjectOptions {
@@ -165,7 +178,16 @@ fn run_trials(args: SimGraspArgs) -> anyhow::Result<()> {
         }
     };
     if grasps.is_empty() {
-        bail!("no grasp to try (the sampler found none, or the file lists none)");
+        match &args.grasps {
+            Some(path) => bail!("{}: the file lists no grasp to try", path.display()),
+            None => bail!(
+                "{name}: the antipodal sampler found no grasp the {} fits around ({extent:.3} m \
+                 across; the hand opens {:.3} m): the object is too large or too small for it, \
+                 or try another --seed",
+                args.gripper,
+                gripper.planning_hand().unwrap_or_default().max_width
+            ),
+        }
     }
 
     let config = TrialConfig {
@@ -277,6 +299,27 @@ fn run_trials(args: SimGraspArgs) -> anyhow::Result<()> {
 /// so the first `n` would cover only a few pairs). The sampler keeps the hand
 /// above the table the object stands on, from the grasp back to where the
 /// trial's approach starts.
+/// Objects a hand can be tried on, by bounding-box diagonal: a scan in millimetres reads as
+/// a kilometre-wide object and one in micrometres as a speck; both gave "no grasp to try".
+const MIN_OBJECT_M: f64 = 0.005;
+const MAX_OBJECT_M: f64 = 2.0;
+
+fn mesh_extent_m(mesh: &cloud::TriangleMesh) -> f64 {
+    let v = mesh.vertices();
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in v {
+        for k in 0..3 {
+            lo[k] = lo[k].min(f64::from(p[k]));
+            hi[k] = hi[k].max(f64::from(p[k]));
+        }
+    }
+    if v.is_empty() {
+        return 0.0;
+    }
+    (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
+}
+
 fn sample_grasps(
     mesh: &cloud::TriangleMesh,
     object: &SimObject,

@@ -227,6 +227,7 @@ pub fn train(
     resume: bool,
     progress: bool,
 ) -> anyhow::Result<TrainOutcome> {
+    crate::train_limits::check_memory(config)?;
     let pool = worker_pool(config.threads)?;
     pool.install(|| train_in_pool(config, data, validation_data, out, resume, progress))
 }
@@ -297,6 +298,11 @@ fn train_in_pool(
     let adam_config = config.adam()?;
     let schedule = config.lr_schedule()?;
     let loss = config.loss()?;
+    if out.is_dir() {
+        // Figures and logs a killed run left half-written; a live run's are kept.
+        cloud::io::remove_stale_temp_files(out)
+            .with_context(|| format!("cleaning {}", out.display()))?;
+    }
     let (mut net, mut adam, start, settings, estimated) = if resume {
         let (net, adam, meta) = CompletionNet::load_training(&ckpt, par, adam_config)
             .with_context(|| format!("--resume: loading {}", ckpt.display()))?;

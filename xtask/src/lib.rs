@@ -28,12 +28,14 @@ pub mod demo_report;
 pub mod grasp_eval;
 pub mod grasp_eval_report;
 pub mod grasp_scoring;
+pub mod input;
 pub mod output;
 pub mod plot;
 pub mod plot_grasps;
 pub mod plot_runs;
 pub mod success_tally;
 pub mod train_config;
+pub mod train_limits;
 
 use clap::{Parser, Subcommand};
 

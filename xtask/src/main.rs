@@ -8,7 +8,7 @@ fn main() -> std::process::ExitCode {
     match xtask::dispatch(cli.command) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            eprintln!("error: {}", xtask::output::error_text(&err));
             std::process::ExitCode::FAILURE
         }
     }

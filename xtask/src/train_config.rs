@@ -222,6 +222,7 @@ impl TrainConfig {
         if self.checkpoint_interval == 0 {
             bail!("`checkpoint_interval` must be at least 1");
         }
+        crate::train_limits::check_sizes(self)?;
         self.net_config()?;
         self.loss()?;
         self.adam()?;

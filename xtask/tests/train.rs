@@ -421,11 +421,16 @@ fn bad_checkpoints_and_clouds_fail_naming_the_file() {
         "{err}"
     );
 
-    // Non-finite input cloud.
+    // A non-finite point (as plyfile writes `nan`): dropped and counted, not a parse error.
     let nan = dir.path().join("nan.ply");
     write_ascii_ply(&nan, &points, Some(3));
-    let err = failed(&complete(&ckpt, &nan));
-    assert!(err.contains("nan.ply"), "{err}");
+    let run = complete(&ckpt, &nan);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{err}");
+    assert!(
+        err.contains("nan.ply") && err.contains("dropped 1 points with a NaN"),
+        "{err}"
+    );
 
     // A cloud with no extent.
     let flat = dir.path().join("point.ply");

@@ -167,6 +167,41 @@ fn with_sorted_header(bytes: Vec<u8>, path: &Path) -> Result<Vec<u8>> {
     Ok(out)
 }
 
+/// What is wrong with a file that does not parse as safetensors, in words: too short for
+/// the header length, a header longer than the file, or tensor data cut short (a truncated
+/// copy or download). `None` when none of these explains it.
+fn safetensors_damage(bytes: &[u8]) -> Option<String> {
+    let Some(len_bytes) = bytes.get(..8) else {
+        return Some(format!(
+            "only {} bytes; a safetensors checkpoint starts with an 8-byte header length",
+            bytes.len()
+        ));
+    };
+    let n = u64::from_le_bytes(len_bytes.try_into().ok()?);
+    let have = bytes.len() as u64;
+    if n.saturating_add(8) > have {
+        return Some(format!(
+            "the header claims {n} bytes but the file has only {} after the length: it is \
+             truncated or not a safetensors checkpoint",
+            have - 8
+        ));
+    }
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n as usize]).ok()?;
+    let end = header
+        .as_object()?
+        .values()
+        .filter_map(|t| t.get("data_offsets")?.get(1)?.as_u64())
+        .max()
+        .unwrap_or(0);
+    let data = have - 8 - n;
+    (end != data).then(|| {
+        format!(
+            "its header describes {end} bytes of tensor data but the file holds {data}: it is \
+             truncated (an interrupted copy or download?) or was changed after it was written"
+        )
+    })
+}
+
 /// Reads a checkpoint written by [`save_checkpoint`] into `store`, which must have exactly the
 /// same tensor names and shapes; returns the header's metadata. On error the store is left
 /// unchanged.
@@ -186,10 +221,24 @@ fn read_into(
     extra_len: usize,
 ) -> Result<(Vec<Vec<f32>>, Option<HashMap<String, String>>)> {
     let bytes = std::fs::read(path).map_err(|e| io_err(path, e))?;
-    let (_, header) = SafeTensors::read_metadata(&bytes)
-        .map_err(|e| checkpoint_err(path, format!("header: {e}")))?;
-    let file = SafeTensors::deserialize(&bytes)
-        .map_err(|e| checkpoint_err(path, format!("contents: {e}")))?;
+    let unreadable = |e: safetensors::SafeTensorError| {
+        checkpoint_err(
+            path,
+            safetensors_damage(&bytes).unwrap_or_else(|| format!("not a safetensors file: {e}")),
+        )
+    };
+    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(unreadable)?;
+    let file = SafeTensors::deserialize(&bytes).map_err(unreadable)?;
+    if let Some(missing) = extra.iter().find(|n| file.tensor(n).is_err()) {
+        return Err(checkpoint_err(
+            path,
+            format!(
+                "holds no `{missing}`: it is a model without its optimiser state (as \
+                 `cargo xtask export-model` writes), so training cannot resume from it; resume \
+                 from the run's checkpoint.safetensors, or start a new run"
+            ),
+        ));
+    }
     let expected = store.param_entries().len() + store.buffer_entries().len() + extra.len();
     // Loading only the model from a training checkpoint skips the optimiser's tensors.
     let skipped = if extra.is_empty() {

@@ -85,10 +85,36 @@ fn mismatched_or_broken_files_are_errors_and_change_nothing() {
     let cut = dir.path().join("cut.safetensors");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
     let mut m = trained(4);
-    assert!(matches!(
-        load_checkpoint(&mut m.store, &cut),
-        Err(CompletionError::Checkpoint { .. })
-    ));
+    let err = load_checkpoint(&mut m.store, &cut).unwrap_err();
+    // In words, with both sizes: the header describes more data than the file holds.
+    let header = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let (want, have) = (bytes.len() - 8 - header, bytes.len() / 2 - 8 - header);
+    assert!(
+        matches!(&err, CompletionError::Checkpoint { message, .. }
+            if message.contains("truncated")
+                && message.contains(&format!("{want} bytes of tensor data"))
+                && message.contains(&format!("holds {have}"))),
+        "{err}"
+    );
+    // Cut inside the header, and inside the length itself.
+    for len in [header / 2, 5] {
+        std::fs::write(&cut, &bytes[..len]).unwrap();
+        let err = load_checkpoint(&mut m.store, &cut).unwrap_err().to_string();
+        assert!(
+            err.contains("cut.safetensors") && err.contains("bytes"),
+            "{err}"
+        );
+        assert!(!err.contains("incomplete metadata"), "{err}");
+    }
+
+    // A model without Adam's moments cannot be resumed from, and says why.
+    let err = completion::load_training_checkpoint(&mut m.store, &path, nn::AdamConfig::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("optimiser state") && err.contains("export-model"),
+        "{err}"
+    );
 
     // A missing file names its path.
     let missing = dir.path().join("absent.safetensors");

@@ -51,6 +51,9 @@ impl HandGeometry {
     };
 
     /// Checks that every length is finite and in range.
+    /// The longest hand dimension [`HandGeometry::validate`] accepts, metres.
+    pub const MAX_LENGTH_M: f32 = 1.0;
+
     pub fn validate(&self) -> Result<()> {
         let positive = [
             ("max_width", self.max_width),
@@ -63,6 +66,16 @@ impl HandGeometry {
                 return Err(GraspError::InvalidHand {
                     field,
                     expected: "a finite length > 0 m",
+                    found: v.to_string(),
+                });
+            }
+            // A hand a metre deep or wide is a unit mistake (millimetres read as metres), and
+            // would make every collision test sweep the whole cloud.
+            if v > Self::MAX_LENGTH_M {
+                return Err(GraspError::InvalidHand {
+                    field,
+                    expected: "a length of at most 1 m (parallel-jaw hands are a few cm; is \
+                               the file in millimetres?)",
                     found: v.to_string(),
                 });
             }
@@ -161,6 +174,26 @@ mod tests {
     #[test]
     fn default_is_valid() {
         HandGeometry::default().validate().unwrap();
+    }
+
+    #[test]
+    fn a_hand_in_millimetres_is_refused_by_name() {
+        let hand = HandGeometry {
+            hand_depth: 1e9,
+            ..HandGeometry::default()
+        };
+        let e = hand.validate().unwrap_err().to_string();
+        assert!(e.contains("hand_depth") && e.contains("at most 1 m"), "{e}");
+        let hand = HandGeometry {
+            max_width: 85.0,
+            ..HandGeometry::default()
+        };
+        assert!(
+            hand.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("max_width")
+        );
     }
 
     #[test]

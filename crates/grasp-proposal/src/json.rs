@@ -49,6 +49,14 @@ pub struct GraspsFile {
     /// Candidates each filter removed (see `Filter::name`).
     #[serde(default)]
     pub rejected: BTreeMap<String, usize>,
+    /// Points of the input file dropped for a NaN or infinite coordinate before planning
+    /// (absent when none were).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub input_non_finite_dropped: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl GraspsFile {
@@ -108,7 +116,19 @@ pub fn read_grasps_json(path: &Path) -> Result<GraspsFile> {
             rejected.insert(k.clone(), n as usize);
         }
     }
-    Ok(GraspsFile { grasps, rejected })
+    let input_non_finite_dropped = match value.get("input_non_finite_dropped") {
+        None => 0,
+        Some(v) => v.as_u64().ok_or_else(|| {
+            bad(format!(
+                "input_non_finite_dropped: expected a count, found {v}"
+            ))
+        })? as usize,
+    };
+    Ok(GraspsFile {
+        grasps,
+        rejected,
+        input_non_finite_dropped,
+    })
 }
 
 fn parse_record(item: &Value) -> std::result::Result<GraspRecord, String> {
@@ -190,6 +210,7 @@ mod tests {
                 GraspRecord::from_grasp(&g, None),
             ],
             rejected: BTreeMap::from([("collision".to_string(), 7)]),
+            input_non_finite_dropped: 3,
         };
         write_grasps_json(&path, &file).unwrap();
         let back = read_grasps_json(&path).unwrap();

@@ -67,10 +67,16 @@ impl SimError {
 }
 
 impl SimError {
-    pub(crate) fn recording(path: &std::path::Path, error: impl std::fmt::Display) -> SimError {
+    pub(crate) fn recording(path: &std::path::Path, error: mcap::McapError) -> SimError {
+        // mcap's own text for an I/O error ("I/O error from writing, or reading a compression
+        // stream") hides the cause, e.g. a full disk.
+        let message = match error {
+            mcap::McapError::Io(e) => format!("writing the recording failed: {e}"),
+            e => e.to_string(),
+        };
         SimError::Recording {
             path: path.to_path_buf(),
-            message: error.to_string(),
+            message,
         }
     }
 }

@@ -140,7 +140,10 @@ impl McapRecorder {
         let mut data = Vec::with_capacity(message.encoded_len().unwrap_or(256));
         message
             .encode(&mut data)
-            .map_err(|err| SimError::recording(&path, err))?;
+            .map_err(|err| SimError::Recording {
+                path: path.clone(),
+                message: format!("encoding a message: {err}"),
+            })?;
         let sequence = self.sequences.entry(channel).or_insert(0);
         *sequence += 1;
         writer

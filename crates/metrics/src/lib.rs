@@ -24,6 +24,6 @@ pub mod fscore;
 mod validate;
 
 pub use chamfer::{ChamferDistance, chamfer_distance};
-pub use emd::{AuctionEmd, EmdSolution, exact_emd};
+pub use emd::{AuctionEmd, EmdPhase, EmdSolution, exact_emd};
 pub use error::{MetricsError, Result};
 pub use fscore::{FScore, fscore};

@@ -55,35 +55,81 @@ const UNASSIGNED: u32 = u32::MAX;
 
 /// Solves the assignment of `a` to `b` (validated: equal, non-zero sizes,
 /// finite) to within `epsilon` metres of the optimal mean cost.
-pub(crate) fn solve(a: &[Point3<f32>], b: &[Point3<f32>], epsilon: f32) -> Result<EmdSolution> {
+/// `progress` is called after each ε phase.
+pub(crate) fn solve(
+    a: &[Point3<f32>],
+    b: &[Point3<f32>],
+    epsilon: f32,
+    progress: &mut dyn FnMut(&EmdPhase),
+) -> Result<EmdSolution> {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the CPU supports AVX-512F, checked just above.
-            return unsafe { solve_avx512(a, b, epsilon) };
+            return unsafe { solve_avx512(a, b, epsilon, progress) };
         }
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { solve_avx2(a, b, epsilon) };
+            return unsafe { solve_avx2(a, b, epsilon, progress) };
         }
     }
-    solve_generic(a, b, epsilon)
+    solve_generic(a, b, epsilon, progress)
+}
+
+/// What the auction has done after one of its ε phases.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EmdPhase {
+    /// 1-based phase number.
+    pub phase: u32,
+    /// Phases to reach the requested ε by scaling alone (the run may stop sooner, or take
+    /// one more when rounding needs it).
+    pub planned_phases: u32,
+    /// The ε of the phase just run, metres.
+    pub epsilon_m: f32,
+    /// Bids so far.
+    pub bids: u64,
+}
+
+/// Phases from `start` down to `epsilon`, dividing by [`SCALING`].
+fn planned_phases(start: f32, epsilon: f32) -> u32 {
+    let mut eps = start;
+    let mut phases = 1;
+    while eps > epsilon {
+        eps = (eps / SCALING).max(epsilon);
+        phases += 1;
+    }
+    phases
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-fn solve_avx512(a: &[Point3<f32>], b: &[Point3<f32>], epsilon: f32) -> Result<EmdSolution> {
-    solve_generic(a, b, epsilon)
+fn solve_avx512(
+    a: &[Point3<f32>],
+    b: &[Point3<f32>],
+    epsilon: f32,
+    progress: &mut dyn FnMut(&EmdPhase),
+) -> Result<EmdSolution> {
+    solve_generic(a, b, epsilon, progress)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn solve_avx2(a: &[Point3<f32>], b: &[Point3<f32>], epsilon: f32) -> Result<EmdSolution> {
-    solve_generic(a, b, epsilon)
+fn solve_avx2(
+    a: &[Point3<f32>],
+    b: &[Point3<f32>],
+    epsilon: f32,
+    progress: &mut dyn FnMut(&EmdPhase),
+) -> Result<EmdSolution> {
+    solve_generic(a, b, epsilon, progress)
 }
 
 #[inline(always)]
-fn solve_generic(a: &[Point3<f32>], b: &[Point3<f32>], epsilon: f32) -> Result<EmdSolution> {
+fn solve_generic(
+    a: &[Point3<f32>],
+    b: &[Point3<f32>],
+    epsilon: f32,
+    progress: &mut dyn FnMut(&EmdPhase),
+) -> Result<EmdSolution> {
     let n = a.len();
     if n == 1 {
         return Ok(finish(a, b, vec![0], 0.0, epsilon, 0, 0));
@@ -101,10 +147,17 @@ fn solve_generic(a: &[Point3<f32>], b: &[Point3<f32>], epsilon: f32) -> Result<E
     let objects = Targets::new(b);
     let mut state = Auction::new(a, &objects, epsilon);
     let mut eps = (max_cost / START_DIVISOR).max(epsilon);
+    let planned = planned_phases(eps, epsilon);
     let mut phases = 0u32;
     loop {
         phases += 1;
         state.run_phase(eps)?;
+        progress(&EmdPhase {
+            phase: phases,
+            planned_phases: planned,
+            epsilon_m: eps,
+            bids: state.bids,
+        });
         let slack = state.slack_estimate();
         let estimate = slack.iter().map(|&s| f64::from(s)).sum::<f64>() / n as f64;
         if estimate <= f64::from(epsilon) {
@@ -412,14 +465,39 @@ mod tests {
         };
         for n in [2, 15, 16, 17, 300] {
             let (a, b) = (cloud(n, 3), cloud(n, 4));
-            let fast = solve(&a, &b, 1e-3).unwrap();
-            let portable = solve_generic(&a, &b, 1e-3).unwrap();
+            let mut seen = Vec::new();
+            let fast = solve(&a, &b, 1e-3, &mut |p| seen.push(*p)).unwrap();
+            let portable = solve_generic(&a, &b, 1e-3, &mut |_| {}).unwrap();
             assert_eq!(fast, portable, "n = {n}");
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: AVX2 support checked just above.
-                assert_eq!(unsafe { solve_avx2(&a, &b, 1e-3) }.unwrap(), portable);
+                let avx2 = unsafe { solve_avx2(&a, &b, 1e-3, &mut |_| {}) }.unwrap();
+                assert_eq!(avx2, portable);
+            }
+            // One report per phase, numbered, ε falling by SCALING to the requested one,
+            // bids growing to the solution's count.
+            assert_eq!(seen.len() as u32, fast.phases, "n = {n}");
+            for (k, p) in seen.iter().enumerate() {
+                assert_eq!(p.phase, k as u32 + 1);
+                assert!(p.phase <= p.planned_phases + 1);
+                if k > 0 {
+                    let prev = seen[k - 1];
+                    assert!(p.epsilon_m < prev.epsilon_m && p.bids >= prev.bids);
+                }
+            }
+            if let Some(last) = seen.last() {
+                assert_eq!(last.bids, fast.bids);
+                assert!(last.epsilon_m <= 1e-3 * SCALING);
             }
         }
+    }
+
+    #[test]
+    fn planned_phases_count_the_scaling_steps() {
+        assert_eq!(planned_phases(1e-3, 1e-3), 1);
+        assert_eq!(planned_phases(8e-3, 1e-3), 2);
+        // 1 → 1/8 → 1/64 → 1/512 → 1e-3 (clamped): five phases.
+        assert_eq!(planned_phases(1.0, 1e-3), 5);
     }
 }

@@ -23,6 +23,7 @@ use nalgebra::Point3;
 use crate::error::Result;
 use crate::validate;
 
+pub use auction::EmdPhase;
 pub use exact::{EXACT_EMD_MAX_POINTS, exact_emd};
 pub use gradient::{emd_gradient, emd_squared_gradient};
 
@@ -124,9 +125,20 @@ impl AuctionEmd {
 
     /// EMD matching of `a` onto `b`: equal sizes, non-empty, finite.
     pub fn solve(&self, a: &[Point3<f32>], b: &[Point3<f32>]) -> Result<EmdSolution> {
+        self.solve_with_progress(a, b, &mut |_| {})
+    }
+
+    /// [`AuctionEmd::solve`], calling `progress` after each ε phase: the work grows about as
+    /// `n²`, so a caller solving a large pair can show how far it got.
+    pub fn solve_with_progress(
+        &self,
+        a: &[Point3<f32>],
+        b: &[Point3<f32>],
+        progress: &mut dyn FnMut(&EmdPhase),
+    ) -> Result<EmdSolution> {
         validate::positive_length(self.epsilon, "epsilon")?;
         validate::equal_pair(a, "a", b, "b")?;
-        auction::solve(a, b, self.epsilon)
+        auction::solve(a, b, self.epsilon, progress)
     }
 }
 
