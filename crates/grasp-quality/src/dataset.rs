@@ -213,7 +213,7 @@ pub fn generate_grasp_dataset(
     progress: &mut dyn FnMut(&DatasetProgress),
 ) -> Result<DatasetSummary> {
     config.validate()?;
-    check_manifest(out_dir, config, objects)?;
+    let recorded_counts = check_manifest(out_dir, config, objects)?;
     std::fs::create_dir_all(out_dir).map_err(|source| QualityError::Io {
         path: out_dir.to_path_buf(),
         source,
@@ -233,7 +233,23 @@ pub fn generate_grasp_dataset(
         })
         .map_err(|e| invalid_json(&path, e))?;
         let (records, resumed) = match read_existing(&path, &header)? {
-            Some(records) => (records, true),
+            Some(records) => {
+                if let Some(&n) = recorded_counts.get(&file)
+                    && n != records.len()
+                {
+                    return Err(QualityError::Corrupt {
+                        path: path.clone(),
+                        line: records.len() + 1,
+                        message: format!(
+                            "holds {} grasps, manifest.json recorded {n} when it was written: \
+                             it was cut short or changed since; remove it to label the object \
+                             again",
+                            records.len()
+                        ),
+                    });
+                }
+                (records, true)
+            }
             None => {
                 let records = label_object(object, index, config)?;
                 write_records(&path, &header, &records)?;
@@ -463,11 +479,17 @@ fn header_mismatch(path: &Path, found: &str, expected: &str) -> QualityError {
 /// Refuses to resume into `out_dir` when its `manifest.json` records other settings or other
 /// objects (fewer, more or others at the same index) than this run: `train-grasp` reads the
 /// objects the manifest lists, so a mix would go unnoticed.
-fn check_manifest(out_dir: &Path, config: &DatasetConfig, objects: &[DatasetObject]) -> Result<()> {
+/// Returns the grasp count the manifest records for each object file, so a resumed file
+/// that holds fewer lines than were written (cut short since) is not taken as complete.
+fn check_manifest(
+    out_dir: &Path,
+    config: &DatasetConfig,
+    objects: &[DatasetObject],
+) -> Result<std::collections::HashMap<String, usize>> {
     let path = out_dir.join("manifest.json");
     let text = match std::fs::read_to_string(&path) {
         Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Default::default()),
         Err(source) => return Err(QualityError::Io { path, source }),
     };
     let recorded: serde_json::Value =
@@ -514,7 +536,19 @@ fn check_manifest(out_dir: &Path, config: &DatasetConfig, objects: &[DatasetObje
             show(&wanted),
         ));
     }
-    Ok(())
+    Ok(recorded["objects"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|o| {
+                    Some((
+                        o["file"].as_str()?.to_owned(),
+                        o["grasps"].as_u64()? as usize,
+                    ))
+                })
+                .collect()
+        })
+        .unwrap_or_default())
 }
 
 /// Removes what [`generate_grasp_dataset`] writes into `out_dir` (every `grasps_*.jsonl` and

@@ -23,6 +23,8 @@
 //! points between the fingers (`crop_closing_region`) and is the classifier
 //! that learns the labels from them.
 
+#![cfg_attr(not(test), deny(clippy::print_stdout))]
+
 pub mod closure;
 pub mod cloud_quality;
 pub mod contacts;

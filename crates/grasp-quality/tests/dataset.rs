@@ -138,6 +138,16 @@ fn a_foreign_file_and_bad_config_are_errors() {
     let more = objects()[..2].to_vec();
     let summary = generate_grasp_dataset(&more, dir.path(), &config, &mut |_| {}).unwrap();
     assert_eq!((summary.objects_resumed, summary.objects_written), (1, 1));
+    // A resumed file cut short at a line boundary after it was written is not complete.
+    let second = dir.path().join(object_file_name(1, &more[1].name));
+    let text = std::fs::read_to_string(&second).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(lines.len() > 2, "the header and at least two grasps");
+    std::fs::write(&second, lines[..lines.len() - 1].join("\n") + "\n").unwrap();
+    let e = generate_grasp_dataset(&more, dir.path(), &config, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("manifest.json recorded"), "{e}");
     // --force's removal leaves only foreign files; the other seed then builds.
     let foreign = dir.path().join("notes.txt");
     std::fs::write(&foreign, "mine").unwrap();
