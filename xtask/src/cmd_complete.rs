@@ -11,12 +11,11 @@ use cloud::PointCloud;
 use cloud::io::ros2::{PointCloud2, Ros2Header, write_point_cloud2_messages_mcap};
 use cloud::nalgebra::Point3;
 use cloud::segmentation::{PlaneRansac, TabletopSegmentation, crop_box, segment_tabletop_object};
-use completion::{CompletionNet, InferenceSettings, complete_cloud};
+use completion::Completer;
 
 use crate::cmd_bench_pipeline::checkpoint_or_shipped;
 use crate::input::{check_metric, ensure_finite, read_metric_cloud};
 use crate::output::{refuse_overwriting_input, worker_pool};
-use nn::Par;
 
 #[derive(Args)]
 #[command(after_help = "Examples:\n  \
@@ -299,11 +298,11 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
     let cut = pool.install(|| cut_object(&args, &scene, &source))?;
     let partial = cut.as_ref().map_or(&scene, |(object, _)| object);
     let checkpoint = checkpoint_or_shipped(args.checkpoint.as_deref())?;
-    let (net, meta) = CompletionNet::load(&checkpoint, Par::rayon(args.threads))
+    let completer = Completer::load(&checkpoint)
+        .and_then(|c| c.with_threads(args.threads))
         .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
-    let settings = InferenceSettings::from_metadata(&meta, &checkpoint)?;
-    let completed = pool
-        .install(|| complete_cloud(&net, &settings, partial, args.seed))
+    let completed = completer
+        .complete(partial, args.seed)
         .with_context(|| format!("completing {source}"))?;
     ensure_finite(completed.points(), "the completion")?;
     let mut output_topic = None;

@@ -35,11 +35,34 @@
 //! Every random step (decoder seeds, dropout masks) draws from a generator the caller passes,
 //! and parameters initialise from a seed, so the same seeds and thread count give the same
 //! bytes. Backward passes *add* into the store's gradients, as in `nn`.
+//!
+//! The main use, completing a partial view in metres with the shipped model ([`Completer`]):
+//!
+//! ```
+//! use cloud::PointCloud;
+//! use completion::Completer;
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/transsc-cpu.safetensors");
+//! let completer = Completer::load(model.as_ref())?.with_threads(2)?;
+//! // The half of a 10 cm-tall mug a camera on the −x side sees.
+//! let mug = cloud::procedural::ProceduralObject::Mug.generate(1);
+//! let surface = cloud::sampling::sample_points_uniformly(&mug, 4000, 0)?;
+//! let seen: Vec<_> = surface.points().iter().filter(|p| p.x < 0.0).copied().collect();
+//! let completed = completer.complete(&PointCloud::new(seen), 0)?;
+//! assert_eq!(completed.len(), completer.net().output_points());
+//! // Metres, around the object: the far (+x) side is filled in.
+//! assert!(completed.points().iter().any(|p| p.x > 0.02));
+//! # Ok(())
+//! # }
+//! ```
+
+#![cfg_attr(not(test), deny(clippy::print_stdout))]
 
 pub mod align;
 pub mod atlasnet;
 mod checkpoint;
 pub mod cmlp;
+mod completer;
 mod decoder;
 pub mod encoder;
 mod error;
@@ -64,6 +87,7 @@ pub use atlasnet::{AtlasNet, AtlasNetEncoder};
 pub use checkpoint::{
     load_checkpoint, load_training_checkpoint, save_checkpoint, save_training_checkpoint,
 };
+pub use completer::Completer;
 pub use decoder::{DecoderConfig, ManifoldDecoder, SeedKind};
 pub use encoder::{
     ConcatPoolEncoder, Encoder, EncoderKind, EncoderWidths, PointNetEncoder, TmlpEncoder,

@@ -16,6 +16,8 @@
 //! pose maps the hand frame into the frame of the cloud or mesh it was
 //! proposed on.
 
+#![cfg_attr(not(test), deny(clippy::print_stdout))]
+
 pub mod antipodal;
 pub mod collision;
 pub mod error;

@@ -24,6 +24,8 @@
 //!
 //! Units: metres, kilograms, seconds, radians, newtons everywhere.
 
+#![cfg_attr(not(test), deny(clippy::print_stdout))]
+
 pub mod batch;
 pub mod convert;
 pub mod coupling;

@@ -16,6 +16,8 @@
 //! - [`emd`]: auction EMD with an accuracy guarantee, exact reference, gradients.
 //! - [`batch`]: the same over many pairs with rayon, deterministic.
 
+#![cfg_attr(not(test), deny(clippy::print_stdout))]
+
 pub mod batch;
 pub mod chamfer;
 pub mod emd;

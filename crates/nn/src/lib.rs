@@ -38,6 +38,8 @@
 //! - Nothing here knows about units; coordinates fed to the first layer are whatever the caller
 //!   uses (metres in transsc-rs).
 
+#![cfg_attr(not(test), deny(clippy::print_stdout))]
+
 mod activation;
 mod adam;
 pub mod attention;

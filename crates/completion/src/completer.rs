@@ -1,0 +1,93 @@
+//! One call per job: [`Completer::load`] a model once, then [`Completer::complete`] clouds in
+//! metres. It is [`CompletionNet::load`], [`InferenceSettings::from_metadata`] and
+//! [`complete_cloud`] glued together, with the thread count set in one place
+//! ([`Completer::with_threads`]) for both the network's loops and the resampling around it.
+
+use std::path::Path;
+
+use cloud::PointCloud;
+use nn::Par;
+
+use crate::error::{Result, invalid};
+use crate::inference::{InferenceSettings, complete_cloud, complete_cloud_dense};
+use crate::net::CompletionNet;
+
+/// A loaded model ready to complete partial clouds (metres in, metres out).
+pub struct Completer {
+    net: CompletionNet,
+    settings: InferenceSettings,
+    /// `None`: one thread, the caller's.
+    pool: Option<rayon::ThreadPool>,
+}
+
+impl Completer {
+    /// Loads a model (`models/transsc-cpu.safetensors`, an `export-model` output, or a
+    /// training checkpoint) with the normalisation it was trained with; one thread.
+    ///
+    /// Errors: the file is missing, not a checkpoint of this crate, or lacks its
+    /// inference settings (each names the file).
+    pub fn load(path: &Path) -> Result<Completer> {
+        let (net, metadata) = CompletionNet::load(path, Par::Seq)?;
+        let settings = InferenceSettings::from_metadata(&metadata, path)?;
+        Ok(Completer {
+            net,
+            settings,
+            pool: None,
+        })
+    }
+
+    /// The same model running on `threads` worker threads (1: the caller's thread). The
+    /// output does not depend on the count.
+    pub fn with_threads(mut self, threads: usize) -> Result<Completer> {
+        if threads == 0 {
+            return Err(invalid("threads", "expected at least 1"));
+        }
+        if threads == 1 {
+            self.net.set_par(Par::Seq);
+            self.pool = None;
+            return Ok(self);
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| invalid("threads", e.to_string()))?;
+        self.net.set_par(Par::rayon(threads));
+        self.pool = Some(pool);
+        Ok(self)
+    }
+
+    /// Completes `partial` (metres, finite, with some extent): the network's
+    /// [`CompletionNet::output_points`] points in the partial's frame, metres. `seed` fixes
+    /// the input resampling and the decoder's seed points.
+    pub fn complete(&self, partial: &PointCloud, seed: u64) -> Result<PointCloud> {
+        self.run(|| complete_cloud(&self.net, &self.settings, partial, seed))
+    }
+
+    /// [`Completer::complete`] repeated with seeds `seed, seed + 1, …` until at least
+    /// `min_points` (the same predicted surfaces sampled more densely).
+    pub fn complete_dense(
+        &self,
+        partial: &PointCloud,
+        seed: u64,
+        min_points: usize,
+    ) -> Result<PointCloud> {
+        self.run(|| complete_cloud_dense(&self.net, &self.settings, partial, seed, min_points))
+    }
+
+    /// The network.
+    pub fn net(&self) -> &CompletionNet {
+        &self.net
+    }
+
+    /// The normalisation and input size the model was trained with.
+    pub fn settings(&self) -> &InferenceSettings {
+        &self.settings
+    }
+
+    fn run<T: Send>(&self, job: impl FnOnce() -> Result<T> + Send) -> Result<T> {
+        match &self.pool {
+            Some(pool) => pool.install(job),
+            None => job(),
+        }
+    }
+}

@@ -1,0 +1,98 @@
+//! docs/ARCHITECTURE.md's dependency direction, checked against `cargo metadata`: each
+//! workspace crate may depend (normal or build dependencies) only on the crates below it
+//! that the document names. A new arrow fails here until the document and this table say it.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::process::Command;
+
+/// Package → the workspace packages it may depend on (docs/ARCHITECTURE.md, "Dependency
+/// direction"). `xtask` sits on top and may use every library; the workspace test crate
+/// may use anything.
+fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
+    BTreeMap::from([
+        ("transsc-cloud", &[][..]),
+        ("transsc-nn", &[][..]),
+        ("transsc-metrics", &["transsc-cloud"][..]),
+        ("transsc-dataset", &["transsc-cloud"][..]),
+        (
+            "transsc-completion",
+            &["transsc-cloud", "transsc-nn", "transsc-metrics"][..],
+        ),
+        ("transsc-grasp-proposal", &["transsc-cloud"][..]),
+        (
+            "transsc-grasp-quality",
+            &["transsc-cloud", "transsc-nn", "transsc-grasp-proposal"][..],
+        ),
+        (
+            "transsc-grasp-sim",
+            &["transsc-cloud", "transsc-grasp-proposal"][..],
+        ),
+        (
+            "xtask",
+            &[
+                "transsc-cloud",
+                "transsc-nn",
+                "transsc-metrics",
+                "transsc-dataset",
+                "transsc-completion",
+                "transsc-grasp-proposal",
+                "transsc-grasp-quality",
+                "transsc-grasp-sim",
+            ][..],
+        ),
+    ])
+}
+
+#[test]
+fn crates_depend_only_in_the_documented_direction() {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = Command::new(cargo)
+        .args([
+            "metadata",
+            "--no-deps",
+            "--offline",
+            "--format-version",
+            "1",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let packages = meta["packages"].as_array().unwrap();
+    let ours: BTreeSet<&str> = packages.iter().filter_map(|p| p["name"].as_str()).collect();
+    let allowed = allowed();
+    let mut seen = BTreeSet::new();
+    let mut wrong = Vec::new();
+    for p in packages {
+        let name = p["name"].as_str().unwrap();
+        if name == "transsc-tests" {
+            continue;
+        }
+        seen.insert(name);
+        let Some(may) = allowed.get(name) else {
+            wrong.push(format!("{name}: not in docs/ARCHITECTURE.md's table"));
+            continue;
+        };
+        for d in p["dependencies"].as_array().unwrap() {
+            let dep = d["name"].as_str().unwrap();
+            let normal = d["kind"].is_null() || d["kind"] == "build";
+            if normal && ours.contains(dep) && !may.contains(&dep) {
+                wrong.push(format!("{name} → {dep}"));
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "dependencies against the documented direction: {wrong:?}"
+    );
+    let missing: Vec<&&str> = allowed.keys().filter(|k| !seen.contains(*k)).collect();
+    assert!(
+        missing.is_empty(),
+        "documented crates not in the workspace: {missing:?}"
+    );
+}
