@@ -17,11 +17,17 @@ use crate::error::{CloudError, Result};
 /// principal point in pixels, image size in pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PinholeCamera {
+    /// Horizontal focal length, pixels.
     pub fx: f32,
+    /// Vertical focal length, pixels.
     pub fy: f32,
+    /// Principal point, column, pixels.
     pub cx: f32,
+    /// Principal point, row, pixels.
     pub cy: f32,
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
 }
 

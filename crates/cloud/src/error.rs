@@ -31,49 +31,74 @@ impl std::fmt::Display for Location {
 }
 
 #[derive(Debug, thiserror::Error)]
+/// Errors from cloud and mesh I/O, geometry and procedural objects.
 pub enum CloudError {
     /// The file could not be opened, read, written or renamed.
     #[error("{}: {source}", path.display())]
     Io {
+        /// The file.
         path: PathBuf,
         #[source]
+        /// The underlying I/O error.
         source: std::io::Error,
     },
     /// The file was read but its contents do not follow the format.
     #[error("{}: {location}: {message}", path.display())]
     Parse {
+        /// The file.
         path: PathBuf,
+        /// Where reading stopped.
         location: Location,
+        /// What was expected or found there.
         message: String,
     },
     /// The file is well formed but uses a feature this crate does not read
     /// (e.g. a PCD with no x/y/z fields, a big-endian NPY of complex numbers).
     #[error("{}: unsupported: {message}", path.display())]
-    Unsupported { path: PathBuf, message: String },
+    Unsupported {
+        /// The file.
+        path: PathBuf,
+        /// The unsupported feature.
+        message: String,
+    },
     /// The file extension names no format this crate knows.
     #[error("{}: unknown extension; expected one of {expected}", path.display())]
     UnknownFormat {
+        /// The file.
         path: PathBuf,
+        /// The extensions that are known.
         expected: &'static str,
     },
     /// A per-point attribute does not have one entry per point.
     #[error("{attribute} has {found} entries but the cloud has {expected} points")]
     AttributeLength {
+        /// Name of the attribute (normals, colours, ...).
         attribute: &'static str,
+        /// Number of points in the cloud.
         expected: usize,
+        /// Number of entries of the attribute.
         found: usize,
     },
     /// A coordinate (or normal, or colour) is NaN or infinite.
     #[error("{what} {index} is not finite")]
-    NonFinite { what: &'static str, index: usize },
+    NonFinite {
+        /// What is not finite (point, normal, colour, ...).
+        what: &'static str,
+        /// Its index.
+        index: usize,
+    },
     /// A value from a file is outside the range the caller needs, e.g. a cloud
     /// too large or too small to be in metres ([`crate::check_metric_extent`]).
     /// `value` is the offending number (NaN for a non-finite coordinate).
     #[error("{}: {what}; expected {expected}", path.display())]
     OutOfRange {
+        /// The file.
         path: PathBuf,
+        /// What is out of range, in words.
         what: String,
+        /// The offending number (NaN for a non-finite coordinate).
         value: f64,
+        /// The range needed, in words.
         expected: String,
     },
     /// A triangle refers to a vertex that does not exist.
@@ -81,16 +106,27 @@ pub enum CloudError {
         "triangle {triangle} refers to vertex {vertex} but the mesh has {vertex_count} vertices"
     )]
     BadTriangle {
+        /// Index of the triangle.
         triangle: usize,
+        /// The vertex index it holds.
         vertex: u32,
+        /// Number of vertices of the mesh.
         vertex_count: usize,
     },
     /// An operation that needs points (or triangles) got none.
     #[error("{operation} needs a non-empty input")]
-    Empty { operation: &'static str },
+    Empty {
+        /// The operation that was called.
+        operation: &'static str,
+    },
     /// A parameter is out of its documented range.
     #[error("invalid {name}: {message}")]
-    InvalidParameter { name: &'static str, message: String },
+    InvalidParameter {
+        /// Name of the parameter.
+        name: &'static str,
+        /// What is wrong with it.
+        message: String,
+    },
     /// An MCAP file has no `sensor_msgs/msg/PointCloud2` channel with the requested topic.
     /// `available` describes every topic of the file (`/name (type, N messages)`).
     #[error(
@@ -99,8 +135,11 @@ pub enum CloudError {
         if available.is_empty() { "none".to_owned() } else { available.join(", ") }
     )]
     TopicNotFound {
+        /// The MCAP file.
         path: PathBuf,
+        /// The topic asked for.
         topic: String,
+        /// Every topic of the file, `/name (type, N messages)`.
         available: Vec<String>,
     },
     /// A message index past the last message of a topic.
@@ -109,9 +148,13 @@ pub enum CloudError {
         path.display()
     )]
     MessageIndex {
+        /// The MCAP file.
         path: PathBuf,
+        /// The topic.
         topic: String,
+        /// The message index asked for, 0-based.
         index: usize,
+        /// Number of messages on the topic.
         count: usize,
     },
     /// A ROS 2 message does not decode, or its point layout cannot be read. The file, topic
@@ -119,10 +162,15 @@ pub enum CloudError {
     /// offset in the message's CDR bytes (encapsulation header included) for decoding errors.
     #[error("{}{message}", ros2_origin(path.as_deref(), topic.as_deref(), *index, *byte))]
     Ros2Message {
+        /// The MCAP file, when the message came from one.
         path: Option<PathBuf>,
+        /// Its topic, when known.
         topic: Option<String>,
+        /// Its 0-based message index, when known.
         index: Option<usize>,
+        /// Offset in the message's CDR bytes, for decoding errors.
         byte: Option<usize>,
+        /// What went wrong.
         message: String,
     },
 }
@@ -149,6 +197,7 @@ fn ros2_origin(
     s
 }
 
+/// Result alias for the cloud crate.
 pub type Result<T, E = CloudError> = std::result::Result<T, E>;
 
 impl CloudError {

@@ -97,6 +97,7 @@ impl KdTree {
         self.indexed
     }
 
+    /// Whether no point is indexed.
     pub fn is_empty(&self) -> bool {
         self.indexed == 0
     }

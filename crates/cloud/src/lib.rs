@@ -18,6 +18,7 @@
 //! `remove_radius_outlier`, `estimate_normals`, `farthest_point_down_sample`); where
 //! semantics differ, the function's documentation says so.
 
+#![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
 pub mod camera;

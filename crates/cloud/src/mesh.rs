@@ -17,6 +17,8 @@ pub struct TriangleMesh {
 }
 
 impl TriangleMesh {
+    /// A mesh of `vertices` (metres) and `triangles` indexing them; errors on a
+    /// non-finite vertex or an index past the last vertex.
     pub fn new(vertices: Vec<Point3<f32>>, triangles: Vec<[u32; 3]>) -> Result<Self> {
         check_finite_points(&vertices).map_err(|e| match e {
             CloudError::NonFinite { index, .. } => CloudError::NonFinite {
@@ -50,14 +52,17 @@ impl TriangleMesh {
         b.build()
     }
 
+    /// The vertices, metres.
     pub fn vertices(&self) -> &[Point3<f32>] {
         &self.vertices
     }
 
+    /// The triangles, three vertex indices each.
     pub fn triangles(&self) -> &[[u32; 3]] {
         &self.triangles
     }
 
+    /// Whether the mesh has no triangles.
     pub fn is_empty(&self) -> bool {
         self.triangles.is_empty()
     }
@@ -147,12 +152,14 @@ impl TriangleMesh {
         aabb(&self.vertices)
     }
 
+    /// Moves every vertex by `pose`, in place.
     pub fn transform(&mut self, pose: &Isometry3<f32>) {
         for v in &mut self.vertices {
             *v = pose * *v;
         }
     }
 
+    /// A copy with every vertex moved by `pose`.
     pub fn transformed(&self, pose: &Isometry3<f32>) -> TriangleMesh {
         let mut out = self.clone();
         out.transform(pose);
@@ -178,6 +185,7 @@ impl TriangleMesh {
         );
     }
 
+    /// The vertices and triangles, consuming the mesh.
     pub fn into_parts(self) -> (Vec<Point3<f32>>, Vec<[u32; 3]>) {
         (self.vertices, self.triangles)
     }

@@ -32,7 +32,12 @@ pub enum NeighborSearch {
     Radius(f32),
     /// The `max_nn` nearest points, keeping those strictly within `radius` metres
     /// (`KDTreeSearchParamHybrid`, Open3D's recommended setting).
-    Hybrid { radius: f32, max_nn: usize },
+    Hybrid {
+        /// Search radius, metres.
+        radius: f32,
+        /// Most neighbours kept.
+        max_nn: usize,
+    },
 }
 
 impl NeighborSearch {

@@ -65,10 +65,12 @@ impl DepthImage {
         })
     }
 
+    /// Image width, pixels.
     pub fn width(&self) -> u32 {
         self.width
     }
 
+    /// Image height, pixels.
     pub fn height(&self) -> u32 {
         self.height
     }
@@ -258,11 +260,15 @@ fn rasterize_in_front(
 /// noise with its seed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ViewParams {
+    /// Intrinsics of the depth camera.
     pub camera: PinholeCamera,
+    /// Camera position, world frame, metres.
     pub eye: Point3<f32>,
+    /// Point the camera looks at, world frame, metres.
     pub target: Point3<f32>,
     /// Standard deviation of the Gaussian noise added to each pixel's depth, m.
     pub depth_noise_std_m: f32,
+    /// Seed of the depth noise.
     pub seed: u64,
 }
 

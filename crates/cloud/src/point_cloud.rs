@@ -65,14 +65,17 @@ impl PointCloud {
         Ok(self)
     }
 
+    /// Number of points.
     pub fn len(&self) -> usize {
         self.points.len()
     }
 
+    /// Whether the cloud has no points.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }
 
+    /// The coordinates, metres.
     pub fn points(&self) -> &[Point3<f32>] {
         &self.points
     }
@@ -82,14 +85,17 @@ impl PointCloud {
         &mut self.points
     }
 
+    /// Unit normals, one per point, if the cloud has them.
     pub fn normals(&self) -> Option<&[Vector3<f32>]> {
         self.normals.as_deref()
     }
 
+    /// Mutable access to the normals, if any; the count cannot change through it.
     pub fn normals_mut(&mut self) -> Option<&mut [Vector3<f32>]> {
         self.normals.as_deref_mut()
     }
 
+    /// Colours (channels in `[0, 1]`), one per point, if the cloud has them.
     pub fn colors(&self) -> Option<&[Color]> {
         self.colors.as_deref()
     }

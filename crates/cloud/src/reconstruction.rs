@@ -89,8 +89,11 @@ impl Default for AlphaHullConfig {
 /// The values [`alpha_hull_mesh`] used, for reports.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AlphaHullReport {
+    /// Ball radius α used, metres.
     pub alpha_m: f32,
+    /// Voxel size h used, metres.
     pub voxel_m: f32,
+    /// Outward offset of the surface used, metres.
     pub offset_m: f32,
     /// Grid nodes along x, y, z.
     pub nodes: [usize; 3],

@@ -36,7 +36,9 @@ pub struct SnapReport {
     pub translation: Vector3<f32>,
     /// Mean distance from the kept partial points to the completion before and after, metres.
     pub mean_distance_before_m: f64,
+    /// The same after the snap, metres.
     pub mean_distance_after_m: f64,
+    /// ICP rounds run until the shift settled or the cap was reached.
     pub rounds: usize,
 }
 

@@ -56,6 +56,7 @@
 //! # }
 //! ```
 
+#![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
 pub mod align;

@@ -52,7 +52,9 @@ pub struct ViewAugmentation {
 pub struct ViewTransform {
     /// Scale of the camera's x, y and z axes.
     pub axis_scale: Vector3<f32>,
+    /// Whether the view is mirrored.
     pub mirror: bool,
+    /// Roll about the ray to the object, radians.
     pub roll_rad: f32,
 }
 

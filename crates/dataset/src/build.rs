@@ -87,10 +87,16 @@ pub enum Source {
     Procedural,
     /// A YCB-Video directory: scenes `root/data/NNNN/` (the first `scenes` in
     /// name order) and models `root/models/<class name>/points.xyz`.
-    YcbVideo { root: PathBuf },
+    YcbVideo {
+        /// The YCB-Video root directory.
+        root: PathBuf,
+    },
     /// Scenes of mesh models, one subdirectory of `dir` per object
     /// ([`ObjectCatalog::load_dir`]), rendered like [`Source::Procedural`].
-    Models { dir: PathBuf },
+    Models {
+        /// Directory of one subdirectory per object.
+        dir: PathBuf,
+    },
     /// A BOP split directory such as `ycbv/test` ([`crate::bop`]): its first
     /// `scenes` scene directories in name order, every `every`-th annotated
     /// image id of each (ids ascending, starting with the first), and the
@@ -99,7 +105,9 @@ pub enum Source {
     /// annotated instance, and carry BOP's `visib_fract` (when the scene has
     /// a `scene_gt_info.json`) as their `visible_fraction`.
     Bop {
+        /// The split directory, e.g. `ycbv/test`.
         split_dir: PathBuf,
+        /// Directory of the `obj_XXXXXX.ply` models.
         models_dir: PathBuf,
     },
 }
@@ -124,15 +132,23 @@ impl Source {
 /// What to build.
 #[derive(Debug, Clone)]
 pub struct BuildConfig {
+    /// Output directory of the dataset.
     pub out: PathBuf,
+    /// Where the frames come from.
     pub source: Source,
+    /// Number of scenes: rendered, or the first ones in name order for read sources.
     pub scenes: usize,
     /// Use every `every`-th frame of each scene's trajectory (the paper: 5).
     pub every: u32,
+    /// Frames to store each pair in; one sample per variant.
     pub variants: Vec<PairFrame>,
+    /// Dataset seed: scenes and resampling derive from it.
     pub seed: u64,
+    /// How each pair is cut (points, outlier removal, visibility).
     pub pair: PairConfig,
+    /// How synthetic scenes are laid out.
     pub scene: SceneConfig,
+    /// The depth-sensor model of rendered frames.
     pub sensor: SensorModel,
     /// Object names to build pairs of (`--objects`; empty: every object). Synthetic scenes
     /// draw only these; real frames keep only their pairs.
@@ -158,7 +174,9 @@ pub struct BuildOptions {
 /// `s` with `s % count == index`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Piece {
+    /// This piece, in `0..count`.
     pub index: usize,
+    /// Number of pieces.
     pub count: usize,
 }
 
@@ -174,6 +192,7 @@ impl Piece {
         Ok(Piece { index, count })
     }
 
+    /// Whether scene `scene` belongs to this piece.
     pub fn contains(&self, scene: usize) -> bool {
         scene % self.count == self.index
     }
@@ -186,6 +205,7 @@ pub struct BuildReport {
     pub samples: usize,
     /// Of those, samples cut by this run (not read back from complete shards).
     pub samples_built: usize,
+    /// Shards (one per scene) written by this run.
     pub shards_built: usize,
     /// Shards found complete and kept (resumption), not bad input.
     pub shards_skipped: usize,
@@ -205,6 +225,7 @@ pub struct BuildReport {
 /// A shard found damaged on resume and built again.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct RepairedShard {
+    /// The shard's name.
     pub shard: String,
     /// What did not match its record.
     pub reason: String,

@@ -8,27 +8,49 @@ use cloud::CloudError;
 /// Errors of the dataset crate.
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
+    /// A file or directory could not be read, written or created.
     #[error("{}: {source}", path.display())]
     Io {
+        /// The file or directory.
         path: PathBuf,
         #[source]
+        /// The underlying I/O error.
         source: std::io::Error,
     },
     /// A PNG that could not be decoded or encoded, or has the wrong pixel format.
     #[error("{}: PNG: {message}", path.display())]
-    Png { path: PathBuf, message: String },
+    Png {
+        /// The PNG file.
+        path: PathBuf,
+        /// The decoder's or encoder's message.
+        message: String,
+    },
     /// A MAT file that could not be parsed or written.
     #[error("{}: MAT file: {message}", path.display())]
-    Mat { path: PathBuf, message: String },
+    Mat {
+        /// The MAT file.
+        path: PathBuf,
+        /// What went wrong.
+        message: String,
+    },
     /// A required field (MAT variable, manifest key) is missing.
     #[error("{}: missing field `{field}`", path.display())]
-    MissingField { path: PathBuf, field: String },
+    MissingField {
+        /// The file.
+        path: PathBuf,
+        /// The missing field.
+        field: String,
+    },
     /// A field is present but has the wrong type, shape or value.
     #[error("{}: field `{field}`: expected {expected}, found {found}", path.display())]
     BadField {
+        /// The file.
         path: PathBuf,
+        /// The field.
         field: String,
+        /// What it should be.
         expected: String,
+        /// What it is.
         found: String,
     },
     /// A build would resume in a directory holding a build of other parameters.
@@ -39,9 +61,13 @@ pub enum DatasetError {
         dir.display()
     )]
     ResumeMismatch {
+        /// The output directory.
         dir: PathBuf,
+        /// The differing parameter.
         parameter: String,
+        /// Its value in the existing build.
         recorded: String,
+        /// Its value in this run.
         requested: String,
     },
     /// A directory holds shards but nothing records the parameters they were built with.
@@ -51,15 +77,24 @@ pub enum DatasetError {
          with --force, or choose another --out",
         dir.display()
     )]
-    UnrecordedBuild { dir: PathBuf },
+    UnrecordedBuild {
+        /// The output directory.
+        dir: PathBuf,
+    },
     /// A caller-supplied parameter is out of range.
     #[error("invalid parameter `{name}`: {message}")]
-    InvalidParameter { name: &'static str, message: String },
+    InvalidParameter {
+        /// Name of the parameter.
+        name: &'static str,
+        /// What is wrong with it.
+        message: String,
+    },
     /// An error of the geometry crate (filters, FPS, normalisation, I/O).
     #[error(transparent)]
     Cloud(#[from] CloudError),
 }
 
+/// Result alias for the dataset crate.
 pub type Result<T, E = DatasetError> = std::result::Result<T, E>;
 
 impl DatasetError {

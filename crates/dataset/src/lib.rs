@@ -19,6 +19,7 @@
 //! Poses are named `a_from_b`: applied to a point in frame `b` they give it in
 //! frame `a`; YCB-Video's `poses` are `camera_from_object`.
 
+#![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
 pub mod augment;

@@ -35,12 +35,17 @@ use crate::skips::SkipRecord;
 /// What a merge did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MergeReport {
+    /// Piece manifests merged.
     pub pieces: usize,
+    /// Shards in the merged manifest.
     pub shards: usize,
+    /// Samples in the merged manifest.
     pub samples: usize,
     /// Files copied from piece directories into `out` (0 for a shared directory).
     pub files_copied: usize,
+    /// Bad inputs skipped, over all pieces.
     pub skipped: Vec<SkipRecord>,
+    /// The manifest written.
     pub manifest: PathBuf,
 }
 

@@ -91,6 +91,7 @@ pub enum PairFrame {
 }
 
 impl PairFrame {
+    /// `canonical` or `camera` (the manifest's and CLI's name).
     pub fn name(self) -> &'static str {
         match self {
             PairFrame::Canonical => "canonical",
@@ -112,6 +113,7 @@ struct Model {
 }
 
 impl ModelLibrary {
+    /// An empty library.
     pub fn new() -> Self {
         ModelLibrary::default()
     }
@@ -216,10 +218,12 @@ impl ModelLibrary {
             .map(|m| (m.name.as_str(), m.ground_truth.as_slice()))
     }
 
+    /// Number of models.
     pub fn len(&self) -> usize {
         self.models.len()
     }
 
+    /// Whether the library holds no model.
     pub fn is_empty(&self) -> bool {
         self.models.is_empty()
     }
@@ -230,7 +234,9 @@ impl ModelLibrary {
 pub struct PairSample {
     /// Model name (YCB-Video class name, or the procedural object's name).
     pub object: String,
+    /// Class index of the object (its label-image value; BOP's `obj_id`).
     pub class_index: u32,
+    /// The frame the clouds are in before normalisation.
     pub frame: PairFrame,
     /// Normalised partial, [`PairConfig::points`] points.
     pub partial: Vec<Point3<f32>>,
@@ -256,13 +262,20 @@ pub enum SkipReason {
     /// No model for the class in the library.
     NoModel,
     /// Fewer points than [`PairConfig::min_visible_points`] after filtering.
-    TooFewPoints { kept: usize, required: usize },
+    TooFewPoints {
+        /// Points left after filtering.
+        kept: usize,
+        /// The minimum required.
+        required: usize,
+    },
 }
 
 /// The pairs of one frame and the objects skipped (class index, reason).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Extraction {
+    /// The pairs cut.
     pub samples: Vec<PairSample>,
+    /// The objects that gave none: class index and reason.
     pub skipped: Vec<(u32, SkipReason)>,
 }
 

@@ -14,8 +14,10 @@ use nalgebra::Point3;
 use crate::error::{DatasetError, Result};
 use crate::ycb::{GrayImage, YcbFrame};
 
+/// One 8-bit RGB pixel.
 pub type Rgb = [u8; 3];
 
+/// Black.
 pub const BLACK: Rgb = [0, 0, 0];
 /// Colour of partial points in pair previews (orange).
 pub const PARTIAL_COLOR: Rgb = [255, 127, 14];
@@ -23,6 +25,7 @@ pub const PARTIAL_COLOR: Rgb = [255, 127, 14];
 pub const COMPLETE_COLOR: Rgb = [31, 119, 180];
 /// Background of pair previews (white) and separator between views (grey).
 pub const PAIR_BACKGROUND: Rgb = [255, 255, 255];
+/// Grey separator between the views of a preview.
 pub const SEPARATOR: Rgb = [160, 160, 160];
 /// Half-width of the square of normalised coordinates a pair view shows: the
 /// complete cloud fills the unit ball, with a margin for the partial.
@@ -31,12 +34,16 @@ pub const PAIR_VIEW_HALF_WIDTH: f32 = 1.1;
 /// An 8-bit RGB image, row-major.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RgbImage {
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
+    /// `width × height` pixels, row-major.
     pub data: Vec<Rgb>,
 }
 
 impl RgbImage {
+    /// A `width × height` image filled with `fill`.
     pub fn new(width: u32, height: u32, fill: Rgb) -> Self {
         RgbImage {
             width,

@@ -35,7 +35,9 @@ pub fn write_cloud_batch_npy(path: &Path, clouds: &[&[Point3<f32>]]) -> Result<(
 /// Size and CRC-32 (IEEE, as zlib and `cksum -a crc32b`) of a written file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FileDigest {
+    /// File size, bytes.
     pub bytes: u64,
+    /// CRC-32 of the whole file.
     pub crc32: u32,
 }
 
@@ -155,6 +157,7 @@ impl CloudBatchWriter {
         self.count
     }
 
+    /// Whether no cloud has been pushed.
     pub fn is_empty(&self) -> bool {
         self.count == 0
     }

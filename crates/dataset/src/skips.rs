@@ -52,6 +52,7 @@ pub enum SkipKind {
 }
 
 impl SkipKind {
+    /// The snake_case name written in manifests (`missing_file`, ...).
     pub fn name(self) -> &'static str {
         match self {
             SkipKind::MissingFile => "missing_file",
@@ -96,6 +97,7 @@ pub struct SkipRecord {
     pub file: String,
     /// The field at fault, where the error names one.
     pub field: Option<String>,
+    /// What kind of fault it was.
     pub kind: SkipKind,
     /// The full error message.
     pub reason: String,
@@ -205,6 +207,7 @@ pub struct RejectedCounts {
 }
 
 impl RejectedCounts {
+    /// Counts one rejection for `reason`.
     pub fn count(&mut self, reason: &SkipReason) {
         match reason {
             SkipReason::TooFewPoints { .. } => self.too_few_points += 1,
@@ -212,11 +215,13 @@ impl RejectedCounts {
         }
     }
 
+    /// Adds `other`'s counts to these.
     pub fn add(&mut self, other: &RejectedCounts) {
         self.too_few_points += other.too_few_points;
         self.no_model += other.no_model;
     }
 
+    /// All rejections.
     pub fn total(&self) -> usize {
         self.too_few_points + self.no_model
     }

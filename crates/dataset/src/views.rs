@@ -31,8 +31,11 @@ pub const MAX_ATTEMPTS_PER_VIEW: usize = 4;
 /// pair settings with one object and one frame per scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewConfig {
+    /// How the one-object scene is laid out.
     pub scene: SceneConfig,
+    /// The depth-sensor model.
     pub sensor: SensorModel,
+    /// How the partial and ground truth are cut.
     pub pair: PairConfig,
 }
 
@@ -53,7 +56,9 @@ impl Default for ViewConfig {
 /// One object seen once.
 #[derive(Debug, Clone)]
 pub struct ObjectView {
+    /// Model name.
     pub object: String,
+    /// Class index of the object.
     pub class_index: u32,
     /// Seed of the view's scene.
     pub scene_seed: u64,
@@ -61,6 +66,7 @@ pub struct ObjectView {
     pub mesh: Arc<TriangleMesh>,
     /// Where it came to rest.
     pub world_from_object: Isometry3<f32>,
+    /// Pose of the camera, metres.
     pub world_from_camera: Isometry3<f32>,
     /// The partial cloud, camera frame, as training pairs cut it (outliers
     /// removed, resampled to [`PairConfig::points`]).
@@ -69,10 +75,12 @@ pub struct ObjectView {
     pub complete_object: Vec<Point3<f32>>,
     /// Label pixels of the object with a depth value, of all its label pixels.
     pub depth_points: usize,
+    /// All label pixels of the object.
     pub mask_pixels: usize,
 }
 
 impl ObjectView {
+    /// Pose of the object in the camera frame, `world_from_camera⁻¹ · world_from_object`.
     pub fn camera_from_object(&self) -> Isometry3<f32> {
         self.world_from_camera.inverse() * self.world_from_object
     }

@@ -38,6 +38,7 @@ pub enum NormalOrientation {
 /// GPG's local reference frame at a seed point (unit vectors, cloud frame).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LocalFrame {
+    /// The seed point, cloud frame, metres.
     pub sample: Point3<f32>,
     /// Outward surface normal.
     pub normal: Vector3<f32>,

@@ -50,10 +50,13 @@ impl HandGeometry {
         force_limit_n: Some(235.0),
     };
 
-    /// Checks that every length is finite and in range.
     /// The longest hand dimension [`HandGeometry::validate`] accepts, metres.
     pub const MAX_LENGTH_M: f32 = 1.0;
 
+    /// Checks that every length is finite and in range (positive and at most
+    /// [`Self::MAX_LENGTH_M`]; `min_width` in `[0, max_width)`, `init_bite` in
+    /// `[0, hand_depth)`) and the force limit, if any, is positive; otherwise
+    /// [`GraspError::InvalidHand`] names the field.
     pub fn validate(&self) -> Result<()> {
         let positive = [
             ("max_width", self.max_width),

@@ -31,6 +31,7 @@ pub struct GraspRecord {
 }
 
 impl GraspRecord {
+    /// The record of `grasp` with an optional quality `score`.
     pub fn from_grasp(grasp: &Grasp, score: Option<f32>) -> GraspRecord {
         let t = grasp.pose.translation.vector;
         GraspRecord {
@@ -45,6 +46,7 @@ impl GraspRecord {
 /// A whole grasps file.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct GraspsFile {
+    /// The grasps, in file order.
     pub grasps: Vec<GraspRecord>,
     /// Candidates each filter removed (see `Filter::name`).
     #[serde(default)]

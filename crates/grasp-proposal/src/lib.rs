@@ -16,6 +16,7 @@
 //! pose maps the hand frame into the frame of the cloud or mesh it was
 //! proposed on.
 
+#![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
 pub mod antipodal;

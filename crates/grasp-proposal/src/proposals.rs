@@ -49,6 +49,7 @@ pub enum Filter {
 }
 
 impl Filter {
+    /// Every filter, in declaration order.
     pub const ALL: [Filter; 11] = [
         Filter::TooFewPointsInCloud,
         Filter::DegenerateCloud,

@@ -90,6 +90,7 @@ impl CloudForQuality {
         })
     }
 
+    /// The cloud's points, as given.
     pub fn points(&self) -> &[Point3<f32>] {
         &self.points
     }

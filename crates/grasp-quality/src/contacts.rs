@@ -38,6 +38,7 @@ pub enum Finger {
 /// Where one finger touches the object (object frame, metres).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
+    /// Which finger.
     pub finger: Finger,
     /// Contact point on the surface.
     pub point: Point3<f64>,
@@ -110,6 +111,7 @@ impl Default for ContactConfig {
 }
 
 impl ContactConfig {
+    /// Checks that both ray counts are at least 1 and `tie_tolerance` is a finite length ≥ 0 m.
     pub fn validate(&self) -> Result<()> {
         for (field, n) in [
             ("rays_along_depth", self.rays_along_depth),

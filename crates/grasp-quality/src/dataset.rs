@@ -41,7 +41,9 @@ pub const FORMAT: &str = "transsc-grasp-quality/grasps-v1";
 /// One named mesh to sample grasps on (metres, its own frame).
 #[derive(Debug, Clone)]
 pub struct DatasetObject {
+    /// Name used for its output file and records.
     pub name: String,
+    /// The mesh, metres, its own frame.
     pub mesh: TriangleMesh,
 }
 
@@ -71,8 +73,11 @@ pub struct DatasetConfig {
     pub points_per_grasp: usize,
     /// Keep grasps whose open hand collides with the object (class 0).
     pub keep_colliding: bool,
+    /// Run seed: all sampling derives from it and the object index.
     pub seed: u64,
+    /// The hand the grasps are sampled for and scored with.
     pub hand: HandGeometry,
+    /// How each grasp is scored and labelled.
     pub quality: QualityConfig,
 }
 
@@ -93,6 +98,8 @@ impl Default for DatasetConfig {
 }
 
 impl DatasetConfig {
+    /// Checks that every count is at least 1, `max_tilt` is positive and the hand
+    /// and quality settings are valid.
     pub fn validate(&self) -> Result<()> {
         let counts = [
             ("grasps_per_object", self.grasps_per_object),
@@ -118,22 +125,31 @@ impl DatasetConfig {
 /// One labelled grasp, as stored.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GraspRecord {
+    /// Name of the object the grasp is on.
     pub object: String,
+    /// Position of the grasp in its object's file, from 0.
     pub grasp_index: usize,
     /// Palm centre (hand frame origin), object frame, metres.
     pub bottom: [f32; 3],
     /// Hand → object rotation as `[w, x, y, z]`.
     pub rotation_wxyz: [f32; 4],
+    /// Unit approach direction (hand x axis), object frame.
     pub approach: [f32; 3],
+    /// Unit closing direction (hand y axis), object frame.
     pub closing: [f32; 3],
     /// Opening, metres.
     pub width: f32,
     /// Fingers that touched (0, 1 or 2).
     pub contacts: usize,
+    /// See [`crate::quality::GraspQuality::collides`].
     pub collides: Option<bool>,
+    /// See [`crate::quality::GraspQuality::force_closure_mu`].
     pub force_closure_mu: Option<f32>,
+    /// See [`crate::quality::GraspQuality::ferrari_canny`].
     pub ferrari_canny: f64,
+    /// See [`crate::quality::GraspQuality::label_score`].
     pub label_score: Option<f64>,
+    /// See [`crate::quality::GraspQuality::class`].
     pub class: u8,
     /// Object points inside the closing region before resampling.
     pub points_in_region: usize,
@@ -152,9 +168,13 @@ struct Header {
 /// Reported after each object.
 #[derive(Debug, Clone)]
 pub struct DatasetProgress {
+    /// Objects finished so far, this one included.
     pub objects_done: usize,
+    /// Objects in the run.
     pub objects_total: usize,
+    /// Name of the object just finished.
     pub object: String,
+    /// Grasps stored for it.
     pub grasps: usize,
     /// The object's file was already complete and was kept.
     pub resumed: bool,
@@ -163,8 +183,11 @@ pub struct DatasetProgress {
 /// What a run produced.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct DatasetSummary {
+    /// Objects labelled in this run.
     pub objects_written: usize,
+    /// Objects whose complete files were kept from an earlier run.
     pub objects_resumed: usize,
+    /// Grasps in all object files.
     pub grasps: usize,
     /// Grasps per class (index = class).
     pub class_counts: Vec<usize>,

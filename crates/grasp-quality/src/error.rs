@@ -2,30 +2,44 @@
 
 use std::path::PathBuf;
 
+/// Errors from contacts, quality metrics, labels, datasets and the classifier.
 #[derive(Debug, thiserror::Error)]
 pub enum QualityError {
     /// An input value is out of its valid range; `field` names it.
     #[error("{field}: expected {expected}, found {found}")]
     InvalidParameter {
+        /// Name of the field or argument.
         field: &'static str,
+        /// The valid range, in words.
         expected: &'static str,
+        /// The value given.
         found: String,
     },
     /// A mesh or cloud cannot be worked on (empty, non-finite, no volume ...).
     #[error("{what}: {message}")]
-    InvalidInput { what: String, message: String },
+    InvalidInput {
+        /// Which input.
+        what: String,
+        /// What is wrong with it.
+        message: String,
+    },
     /// A file could not be read or written.
     #[error("{}: {source}", path.display())]
     Io {
+        /// The file.
         path: PathBuf,
         #[source]
+        /// The underlying I/O error.
         source: std::io::Error,
     },
     /// A dataset file exists but does not hold what this crate wrote.
     #[error("{}: line {line}: {message}", path.display())]
     Corrupt {
+        /// The file.
         path: PathBuf,
+        /// Line (1-based) where the problem is.
         line: usize,
+        /// What is wrong with it.
         message: String,
     },
     /// A run would resume over files written with other settings; `parameter` names the
@@ -36,17 +50,24 @@ pub enum QualityError {
         path.display()
     )]
     ResumeMismatch {
+        /// The file holding the recorded settings.
         path: PathBuf,
+        /// The differing field and its flag.
         parameter: String,
+        /// Its value in the existing files, as JSON.
         recorded: String,
+        /// Its value in this run, as JSON.
         requested: String,
     },
     /// The convex hull of a wrench set could not be built consistently even
     /// after re-joggling (numerically hopeless input).
     #[error("convex hull of {points} wrenches in {dim}-D failed: {message}")]
     Hull {
+        /// Number of wrenches.
         points: usize,
+        /// Dimension of the wrench space.
         dim: usize,
+        /// The hull builder's message.
         message: String,
     },
     /// An error from the cloud crate (sampling, I/O, parry conversion).
@@ -60,6 +81,7 @@ pub enum QualityError {
     PointNetGpd(#[from] crate::pointnetgpd::PointNetGpdError),
 }
 
+/// Result alias for the grasp-quality crate.
 pub type Result<T> = std::result::Result<T, QualityError>;
 
 /// Checks that `value` is finite and strictly positive.

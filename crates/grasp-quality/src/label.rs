@@ -35,9 +35,17 @@ pub fn pointnetgpd_score(force_closure_mu: f64, ferrari_canny: f64) -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum ClassThresholds {
     /// `score ≥ threshold` → 0 (bad), else 1 (good). PointNetGPD: 0.6.
-    TwoClass { threshold: f64 },
+    TwoClass {
+        /// Score at or above which a grasp is bad.
+        threshold: f64,
+    },
     /// `score ≥ bad` → 0, `score ≤ good` → 2, else 1. PointNetGPD: 0.5, 1.2.
-    ThreeClass { good: f64, bad: f64 },
+    ThreeClass {
+        /// Score at or below which a grasp is class 2 (good).
+        good: f64,
+        /// Score at or above which a grasp is class 0 (bad).
+        bad: f64,
+    },
 }
 
 impl ClassThresholds {

@@ -23,6 +23,7 @@
 //! points between the fingers (`crop_closing_region`) and is the classifier
 //! that learns the labels from them.
 
+#![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
 pub mod closure;

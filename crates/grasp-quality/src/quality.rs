@@ -14,14 +14,19 @@ use crate::wrench::{ContactModel, TorqueScale, check_edges};
 /// Everything [`evaluate_grasp`] needs besides the object, grasp and hand.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct QualityConfig {
+    /// How the closing fingers are ray cast against the mesh.
     pub contacts: ContactConfig,
     /// Friction coefficients to test, first to last (PointNetGPD's, descending).
     pub friction_steps: Vec<f64>,
     /// Edges of each linearised friction cone (dex-net: 8).
     pub friction_cone_edges: usize,
+    /// Point contacts or soft fingers.
     pub contact_model: ContactModel,
+    /// Factor (1/metres) that makes torques comparable with forces.
     pub torque_scale: TorqueScale,
+    /// Full 6-D wrenches or forces only, for ε.
     pub wrench_space: WrenchSpace,
+    /// Score thresholds that make the classes.
     pub classes: ClassThresholds,
     /// Test the open hand against the mesh first; a colliding grasp gets no
     /// score and class 0 (PointNetGPD's training grasps are collision-free).
@@ -57,6 +62,9 @@ impl QualityConfig {
         }
     }
 
+    /// Checks the contact settings, the cone edges (at least 3), that there is at
+    /// least one friction step and that every μ, the patch radius and the torque
+    /// scale are positive.
     pub fn validate(&self) -> Result<()> {
         self.contacts.validate()?;
         check_edges(self.friction_cone_edges)?;
@@ -83,6 +91,7 @@ impl QualityConfig {
 /// The analytic quality of one grasp.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GraspQuality {
+    /// Where the fingers touched.
     pub contacts: GraspContacts,
     /// Whether the open hand overlaps the mesh (None when not checked).
     pub collides: Option<bool>,

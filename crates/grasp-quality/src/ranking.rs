@@ -43,10 +43,16 @@ pub const RANK_WEIGHTS: [f64; 5] = [0.15, 0.10, 0.40, 0.25, 0.10];
 /// The terms of the ranking score (module doc), each in [0, 1].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct RankTerms {
+    /// 1 − μ/μ_max; 0 without closure.
     pub friction: f64,
+    /// Ferrari–Canny ε clamped to [0, 1]; 0 without closure.
     pub epsilon: f64,
+    /// 1 − min(d/L, 1), d the object centre's distance from the grasp axis, L half
+    /// the finger length.
     pub axis: f64,
+    /// Mean distance of the contacts from the fingertips, as a fraction of the finger length.
     pub depth: f64,
+    /// Fingers touching / 2.
     pub contacts: f64,
 }
 

@@ -47,7 +47,10 @@ pub enum ContactModel {
     PointWithFriction,
     /// Soft finger with a contact patch of `patch_radius` metres (PointNetGPD's
     /// Robotiq `finger_radius` is 0.01 m).
-    SoftFinger { patch_radius: f64 },
+    SoftFinger {
+        /// Radius of the contact patch, metres.
+        patch_radius: f64,
+    },
 }
 
 /// A unit tangent at `normal`: `reference` projected on the tangent plane, or

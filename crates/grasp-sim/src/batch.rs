@@ -54,8 +54,11 @@ pub fn simulate_grasps(
 /// recording's timeline (nanoseconds).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordedTrial {
+    /// Start of the trial on the recording's timeline, nanoseconds.
     pub start_ns: u64,
+    /// End of the trial on the recording's timeline, nanoseconds.
     pub end_ns: u64,
+    /// The trial's result.
     pub report: TrialReport,
 }
 

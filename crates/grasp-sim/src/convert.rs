@@ -23,10 +23,12 @@ pub fn pose_from_rapier(p: &Pose) -> Isometry3<f32> {
     )
 }
 
+/// A nalgebra vector as a rapier (glam) vector.
 pub fn vec_to_rapier(v: &Vector3<f32>) -> Vector {
     Vector::new(v.x, v.y, v.z)
 }
 
+/// A rapier (glam) vector as a nalgebra vector.
 pub fn vec_from_rapier(v: Vector) -> Vector3<f32> {
     Vector3::new(v.x, v.y, v.z)
 }

@@ -145,6 +145,7 @@ pub struct Coupling {
 }
 
 impl Coupling {
+    /// A fresh state for `gripper`: no joint stopped yet.
     pub fn new(gripper: &GripperModel) -> Coupling {
         Coupling {
             frozen: vec![None; gripper.joints.len()],

@@ -4,18 +4,26 @@
 
 use std::path::PathBuf;
 
+/// Errors from loading grippers and objects, running trials and recording them.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     /// A file could not be read.
     #[error("{}: {source}", path.display())]
     Io {
+        /// The file.
         path: PathBuf,
         #[source]
+        /// The underlying I/O error.
         source: std::io::Error,
     },
     /// A URDF that is not well-formed URDF XML (urdf-rs's message).
     #[error("{}: not a readable URDF: {message}", path.display())]
-    UrdfParse { path: PathBuf, message: String },
+    UrdfParse {
+        /// The URDF file.
+        path: PathBuf,
+        /// urdf-rs's message.
+        message: String,
+    },
     /// A xacro file: urdf-rs reads those as empty robots, and expanding
     /// xacro needs ROS, so they are refused.
     #[error(
@@ -23,21 +31,31 @@ pub enum SimError {
         path.display(),
         path.display()
     )]
-    Xacro { path: PathBuf },
+    Xacro {
+        /// The xacro file.
+        path: PathBuf,
+    },
     /// A URDF element is inconsistent or unusable (a joint naming a missing
     /// link, a second root, an unknown package, a bad limit ...).
     #[error("{}: {element}: {message}", path.display())]
     Urdf {
+        /// The URDF file.
         path: PathBuf,
+        /// The element, e.g. ``joint `j1` ``.
         element: String,
+        /// What is wrong with it.
         message: String,
     },
     /// A mesh a URDF link refers to is missing, unreadable or empty.
     #[error("{}: {element}: mesh {}: {message}", urdf.display(), mesh.display())]
     Mesh {
+        /// The URDF file.
         urdf: PathBuf,
+        /// The element referring to the mesh, e.g. ``link `palm` collision 0``.
         element: String,
+        /// The mesh file, as resolved.
         mesh: PathBuf,
+        /// What is wrong with it.
         message: String,
     },
     /// An object mesh that cannot be simulated (empty, flat, non-finite).
@@ -46,12 +64,19 @@ pub enum SimError {
     /// A configuration value or grasp out of its range.
     #[error("{field}: {message}")]
     InvalidInput {
+        /// Name of the field or argument.
         field: &'static str,
+        /// What is wrong with it.
         message: String,
     },
     /// Writing a recording failed (the MCAP writer's or the encoder's message).
     #[error("{}: writing the MCAP recording: {message}", path.display())]
-    Recording { path: PathBuf, message: String },
+    Recording {
+        /// The MCAP file being written.
+        path: PathBuf,
+        /// The writer's or encoder's message.
+        message: String,
+    },
     /// An error of the cloud crate (mesh I/O).
     #[error(transparent)]
     Cloud(#[from] cloud::CloudError),
@@ -81,4 +106,5 @@ impl SimError {
     }
 }
 
+/// Result alias for the grasp-sim crate.
 pub type Result<T> = std::result::Result<T, SimError>;

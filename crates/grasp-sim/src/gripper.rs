@@ -45,6 +45,7 @@ pub enum BuiltinGripper {
 }
 
 impl BuiltinGripper {
+    /// Every shipped gripper.
     pub const ALL: [BuiltinGripper; 3] = [
         BuiltinGripper::ParallelJaw,
         BuiltinGripper::ThreeFinger,
@@ -115,8 +116,11 @@ pub enum JointDrive {
     Command,
     /// `multiplier · q[joint](c) + offset` (URDF `<mimic>`).
     Mimic {
+        /// Index into [`GripperModel::joints`] of the joint followed.
         joint: usize,
+        /// Factor on the followed joint's value.
         multiplier: f32,
+        /// Added to the product, metres or radians.
         offset: f32,
     },
     /// Held at a fixed value (e.g. the Barrett spread).
@@ -126,17 +130,25 @@ pub enum JointDrive {
 /// A movable joint between two gripper bodies.
 #[derive(Debug, Clone)]
 pub struct GripperJoint {
+    /// Joint name from the URDF.
     pub name: String,
+    /// Revolute or prismatic.
     pub kind: JointKind,
+    /// Index into [`GripperModel::bodies`] of the parent body.
     pub parent_body: usize,
+    /// Index into [`GripperModel::bodies`] of the child body.
     pub child_body: usize,
     /// Parent body frame → joint frame (child body frame at q = 0).
     pub parent_from_joint: Isometry3<f32>,
+    /// Unit axis in the joint frame.
     pub axis: Unit<Vector3<f32>>,
+    /// Lower limit, metres (prismatic) or radians (revolute).
     pub lower: f32,
+    /// Upper limit, metres (prismatic) or radians (revolute).
     pub upper: f32,
     /// N (prismatic) or N·m (revolute).
     pub effort: f32,
+    /// How the joint's target follows the closing command.
     pub drive: JointDrive,
     /// A revolute joint with another movable joint right after it on the
     /// same finger: it stops when its link touches the object
@@ -148,25 +160,33 @@ pub struct GripperJoint {
 /// replaced. Never printed by this crate.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct LoadReport {
+    /// Links in the URDF.
     pub links: usize,
+    /// Movable (non-fixed) joints kept.
     pub movable_joints: usize,
+    /// Rigid bodies after merging links joined by fixed joints.
     pub bodies: usize,
+    /// Defaults applied and meshes replaced, one sentence each.
     pub warnings: Vec<String>,
 }
 
 /// A gripper ready for [`crate::simulate_grasp`].
 #[derive(Debug, Clone)]
 pub struct GripperModel {
+    /// The robot name from the URDF.
     pub name: String,
+    /// The URDF file it came from (`<embedded>/…` for a shipped one).
     pub source: PathBuf,
     /// Root body frame → GPG hand frame.
     pub root_from_hand: Isometry3<f32>,
     /// Body 0 is the root (palm); every other body has exactly one joint
     /// leading to it, from a body of lower index.
     pub bodies: Vec<GripperBody>,
+    /// Movable joints; every body but the root is the child of exactly one.
     pub joints: Vec<GripperJoint>,
     /// Finger names (the first link of each finger).
     pub fingers: Vec<String>,
+    /// What loading did besides succeeding.
     pub report: LoadReport,
 }
 

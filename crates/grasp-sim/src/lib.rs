@@ -24,6 +24,7 @@
 //!
 //! Units: metres, kilograms, seconds, radians, newtons everywhere.
 
+#![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
 pub mod batch;

@@ -52,9 +52,11 @@ pub const CONVEX_VOLUME_RATIO: f64 = 0.98;
 pub enum ObjectCollision {
     /// Convex hull for convex meshes, decomposition otherwise.
     Auto,
+    /// Always the convex hull of the mesh.
     ConvexHull,
     /// V-HACD at this voxel resolution (parry's default is 64; 32 is faster).
     Decomposition {
+        /// Voxel resolution.
         resolution: u32,
     },
 }
@@ -62,7 +64,9 @@ pub enum ObjectCollision {
 /// How to turn a mesh into a [`SimObject`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObjectOptions {
+    /// Density of the object, kg/m³.
     pub density_kg_m3: f32,
+    /// Which collider to build.
     pub collision: ObjectCollision,
 }
 
@@ -82,12 +86,15 @@ pub struct SimObject {
     pub shape: SharedShape,
     /// How many convex pieces the collider has.
     pub pieces: usize,
+    /// Density used for the mass, kg/m³.
     pub density_kg_m3: f32,
+    /// Mass of the collider's volume at that density, kilograms.
     pub mass_kg: f32,
     /// Centre of mass, object frame.
     pub center_of_mass: Point3<f32>,
     /// Axis-aligned bounds of the collider, object frame.
     pub aabb_min: Point3<f32>,
+    /// Upper corner of those bounds; `aabb_min` is the lower.
     pub aabb_max: Point3<f32>,
 }
 

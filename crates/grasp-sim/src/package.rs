@@ -40,6 +40,7 @@ impl std::fmt::Display for ResolveError {
 }
 
 impl PackageMap {
+    /// An empty map: only file paths and `file://` URIs resolve.
     pub fn new() -> PackageMap {
         PackageMap::default()
     }

@@ -104,6 +104,7 @@ pub struct TrialConfig {
     pub settle_s: f32,
     /// Start distance behind the grasp pose along the approach, metres.
     pub approach_distance_m: f32,
+    /// Approach speed, metres per second.
     pub approach_speed_m_s: f32,
     /// The approach's free flight (the travel over which no gripper
     /// collider can come within this many metres of the object or the
@@ -114,11 +115,17 @@ pub struct TrialConfig {
     pub close_s: f32,
     /// Time closed before lifting, seconds.
     pub close_hold_s: f32,
+    /// Lift height, straight up (world +z), metres; 0 skips lift and shake.
     pub lift_m: f32,
+    /// Duration of the lift, seconds.
     pub lift_s: f32,
+    /// Number of shake cycles; 0 skips the shake.
     pub shake_count: u32,
+    /// Amplitude of each shake cycle, metres.
     pub shake_amplitude_m: f32,
+    /// Frequency of the shake, hertz.
     pub shake_frequency_hz: f32,
+    /// Time held still after the shake, seconds.
     pub hold_s: f32,
     /// Largest allowed slip of the object in the hand under
     /// [`PassRule::Slip`], metres.
@@ -173,15 +180,19 @@ pub struct TrialConfig {
     pub proximal_stop: ProximalStop,
     /// Friction coefficients; rapier uses the mean of the two surfaces'.
     pub object_friction: f32,
+    /// Friction coefficient of the finger surfaces.
     pub finger_friction: f32,
+    /// Friction coefficient of the table top.
     pub table_friction: f32,
     /// Multiplies every joint's URDF effort limit (its motor's force cap).
     pub effort_scale: f32,
     /// Position-motor gains of prismatic joints: N/m and N·s/m.
     pub prismatic_stiffness_n_m: f32,
+    /// Damping of the prismatic position motors, N·s/m.
     pub prismatic_damping_n_s_m: f32,
     /// Position-motor gains of revolute joints: N·m/rad and N·m·s/rad.
     pub revolute_stiffness_nm_rad: f32,
+    /// Damping of the revolute position motors, N·m·s/rad.
     pub revolute_damping_nm_s_rad: f32,
     /// Holds the object still where it stands, as GraspIt! closes a hand on
     /// a static body: fingers stop where they meet its surface instead of
@@ -331,11 +342,17 @@ impl TrialConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TrialPhase {
+    /// Object settling on the table.
     Settle,
+    /// Hand moving in along the approach.
     Approach,
+    /// Fingers closing.
     Close,
+    /// Lifting the object.
     Lift,
+    /// Shaking it.
     Shake,
+    /// Holding it still.
     Hold,
     /// Every phase completed.
     Done,
@@ -361,21 +378,27 @@ pub enum TrialOutcome {
 /// Touching contact points between one finger and the object.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct FingerContacts {
+    /// Finger name (its first link).
     pub finger: String,
+    /// Number of touching contact points.
     pub points: u32,
 }
 
 /// A joint's value at the end of the trial (radians or metres).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct JointValue {
+    /// Joint name.
     pub joint: String,
+    /// Its value, radians (revolute) or metres (prismatic).
     pub value: f32,
 }
 
 /// What happened in one trial. Lengths in metres.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct TrialReport {
+    /// Whether the trial passed under [`TrialConfig::pass_rule`].
     pub passed: bool,
+    /// How the trial ended.
     pub outcome: TrialOutcome,
     /// The phase in which the trial ended ([`TrialPhase::Done`] if it ran to the end).
     pub phase_reached: TrialPhase,
@@ -404,6 +427,7 @@ pub struct TrialReport {
     /// How many fingers touched the object at the end of the trial (the
     /// test of `fingers_in_contact`).
     pub fingers_in_contact_end: u32,
+    /// Every movable joint's value at the end of the trial.
     pub final_joint_values: Vec<JointValue>,
     /// Time steps of simulated time, jumped ones included.
     pub steps: u32,

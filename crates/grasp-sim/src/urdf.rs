@@ -47,6 +47,7 @@ pub const DEFAULT_REVOLUTE_EFFORT_NM: f32 = 5.0;
 /// One link: collision shapes in the link frame and its mass properties.
 #[derive(Clone)]
 pub struct UrdfLink {
+    /// Link name.
     pub name: String,
     /// Link frame → shape frame, and the shape.
     pub shapes: Vec<(Isometry3<f32>, SharedShape)>,
@@ -67,9 +68,11 @@ impl std::fmt::Debug for UrdfLink {
 /// The joint types a gripper may use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum JointKind {
+    /// Rigid: merges the child link into its parent's body.
     Fixed,
     /// Also URDF `continuous`, with limits ±π.
     Revolute,
+    /// Slides along the axis; limits in metres.
     Prismatic,
 }
 
@@ -78,38 +81,50 @@ pub enum JointKind {
 pub struct Mimic {
     /// Index into [`UrdfRobot::joints`] of the joint followed (never itself a mimic joint).
     pub joint: usize,
+    /// Factor on the followed joint's value.
     pub multiplier: f32,
+    /// Added to the product, metres or radians.
     pub offset: f32,
 }
 
 /// One joint, with link indices resolved.
 #[derive(Debug, Clone)]
 pub struct UrdfJoint {
+    /// Joint name.
     pub name: String,
+    /// Fixed, revolute or prismatic.
     pub kind: JointKind,
+    /// Index into [`UrdfRobot::links`] of the parent link.
     pub parent: usize,
+    /// Index into [`UrdfRobot::links`] of the child link.
     pub child: usize,
     /// Parent link frame → joint frame (= child link frame at q = 0).
     pub parent_from_joint: Isometry3<f32>,
     /// Unit axis in the joint frame.
     pub axis: Unit<Vector3<f32>>,
+    /// Lower limit, metres (prismatic) or radians (revolute).
     pub lower: f32,
+    /// Upper limit, metres (prismatic) or radians (revolute).
     pub upper: f32,
     /// Force (N, prismatic) or torque (N·m, revolute) limit.
     pub effort: f32,
+    /// The joint this one follows, if it is a mimic joint.
     pub mimic: Option<Mimic>,
 }
 
 /// A parsed, checked URDF.
 #[derive(Debug, Clone)]
 pub struct UrdfRobot {
+    /// The robot name.
     pub name: String,
     /// The file it came from (or the name given for an embedded one).
     pub source: PathBuf,
+    /// Every link; joints refer to them by index.
     pub links: Vec<UrdfLink>,
     /// In an order where every joint's parent link is the root or the child
     /// of an earlier joint.
     pub joints: Vec<UrdfJoint>,
+    /// Index into [`UrdfRobot::links`] of the root link (the one no joint leads to).
     pub root: usize,
     /// Defaults applied and meshes replaced, one sentence each.
     pub warnings: Vec<String>,

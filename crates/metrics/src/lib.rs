@@ -16,6 +16,7 @@
 //! - [`emd`]: auction EMD with an accuracy guarantee, exact reference, gradients.
 //! - [`batch`]: the same over many pairs with rayon, deterministic.
 
+#![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
 pub mod batch;

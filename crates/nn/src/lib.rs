@@ -38,6 +38,7 @@
 //! - Nothing here knows about units; coordinates fed to the first layer are whatever the caller
 //!   uses (metres in transsc-rs).
 
+#![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
 mod activation;

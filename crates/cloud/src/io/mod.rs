@@ -81,8 +81,11 @@ pub enum Encoding {
 /// A file format this crate reads or writes, chosen by extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum FileFormat {
+    /// `.ply`: points with optional normals and colours, or a mesh.
     Ply,
+    /// `.pcd` (PCL), ascii, binary or binary-compressed.
     Pcd,
+    /// `.npy`: an N×3 or N×6 NumPy array.
     Npy,
     /// `.xyz` and `.txt`: normals or colours decided by the values.
     Xyz,
@@ -90,8 +93,11 @@ pub enum FileFormat {
     Xyzn,
     /// `.xyzrgb`: `x y z r g b`, colours in `[0, 1]`.
     Xyzrgb,
+    /// `.pts` (Leica/Open3D): optional count line, then points.
     Pts,
+    /// `.obj` (Wavefront): a mesh, or its vertices as a cloud.
     Obj,
+    /// `.stl`, ascii or binary: a mesh, or its de-duplicated corners as a cloud.
     Stl,
 }
 

@@ -22,6 +22,7 @@ use crate::point_cloud::PointCloud;
 /// Headers nest a dict, a shape tuple and at most a few record levels.
 const MAX_HEADER_DEPTH: usize = 16;
 
+/// Reads an N×3 (points) or N×6 (points and normals) `.npy` array of `f4` or `f8`.
 pub fn read_npy_cloud(path: &Path) -> Result<PointCloud> {
     parse_npy_cloud(&read_bytes(path)?, path)
 }
@@ -133,6 +134,7 @@ pub fn write_npy(path: &Path, cloud: &PointCloud) -> Result<()> {
     write_file_atomically(path, |w| write_npy_to(w, cloud))
 }
 
+/// [`write_npy`] to any writer.
 pub fn write_npy_to(out: &mut dyn Write, cloud: &PointCloud) -> io::Result<()> {
     let mut writer = npyz::WriteOptions::<f32>::new()
         .default_dtype()

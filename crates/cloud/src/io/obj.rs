@@ -28,10 +28,12 @@ use crate::error::{CloudError, Location, Result};
 use crate::mesh::TriangleMesh;
 use crate::point_cloud::PointCloud;
 
+/// Reads an OBJ as one triangulated mesh (see the module doc).
 pub fn read_obj_mesh(path: &Path) -> Result<TriangleMesh> {
     parse_obj_mesh(&read_bytes(path)?, path)
 }
 
+/// Reads every `v` record of an OBJ, in file order, as a point cloud.
 pub fn read_obj_vertices(path: &Path) -> Result<PointCloud> {
     parse_obj_vertices(&read_bytes(path)?, path)
 }
@@ -84,6 +86,7 @@ pub fn write_obj(path: &Path, mesh: &TriangleMesh) -> Result<()> {
     write_file_atomically(path, |w| write_obj_to(w, mesh))
 }
 
+/// [`write_obj`] to any writer.
 pub fn write_obj_to(out: &mut dyn Write, mesh: &TriangleMesh) -> io::Result<()> {
     writeln!(out, "# written by transsc-cloud")?;
     for v in mesh.vertices() {

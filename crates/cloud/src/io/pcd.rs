@@ -48,8 +48,11 @@ use crate::point_cloud::{Color, PointCloud};
 /// The `DATA` encoding of a PCD body.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum PcdData {
+    /// `DATA ascii`: one text line per point.
     Ascii,
+    /// `DATA binary`: packed binary records, one per point.
     Binary,
+    /// `DATA binary_compressed`: LZF-compressed, field by field.
     BinaryCompressed,
 }
 
@@ -66,16 +69,22 @@ impl PcdData {
 /// A field's `TYPE`: `I` signed integer, `U` unsigned integer, `F` float.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum PcdType {
+    /// `I`: signed integer.
     Signed,
+    /// `U`: unsigned integer.
     Unsigned,
+    /// `F`: floating point.
     Float,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]
+/// One `FIELDS` entry of a PCD header, with its `SIZE`, `TYPE` and `COUNT`.
 pub struct PcdField {
+    /// Field name (`x`, `normal_x`, `rgb`, ...).
     pub name: String,
     /// Bytes per value: 1, 2, 4 or 8.
     pub size: usize,
+    /// Value type.
     pub kind: PcdType,
     /// Values per point.
     pub count: usize,
@@ -90,18 +99,25 @@ impl PcdField {
 /// A parsed PCD header.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PcdHeader {
+    /// `VERSION` as written (e.g. `0.7`).
     pub version: String,
+    /// The fields, in record order.
     pub fields: Vec<PcdField>,
+    /// `WIDTH`: points per row.
     pub width: usize,
+    /// `HEIGHT`: rows; 1 for an unorganized cloud.
     pub height: usize,
     /// Sensor origin and orientation as written: `tx ty tz qw qx qy qz`.
     /// Not applied to the points (PCL and Open3D do not either).
     pub viewpoint: [f64; 7],
+    /// `POINTS`: total point count.
     pub points: usize,
+    /// Encoding of the body.
     pub data: PcdData,
 }
 
 impl PcdHeader {
+    /// The field called `name`, if any.
     pub fn field(&self, name: &str) -> Option<&PcdField> {
         self.fields.iter().find(|f| f.name == name)
     }
@@ -135,12 +151,16 @@ impl PcdHeader {
 /// Width, height and viewpoint for writing.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PcdLayout {
+    /// `WIDTH`: points per row.
     pub width: usize,
+    /// `HEIGHT`: rows; 1 for an unorganized cloud.
     pub height: usize,
+    /// `VIEWPOINT`: `tx ty tz qw qx qy qz`, metres.
     pub viewpoint: [f64; 7],
 }
 
 impl PcdLayout {
+    /// `0 0 0 1 0 0 0`: no translation, identity rotation.
     pub const IDENTITY_VIEWPOINT: [f64; 7] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
 
     /// One row of `n` points, identity viewpoint.
@@ -157,7 +177,9 @@ impl PcdLayout {
 /// organized clouds), NaN points included.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PcdFile {
+    /// The parsed header.
     pub header: PcdHeader,
+    /// Every point, in file order.
     pub cloud: PointCloud,
 }
 
@@ -175,6 +197,7 @@ impl PcdFile {
         (cloud, dropped)
     }
 
+    /// The file's width, height and viewpoint, to write it back alike.
     pub fn layout(&self) -> PcdLayout {
         PcdLayout {
             width: self.header.width,
@@ -184,6 +207,7 @@ impl PcdFile {
     }
 }
 
+/// Reads a PCD file (any `DATA` encoding); non-finite points are kept.
 pub fn read_pcd(path: &Path) -> Result<PcdFile> {
     parse_pcd(&read_bytes(path)?, path)
 }

@@ -43,10 +43,13 @@ use crate::point_cloud::PointCloud;
 /// One channel of an MCAP file.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct McapTopic {
+    /// Topic name, e.g. `/camera/depth/points`.
     pub topic: String,
     /// Empty for a channel without a schema.
     pub schema_name: String,
+    /// Encoding of the schema (`ros2msg`, ...).
     pub schema_encoding: String,
+    /// Encoding of the messages (`cdr` for ROS 2).
     pub message_encoding: String,
     /// Messages on the channel in the data section.
     pub message_count: usize,

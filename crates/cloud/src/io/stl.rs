@@ -25,6 +25,7 @@ use super::{mesh_error, read_bytes, write_file_atomically};
 use crate::error::{CloudError, Location, Result};
 use crate::mesh::TriangleMesh;
 
+/// Reads an ascii or binary STL, merging bit-identical corners into shared vertices.
 pub fn read_stl_mesh(path: &Path) -> Result<TriangleMesh> {
     parse_stl_mesh(&read_bytes(path)?, path)
 }
@@ -204,6 +205,7 @@ pub fn write_stl(path: &Path, mesh: &TriangleMesh) -> Result<()> {
     write_file_atomically(path, |w| write_stl_to(w, mesh))
 }
 
+/// [`write_stl`] to any writer.
 pub fn write_stl_to(mut out: &mut dyn Write, mesh: &TriangleMesh) -> io::Result<()> {
     if u32::try_from(mesh.triangles().len()).is_err() {
         return Err(io::Error::new(

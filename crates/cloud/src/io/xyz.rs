@@ -34,10 +34,12 @@ use super::{read_bytes, write_file_atomically};
 use crate::error::{CloudError, Location, Result};
 use crate::point_cloud::{Color, PointCloud};
 
+/// Reads an XYZ text file (module doc), normals or colours told by the values.
 pub fn read_xyz(path: &Path) -> Result<PointCloud> {
     parse_xyz(&read_bytes(path)?, path)
 }
 
+/// Reads a PTS text file (module doc); intensity is skipped.
 pub fn read_pts(path: &Path) -> Result<PointCloud> {
     parse_pts(&read_bytes(path)?, path)
 }
@@ -283,6 +285,7 @@ pub fn write_pts(path: &Path, cloud: &PointCloud) -> Result<()> {
     write_file_atomically(path, |w| write_pts_to(w, cloud))
 }
 
+/// [`write_xyz`] to any writer.
 pub fn write_xyz_to(out: &mut dyn Write, cloud: &PointCloud) -> io::Result<()> {
     for (i, p) in cloud.points().iter().enumerate() {
         write!(out, "{} {} {}", p.x, p.y, p.z)?;
@@ -308,6 +311,7 @@ pub fn write_xyzrgb_to(out: &mut dyn Write, cloud: &PointCloud) -> io::Result<()
     out.flush()
 }
 
+/// [`write_pts`] to any writer.
 pub fn write_pts_to(out: &mut dyn Write, cloud: &PointCloud) -> io::Result<()> {
     writeln!(out, "{}", cloud.len())?;
     for (i, p) in cloud.points().iter().enumerate() {

@@ -27,8 +27,11 @@ pub struct BananaParams {
     pub length: f32,
     /// Angle the centreline turns through from tip to stem, radians.
     pub bend: f32,
+    /// Largest radius of the fruit's cross-section, metres.
     pub max_radius: f32,
+    /// Radius of the stem, metres.
     pub stem_radius: f32,
+    /// Height the ends are lifted above the belly, metres.
     pub end_lift: f32,
 }
 
@@ -44,6 +47,8 @@ impl BananaParams {
         }
     }
 
+    /// Checks every parameter against its range and the parts against each other;
+    /// [`crate::CloudError::InvalidParameter`] names the first that fails.
     pub fn validate(&self) -> Result<()> {
         check_range("banana.length", self.length, 0.01, 2.0)?;
         check_range("banana.bend", self.bend, 0.0, PI)?;

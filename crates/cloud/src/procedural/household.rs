@@ -16,7 +16,9 @@ use crate::mesh::TriangleMesh;
 pub struct BoxParams {
     /// Side lengths in metres.
     pub size_x: f32,
+    /// Side length along y, metres.
     pub size_y: f32,
+    /// Side length along z (height), metres.
     pub size_z: f32,
 }
 
@@ -31,6 +33,8 @@ impl BoxParams {
         }
     }
 
+    /// Checks every side against its range; [`crate::CloudError::InvalidParameter`]
+    /// names the first that fails.
     pub fn validate(&self) -> Result<()> {
         check_range("box.size_x", self.size_x, 1e-3, 2.0)?;
         check_range("box.size_y", self.size_y, 1e-3, 2.0)?;
@@ -53,7 +57,9 @@ impl BoxParams {
 /// sides (so its volume is that of the inscribed regular prism).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CanParams {
+    /// Radius of the cylinder, metres.
     pub radius: f32,
+    /// Height of the cylinder, metres.
     pub height: f32,
 }
 
@@ -67,6 +73,8 @@ impl CanParams {
         }
     }
 
+    /// Checks both parameters against their ranges; [`crate::CloudError::InvalidParameter`]
+    /// names the first that fails.
     pub fn validate(&self) -> Result<()> {
         check_range("can.radius", self.radius, 1e-3, 1.0)?;
         check_range("can.height", self.height, 1e-3, 2.0)
@@ -98,15 +106,22 @@ impl CanParams {
 pub struct BottleParams {
     /// Body half-widths along x and y, metres.
     pub body_half_x: f32,
+    /// Body half-width along y, metres.
     pub body_half_y: f32,
     /// Superellipse exponent of the body's cross-section: 2 is an ellipse,
     /// larger is boxier.
     pub body_exponent: f32,
+    /// Height of the body, metres.
     pub body_height: f32,
+    /// Height of the domed shoulder, metres.
     pub shoulder_height: f32,
+    /// Height of the neck, metres.
     pub neck_height: f32,
+    /// Radius of the neck, metres.
     pub neck_radius: f32,
+    /// Height of the cap, metres.
     pub cap_height: f32,
+    /// Radius of the cap, metres.
     pub cap_radius: f32,
 }
 
@@ -130,6 +145,7 @@ impl BottleParams {
         }
     }
 
+    /// Total height: body, shoulder, neck and cap, metres.
     pub fn height(&self) -> f32 {
         self.body_height + self.shoulder_height + self.neck_height + self.cap_height
     }
@@ -142,6 +158,8 @@ impl BottleParams {
         (0.3 * self.cap_radius).min(0.4 * self.cap_height)
     }
 
+    /// Checks every parameter against its range and the parts against each other;
+    /// [`crate::CloudError::InvalidParameter`] names the first that fails.
     pub fn validate(&self) -> Result<()> {
         check_range("bottle.body_half_x", self.body_half_x, 2e-3, 1.0)?;
         check_range("bottle.body_half_y", self.body_half_y, 2e-3, 1.0)?;
@@ -235,9 +253,13 @@ impl BottleParams {
 /// `rim_radius`, and a half-round rim whose top is at `height`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BowlParams {
+    /// Outer radius at the rim, metres.
     pub rim_radius: f32,
+    /// Radius of the flat foot, metres.
     pub foot_radius: f32,
+    /// Height of the rim's top above z = 0, metres.
     pub height: f32,
+    /// Thickness of the wall, metres.
     pub wall_thickness: f32,
 }
 
@@ -254,6 +276,8 @@ impl BowlParams {
         }
     }
 
+    /// Checks every parameter against its range and the parts against each other;
+    /// [`crate::CloudError::InvalidParameter`] names the first that fails.
     pub fn validate(&self) -> Result<()> {
         check_range("bowl.rim_radius", self.rim_radius, 5e-3, 1.0)?;
         check_range("bowl.foot_radius", self.foot_radius, 1e-3, 1.0)?;

@@ -66,6 +66,7 @@ pub enum ProceduralObject {
 }
 
 impl ProceduralObject {
+    /// Every family, in declaration order.
     pub const ALL: [ProceduralObject; 8] = [
         ProceduralObject::Box,
         ProceduralObject::Can,
@@ -141,17 +142,26 @@ impl FromStr for ProceduralObject {
 /// The shape parameters of one object, in metres and radians.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ObjectParams {
+    /// Parameters of a [`ProceduralObject::Box`].
     Box(BoxParams),
+    /// Parameters of a [`ProceduralObject::Can`].
     Can(CanParams),
+    /// Parameters of a [`ProceduralObject::Bottle`].
     Bottle(BottleParams),
+    /// Parameters of a [`ProceduralObject::Mug`].
     Mug(MugParams),
+    /// Parameters of a [`ProceduralObject::Bowl`].
     Bowl(BowlParams),
+    /// Parameters of a [`ProceduralObject::Banana`].
     Banana(BananaParams),
+    /// Parameters of a [`ProceduralObject::Drill`].
     Drill(DrillParams),
+    /// Parameters of a [`ProceduralObject::Scissors`].
     Scissors(ScissorsParams),
 }
 
 impl ObjectParams {
+    /// The family these parameters belong to.
     pub fn object(&self) -> ProceduralObject {
         match self {
             ObjectParams::Box(_) => ProceduralObject::Box,

@@ -27,10 +27,13 @@ const HOLE_FLARE: f32 = 1.3;
 /// side, attached at heights `handle_centre_z ± handle_span / 2`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MugParams {
+    /// Radius of the body's outer wall, metres.
     pub outer_radius: f32,
+    /// Height of the body, metres.
     pub height: f32,
     /// Side wall thickness (metres); the rim is a half-round of this width.
     pub wall_thickness: f32,
+    /// Thickness of the bottom, metres.
     pub bottom_thickness: f32,
     /// Height of the midpoint between the handle's two attachments.
     pub handle_centre_z: f32,
@@ -41,6 +44,7 @@ pub struct MugParams {
     /// Half-extent of the handle's elliptical cross-section across the handle
     /// (along y) and within its plane.
     pub handle_half_width: f32,
+    /// Half-extent of the cross-section within the handle's plane, metres.
     pub handle_half_thickness: f32,
 }
 
@@ -88,6 +92,8 @@ impl MugParams {
         (half_width.asin() / dtheta).ceil().max(1.0) as usize
     }
 
+    /// Checks every parameter against its range and the parts against each other;
+    /// [`crate::CloudError::InvalidParameter`] names the first that fails.
     pub fn validate(&self) -> Result<()> {
         check_range("mug.outer_radius", self.outer_radius, 5e-3, 1.0)?;
         check_range("mug.height", self.height, 5e-3, 2.0)?;

@@ -23,19 +23,27 @@ const DRILL_SEGMENTS: usize = 32;
 /// trigger under it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DrillParams {
+    /// Battery extent along x, metres.
     pub battery_length: f32,
+    /// Battery extent along y, metres.
     pub battery_width: f32,
+    /// Battery extent along z, metres.
     pub battery_height: f32,
     /// From the battery's top to the barrel's axis.
     pub grip_length: f32,
     /// Half-extents of the grip's cross-section along x and y.
     pub grip_half_x: f32,
+    /// Half-extent of the grip's cross-section along y, metres.
     pub grip_half_y: f32,
     /// How far the grip's top is ahead (+x) of its bottom; negative leans back.
     pub grip_lean: f32,
+    /// Radius of the motor barrel, metres.
     pub barrel_radius: f32,
+    /// Length of the motor barrel along x, metres.
     pub barrel_length: f32,
+    /// Radius of the chuck, metres.
     pub chuck_radius: f32,
+    /// Length of the chuck along x, metres.
     pub chuck_length: f32,
 }
 
@@ -58,6 +66,8 @@ impl DrillParams {
         }
     }
 
+    /// Checks every parameter against its range and the parts against each other;
+    /// [`crate::CloudError::InvalidParameter`] names the first that fails.
     pub fn validate(&self) -> Result<()> {
         check_range("drill.battery_length", self.battery_length, 5e-3, 1.0)?;
         check_range("drill.battery_width", self.battery_width, 5e-3, 1.0)?;
@@ -246,6 +256,8 @@ impl ScissorsParams {
         0.8 * self.blade_width
     }
 
+    /// Checks every parameter against its range and the parts against each other;
+    /// [`crate::CloudError::InvalidParameter`] names the first that fails.
     pub fn validate(&self) -> Result<()> {
         check_range("scissors.blade_length", self.blade_length, 5e-3, 1.0)?;
         check_range("scissors.blade_width", self.blade_width, 2e-3, 0.5)?;

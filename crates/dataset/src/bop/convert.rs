@@ -113,15 +113,20 @@ pub struct BopPairSample {
 /// An instance that gave no pair.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct BopSkip {
+    /// Index of the instance in `scene_gt.json`'s list for the image.
     pub gt_index: usize,
+    /// BOP object id of the instance.
     pub obj_id: u32,
+    /// Why it gave no pair.
     pub reason: SkipReason,
 }
 
 /// The pairs of one BOP frame.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct BopExtraction {
+    /// The pairs cut, in instance order.
     pub samples: Vec<BopPairSample>,
+    /// The instances that gave none.
     pub skipped: Vec<BopSkip>,
     /// See [`InstanceLabels::overlap_pixels`].
     pub overlap_pixels: usize,

@@ -73,6 +73,7 @@ impl BopCamera {
 /// One ground-truth instance (`scene_gt.json` entry), converted to metres.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BopGroundTruth {
+    /// BOP object id (the model `obj_XXXXXX.ply`).
     pub obj_id: u32,
     /// `camera_from_object` (BOP's `cam_R_m2c`, `cam_t_m2c`), metres.
     pub camera_from_object: PoseMatrix,
@@ -85,8 +86,11 @@ pub struct BopGtInfo {
     pub bbox_obj: [i64; 4],
     /// `[x, y, width, height]` of the visible part, pixels (−1s when invisible).
     pub bbox_visib: [i64; 4],
+    /// Pixels of the whole projected object.
     pub px_count_all: u64,
+    /// Pixels of the projection with a valid depth.
     pub px_count_valid: u64,
+    /// Visible pixels of the object.
     pub px_count_visib: u64,
     /// `px_count_visib / px_count_all`.
     pub visib_fract: f64,
@@ -95,8 +99,11 @@ pub struct BopGtInfo {
 /// A scene directory's annotations (the JSON files; images are read per frame).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BopScene {
+    /// The scene directory.
     pub dir: PathBuf,
+    /// `scene_camera.json`: the camera of each image id.
     pub cameras: BTreeMap<u32, BopCamera>,
+    /// `scene_gt.json`: the instances of each image id.
     pub gt: BTreeMap<u32, Vec<BopGroundTruth>>,
     /// Parallel to `gt` when `scene_gt_info.json` exists.
     pub gt_info: Option<BTreeMap<u32, Vec<BopGtInfo>>>,
@@ -105,9 +112,11 @@ pub struct BopScene {
 /// One ground-truth instance of a frame with its info and visible mask.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BopInstance {
+    /// BOP object id.
     pub obj_id: u32,
     /// `camera_from_object`, metres.
     pub camera_from_object: PoseMatrix,
+    /// Its `scene_gt_info.json` entry, if the file exists.
     pub info: Option<BopGtInfo>,
     /// `mask_visib` image: non-zero = visible pixel of this instance.
     pub mask_visib: Option<GrayImage<u8>>,
@@ -117,10 +126,13 @@ pub struct BopInstance {
 /// `scene_gt.json` order (so `instances[k]` is mask `XXXXXX_{k:06}`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BopFrame {
+    /// Image id within the scene.
     pub image_id: u32,
+    /// The image's `scene_camera.json` entry.
     pub camera: BopCamera,
     /// Raw depth PNG values; millimetres = value × `camera.depth_scale`.
     pub depth: GrayImage<u16>,
+    /// Every annotated instance, in `scene_gt.json` order.
     pub instances: Vec<BopInstance>,
 }
 
@@ -150,7 +162,9 @@ impl BopFrame {
 
 /// File names of the scene layout.
 pub const SCENE_CAMERA: &str = "scene_camera.json";
+/// Ground-truth poses of a scene.
 pub const SCENE_GT: &str = "scene_gt.json";
+/// Pixel counts and boxes of a scene's ground truth.
 pub const SCENE_GT_INFO: &str = "scene_gt_info.json";
 
 /// `depth/XXXXXX.png` of a scene directory.

@@ -29,7 +29,9 @@ const FORMAT: &str = "transsc-dataset/build-params-v1";
 /// build-dataset` that sets them (or, for settings without a flag, by their library name).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BuildParams {
+    /// Format tag, `transsc-dataset/build-params-v1`.
     pub format: String,
+    /// Each parameter's value, keyed by its flag or library name.
     pub params: BTreeMap<String, Value>,
 }
 
@@ -77,6 +79,7 @@ impl BuildParams {
         }
     }
 
+    /// Reads a record; errors if it is not JSON of this format.
     pub fn read(path: &Path) -> Result<BuildParams> {
         let text = std::fs::read_to_string(path).map_err(|e| DatasetError::io(path, e))?;
         let params: BuildParams = serde_json::from_str(&text).map_err(|e| {
@@ -93,6 +96,7 @@ impl BuildParams {
         Ok(params)
     }
 
+    /// Writes the record as pretty JSON, atomically.
     pub fn write(&self, path: &Path) -> Result<()> {
         let text = serde_json::to_string_pretty(self)
             .map_err(|e| DatasetError::invalid("build parameters", e.to_string()))?;

@@ -55,6 +55,7 @@ pub const SIMPLIFIED_COLLISION_MESH: &str = "collision.stl";
 pub struct MeshModel {
     /// The render mesh's file.
     pub mesh_path: PathBuf,
+    /// The render mesh, object frame, metres.
     pub mesh: Arc<TriangleMesh>,
     /// Convex hull(s) for rigid-body settling.
     pub collider: SharedShape,
@@ -104,9 +105,11 @@ pub enum ObjectSource {
 /// One object that scenes may contain.
 #[derive(Debug, Clone)]
 pub struct CatalogEntry {
+    /// Object name (the model's name in samples).
     pub name: String,
     /// Label value and meta `cls_indexes` entry (≥ 1, at most 255).
     pub class_index: u32,
+    /// Where its mesh comes from.
     pub source: ObjectSource,
 }
 
@@ -468,14 +471,17 @@ impl ObjectCatalog {
         })
     }
 
+    /// The objects, in catalogue order.
     pub fn entries(&self) -> &[CatalogEntry] {
         &self.entries
     }
 
+    /// Number of objects.
     pub fn len(&self) -> usize {
         self.entries.len()
     }
 
+    /// Whether the catalogue holds no object.
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty()
     }

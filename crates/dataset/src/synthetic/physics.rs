@@ -65,7 +65,9 @@ pub const TABLE_COLLIDER_DEPTH_M: f32 = 0.2;
 pub struct PhysicsConfig {
     /// Integration step, seconds.
     pub dt_s: f32,
+    /// Friction coefficient of objects and table.
     pub friction: f32,
+    /// Restitution (bounciness) of objects and table, 0 to 1.
     pub restitution: f32,
     /// Angular damping, 1/s: stands in for rolling resistance, which rapier
     /// lacks (without it a bowl on its rim or a can on its side rolls and
@@ -134,7 +136,9 @@ impl PhysicsConfig {
 /// An object to drop: its collider and its pose at release.
 #[derive(Debug, Clone)]
 pub struct DropObject {
+    /// Its collider, object frame.
     pub collider: SharedShape,
+    /// Its pose at release, metres.
     pub world_from_object: Isometry3<f32>,
 }
 
@@ -149,6 +153,7 @@ pub struct Settled {
     pub at_rest: bool,
     /// Largest linear (m/s) and angular (rad/s) speed of a kept object at the end.
     pub max_linear_speed_m_s: f32,
+    /// Largest angular speed of a kept object at the end, rad/s.
     pub max_angular_speed_rad_s: f32,
 }
 

@@ -20,7 +20,9 @@ use crate::error::{DatasetError, Result};
 /// A mesh placed in the world with the label its pixels get.
 #[derive(Debug, Clone, Copy)]
 pub struct LabeledMesh<'a> {
+    /// The mesh, object frame, metres.
     pub mesh: &'a TriangleMesh,
+    /// Where it is placed.
     pub world_from_object: Isometry3<f32>,
     /// Label image value (0 = background, e.g. the table).
     pub label: u8,
@@ -29,7 +31,9 @@ pub struct LabeledMesh<'a> {
 /// Ideal (noise-free) render of a scene: row-major per-pixel buffers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderedView {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
     /// Camera-frame z, metres; 0 where nothing was hit.
     pub depth_m: Vec<f32>,

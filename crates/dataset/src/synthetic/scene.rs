@@ -68,6 +68,7 @@ pub struct SceneConfig {
     pub camera_height_m: (f32, f32),
     /// Azimuth swept by the trajectory, radians.
     pub sweep_rad: f32,
+    /// Intrinsics of the rendering camera.
     pub camera: PinholeCamera,
     /// Rigid-body settling of the dropped objects.
     pub physics: PhysicsConfig,
@@ -112,14 +113,18 @@ pub struct SceneObject {
 /// A generated scene: table, objects and camera trajectory.
 #[derive(Debug, Clone)]
 pub struct Scene {
+    /// The table's mesh, world frame; its top is at z = 0.
     pub table: TriangleMesh,
+    /// The objects settled on it.
     pub objects: Vec<SceneObject>,
     /// `world_from_camera` of each frame.
     pub trajectory: Vec<Isometry3<f32>>,
+    /// Intrinsics of the camera.
     pub camera: PinholeCamera,
     /// Steps the settling simulation ran, and whether it ended at rest (the
     /// alternative being the step cap).
     pub settle_steps: u32,
+    /// Whether the settling ended at rest.
     pub at_rest: bool,
 }
 

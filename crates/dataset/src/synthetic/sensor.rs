@@ -53,6 +53,7 @@ pub struct SensorModel {
     pub baseline_m: f32,
     /// Nearest and farthest depth the sensor reports, metres.
     pub min_depth_m: f32,
+    /// Farthest depth the sensor reports, metres.
     pub max_depth_m: f32,
     /// PNG value per metre.
     pub factor_depth: f64,

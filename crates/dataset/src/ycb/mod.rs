@@ -53,13 +53,18 @@ pub const YCB_VIDEO_CLASSES: [&str; 21] = [
 /// Paths of frame `index` (`XXXXXX`, six digits) in a scene directory.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FramePaths {
+    /// `XXXXXX-color.png`.
     pub color: PathBuf,
+    /// `XXXXXX-depth.png`.
     pub depth: PathBuf,
+    /// `XXXXXX-label.png`.
     pub label: PathBuf,
+    /// `XXXXXX-meta.mat`.
     pub meta: PathBuf,
 }
 
 impl FramePaths {
+    /// The paths of frame `index` in `scene_dir`.
     pub fn new(scene_dir: &Path, index: u32) -> Self {
         let file = |suffix: &str| scene_dir.join(format!("{index:06}-{suffix}"));
         FramePaths {
@@ -78,6 +83,7 @@ pub struct YcbFrame {
     pub depth: GrayImage<u16>,
     /// Class index per pixel, 0 = background.
     pub label: GrayImage<u8>,
+    /// Intrinsics, poses and depth factor from `meta.mat`.
     pub meta: FrameMeta,
 }
 

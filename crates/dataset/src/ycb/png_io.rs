@@ -15,7 +15,9 @@ use crate::error::{DatasetError, Result};
 /// A decoded single-channel image.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct GrayImage<T> {
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
     /// Row-major pixels.
     pub data: Vec<T>,

@@ -45,21 +45,32 @@ use crate::point_cloud::{Color, PointCloud};
 /// How a PLY body is encoded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum PlyEncoding {
+    /// `format ascii 1.0`.
     Ascii,
+    /// `format binary_little_endian 1.0`.
     BinaryLittleEndian,
+    /// `format binary_big_endian 1.0`.
     BinaryBigEndian,
 }
 
 /// A PLY scalar type (`char`/`int8` ... `double`/`float64`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum PlyScalar {
+    /// `char` / `int8`.
     I8,
+    /// `uchar` / `uint8`.
     U8,
+    /// `short` / `int16`.
     I16,
+    /// `ushort` / `uint16`.
     U16,
+    /// `int` / `int32`.
     I32,
+    /// `uint` / `uint32`.
     U32,
+    /// `float` / `float32`.
     F32,
+    /// `double` / `float64`.
     F64,
 }
 
@@ -74,6 +85,7 @@ impl PlyScalar {
         }
     }
 
+    /// Whether values of this type are integers (everything but `F32` and `F64`).
     pub fn is_integer(self) -> bool {
         !matches!(self, PlyScalar::F32 | PlyScalar::F64)
     }
@@ -82,13 +94,23 @@ impl PlyScalar {
 /// The declared type of a property.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum PlyPropertyType {
+    /// One value per element.
     Scalar(PlyScalar),
-    List { count: PlyScalar, item: PlyScalar },
+    /// A variable-length list of values per element (e.g. a face's vertex indices).
+    List {
+        /// Type of the per-row length.
+        count: PlyScalar,
+        /// Type of the row's values.
+        item: PlyScalar,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]
+/// One `property` line of an element.
 pub struct PlyProperty {
+    /// Property name (`x`, `nx`, `vertex_indices`, ...).
     pub name: String,
+    /// Its declared type.
     pub data_type: PlyPropertyType,
 }
 
@@ -106,15 +128,18 @@ impl PlyList {
         self.offsets.len().saturating_sub(1)
     }
 
+    /// Whether there are no rows.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
 
+    /// Row `i`, or `None` past the last row.
     pub fn row(&self, i: usize) -> Option<&[f64]> {
         let (&a, &b) = (self.offsets.get(i)?, self.offsets.get(i + 1)?);
         self.values.get(a..b)
     }
 
+    /// Every row, in element order.
     pub fn rows(&self) -> impl Iterator<Item = &[f64]> + '_ {
         self.offsets
             .windows(2)
@@ -125,6 +150,7 @@ impl PlyList {
 /// One element (`vertex`, `face`, or anything else) with all its values.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlyElement {
+    /// Element name from the header.
     pub name: String,
     /// Number of entries, as declared and read.
     pub count: usize,
@@ -137,6 +163,7 @@ pub struct PlyElement {
 }
 
 impl PlyElement {
+    /// The property called `name`, if any.
     pub fn property(&self, name: &str) -> Option<&PlyProperty> {
         self.properties.iter().find(|p| p.name == name)
     }
@@ -174,13 +201,18 @@ impl PlyElement {
 /// A whole PLY file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlyData {
+    /// Body encoding from the `format` line.
     pub encoding: PlyEncoding,
+    /// `comment` lines of the header, in order.
     pub comments: Vec<String>,
+    /// `obj_info` lines of the header, in order.
     pub obj_infos: Vec<String>,
+    /// The elements, in header order.
     pub elements: Vec<PlyElement>,
 }
 
 impl PlyData {
+    /// The element called `name`, if any.
     pub fn element(&self, name: &str) -> Option<&PlyElement> {
         self.elements.iter().find(|e| e.name == name)
     }

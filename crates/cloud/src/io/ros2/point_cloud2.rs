@@ -17,6 +17,7 @@ use crate::point_cloud::{Color, PointCloud};
 /// clock (Unix time for the system clock).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, PartialOrd, Ord)]
 pub struct Ros2Time {
+    /// Whole seconds since the epoch.
     pub sec: i32,
     /// In `[0, 1e9)` for a well-formed stamp.
     pub nanosec: u32,
@@ -48,7 +49,9 @@ impl Ros2Time {
 /// name such as `camera_depth_optical_frame`).
 #[derive(Debug, Clone, PartialEq, Eq, Hash, Default)]
 pub struct Ros2Header {
+    /// When the data was taken.
     pub stamp: Ros2Time,
+    /// The tf frame the points are in.
     pub frame_id: String,
 }
 
@@ -56,13 +59,21 @@ pub struct Ros2Header {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u8)]
 pub enum PointFieldDatatype {
+    /// `INT8`.
     Int8 = 1,
+    /// `UINT8`.
     Uint8 = 2,
+    /// `INT16`.
     Int16 = 3,
+    /// `UINT16`.
     Uint16 = 4,
+    /// `INT32`.
     Int32 = 5,
+    /// `UINT32`.
     Uint32 = 6,
+    /// `FLOAT32`.
     Float32 = 7,
+    /// `FLOAT64`.
     Float64 = 8,
 }
 
@@ -100,9 +111,11 @@ impl PointFieldDatatype {
 /// skipped); see [`PointFieldDatatype::from_wire`].
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct PointField {
+    /// Field name (`x`, `y`, `z`, `rgb`, ...).
     pub name: String,
     /// Byte offset of the field in a point.
     pub offset: u32,
+    /// Wire value of the element type (see [`PointFieldDatatype`]).
     pub datatype: u8,
     /// Elements in the field (1 for x, y, z, rgb).
     pub count: u32,
@@ -111,11 +124,13 @@ pub struct PointField {
 /// `sensor_msgs/msg/PointCloud2`, as on the wire.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct PointCloud2 {
+    /// Stamp and frame of the points.
     pub header: Ros2Header,
     /// Rows: 1 for an unorganised cloud.
     pub height: u32,
     /// Points per row.
     pub width: u32,
+    /// The channels of each point.
     pub fields: Vec<PointField>,
     /// Byte order of `data` (not of the CDR message around it).
     pub is_bigendian: bool,
@@ -123,6 +138,7 @@ pub struct PointCloud2 {
     pub point_step: u32,
     /// Bytes per row, padding included.
     pub row_step: u32,
+    /// The points, `row_step × height` bytes.
     pub data: Vec<u8>,
     /// True if no point has a NaN or infinite coordinate.
     pub is_dense: bool,
