@@ -283,16 +283,7 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
     if partial.is_empty() {
         bail!("{source}: the cloud has no finite points to complete");
     }
-    if let Some(i) = partial
-        .points()
-        .iter()
-        .position(|p| p.coords.iter().any(|c| !c.is_finite()))
-    {
-        bail!(
-            "{source}: point {i} has a non-finite coordinate ({:?}); completion needs finite points",
-            partial.points()[i]
-        );
-    }
+    // read_input has checked the points finite (`input::check_metric`).
     let pool = worker_pool(args.threads)?;
     let scene = partial;
     let cut = pool.install(|| cut_object(&args, &scene, &source))?;

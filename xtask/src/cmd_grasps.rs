@@ -143,16 +143,16 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
     let cloud = input.cloud;
     if cloud.len() > MAX_INPUT_POINTS {
         bail!(
-            "{}: {} points; GPG takes at most {MAX_INPUT_POINTS} (it estimates a normal at \
-             every point): voxel-downsample the cloud first, e.g. to 2 mm",
+            "{}: {} points; `grasps` takes at most {MAX_INPUT_POINTS}: voxel-downsample the \
+             cloud first",
             args.input.display(),
             cloud.len()
         );
     }
     if cloud.len() > WARN_INPUT_POINTS {
         eprintln!(
-            "{}: {} points; GPG's normal estimation grows with the cloud and may take minutes \
-             (voxel-downsampling to 2 mm keeps the grasps and makes it seconds)",
+            "{}: {} points; GPG's kd-tree and collision tests cover every point, so a cloud \
+             this large is slow to plan on (voxel-downsampling it first is faster)",
             args.input.display(),
             cloud.len()
         );

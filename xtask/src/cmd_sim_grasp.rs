@@ -305,19 +305,8 @@ const MIN_OBJECT_M: f64 = 0.005;
 const MAX_OBJECT_M: f64 = 2.0;
 
 fn mesh_extent_m(mesh: &cloud::TriangleMesh) -> f64 {
-    let v = mesh.vertices();
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in v {
-        for k in 0..3 {
-            lo[k] = lo[k].min(f64::from(p[k]));
-            hi[k] = hi[k].max(f64::from(p[k]));
-        }
-    }
-    if v.is_empty() {
-        return 0.0;
-    }
-    (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
+    mesh.aabb()
+        .map_or(0.0, |(lo, hi)| f64::from((hi - lo).norm()))
 }
 
 fn sample_grasps(
