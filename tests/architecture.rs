@@ -28,6 +28,19 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
             &["transsc-cloud", "transsc-grasp-proposal"][..],
         ),
         (
+            "transsc-eval",
+            &[
+                "transsc-cloud",
+                "transsc-nn",
+                "transsc-metrics",
+                "transsc-dataset",
+                "transsc-completion",
+                "transsc-grasp-proposal",
+                "transsc-grasp-quality",
+                "transsc-grasp-sim",
+            ][..],
+        ),
+        (
             "xtask",
             &[
                 "transsc-cloud",
@@ -38,6 +51,7 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
                 "transsc-grasp-proposal",
                 "transsc-grasp-quality",
                 "transsc-grasp-sim",
+                "transsc-eval",
             ][..],
         ),
     ])

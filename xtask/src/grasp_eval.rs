@@ -54,7 +54,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use serde::Serialize;
 
 use crate::grasp_scoring::{analytic_scores_on_cloud, analytic_scores_on_mesh};
-pub use crate::success_tally::TrialTally;
+pub use eval::tally::{TrialTally, wilson_interval};
 
 /// Start of a trial behind the grasp along the approach (the protocol's 20 cm).
 const APPROACH_BACK_M: f32 = 0.20;
@@ -688,50 +688,9 @@ pub fn success_view(
     Ok(out)
 }
 
-/// Wilson score interval for `passed` of `trials` at 95 % (z = 1.96).
-pub fn wilson_interval(passed: usize, trials: usize) -> (f64, f64) {
-    if trials == 0 {
-        return (0.0, 1.0);
-    }
-    let (n, p, z) = (trials as f64, passed as f64 / trials as f64, 1.959_964);
-    let denom = 1.0 + z * z / n;
-    let centre = (p + z * z / (2.0 * n)) / denom;
-    let half = z * ((p * (1.0 - p) / n) + z * z / (4.0 * n * n)).sqrt() / denom;
-    // The interval always holds p̂; at 0/n and n/n rounding alone would put p̂ a hair outside.
-    ((centre - half).clamp(0.0, p), (centre + half).clamp(p, 1.0))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn wilson_interval_matches_published_values() {
-        // Newcombe (1998), table I: 81/263 → 0.2553–0.3662; 15/148 → 0.0624–0.1605.
-        let (lo, hi) = wilson_interval(81, 263);
-        assert!(
-            (lo - 0.2553).abs() < 5e-4 && (hi - 0.3662).abs() < 5e-4,
-            "{lo} {hi}"
-        );
-        let (lo, hi) = wilson_interval(15, 148);
-        assert!(
-            (lo - 0.0624).abs() < 5e-4 && (hi - 0.1605).abs() < 5e-4,
-            "{lo} {hi}"
-        );
-        let (lo, hi) = wilson_interval(0, 10);
-        assert_eq!(lo, 0.0);
-        assert!((hi - 0.2775).abs() < 5e-4, "{hi}");
-        assert_eq!(wilson_interval(0, 0), (0.0, 1.0));
-        for n in 1..=200 {
-            assert_eq!(wilson_interval(n, n).1, 1.0, "{n}/{n}");
-            assert_eq!(wilson_interval(0, n).0, 0.0, "0/{n}");
-            for k in 0..=n {
-                let (lo, hi) = wilson_interval(k, n);
-                let p = k as f64 / n as f64;
-                assert!(lo <= p && p <= hi, "{k}/{n}: {lo} {p} {hi}");
-            }
-        }
-    }
 
     /// The with/without-completion protocol on its easiest input: GPG grasps planned on the
     /// true cloud of a procedural box (0.14 × 0.064 × 0.125 m, lying on its side in this

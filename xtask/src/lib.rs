@@ -33,7 +33,6 @@ pub mod output;
 pub mod plot;
 pub mod plot_grasps;
 pub mod plot_runs;
-pub mod success_tally;
 pub mod train_config;
 pub mod train_limits;
 

@@ -1,56 +1,11 @@
-//! Helpers shared by commands: markdown tables, atomic file output, the worker pool.
+//! Helpers shared by commands: atomic file output, the worker pool, thread and path checks
+//! (markdown tables come from `eval::table`).
 
 use std::path::Path;
 
 use anyhow::Context;
 
-/// A markdown table built row by row, printed with aligned columns.
-pub struct MarkdownTable {
-    header: Vec<String>,
-    rows: Vec<Vec<String>>,
-}
-
-impl MarkdownTable {
-    pub fn new<S: Into<String>>(header: impl IntoIterator<Item = S>) -> Self {
-        MarkdownTable {
-            header: header.into_iter().map(Into::into).collect(),
-            rows: Vec::new(),
-        }
-    }
-
-    pub fn push<S: Into<String>>(&mut self, row: impl IntoIterator<Item = S>) {
-        self.rows.push(row.into_iter().map(Into::into).collect());
-    }
-
-    pub fn render(&self) -> String {
-        let cols = self.header.len();
-        let mut widths: Vec<usize> = self.header.iter().map(|h| h.chars().count()).collect();
-        for row in &self.rows {
-            for (w, cell) in widths.iter_mut().zip(row) {
-                *w = (*w).max(cell.chars().count());
-            }
-        }
-        let line = |cells: &[String]| {
-            let mut s = String::from("|");
-            for (i, w) in widths.iter().enumerate() {
-                let cell = cells.get(i).map(String::as_str).unwrap_or("");
-                s.push_str(&format!(" {cell:<w$} |"));
-            }
-            s.push('\n');
-            s
-        };
-        let mut out = line(&self.header);
-        out.push('|');
-        for w in widths.iter().take(cols) {
-            out.push_str(&format!("{}|", "-".repeat(w + 2)));
-        }
-        out.push('\n');
-        for row in &self.rows {
-            out.push_str(&line(row));
-        }
-        out
-    }
-}
+pub use eval::table::MarkdownTable;
 
 /// A rayon pool of `threads` workers for a command to `install` its work in (the caller has
 /// checked `threads ≥ 1`: rayon would take 0 for "all cores").

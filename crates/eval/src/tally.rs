@@ -12,8 +12,6 @@ use grasp_sim::TrialReport;
 use serde::Serialize;
 use serde_json::{Value, json};
 
-use crate::grasp_eval::wilson_interval;
-
 /// Trials of one source's ranked grasps with one gripper, over one view or many.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct TrialTally {
@@ -29,6 +27,7 @@ pub struct TrialTally {
     pub views_top_held: usize,
     /// Trials run (grasps found and tried).
     pub trials: usize,
+    /// Trials that passed.
     pub passed: usize,
     /// Sum of the final slip over the trials that passed, metres.
     pub held_slip_sum_m: f64,
@@ -71,6 +70,7 @@ impl TrialTally {
         }
     }
 
+    /// Adds `other`'s views and trials to this tally.
     pub fn add(&mut self, other: &TrialTally) {
         self.views += other.views;
         self.views_unfit += other.views_unfit;
@@ -131,6 +131,19 @@ impl TrialTally {
     }
 }
 
+/// Wilson score interval for `passed` of `trials` at 95 % (z = 1.96).
+pub fn wilson_interval(passed: usize, trials: usize) -> (f64, f64) {
+    if trials == 0 {
+        return (0.0, 1.0);
+    }
+    let (n, p, z) = (trials as f64, passed as f64 / trials as f64, 1.959_964);
+    let denom = 1.0 + z * z / n;
+    let centre = (p + z * z / (2.0 * n)) / denom;
+    let half = z * ((p * (1.0 - p) / n) + z * z / (4.0 * n * n)).sqrt() / denom;
+    // The interval always holds p̂; at 0/n and n/n rounding alone would put p̂ a hair outside.
+    ((centre - half).clamp(0.0, p), (centre + half).clamp(p, 1.0))
+}
+
 fn ratio(a: usize, b: usize) -> f64 {
     if b == 0 {
         f64::NAN
@@ -170,6 +183,34 @@ pub fn auc(scored: &[(f32, bool)]) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wilson_interval_matches_published_values() {
+        // Newcombe (1998), table I: 81/263 → 0.2553–0.3662; 15/148 → 0.0624–0.1605.
+        let (lo, hi) = wilson_interval(81, 263);
+        assert!(
+            (lo - 0.2553).abs() < 5e-4 && (hi - 0.3662).abs() < 5e-4,
+            "{lo} {hi}"
+        );
+        let (lo, hi) = wilson_interval(15, 148);
+        assert!(
+            (lo - 0.0624).abs() < 5e-4 && (hi - 0.1605).abs() < 5e-4,
+            "{lo} {hi}"
+        );
+        let (lo, hi) = wilson_interval(0, 10);
+        assert_eq!(lo, 0.0);
+        assert!((hi - 0.2775).abs() < 5e-4, "{hi}");
+        assert_eq!(wilson_interval(0, 0), (0.0, 1.0));
+        for n in 1..=200 {
+            assert_eq!(wilson_interval(n, n).1, 1.0, "{n}/{n}");
+            assert_eq!(wilson_interval(0, n).0, 0.0, "0/{n}");
+            for k in 0..=n {
+                let (lo, hi) = wilson_interval(k, n);
+                let p = k as f64 / n as f64;
+                assert!(lo <= p && p <= hi, "{k}/{n}: {lo} {p} {hi}");
+            }
+        }
+    }
 
     /// The definition, pair by pair.
     fn auc_brute_force(scored: &[(f32, bool)]) -> Option<f64> {
