@@ -9,6 +9,8 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
+
+use crate::output::vm_hwm_mb;
 use clap::{Args, ValueEnum};
 use completion::{EncoderKind, Loss, ModelConfig, SeedKind, TransSc};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -280,22 +282,6 @@ fn cpu_seconds() -> anyhow::Result<f64> {
     };
     // Fields 14 (utime) and 15 (stime) are indices 11 and 12 after the name.
     Ok((tick(11)? + tick(12)?) / 100.0)
-}
-
-/// Peak resident set size of this process (the kernel's VmHWM, Linux), MiB.
-pub fn vm_hwm_mb() -> anyhow::Result<f64> {
-    let status =
-        std::fs::read_to_string("/proc/self/status").context("reading /proc/self/status")?;
-    let line = status
-        .lines()
-        .find(|l| l.starts_with("VmHWM:"))
-        .context("/proc/self/status has no VmHWM line")?;
-    let kib: f64 = line
-        .split_whitespace()
-        .nth(1)
-        .and_then(|v| v.parse().ok())
-        .with_context(|| format!("VmHWM line {line:?} holds no number"))?;
-    Ok(kib / 1024.0)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

@@ -6,7 +6,7 @@
 //! The stages replay `completion::complete_cloud` step by step so that inference is timed on
 //! its own; the test suite checks that they give the same completion.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
@@ -23,9 +23,7 @@ use serde::Serialize;
 
 use crate::cmd_grasps::Scorer;
 use crate::output::{MarkdownTable, worker_pool};
-
-/// Where the project's shipped checkpoint lives, relative to the workspace root.
-pub const SHIPPED_CHECKPOINT: &str = "models/transsc-cpu.safetensors";
+use eval::shipped::checkpoint_or_shipped;
 
 /// Grasps the pipeline delivers, ranked.
 const GRASPS_WANTED: usize = 1000;
@@ -112,32 +110,6 @@ pub struct PipelineRun {
     pub seconds: [f64; 5],
     pub completed: PointCloud,
     pub ranked: Vec<(Grasp, f32)>,
-}
-
-/// The shipped checkpoint, `models/transsc-cpu.safetensors` in the workspace.
-pub fn shipped_checkpoint() -> PathBuf {
-    // The workspace root is xtask's parent; joining ".." instead put `xtask/..` into every
-    // path the reports print.
-    let xtask = Path::new(env!("CARGO_MANIFEST_DIR"));
-    xtask.parent().unwrap_or(xtask).join(SHIPPED_CHECKPOINT)
-}
-
-/// `checkpoint`, or the shipped one when none is given; an error saying how to get one when
-/// the shipped file is missing.
-pub fn checkpoint_or_shipped(checkpoint: Option<&Path>) -> anyhow::Result<PathBuf> {
-    if let Some(p) = checkpoint {
-        return Ok(p.to_path_buf());
-    }
-    let p = shipped_checkpoint();
-    if !p.is_file() {
-        bail!(
-            "no --checkpoint given and the shipped checkpoint {SHIPPED_CHECKPOINT} is \
-             missing ({}); pass --checkpoint RUN/checkpoint.safetensors (train one with \
-             `cargo xtask train --config configs/cpu.toml`)",
-            p.display()
-        );
-    }
-    Ok(p)
 }
 
 /// The procedural partial the demo makes: one simulated view, radius outliers removed.

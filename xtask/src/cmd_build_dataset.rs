@@ -335,7 +335,7 @@ fn print_skips(skipped: &[SkipRecord], rejected: &RejectedCounts) {
 /// The kernel's high-water mark of this process's resident memory, MiB; `None` where it
 /// does not say (not Linux).
 fn peak_rss_mib() -> Option<f64> {
-    crate::cmd_bench_completion::vm_hwm_mb().ok()
+    crate::output::vm_hwm_mb().ok()
 }
 
 /// `; peak RSS N MiB`, or nothing where the kernel does not say.

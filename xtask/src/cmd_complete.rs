@@ -13,7 +13,6 @@ use cloud::nalgebra::Point3;
 use cloud::segmentation::{PlaneRansac, TabletopSegmentation, crop_box, segment_tabletop_object};
 use completion::Completer;
 
-use crate::cmd_bench_pipeline::checkpoint_or_shipped;
 use crate::input::{check_metric, ensure_finite, read_metric_cloud};
 use crate::output::{refuse_overwriting_input, worker_pool};
 
@@ -288,7 +287,7 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
     let scene = partial;
     let cut = pool.install(|| cut_object(&args, &scene, &source))?;
     let partial = cut.as_ref().map_or(&scene, |(object, _)| object);
-    let checkpoint = checkpoint_or_shipped(args.checkpoint.as_deref())?;
+    let checkpoint = eval::shipped::checkpoint_or_shipped(args.checkpoint.as_deref())?;
     let completer = Completer::load(&checkpoint)
         .and_then(|c| c.with_threads(args.threads))
         .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;

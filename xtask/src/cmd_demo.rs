@@ -44,7 +44,6 @@ use metrics::emd::AuctionEmd;
 use nalgebra::Point3;
 use nn::Par;
 
-use crate::cmd_bench_pipeline::shipped_checkpoint;
 use crate::cmd_eval_completion::{
     LoadedNet, ObjectScores, evaluate_net, evaluate_oracle, score_partial_inputs,
 };
@@ -56,6 +55,7 @@ use crate::grasp_eval::{
     unfit_reason,
 };
 use crate::output::worker_pool;
+use eval::shipped::{shipped_checkpoint, shipped_scans};
 
 #[derive(Args, Clone)]
 #[command(after_help = "Examples:\n  \
@@ -374,12 +374,6 @@ pub fn demo(args: &DemoArgs) -> anyhow::Result<DemoReport> {
         mcap,
         elapsed_s: start.elapsed().as_secs_f64(),
     })
-}
-
-/// The simplified real scans the repository ships, the demo's default objects.
-pub fn shipped_scans() -> PathBuf {
-    let xtask = Path::new(env!("CARGO_MANIFEST_DIR"));
-    xtask.parent().unwrap_or(xtask).join("datasets/ycb-val")
 }
 
 /// Builds (or resumes) the held-out dataset; returns its directory.

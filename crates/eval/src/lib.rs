@@ -30,6 +30,7 @@
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
 pub mod error;
+pub mod shipped;
 pub mod table;
 pub mod tally;
 
