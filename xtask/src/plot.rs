@@ -1,100 +1,13 @@
 //! PNG figures drawn without a font stack: the training loss curve (axes and ticks only; the
 //! numbers go into a markdown sidecar) and point-cloud renders (input / output / ground truth
-//! side by side). A raster canvas plus the `png` encoder keeps the dependency tree free of
-//! system font libraries.
+//! side by side). `cloud::raster::RgbImage` and its PNG encoder keep the dependency tree free
+//! of system font libraries.
 
 use std::path::Path;
 
 use anyhow::Context;
+use cloud::raster::{RgbImage, WHITE};
 use nalgebra::Point3;
-
-/// An RGB raster.
-pub struct Canvas {
-    width: usize,
-    height: usize,
-    pixels: Vec<[u8; 3]>,
-}
-
-impl Canvas {
-    pub fn new(width: usize, height: usize) -> Self {
-        Canvas {
-            width,
-            height,
-            pixels: vec![[255; 3]; width * height],
-        }
-    }
-
-    /// The colour at pixel (x, y), if it is on the canvas.
-    #[cfg(test)]
-    pub(crate) fn pixel(&self, x: usize, y: usize) -> Option<[u8; 3]> {
-        (x < self.width && y < self.height).then(|| self.pixels[y * self.width + x])
-    }
-
-    pub(crate) fn put(&mut self, x: i64, y: i64, color: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
-            self.pixels[y as usize * self.width + x as usize] = color;
-        }
-    }
-
-    pub(crate) fn dot(&mut self, x: i64, y: i64, radius: i64, color: [u8; 3]) {
-        for dy in -radius..=radius {
-            for dx in -radius..=radius {
-                if dx * dx + dy * dy <= radius * radius {
-                    self.put(x + dx, y + dy, color);
-                }
-            }
-        }
-    }
-
-    /// A filled axis-aligned rectangle between two corners (inclusive), in pixels.
-    pub(crate) fn fill_rect(&mut self, a: (i64, i64), b: (i64, i64), color: [u8; 3]) {
-        for y in a.1.min(b.1)..=a.1.max(b.1) {
-            for x in a.0.min(b.0)..=a.0.max(b.0) {
-                self.put(x, y, color);
-            }
-        }
-    }
-
-    /// A straight line (Bresenham) from `a` to `b` in pixels.
-    pub(crate) fn line(&mut self, a: (i64, i64), b: (i64, i64), color: [u8; 3]) {
-        let (mut x, mut y) = a;
-        let (dx, dy) = ((b.0 - a.0).abs(), -(b.1 - a.1).abs());
-        let (sx, sy) = ((b.0 - a.0).signum(), (b.1 - a.1).signum());
-        let mut err = dx + dy;
-        loop {
-            self.put(x, y, color);
-            if (x, y) == b {
-                break;
-            }
-            let e2 = 2 * err;
-            if e2 >= dy {
-                err += dy;
-                x += sx;
-            }
-            if e2 <= dx {
-                err += dx;
-                y += sy;
-            }
-        }
-    }
-
-    /// Writes the canvas as an 8-bit RGB PNG, atomically.
-    pub fn write_png(&self, path: &Path) -> anyhow::Result<()> {
-        let mut encoded = Vec::new();
-        {
-            let mut encoder =
-                png::Encoder::new(&mut encoded, self.width as u32, self.height as u32);
-            encoder.set_color(png::ColorType::Rgb);
-            encoder.set_depth(png::BitDepth::Eight);
-            let mut writer = encoder.write_header().context("PNG header")?;
-            let raw: Vec<u8> = self.pixels.iter().flatten().copied().collect();
-            writer.write_image_data(&raw).context("PNG data")?;
-            writer.finish().context("PNG end")?;
-        }
-        cloud::io::write_file_atomically(path, |out| out.write_all(&encoded))
-            .with_context(|| format!("writing {}", path.display()))
-    }
-}
 
 const LOSS_COLOR: [u8; 3] = [31, 119, 180];
 const VAL_COLOR: [u8; 3] = [214, 39, 40];
@@ -131,7 +44,7 @@ pub fn write_loss_curve(log: &Path, png: &Path, md: &Path) -> anyhow::Result<()>
     let (w, margin) = (800usize, 40i64);
     let (upper_h, lower_h) = (420i64, 160i64);
     let h = (margin + upper_h + margin + lower_h + margin) as usize;
-    let mut canvas = Canvas::new(w, h);
+    let mut canvas = RgbImage::new(w as u32, h as u32, WHITE);
     let x_max = train
         .iter()
         .chain(&val)
@@ -247,7 +160,7 @@ impl Panel {
     }
 
     /// Axes and ticks: 10 along the step axis, one per decade up the value axis.
-    fn axes(&self, canvas: &mut Canvas, left: i64, width: i64) {
+    fn axes(&self, canvas: &mut RgbImage, left: i64, width: i64) {
         let bottom = self.top + self.height;
         canvas.line((left, bottom), (left + width, bottom), AXIS_COLOR);
         canvas.line((left, bottom), (left, self.top), AXIS_COLOR);
@@ -267,7 +180,7 @@ impl Panel {
 /// panel `size` pixels square, one colour per panel.
 pub fn render_clouds(path: &Path, clouds: &[&[Point3<f32>]], size: usize) -> anyhow::Result<()> {
     const COLORS: [[u8; 3]; 3] = [[90, 90, 90], [31, 119, 180], [44, 160, 44]];
-    let mut canvas = Canvas::new(size * clouds.len().max(1), size);
+    let mut canvas = RgbImage::new((size * clouds.len().max(1)) as u32, size as u32, WHITE);
     let half = size as f32 / 2.0;
     for (k, cloud) in clouds.iter().enumerate() {
         let color = COLORS[k % COLORS.len()];
@@ -285,7 +198,7 @@ pub fn render_clouds(path: &Path, clouds: &[&[Point3<f32>]], size: usize) -> any
             canvas.line((x, 0), (x, size as i64 - 1), AXIS_COLOR);
         }
     }
-    canvas.write_png(path)
+    Ok(canvas.write_png(path)?)
 }
 
 /// One bar of [`write_bar_chart`]: a value and an optional interval (whisker).
@@ -312,7 +225,7 @@ pub fn write_bar_chart(
     let series = colors.len().max(1);
     let width = LEFT + values.len() * (series * BAR + GAP) + GAP;
     let height = TOP + PLOT_H + 20;
-    let mut canvas = Canvas::new(width.max(120), height);
+    let mut canvas = RgbImage::new(width.max(120) as u32, height as u32, WHITE);
     let y_max = if y_max.is_finite() && y_max > 0.0 {
         y_max
     } else {
@@ -358,5 +271,5 @@ pub fn write_bar_chart(
             }
         }
     }
-    canvas.write_png(path)
+    Ok(canvas.write_png(path)?)
 }

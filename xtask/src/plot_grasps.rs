@@ -5,10 +5,11 @@
 
 use std::path::Path;
 
+use cloud::raster::{RgbImage, WHITE};
 use grasp_proposal::{Grasp, HandGeometry};
 use nalgebra::{Point3, Vector3};
 
-use crate::plot::{AXIS_COLOR, Canvas};
+use crate::plot::AXIS_COLOR;
 
 const CLOUD_COLOR: [u8; 3] = [120, 120, 120];
 
@@ -42,7 +43,7 @@ pub fn render_grasps(
     hand: &HandGeometry,
     size: usize,
 ) -> anyhow::Result<()> {
-    draw_grasps(points, grasps, hand, size).write_png(path)
+    Ok(draw_grasps(points, grasps, hand, size).write_png(path)?)
 }
 
 pub(crate) fn draw_grasps(
@@ -50,8 +51,8 @@ pub(crate) fn draw_grasps(
     grasps: &[Grasp],
     hand: &HandGeometry,
     size: usize,
-) -> Canvas {
-    let mut canvas = Canvas::new(2 * size, size);
+) -> RgbImage {
+    let mut canvas = RgbImage::new(2 * size as u32, size as u32, WHITE);
     let segments: Vec<Vec<(Point3<f32>, Point3<f32>)>> = grasps
         .iter()
         .map(|g| {
@@ -134,7 +135,7 @@ mod tests {
         let row = (0.5 * size as f32 - (0.2 - 0.5 * (lo_z + hi_z)) * scale).round() as usize;
         let red = [214u8, 40, 40];
         let reds = (0..size)
-            .filter(|&x| canvas.pixel(x, row) == Some(red))
+            .filter(|&x| canvas.get(x as u32, row as u32) == Some(red))
             .count();
         let bar_px = ((0.06 + hand.finger_width) * scale).round() as usize;
         assert!(
@@ -146,7 +147,11 @@ mod tests {
             (0.5 * size as f32 - (0.2 - hand.hand_depth - 0.5 * (lo_z + hi_z)) * scale) as usize;
         for y in (tip_row + 3)..size {
             for x in 0..size {
-                assert_ne!(canvas.pixel(x, y), Some(red), "red at ({x}, {y})");
+                assert_ne!(
+                    canvas.get(x as u32, y as u32),
+                    Some(red),
+                    "red at ({x}, {y})"
+                );
             }
         }
     }

@@ -5,8 +5,9 @@
 use std::path::Path;
 
 use anyhow::{Context, bail};
+use cloud::raster::{RgbImage, WHITE};
 
-use crate::plot::{AXIS_COLOR, Canvas};
+use crate::plot::AXIS_COLOR;
 
 /// Colours of the runs, in order, with the names the markdown uses for them.
 pub const RUN_COLORS: [([u8; 3], &str); 6] = [
@@ -82,7 +83,7 @@ pub fn write_run_comparison(runs: &[RunCurve], png: &Path, md: &Path) -> anyhow:
         .fold(0.0f64, f64::max);
     // Up to the next tenth, ticks every 0.05: EMDs in normalised units lie in [0, 1].
     let y_max = ((y_top * 10.0).ceil() / 10.0).max(0.1);
-    let mut canvas = Canvas::new(w as usize, h as usize);
+    let mut canvas = RgbImage::new(w as u32, h as u32, WHITE);
     let (left, bottom, pw, ph) = (margin, h - margin, w - 2 * margin, h - 2 * margin);
     canvas.line((left, bottom), (left + pw, bottom), AXIS_COLOR);
     canvas.line((left, bottom), (left, bottom - ph), AXIS_COLOR);

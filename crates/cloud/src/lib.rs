@@ -34,6 +34,7 @@ pub mod parry_interop;
 pub mod partial_view;
 pub mod point_cloud;
 pub mod procedural;
+pub mod raster;
 pub mod reconstruction;
 pub mod sampling;
 pub mod segmentation;

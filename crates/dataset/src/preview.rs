@@ -6,19 +6,12 @@
 //! images, e.g. in a README). Deterministic: the same inputs give the same
 //! bytes (fixed PNG encoder settings, fixed draw order).
 
-use std::path::Path;
-
-use cloud::io::write_file_atomically;
 use nalgebra::Point3;
 
-use crate::error::{DatasetError, Result};
 use crate::ycb::{GrayImage, YcbFrame};
 
-/// One 8-bit RGB pixel.
-pub type Rgb = [u8; 3];
+pub use cloud::raster::{BLACK, Rgb, RgbImage};
 
-/// Black.
-pub const BLACK: Rgb = [0, 0, 0];
 /// Colour of partial points in pair previews (orange).
 pub const PARTIAL_COLOR: Rgb = [255, 127, 14];
 /// Colour of complete (ground-truth) points in pair previews (blue).
@@ -30,62 +23,6 @@ pub const SEPARATOR: Rgb = [160, 160, 160];
 /// Half-width of the square of normalised coordinates a pair view shows: the
 /// complete cloud fills the unit ball, with a margin for the partial.
 pub const PAIR_VIEW_HALF_WIDTH: f32 = 1.1;
-
-/// An 8-bit RGB image, row-major.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RgbImage {
-    /// Width, pixels.
-    pub width: u32,
-    /// Height, pixels.
-    pub height: u32,
-    /// `width × height` pixels, row-major.
-    pub data: Vec<Rgb>,
-}
-
-impl RgbImage {
-    /// A `width × height` image filled with `fill`.
-    pub fn new(width: u32, height: u32, fill: Rgb) -> Self {
-        RgbImage {
-            width,
-            height,
-            data: vec![fill; width as usize * height as usize],
-        }
-    }
-
-    /// The pixel at column `u`, row `v`, or `None` outside the image.
-    pub fn get(&self, u: u32, v: u32) -> Option<Rgb> {
-        (u < self.width && v < self.height)
-            .then(|| self.data[v as usize * self.width as usize + u as usize])
-    }
-
-    /// Sets a pixel; outside the image nothing happens.
-    pub fn put(&mut self, u: i64, v: i64, c: Rgb) {
-        if (0..self.width as i64).contains(&u) && (0..self.height as i64).contains(&v) {
-            self.data[v as usize * self.width as usize + u as usize] = c;
-        }
-    }
-
-    /// Writes the image as an 8-bit RGB PNG, atomically.
-    pub fn write_png(&self, path: &Path) -> Result<()> {
-        let png_err = |e: png::EncodingError| DatasetError::Png {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        };
-        let mut encoded = Vec::new();
-        {
-            let mut encoder = png::Encoder::new(&mut encoded, self.width, self.height);
-            encoder.set_color(png::ColorType::Rgb);
-            encoder.set_depth(png::BitDepth::Eight);
-            let mut writer = encoder.write_header().map_err(png_err)?;
-            writer
-                .write_image_data(self.data.as_flattened())
-                .map_err(png_err)?;
-            writer.finish().map_err(png_err)?;
-        }
-        write_file_atomically(path, |out| out.write_all(&encoded))?;
-        Ok(())
-    }
-}
 
 /// Viridis anchors at t = 0, 1/8, ..., 1 (matplotlib's map, 9 samples).
 const VIRIDIS: [Rgb; 9] = [
