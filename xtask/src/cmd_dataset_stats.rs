@@ -8,6 +8,7 @@
 //! against the records and to read the preview rows (by seeking, not loading).
 
 use dataset::shards::CloudBatchHeader as ShardHeader;
+use dataset::shards::{Half, shard_array_path, shards_dir};
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::{self, Write as _};
 use std::fs::File;
@@ -271,8 +272,8 @@ fn read_shard_row(
         .collect())
 }
 
-fn shard_path(dir: &Path, shard: &str, kind: &str) -> PathBuf {
-    dir.join("shards").join(format!("{shard}-{kind}.npy"))
+fn shard_path(dir: &Path, shard: &str, half: Half) -> PathBuf {
+    shard_array_path(&shards_dir(dir), shard, half)
 }
 
 /// Checks both arrays of every shard the records name against the records.
@@ -280,8 +281,8 @@ fn check_shards(dir: &Path, stats: &Stats) -> anyhow::Result<BTreeMap<String, [S
     let mut out = BTreeMap::new();
     for (shard, &rows) in &stats.shard_rows {
         let mut headers = Vec::with_capacity(2);
-        for kind in ["partial", "complete"] {
-            let path = shard_path(dir, shard, kind);
+        for half in Half::ALL {
+            let path = shard_path(dir, shard, half);
             let h = read_shard_header(&path)?;
             if h.rows < rows {
                 bail!(
@@ -403,9 +404,16 @@ fn write_previews(
         let headers = shards
             .get(&r.shard)
             .with_context(|| format!("shard {} of sample {} was not checked", r.shard, r.index))?;
-        let partial = read_shard_row(&shard_path(dir, &r.shard, "partial"), &headers[0], r.index)?;
-        let complete =
-            read_shard_row(&shard_path(dir, &r.shard, "complete"), &headers[1], r.index)?;
+        let partial = read_shard_row(
+            &shard_path(dir, &r.shard, Half::Partial),
+            &headers[0],
+            r.index,
+        )?;
+        let complete = read_shard_row(
+            &shard_path(dir, &r.shard, Half::Complete),
+            &headers[1],
+            r.index,
+        )?;
         let file = format!("pair-{i:02}.png");
         preview::pair_preview(&partial, &complete, PAIR_CELL).write_png(&out_dir.join(&file))?;
         let visible = r

@@ -62,7 +62,7 @@ use crate::manifest::{
     BuildWarning, MANIFEST_FILE, Manifest, PieceInfo, ShardRecord, piece_manifest_name,
 };
 use crate::pairs::{ModelLibrary, PairConfig, PairFrame, PairSample, SCHEMA_VERSION, sample_seed};
-use crate::shards::CloudBatchWriter;
+use crate::shards::{CloudBatchWriter, Half, shard_array_path};
 use crate::skips::{RejectedCounts, SkipPolicy, SkipRecord};
 use crate::synthetic::models::ObjectSource;
 use crate::synthetic::{ObjectCatalog, SceneConfig, SensorModel};
@@ -280,7 +280,7 @@ pub fn build_dataset_with(
         None => None,
     };
     let policy = options.skip_policy;
-    let shards_dir = config.out.join("shards");
+    let shards_dir = crate::shards::shards_dir(&config.out);
     let mut model_skips = Vec::new();
     let catalog = match &config.source {
         Source::Models { dir } if policy == SkipPolicy::Strict => ObjectCatalog::load_dir(dir)?,
@@ -569,11 +569,11 @@ fn build_scene(
         name,
         split,
         partial: CloudBatchWriter::create(
-            &shards_dir.join(format!("{name}-partial.npy")),
+            &shard_array_path(shards_dir, name, Half::Partial),
             config.pair.points,
         )?,
         complete: CloudBatchWriter::create(
-            &shards_dir.join(format!("{name}-complete.npy")),
+            &shard_array_path(shards_dir, name, Half::Complete),
             config.pair.points,
         )?,
         samples: Vec::new(),

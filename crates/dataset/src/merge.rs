@@ -30,6 +30,7 @@ use cloud::io::write_file_atomically;
 
 use crate::error::{DatasetError, Result};
 use crate::manifest::{MANIFEST_FILE, Manifest, PieceInfo, ShardRecord, piece_manifest_name};
+use crate::shards::{Half, shard_array_path, shards_dir};
 use crate::skips::SkipRecord;
 
 /// What a merge did.
@@ -82,7 +83,7 @@ pub fn merge_pieces(out: &Path, piece_dirs: &[PathBuf]) -> Result<MergeReport> {
     let first = &pieces[0];
     let names = first.info.all_scenes.clone();
 
-    let shards_dir = out.join("shards");
+    let shards_dir = shards_dir(out);
     std::fs::create_dir_all(&shards_dir).map_err(|e| DatasetError::io(&shards_dir, e))?;
     crate::build::check_merge_params(out, &dirs)?;
     let out_real = std::fs::canonicalize(out).map_err(|e| DatasetError::io(out, e))?;
@@ -308,17 +309,19 @@ fn check_pieces(found: Vec<FoundPiece>) -> Result<Vec<FoundPiece>> {
 /// any, from piece directory `from` into `out`; returns the files copied.
 fn copy_shard(from: &Path, out: &Path, name: &str) -> Result<usize> {
     let mut copied = 0;
-    for file in [
-        format!("{name}-partial.npy"),
-        format!("{name}-complete.npy"),
-        format!("{name}.json"),
-    ] {
+    let (from_shards, out_shards) = (shards_dir(from), shards_dir(out));
+    for half in Half::ALL {
         copy_file(
-            &from.join("shards").join(&file),
-            &out.join("shards").join(&file),
+            &shard_array_path(&from_shards, name, half),
+            &shard_array_path(&out_shards, name, half),
         )?;
         copied += 1;
     }
+    copy_file(
+        &ShardRecord::path(&from_shards, name),
+        &ShardRecord::path(&out_shards, name),
+    )?;
+    copied += 1;
     let frames = from.join("frames").join("data").join(name);
     if frames.is_dir() {
         let to = out.join("frames").join("data").join(name);

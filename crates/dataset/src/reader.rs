@@ -24,28 +24,11 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::build::SampleRecord;
 use crate::error::{DatasetError, Result};
-use crate::shards::short;
+pub use crate::shards::Half;
+use crate::shards::{shard_array_path, shards_dir, short};
 
 /// Shard files kept open (header parsed) at once.
 pub const DEFAULT_OPEN_SHARDS: usize = 8;
-
-/// Which half of a pair.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Half {
-    /// The back-projected partial view.
-    Partial,
-    /// The FPS-sampled complete model.
-    Complete,
-}
-
-impl Half {
-    fn suffix(self) -> &'static str {
-        match self {
-            Half::Partial => "partial",
-            Half::Complete => "complete",
-        }
-    }
-}
 
 /// A batch of pairs, `[batch, points, 3]` row-major, normalised coordinates.
 #[derive(Debug, Clone, PartialEq)]
@@ -275,10 +258,7 @@ impl DatasetReader {
 
     /// The open shard file, opening it (and dropping the least recently used) if needed.
     fn shard(&mut self, shard: &str, half: Half) -> Result<&mut OpenShard> {
-        let path = self
-            .dir
-            .join("shards")
-            .join(format!("{shard}-{}.npy", half.suffix()));
+        let path = shard_array_path(&shards_dir(&self.dir), shard, half);
         if let Some(pos) = self.open.iter().position(|s| s.path == path) {
             let hit = self.open.remove(pos).ok_or_else(|| {
                 DatasetError::invalid("shard cache", "entry vanished between find and remove")

@@ -21,6 +21,47 @@ use nalgebra::Point3;
 
 use crate::error::{DatasetError, Result};
 
+/// The directory of a dataset, under its root, that holds the shard files.
+pub const SHARDS_DIR: &str = "shards";
+
+/// `<dataset>/shards`: where a dataset rooted at `dataset` keeps its shard arrays and
+/// records.
+pub fn shards_dir(dataset: &Path) -> PathBuf {
+    dataset.join(SHARDS_DIR)
+}
+
+/// Which half of a pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Half {
+    /// The back-projected partial view.
+    Partial,
+    /// The FPS-sampled complete model.
+    Complete,
+}
+
+impl Half {
+    /// Both halves, in the order a shard's files are written and listed.
+    pub const ALL: [Half; 2] = [Half::Partial, Half::Complete];
+
+    /// `partial` or `complete`, as in the file names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Half::Partial => "partial",
+            Half::Complete => "complete",
+        }
+    }
+}
+
+/// `<shard>-<half>.npy`: the file name of one half's array of shard `shard`.
+pub fn shard_array_name(shard: &str, half: Half) -> String {
+    format!("{shard}-{}.npy", half.name())
+}
+
+/// `shards_dir/<shard>-<half>.npy` ([`shards_dir`], [`shard_array_name`]).
+pub fn shard_array_path(shards_dir: &Path, shard: &str, half: Half) -> PathBuf {
+    shards_dir.join(shard_array_name(shard, half))
+}
+
 /// Writes `clouds` (each `n` points) as a float32 `[clouds.len(), n, 3]` array.
 /// Errors when the clouds differ in length.
 pub fn write_cloud_batch_npy(path: &Path, clouds: &[&[Point3<f32>]]) -> Result<()> {

@@ -18,7 +18,7 @@ use super::{BuildConfig, Source};
 use crate::error::{DatasetError, Result};
 use crate::manifest::{MANIFEST_FILE, Manifest, ShardFile, ShardRecord};
 use crate::pairs::SCHEMA_VERSION;
-use crate::shards::{FileDigest, open_cloud_batch_npy};
+use crate::shards::{FileDigest, Half, open_cloud_batch_npy, shard_array_path, shards_dir};
 
 /// The parameter record of a dataset directory.
 pub const BUILD_PARAMS_FILE: &str = "build-params.json";
@@ -253,7 +253,7 @@ fn any_manifest(out: &Path) -> Result<Option<Manifest>> {
 }
 
 fn has_shard_records(out: &Path) -> Result<bool> {
-    Ok(files_in(&out.join("shards"))?
+    Ok(files_in(&shards_dir(out))?
         .iter()
         .any(|p| p.extension().is_some_and(|e| e == "json")))
 }
@@ -277,8 +277,7 @@ fn files_in(dir: &Path) -> Result<Vec<PathBuf>> {
 /// Removes what a build writes into `out` (shards, rendered frames, manifests, the
 /// parameter record) and nothing else.
 fn remove_build(out: &Path) -> Result<()> {
-    for dir in ["shards", "frames"] {
-        let path = out.join(dir);
+    for path in [shards_dir(out), out.join("frames")] {
         match std::fs::remove_dir_all(&path) {
             Ok(()) => {}
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
@@ -318,8 +317,8 @@ pub(crate) fn shard_damage(
     points: usize,
 ) -> Option<String> {
     if record.files.is_empty() {
-        for half in ["partial", "complete"] {
-            let path = shards_dir.join(format!("{}-{half}.npy", record.shard));
+        for half in Half::ALL {
+            let path = shard_array_path(shards_dir, &record.shard, half);
             if record.samples.is_empty() && !path.exists() {
                 continue;
             }
