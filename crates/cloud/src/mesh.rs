@@ -256,24 +256,9 @@ mod tests {
 
     /// A unit cube [0,1]^3 with outward counter-clockwise faces.
     fn unit_cube() -> TriangleMesh {
-        let v = (0..8)
-            .map(|i| Point3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32))
-            .collect();
-        let t = vec![
-            [0, 2, 1],
-            [1, 2, 3], // z = 0
-            [4, 5, 6],
-            [5, 7, 6], // z = 1
-            [0, 1, 4],
-            [1, 5, 4], // y = 0
-            [2, 6, 3],
-            [3, 6, 7], // y = 1
-            [0, 4, 2],
-            [2, 4, 6], // x = 0
-            [1, 3, 5],
-            [3, 7, 5], // x = 1
-        ];
-        TriangleMesh::new(v, t).unwrap()
+        let mut m = TriangleMesh::cuboid([1.0; 3]).unwrap();
+        m.transform(&Isometry3::translation(0.5, 0.5, 0.5));
+        m
     }
 
     #[test]

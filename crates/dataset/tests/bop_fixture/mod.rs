@@ -8,7 +8,7 @@ use cloud::camera::PinholeCamera;
 use dataset::bop::{BopCamera, BopFrame, BopGtInfo, BopInstance};
 use dataset::synthetic::{LabeledMesh, render_labeled};
 use dataset::ycb::{GrayImage, isometry_to_pose};
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Vector3};
 
 pub const W: u32 = 160;
 pub const H: u32 = 120;
@@ -32,30 +32,7 @@ pub fn cam_k() -> [[f64; 3]; 3] {
 
 /// An axis-aligned box centred on the origin, outward-facing triangles.
 pub fn cuboid(hx: f32, hy: f32, hz: f32) -> TriangleMesh {
-    let v = (0..8)
-        .map(|i| {
-            Point3::new(
-                if i & 1 == 0 { -hx } else { hx },
-                if i & 2 == 0 { -hy } else { hy },
-                if i & 4 == 0 { -hz } else { hz },
-            )
-        })
-        .collect();
-    let t = vec![
-        [0, 2, 1],
-        [1, 2, 3],
-        [4, 5, 6],
-        [5, 7, 6],
-        [0, 1, 4],
-        [1, 5, 4],
-        [2, 6, 3],
-        [3, 6, 7],
-        [0, 4, 2],
-        [2, 4, 6],
-        [1, 3, 5],
-        [3, 7, 5],
-    ];
-    TriangleMesh::new(v, t).unwrap()
+    TriangleMesh::cuboid([2.0 * hx, 2.0 * hy, 2.0 * hz]).unwrap()
 }
 
 /// Renders instances `(obj_id, mesh, camera_from_object)` into a BOP frame
