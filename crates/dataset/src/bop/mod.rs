@@ -150,13 +150,12 @@ impl BopFrame {
         }
     }
 
-    /// Depth at pixel `(u, v)` in metres, `None` outside the image or where
-    /// the sensor returned nothing (value 0).
-    pub fn depth_m(&self, u: u32, v: u32) -> Option<f64> {
-        match self.depth.get(u, v)? {
-            0 => None,
-            d => Some(d as f64 * self.camera.depth_scale / MM_PER_M),
-        }
+    /// Depth at pixel `(u, v)` in metres ([`GrayImage::depth_m`] with the
+    /// camera's [`factor_depth`](BopCamera::factor_depth), so the same value
+    /// as the frame converted to the YCB-Video form), `None` outside the image
+    /// or where the sensor returned nothing (value 0).
+    pub fn depth_m(&self, u: u32, v: u32) -> Option<f32> {
+        self.depth.depth_m(u, v, self.camera.factor_depth())
     }
 }
 

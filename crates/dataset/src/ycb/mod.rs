@@ -127,13 +127,11 @@ impl YcbFrame {
         }
     }
 
-    /// Depth at pixel `(u, v)` in metres, `None` outside the image or where
-    /// the sensor returned nothing (value 0).
+    /// Depth at pixel `(u, v)` in metres ([`GrayImage::depth_m`] with
+    /// `factor_depth`), `None` outside the image or where the sensor returned
+    /// nothing (value 0).
     pub fn depth_m(&self, u: u32, v: u32) -> Option<f32> {
-        match self.depth.get(u, v)? {
-            0 => None,
-            d => Some((d as f64 / self.meta.factor_depth) as f32),
-        }
+        self.depth.depth_m(u, v, self.meta.factor_depth)
     }
 
     /// Number of pixels labelled `class_index`.

@@ -35,6 +35,19 @@ impl<T: Copy> GrayImage<T> {
     }
 }
 
+impl GrayImage<u16> {
+    /// Depth at pixel `(u, v)` in metres of a raw depth image holding
+    /// `units_per_metre` units per metre (YCB-Video's `factor_depth`; BOP's
+    /// `1000 / depth_scale`): value / `units_per_metre`, computed in f64.
+    /// `None` outside the image or where the sensor returned nothing (value 0).
+    pub fn depth_m(&self, u: u32, v: u32, units_per_metre: f64) -> Option<f32> {
+        match self.get(u, v)? {
+            0 => None,
+            d => Some((d as f64 / units_per_metre) as f32),
+        }
+    }
+}
+
 fn png_err(path: &Path, message: impl std::fmt::Display) -> DatasetError {
     DatasetError::Png {
         path: path.to_path_buf(),
