@@ -1,13 +1,10 @@
-//! Nearest neighbours by k-d tree (kiddo's `ImmutableKdTree`) for clouds too
+//! Nearest neighbours by k-d tree ([`cloud::kdtree::KdTree`]) for clouds too
 //! large for the O(N·M) [`super::kernel`]: O((N + M) log) instead.
 //!
-//! Ties go to the lowest index as in the brute force: each query asks for the
-//! two nearest points, and only when their distances are equal does it
-//! collect every point at that distance and take the lowest index.
+//! Ties go to the lowest index as in the brute force, which is what
+//! [`KdTree::nearest`] promises.
 
-use std::num::NonZero;
-
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use cloud::kdtree::KdTree;
 use nalgebra::Point3;
 
 use super::kernel::Nearest;
@@ -19,36 +16,15 @@ pub(crate) fn nearest_both_ways(pred: &[Point3<f32>], gt: &[Point3<f32>]) -> Opt
     })
 }
 
-/// For every query, the index of its nearest target; `None` if the tree
-/// cannot be built (the caller falls back to brute force).
+/// For every query, the index of its nearest target; `None` if a query finds
+/// nothing (empty or non-finite input, which the caller has ruled out) or an
+/// index does not fit `u32` (the caller falls back to brute force).
 fn nearest_in(targets: &[Point3<f32>], queries: &[Point3<f32>]) -> Option<Vec<u32>> {
-    let points: Vec<[f32; 3]> = targets.iter().map(|p| [p.x, p.y, p.z]).collect();
-    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&points).ok()?;
-    let two = NonZero::new(2).unwrap_or(NonZero::<usize>::MIN);
-    let nearest = queries
+    let tree = KdTree::build(targets);
+    queries
         .iter()
-        .map(|q| {
-            let q = [q.x, q.y, q.z];
-            let found = tree
-                .query(&q)
-                .nearest_n::<SquaredEuclidean<f32>>(two)
-                .execute();
-            match found.as_slice() {
-                [first, second, ..] if first.distance == second.distance => tree
-                    .query(&q)
-                    .within::<SquaredEuclidean<f32>>(first.distance)
-                    .execute()
-                    .iter()
-                    .filter(|r| r.distance == first.distance)
-                    .map(|r| r.item)
-                    .min()
-                    .unwrap_or(first.item),
-                [first, ..] => first.item,
-                [] => 0,
-            }
-        })
-        .collect();
-    Some(nearest)
+        .map(|q| tree.nearest(q).and_then(|(i, _)| u32::try_from(i).ok()))
+        .collect()
 }
 
 #[cfg(test)]
