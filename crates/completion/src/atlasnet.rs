@@ -157,6 +157,8 @@ pub struct AtlasNet {
     batch: Option<usize>,
 }
 
+crate::net::impl_single_loss_model!(AtlasNet);
+
 impl AtlasNet {
     /// A model with parameters initialised from `seed`. The encoder kind in `config` must be
     /// `mlp` (AtlasNet's encoder is a PointNet); its widths and the decoder come from `config`.

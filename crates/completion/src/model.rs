@@ -45,6 +45,8 @@ pub struct TransSc {
     batch: Option<usize>,
 }
 
+crate::net::impl_single_loss_model!(TransSc);
+
 impl TransSc {
     /// A model with parameters initialised from `seed` (PyTorch's default initialisers).
     pub fn new(config: ModelConfig, seed: u64, par: Par) -> Result<Self> {

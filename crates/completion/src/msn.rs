@@ -32,9 +32,10 @@ use crate::expansion::{
 use crate::loss::Loss;
 use crate::mds::{mds_kernel_width, minimum_density_sampling};
 use crate::model::ModelConfig;
+use crate::net::{CompletionModel, StepLosses};
 use crate::residual::{RESIDUAL_INPUT_CHANNELS, ResidualNet, ResidualWidths};
 use nn::{Adam, Mode, Par, ParamStore};
-use rand::Rng;
+use rand::{Rng, RngCore};
 use rayon::prelude::*;
 
 /// MSN's settings beyond the encoder and decoder sizes.
@@ -88,6 +89,80 @@ pub struct Msn {
     /// Parallelism of the products.
     pub par: Par,
     batch: Option<usize>,
+}
+
+impl CompletionModel for Msn {
+    fn store(&self) -> &ParamStore {
+        &self.store
+    }
+
+    fn store_mut(&mut self) -> &mut ParamStore {
+        &mut self.store
+    }
+
+    fn set_par(&mut self, par: Par) {
+        self.par = par;
+    }
+
+    fn output_points(&self) -> usize {
+        Msn::output_points(self)
+    }
+
+    fn forward(
+        &mut self,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        mode: Mode,
+        mut rng: &mut dyn RngCore,
+    ) -> Result<&[f32]> {
+        Msn::forward(self, input, batch, points, mode, &mut rng)
+    }
+
+    fn infer(
+        &self,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        mut rng: &mut dyn RngCore,
+    ) -> Result<Vec<f32>> {
+        Msn::infer(self, input, batch, points, &mut rng)
+    }
+
+    /// `d_output` is the gradient of the final cloud: the fine one for fusion, the coarse
+    /// one otherwise.
+    fn backward(&mut self, d_output: &[f32]) -> Result<()> {
+        if self.is_fusion() {
+            Msn::backward(self, None, Some(d_output))
+        } else {
+            Msn::backward(self, Some(d_output), None)
+        }
+    }
+
+    fn train_step(
+        &mut self,
+        adam: &mut Adam,
+        loss: &Loss,
+        input: &[f32],
+        target: &[f32],
+        batch: usize,
+        points: usize,
+        target_points: usize,
+        mut rng: &mut dyn RngCore,
+    ) -> Result<StepLosses> {
+        let (loss, terms) = Msn::train_step(
+            self,
+            adam,
+            loss,
+            input,
+            target,
+            batch,
+            points,
+            target_points,
+            &mut rng,
+        )?;
+        Ok(StepLosses { loss, terms })
+    }
 }
 
 impl Msn {

@@ -3,8 +3,9 @@
 //! that carry that configuration so a file can be loaded without knowing what it holds.
 //!
 //! Training, evaluation and inference tools (`xtask train`, `eval-completion`, `complete`) go
-//! through [`CompletionNet`] only; adding a baseline means adding an [`Architecture`] and its
-//! arm here, not touching the tools.
+//! through [`CompletionNet`] only; adding a baseline means implementing [`CompletionModel`]
+//! for it and adding an [`Architecture`] and its arm in [`CompletionNet::new`], not touching
+//! the tools.
 //!
 //! A checkpoint's safetensors header holds `transsc.format` ([`CHECKPOINT_FORMAT`]) and
 //! `transsc.config` (the [`NetConfig`] as JSON). Loading checks both before any tensor, then
@@ -25,7 +26,7 @@ use crate::loss::Loss;
 use crate::model::{ModelConfig, TransSc};
 use crate::msn::{Msn, MsnConfig};
 use nn::{Adam, AdamConfig, Mode, Par, ParamStore};
-use rand::Rng;
+use rand::{Rng, RngCore};
 use serde::{Deserialize, Serialize};
 
 /// Version of the checkpoint header layout; bumped when a [`NetConfig`] field changes meaning.
@@ -173,6 +174,145 @@ pub struct StepLosses {
     pub terms: Vec<(&'static str, f64)>,
 }
 
+/// What every completion network does, whatever its architecture (as candle's `Module`):
+/// implemented by [`TransSc`], [`AtlasNet`] and [`Msn`]; [`CompletionNet`] holds one and
+/// forwards each call to it once.
+///
+/// The random source is a `dyn RngCore` so that the trait is object safe; the draws are
+/// those of the generator passed in, so the results equal the networks' own generic
+/// methods'.
+pub trait CompletionModel {
+    /// Parameters, gradients and buffers.
+    fn store(&self) -> &ParamStore;
+
+    /// Mutable parameters, gradients and buffers.
+    fn store_mut(&mut self) -> &mut ParamStore;
+
+    /// Sets the parallelism of the matrix products.
+    fn set_par(&mut self, par: Par);
+
+    /// Points per output cloud.
+    fn output_points(&self) -> usize;
+
+    /// Completes `input [batch, points, 3]` into `[batch, output_points, 3]`
+    /// ([`CompletionNet::forward`]).
+    fn forward(
+        &mut self,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        mode: Mode,
+        rng: &mut dyn RngCore,
+    ) -> Result<&[f32]>;
+
+    /// The evaluation-mode completion without touching the network
+    /// ([`CompletionNet::infer`]).
+    fn infer(
+        &self,
+        input: &[f32],
+        batch: usize,
+        points: usize,
+        rng: &mut dyn RngCore,
+    ) -> Result<Vec<f32>>;
+
+    /// Adds every parameter's gradient for `d_output`, the gradient of the last forward
+    /// pass's final cloud ([`CompletionNet::backward`]).
+    fn backward(&mut self, d_output: &[f32]) -> Result<()>;
+
+    /// One optimisation step ([`CompletionNet::train_step`]).
+    #[allow(clippy::too_many_arguments)]
+    fn train_step(
+        &mut self,
+        adam: &mut Adam,
+        loss: &Loss,
+        input: &[f32],
+        target: &[f32],
+        batch: usize,
+        points: usize,
+        target_points: usize,
+        rng: &mut dyn RngCore,
+    ) -> Result<StepLosses>;
+}
+
+/// Implements [`CompletionModel`] for a network whose inherent methods have the trait's
+/// names and a single-term `train_step` (TransSC, AtlasNet): each trait method calls the
+/// inherent one.
+macro_rules! impl_single_loss_model {
+    ($net:ty) => {
+        impl $crate::net::CompletionModel for $net {
+            fn store(&self) -> &nn::ParamStore {
+                &self.store
+            }
+
+            fn store_mut(&mut self) -> &mut nn::ParamStore {
+                &mut self.store
+            }
+
+            fn set_par(&mut self, par: nn::Par) {
+                self.par = par;
+            }
+
+            fn output_points(&self) -> usize {
+                <$net>::output_points(self)
+            }
+
+            fn forward(
+                &mut self,
+                input: &[f32],
+                batch: usize,
+                points: usize,
+                mode: nn::Mode,
+                mut rng: &mut dyn rand::RngCore,
+            ) -> $crate::error::Result<&[f32]> {
+                <$net>::forward(self, input, batch, points, mode, &mut rng)
+            }
+
+            fn infer(
+                &self,
+                input: &[f32],
+                batch: usize,
+                points: usize,
+                mut rng: &mut dyn rand::RngCore,
+            ) -> $crate::error::Result<Vec<f32>> {
+                <$net>::infer(self, input, batch, points, &mut rng)
+            }
+
+            fn backward(&mut self, d_output: &[f32]) -> $crate::error::Result<()> {
+                <$net>::backward(self, d_output)
+            }
+
+            fn train_step(
+                &mut self,
+                adam: &mut nn::Adam,
+                loss: &$crate::loss::Loss,
+                input: &[f32],
+                target: &[f32],
+                batch: usize,
+                points: usize,
+                target_points: usize,
+                mut rng: &mut dyn rand::RngCore,
+            ) -> $crate::error::Result<$crate::net::StepLosses> {
+                let loss = <$net>::train_step(
+                    self,
+                    adam,
+                    loss,
+                    input,
+                    target,
+                    batch,
+                    points,
+                    target_points,
+                    &mut rng,
+                )?;
+                Ok($crate::net::StepLosses {
+                    loss,
+                    terms: Vec::new(),
+                })
+            }
+        }
+    };
+}
+pub(crate) use impl_single_loss_model;
+
 #[derive(Clone, Debug)]
 enum Inner {
     TransSc(Box<TransSc>),
@@ -213,40 +353,42 @@ impl CompletionNet {
         &self.config
     }
 
+    /// The network behind the handle.
+    fn model(&self) -> &dyn CompletionModel {
+        match &self.inner {
+            Inner::TransSc(m) => m.as_ref(),
+            Inner::AtlasNet(m) => m.as_ref(),
+            Inner::Msn(m) => m.as_ref(),
+        }
+    }
+
+    /// The network behind the handle, mutably.
+    fn model_mut(&mut self) -> &mut dyn CompletionModel {
+        match &mut self.inner {
+            Inner::TransSc(m) => m.as_mut(),
+            Inner::AtlasNet(m) => m.as_mut(),
+            Inner::Msn(m) => m.as_mut(),
+        }
+    }
+
     /// Parameters, gradients and buffers.
     pub fn store(&self) -> &ParamStore {
-        match &self.inner {
-            Inner::TransSc(m) => &m.store,
-            Inner::AtlasNet(m) => &m.store,
-            Inner::Msn(m) => &m.store,
-        }
+        self.model().store()
     }
 
     /// Mutable parameters, gradients and buffers.
     pub fn store_mut(&mut self) -> &mut ParamStore {
-        match &mut self.inner {
-            Inner::TransSc(m) => &mut m.store,
-            Inner::AtlasNet(m) => &mut m.store,
-            Inner::Msn(m) => &mut m.store,
-        }
+        self.model_mut().store_mut()
     }
 
     /// Sets the parallelism of the matrix products.
     pub fn set_par(&mut self, par: Par) {
-        match &mut self.inner {
-            Inner::TransSc(m) => m.par = par,
-            Inner::AtlasNet(m) => m.par = par,
-            Inner::Msn(m) => m.par = par,
-        }
+        self.model_mut().set_par(par);
     }
 
     /// Points per output cloud.
     pub fn output_points(&self) -> usize {
-        match &self.inner {
-            Inner::TransSc(m) => m.output_points(),
-            Inner::AtlasNet(m) => m.output_points(),
-            Inner::Msn(m) => m.output_points(),
-        }
+        self.model().output_points()
     }
 
     /// Completes `input [batch, points, 3]` (normalised coordinates) into
@@ -260,11 +402,7 @@ impl CompletionNet {
         mode: Mode,
         rng: &mut R,
     ) -> Result<&[f32]> {
-        match &mut self.inner {
-            Inner::TransSc(m) => m.forward(input, batch, points, mode, rng),
-            Inner::AtlasNet(m) => m.forward(input, batch, points, mode, rng),
-            Inner::Msn(m) => m.forward(input, batch, points, mode, rng),
-        }
+        self.model_mut().forward(input, batch, points, mode, rng)
     }
 
     /// The evaluation-mode completion of `input [batch, points, 3]` (normalised
@@ -280,11 +418,7 @@ impl CompletionNet {
         points: usize,
         rng: &mut R,
     ) -> Result<Vec<f32>> {
-        match &self.inner {
-            Inner::TransSc(m) => m.infer(input, batch, points, rng),
-            Inner::AtlasNet(m) => m.infer(input, batch, points, rng),
-            Inner::Msn(m) => m.infer(input, batch, points, rng),
-        }
+        self.model().infer(input, batch, points, rng)
     }
 
     /// Adds every parameter's gradient for `d_output`, the gradient of the last
@@ -292,12 +426,7 @@ impl CompletionNet {
     /// first). Architecture-specific terms (MSN's coarse loss and expansion penalty) are not
     /// included; [`train_step`](Self::train_step) adds them.
     pub fn backward(&mut self, d_output: &[f32]) -> Result<()> {
-        match &mut self.inner {
-            Inner::TransSc(m) => m.backward(d_output),
-            Inner::AtlasNet(m) => m.backward(d_output),
-            Inner::Msn(m) if m.is_fusion() => m.backward(None, Some(d_output)),
-            Inner::Msn(m) => m.backward(Some(d_output), None),
-        }
+        self.model_mut().backward(d_output)
     }
 
     /// The MSN network inside, for its coarse cloud and expansion penalty.
@@ -322,29 +451,8 @@ impl CompletionNet {
         target_points: usize,
         rng: &mut R,
     ) -> Result<StepLosses> {
-        match &mut self.inner {
-            Inner::TransSc(m) => {
-                let value =
-                    m.train_step(adam, loss, input, target, batch, points, target_points, rng)?;
-                Ok(StepLosses {
-                    loss: value,
-                    terms: Vec::new(),
-                })
-            }
-            Inner::AtlasNet(m) => {
-                let value =
-                    m.train_step(adam, loss, input, target, batch, points, target_points, rng)?;
-                Ok(StepLosses {
-                    loss: value,
-                    terms: Vec::new(),
-                })
-            }
-            Inner::Msn(m) => {
-                let (loss, terms) =
-                    m.train_step(adam, loss, input, target, batch, points, target_points, rng)?;
-                Ok(StepLosses { loss, terms })
-            }
-        }
+        self.model_mut()
+            .train_step(adam, loss, input, target, batch, points, target_points, rng)
     }
 
     /// The name of the first parameter whose value or gradient is NaN or infinite, so a
