@@ -17,6 +17,26 @@
 //! Operation names follow Open3D where one exists (`voxel_down_sample`,
 //! `remove_radius_outlier`, `estimate_normals`, `farthest_point_down_sample`); where
 //! semantics differ, the function's documentation says so.
+//!
+//! ```
+//! use cloud::TriangleMesh;
+//! use cloud::fps::farthest_point_down_sample;
+//! use cloud::kdtree::KdTree;
+//! use cloud::sampling::sample_points_uniformly;
+//!
+//! // A 10 × 20 × 30 cm box, 2048 points on its surface, 256 of them spread out by
+//! // farthest point sampling.
+//! let mesh = TriangleMesh::cuboid([0.1, 0.2, 0.3])?;
+//! assert!((mesh.surface_area() - 2.0 * (0.02 + 0.03 + 0.06)).abs() < 1e-6);
+//! let cloud = sample_points_uniformly(&mesh, 2048, 7)?;
+//! let keep = farthest_point_down_sample(cloud.points(), 256)?;
+//! assert_eq!(keep.len(), 256);
+//! // Nearest neighbours, squared distances in m²: a point of the tree finds itself.
+//! let tree = KdTree::build(cloud.points());
+//! let q = cloud.points()[keep[1]];
+//! assert_eq!(tree.nearest(&q).map(|(_, d2)| d2), Some(0.0));
+//! # Ok::<(), cloud::CloudError>(())
+//! ```
 
 #![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]

@@ -18,6 +18,36 @@
 //! Units: metres, radians. Camera frame: OpenCV (x right, y down, z forward).
 //! Poses are named `a_from_b`: applied to a point in frame `b` they give it in
 //! frame `a`; YCB-Video's `poses` are `camera_from_object`.
+//!
+//! ```
+//! use dataset::build::{BuildConfig, Source, build_dataset};
+//! use dataset::pairs::{PairConfig, PairFrame};
+//! use dataset::reader::DatasetReader;
+//! use dataset::synthetic::{SceneConfig, SensorModel};
+//!
+//! // Two procedural table-top scenes of three frames, every frame's objects cut into
+//! // partial/complete pairs of 256 points, then a batch of them read back.
+//! let out = tempfile::tempdir()?;
+//! let config = BuildConfig {
+//!     out: out.path().to_path_buf(),
+//!     source: Source::Procedural,
+//!     scenes: 2,
+//!     every: 1,
+//!     variants: vec![PairFrame::Canonical],
+//!     seed: 1,
+//!     pair: PairConfig { points: 256, ..PairConfig::default() },
+//!     scene: SceneConfig { frames: 3, ..SceneConfig::default() },
+//!     sensor: SensorModel::default(),
+//!     objects: Vec::new(),
+//!     jobs: 1,
+//! };
+//! let report = build_dataset(&config, &|| {})?;
+//! let mut reader = DatasetReader::open(out.path())?;
+//! assert_eq!(reader.samples().len(), report.samples);
+//! let batch = reader.batch(&[0, 1])?;
+//! assert_eq!(batch.partial.len(), 2 * 256 * 3);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 #![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]

@@ -37,6 +37,29 @@
 //!   inputs and thread count (the crate's own loops are identical for any thread count).
 //! - Nothing here knows about units; coordinates fed to the first layer are whatever the caller
 //!   uses (metres in transsc-rs).
+//!
+//! ```
+//! use nn::{Adam, AdamConfig, Linear, Par, ParamStore};
+//!
+//! // One linear layer, 3 → 2, fitted to one target by Adam on the squared error.
+//! let mut store = ParamStore::new(0);
+//! let layer = Linear::new(&mut store, "fc", 3, 2, true)?;
+//! let config = AdamConfig { lr: 1e-2, ..AdamConfig::default() };
+//! let mut adam = Adam::new(config, store.num_params())?;
+//! let (x, target) = ([1.0f32, -2.0, 0.5], [0.3f32, -0.7]);
+//! let mut y = [0.0f32; 2];
+//! let mut losses = Vec::new();
+//! for _ in 0..20 {
+//!     layer.forward(&store, &x, &mut y, 1, Par::Seq)?;
+//!     losses.push(y.iter().zip(&target).map(|(a, b)| (a - b) * (a - b)).sum::<f32>());
+//!     let dy: Vec<f32> = y.iter().zip(&target).map(|(a, b)| 2.0 * (a - b)).collect();
+//!     store.zero_grad();
+//!     layer.backward(&mut store, &x, &dy, None, 1, Par::Seq)?;
+//!     adam.step(&mut store, Par::Seq)?;
+//! }
+//! assert!(losses[19] < 0.5 * losses[0], "{losses:?}");
+//! # Ok::<(), nn::NnError>(())
+//! ```
 
 #![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
