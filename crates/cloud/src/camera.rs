@@ -199,22 +199,25 @@ mod tests {
     #[test]
     fn bad_look_at_and_intrinsics_are_errors() {
         let p = Point3::new(1.0f32, 2.0, 3.0);
-        assert!(look_at(&p, &p, &Vector3::z()).is_err());
-        assert!(
+        assert_err!(
+            look_at(&p, &p, &Vector3::z()),
+            crate::CloudError::InvalidParameter { .. }
+        );
+        assert_err!(
             look_at(
                 &Point3::origin(),
                 &Point3::new(0.0, 0.0, 1.0),
                 &Vector3::z()
-            )
-            .is_err()
+            ),
+            crate::CloudError::InvalidParameter { .. }
         );
-        assert!(
+        assert_err!(
             look_at(
                 &Point3::origin(),
                 &Point3::new(f32::NAN, 0.0, 1.0),
                 &Vector3::z()
-            )
-            .is_err()
+            ),
+            crate::CloudError::InvalidParameter { .. }
         );
         assert!(PinholeCamera::ycb_video().validate().is_ok());
         let bad = PinholeCamera {
@@ -232,6 +235,6 @@ mod tests {
             width: 0,
             ..PinholeCamera::ycb_video()
         };
-        assert!(bad.validate().is_err());
+        assert_err!(bad.validate(), crate::CloudError::InvalidParameter { .. });
     }
 }

@@ -239,13 +239,34 @@ mod tests {
     #[test]
     fn parameter_errors() {
         let cloud = PointCloud::new(vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0)]);
-        assert!(voxel_down_sample(&cloud, 0.0).is_err());
-        assert!(voxel_down_sample(&cloud, f32::NAN).is_err());
-        assert!(voxel_down_sample(&cloud, 1e-12).is_err());
-        assert!(remove_radius_outlier(&cloud, 0, 1.0).is_err());
-        assert!(remove_radius_outlier(&cloud, 1, -1.0).is_err());
-        assert!(remove_statistical_outlier(&cloud, 0, 1.0).is_err());
-        assert!(remove_statistical_outlier(&cloud, 2, 0.0).is_err());
+        assert_err!(
+            voxel_down_sample(&cloud, 0.0),
+            crate::CloudError::InvalidParameter { .. }
+        );
+        assert_err!(
+            voxel_down_sample(&cloud, f32::NAN),
+            crate::CloudError::InvalidParameter { .. }
+        );
+        assert_err!(
+            voxel_down_sample(&cloud, 1e-12),
+            crate::CloudError::InvalidParameter { .. }
+        );
+        assert_err!(
+            remove_radius_outlier(&cloud, 0, 1.0),
+            crate::CloudError::InvalidParameter { .. }
+        );
+        assert_err!(
+            remove_radius_outlier(&cloud, 1, -1.0),
+            crate::CloudError::InvalidParameter { .. }
+        );
+        assert_err!(
+            remove_statistical_outlier(&cloud, 0, 1.0),
+            crate::CloudError::InvalidParameter { .. }
+        );
+        assert_err!(
+            remove_statistical_outlier(&cloud, 2, 0.0),
+            crate::CloudError::InvalidParameter { .. }
+        );
         let bad = PointCloud::new(vec![Point3::new(f32::INFINITY, 0.0, 0.0)]);
         assert!(matches!(
             voxel_down_sample(&bad, 1.0),

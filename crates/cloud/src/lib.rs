@@ -41,6 +41,19 @@
 #![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
+/// Asserts that `result` is an `Err` matching `pattern`, and says what it was otherwise
+/// (unit tests).
+#[cfg(test)]
+macro_rules! assert_err {
+    ($result:expr, $pattern:pat $(,)?) => {
+        match $result {
+            Err($pattern) => {}
+            Err(other) => panic!("expected {}, got {other:?}", stringify!($pattern)),
+            Ok(_) => panic!("expected {}, got Ok", stringify!($pattern)),
+        }
+    };
+}
+
 pub mod camera;
 pub mod error;
 pub mod filters;

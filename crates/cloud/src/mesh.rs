@@ -240,7 +240,10 @@ mod tests {
     #[test]
     fn cuboid_is_closed_outward_and_centred() {
         let m = TriangleMesh::cuboid([0.05, 0.07, 0.12]).unwrap();
-        assert!(TriangleMesh::cuboid([f32::NAN, 1.0, 1.0]).is_err());
+        assert_err!(
+            TriangleMesh::cuboid([f32::NAN, 1.0, 1.0]),
+            crate::CloudError::NonFinite { .. }
+        );
         assert!((m.signed_volume() - 0.05 * 0.07 * 0.12).abs() < 1e-9);
         let area = 2.0 * (0.05 * 0.07 + 0.05 * 0.12 + 0.07 * 0.12);
         assert!((m.surface_area() - area).abs() < 1e-7);

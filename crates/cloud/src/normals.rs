@@ -179,19 +179,28 @@ mod tests {
     #[test]
     fn errors() {
         let mut c = PointCloud::new(vec![Point3::origin()]);
-        assert!(estimate_normals(&mut c, NeighborSearch::Knn(0)).is_err());
-        assert!(estimate_normals(&mut c, NeighborSearch::Radius(0.0)).is_err());
-        assert!(
+        assert_err!(
+            estimate_normals(&mut c, NeighborSearch::Knn(0)),
+            crate::CloudError::InvalidParameter { .. }
+        );
+        assert_err!(
+            estimate_normals(&mut c, NeighborSearch::Radius(0.0)),
+            crate::CloudError::InvalidParameter { .. }
+        );
+        assert_err!(
             estimate_normals(
                 &mut c,
                 NeighborSearch::Hybrid {
                     radius: f32::NAN,
                     max_nn: 3
                 }
-            )
-            .is_err()
+            ),
+            crate::CloudError::InvalidParameter { .. }
         );
-        assert!(orient_normals_towards_camera_location(&mut c, Point3::origin()).is_err());
+        assert_err!(
+            orient_normals_towards_camera_location(&mut c, Point3::origin()),
+            crate::CloudError::InvalidParameter { .. }
+        );
     }
 
     #[test]

@@ -576,22 +576,43 @@ mod tests {
             DepthImage::new(1, 2, vec![0.5, f32::NAN]),
             Err(CloudError::NonFinite { index: 1, .. })
         ));
-        assert!(DepthImage::new(1, 1, vec![-0.5]).is_err());
+        assert_err!(
+            DepthImage::new(1, 1, vec![-0.5]),
+            crate::CloudError::NonFinite { .. }
+        );
         let mesh = quad([Point3::origin(); 4]);
         let cam = PinholeCamera {
             width: 100_000,
             ..PinholeCamera::ycb_video()
         };
-        assert!(render_depth(&mesh, &cam, &Isometry3::identity()).is_err());
+        assert_err!(
+            render_depth(&mesh, &cam, &Isometry3::identity()),
+            crate::CloudError::InvalidParameter { .. }
+        );
         let aabb = (Point3::new(-0.1, -0.1, 0.0), Point3::new(0.1, 0.1, 0.2));
-        assert!(random_view_around(aabb, (0.9, 0.5), 0).is_err());
-        assert!(random_view_around(aabb, (0.0, 0.5), 0).is_err());
-        assert!(random_view_around((aabb.1, aabb.0), (0.5, 0.9), 0).is_err());
+        assert_err!(
+            random_view_around(aabb, (0.9, 0.5), 0),
+            crate::CloudError::InvalidParameter { .. }
+        );
+        assert_err!(
+            random_view_around(aabb, (0.0, 0.5), 0),
+            crate::CloudError::InvalidParameter { .. }
+        );
+        assert_err!(
+            random_view_around((aabb.1, aabb.0), (0.5, 0.9), 0),
+            crate::CloudError::InvalidParameter { .. }
+        );
         let mut view = random_view_around(aabb, (0.5, 0.9), 0).unwrap();
         view.depth_noise_std_m = -1.0;
-        assert!(simulate_partial_view(&mesh, &view).is_err());
+        assert_err!(
+            simulate_partial_view(&mesh, &view),
+            crate::CloudError::InvalidParameter { .. }
+        );
         view.depth_noise_std_m = 0.0;
         view.eye = view.target;
-        assert!(simulate_partial_view(&mesh, &view).is_err());
+        assert_err!(
+            simulate_partial_view(&mesh, &view),
+            crate::CloudError::InvalidParameter { .. }
+        );
     }
 }

@@ -311,7 +311,10 @@ mod tests {
         let c = PointCloud::from_flat(&xyz).unwrap();
         assert_eq!(c.len(), 2);
         assert_eq!(c.to_flat(), xyz);
-        assert!(PointCloud::from_flat(&xyz[..4]).is_err());
+        assert_err!(
+            PointCloud::from_flat(&xyz[..4]),
+            crate::CloudError::InvalidParameter { .. }
+        );
     }
 
     #[test]

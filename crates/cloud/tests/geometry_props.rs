@@ -275,7 +275,10 @@ fn resample_to_count_down_and_up() {
         resample_to_count(&PointCloud::default(), 10, 0),
         Err(CloudError::Empty { .. })
     ));
-    assert!(resample_to_count(&cloud, 0, 0).is_err());
+    assert!(matches!(
+        resample_to_count(&cloud, 0, 0),
+        Err(CloudError::InvalidParameter { .. })
+    ));
 }
 
 // ---------------------------------------------------------------- sampling

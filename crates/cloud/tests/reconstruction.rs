@@ -2,9 +2,9 @@
 //! with their radius, extent and volume; a one-sided patch becomes a thin
 //! closed shell; an L-shaped concavity wider than α stays open.
 
-use cloud::TriangleMesh;
 use cloud::reconstruction::{AlphaHullConfig, alpha_hull_mesh};
 use cloud::sampling::sample_points_uniformly;
+use cloud::{CloudError, TriangleMesh};
 use nalgebra::Point3;
 
 fn fibonacci_sphere(n: usize, radius: f32) -> Vec<Point3<f32>> {
@@ -155,12 +155,18 @@ fn concavity_wider_than_alpha_stays_open() {
 
 #[test]
 fn bad_input_is_an_error_not_a_panic() {
-    assert!(alpha_hull_mesh(&[], &AlphaHullConfig::default()).is_err());
+    assert!(matches!(
+        alpha_hull_mesh(&[], &AlphaHullConfig::default()),
+        Err(CloudError::Empty { .. })
+    ));
     let nan = [Point3::new(0.0, f32::NAN, 0.0), Point3::origin()];
     let e = alpha_hull_mesh(&nan, &AlphaHullConfig::default()).unwrap_err();
     assert!(e.to_string().contains("point 0"), "{e}");
     let same = [Point3::origin(); 5];
-    assert!(alpha_hull_mesh(&same, &AlphaHullConfig::default()).is_err());
+    assert!(matches!(
+        alpha_hull_mesh(&same, &AlphaHullConfig::default()),
+        Err(CloudError::InvalidParameter { .. })
+    ));
     let negative = AlphaHullConfig {
         alpha_m: Some(-1.0),
         ..AlphaHullConfig::default()

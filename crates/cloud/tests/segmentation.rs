@@ -159,7 +159,10 @@ fn ransac_edge_cases_and_errors() {
         Point3::new(f32::NAN, 0.0, 0.0),
         Point3::new(0.0, 1.0, 0.0),
     ]);
-    assert!(segment_plane(&bad, &PlaneRansac::default()).is_err());
+    assert!(matches!(
+        segment_plane(&bad, &PlaneRansac::default()),
+        Err(CloudError::NonFinite { .. })
+    ));
 }
 
 /// Connected components by union-find over all pairs: the reference.
@@ -218,8 +221,14 @@ fn clusters_equal_brute_force_components() {
         assert_eq!(got, expected, "trial {trial}");
     }
     let cloud = PointCloud::new(vec![Point3::origin()]);
-    assert!(euclidean_clusters(&cloud, -1.0, 1).is_err());
-    assert!(euclidean_clusters(&cloud, 0.01, 0).is_err());
+    assert!(matches!(
+        euclidean_clusters(&cloud, -1.0, 1),
+        Err(CloudError::InvalidParameter { .. })
+    ));
+    assert!(matches!(
+        euclidean_clusters(&cloud, 0.01, 0),
+        Err(CloudError::InvalidParameter { .. })
+    ));
     assert_eq!(
         euclidean_clusters(&PointCloud::default(), 0.01, 1).unwrap(),
         Vec::<Vec<usize>>::new()

@@ -292,7 +292,18 @@ fn the_oracle_resamples_the_surface_or_the_ground_truth() {
     assert_eq!(b.len(), 80);
     assert!(b.iter().all(|p| gt.contains(p)));
     assert_eq!(b, oracle_from_points(&gt, 80, 3).unwrap());
-    assert!(oracle_from_points(&[], 10, 0).is_err());
-    assert!(oracle_from_points(&gt, 0, 0).is_err());
-    assert!(oracle_from_mesh(&mesh, 0, 0).is_err());
+    assert!(matches!(
+        oracle_from_points(&[], 10, 0),
+        Err(completion::CompletionError::InvalidConfig { .. })
+    ));
+    assert!(matches!(
+        oracle_from_points(&gt, 0, 0),
+        Err(completion::CompletionError::InvalidConfig { .. })
+    ));
+    assert!(matches!(
+        oracle_from_mesh(&mesh, 0, 0),
+        Err(completion::CompletionError::Cloud(
+            cloud::CloudError::InvalidParameter { .. }
+        ))
+    ));
 }

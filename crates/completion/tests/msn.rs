@@ -136,7 +136,10 @@ fn bad_penalty_arguments_are_typed_errors() {
     }
     let mut nan = pts.clone();
     nan[4] = f32::NAN;
-    assert!(expansion_penalty(&nan, 1, 10, 5, 1.5).is_err());
+    assert!(matches!(
+        expansion_penalty(&nan, 1, 10, 5, 1.5),
+        Err(completion::CompletionError::InvalidConfig { .. })
+    ));
 }
 
 /// Minimum-density sampling evaluated from scratch at every step.
@@ -203,8 +206,14 @@ fn minimum_density_sampling_covers_before_it_densifies() {
     let pts = [0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0];
     let got = minimum_density_sampling(&pts, &[1.0, 2.0, 1.0], 2, mds_kernel_width(0.5)).unwrap();
     assert_eq!(got, vec![0, 2]);
-    assert!(minimum_density_sampling(&pts, &[1.0; 3], 4, 1.0).is_err());
-    assert!(minimum_density_sampling(&pts, &[1.0; 3], 2, 0.0).is_err());
+    assert!(matches!(
+        minimum_density_sampling(&pts, &[1.0; 3], 4, 1.0),
+        Err(completion::CompletionError::InvalidConfig { .. })
+    ));
+    assert!(matches!(
+        minimum_density_sampling(&pts, &[1.0; 3], 2, 0.0),
+        Err(completion::CompletionError::InvalidConfig { .. })
+    ));
 }
 
 const BATCH: usize = 2;
@@ -351,5 +360,8 @@ fn baselines_refuse_an_encoder_they_do_not_have() {
         expansion_weight: -1.0,
         ..MsnConfig::default()
     };
-    assert!(Msn::new(cfg.model, bad, false, 1, Par::Seq).is_err());
+    assert!(matches!(
+        Msn::new(cfg.model, bad, false, 1, Par::Seq),
+        Err(completion::CompletionError::InvalidConfig { .. })
+    ));
 }

@@ -258,7 +258,10 @@ mod tests {
         std::fs::remove_file(dir.path().join("c.npy")).unwrap();
         // Mismatched clouds are refused and leave no file.
         let bad = dir.path().join("b.npy");
-        assert!(write_cloud_batch_npy(&bad, &[&cloud, &cloud[..1]]).is_err());
+        assert_err!(
+            write_cloud_batch_npy(&bad, &[&cloud, &cloud[..1]]),
+            crate::DatasetError::InvalidParameter { .. }
+        );
         assert!(!bad.exists());
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }

@@ -271,7 +271,7 @@ mod tests {
             None,
             &mut skips,
         );
-        assert!(r.is_err());
+        assert_err!(r, crate::DatasetError::InvalidParameter { .. });
         assert_eq!(skips.len(), 1);
         assert_eq!(count_by_kind(&skips)[&SkipKind::MissingField], 1);
     }

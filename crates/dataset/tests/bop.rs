@@ -421,5 +421,8 @@ fn split_directories_list_their_scenes_in_order() {
         .map(|p| p.file_name().unwrap().to_owned())
         .collect();
     assert_eq!(names, ["000002", "000048"]);
-    assert!(dataset::bop::list_scenes(&dir.path().join("missing")).is_err());
+    assert!(matches!(
+        dataset::bop::list_scenes(&dir.path().join("missing")),
+        Err(DatasetError::Io { .. })
+    ));
 }

@@ -149,10 +149,16 @@ fn bad_build_parameters_are_errors() {
     let dir = tempfile::tempdir().unwrap();
     let mut c = config(dir.path(), 1);
     c.every = 0;
-    assert!(build_dataset(&c, &|| {}).is_err());
+    assert!(matches!(
+        build_dataset(&c, &|| {}),
+        Err(dataset::DatasetError::InvalidParameter { .. })
+    ));
     let mut c = config(dir.path(), 1);
     c.variants.clear();
-    assert!(build_dataset(&c, &|| {}).is_err());
+    assert!(matches!(
+        build_dataset(&c, &|| {}),
+        Err(dataset::DatasetError::InvalidParameter { .. })
+    ));
 }
 
 #[test]
@@ -429,7 +435,10 @@ fn bad_frames_are_skipped_and_counted_or_fatal_with_strict() {
     assert!(err.contains("000002-depth.png"), "{err}");
     assert_same(&snapshot(out.path()), &before);
     let fresh = tempfile::tempdir().unwrap();
-    assert!(build_dataset_with(&ycb_config(root.path(), fresh.path()), &strict, &|| {}).is_err());
+    assert!(matches!(
+        build_dataset_with(&ycb_config(root.path(), fresh.path()), &strict, &|| {}),
+        Err(dataset::DatasetError::Png { .. })
+    ));
     assert!(!fresh.path().join("manifest.json").exists());
     for f in ["0000.json", "0000-partial.npy", "0000-complete.npy"] {
         assert_eq!(
@@ -582,5 +591,8 @@ fn pieces_of_a_split_build_merge_into_the_one_shot_dataset() {
     let e = edit("shards", serde_json::json!(["0001", "0002"]));
     assert!(e.contains("field `shards`"), "{e}");
     // A bad piece index is a parameter error.
-    assert!(Piece::new(3, 3).is_err());
+    assert!(matches!(
+        Piece::new(3, 3),
+        Err(dataset::DatasetError::InvalidParameter { .. })
+    ));
 }

@@ -231,7 +231,7 @@ mod tests {
         assert_eq!(fans(&[256, 128]).unwrap(), (128, 256));
         assert_eq!(fans(&[64, 3, 1]).unwrap(), (3, 64));
         assert_eq!(fans(&[8, 4, 3, 3]).unwrap(), (36, 72));
-        assert!(fans(&[5]).is_err());
+        assert_err!(fans(&[5]), crate::NnError::InvalidParameter { .. });
     }
 
     #[test]
@@ -274,27 +274,29 @@ mod tests {
     fn bad_settings_are_errors() {
         let mut v = vec![0.0; 4];
         let rng = &mut ChaCha8Rng::seed_from_u64(0);
-        assert!(
+        assert_err!(
             Init::Normal {
                 mean: 0.0,
                 std: -1.0
             }
-            .fill(&mut v, &[4], rng)
-            .is_err()
+            .fill(&mut v, &[4], rng),
+            crate::NnError::InvalidParameter { .. }
         );
-        assert!(
+        assert_err!(
             Init::Uniform {
                 low: 1.0,
                 high: 0.0
             }
-            .fill(&mut v, &[4], rng)
-            .is_err()
+            .fill(&mut v, &[4], rng),
+            crate::NnError::InvalidParameter { .. }
         );
-        assert!(
-            Init::XavierUniform { gain: 1.0 }
-                .fill(&mut v, &[4], rng)
-                .is_err()
+        assert_err!(
+            Init::XavierUniform { gain: 1.0 }.fill(&mut v, &[4], rng),
+            crate::NnError::InvalidParameter { .. }
         );
-        assert!(Init::TorchDefault.fill(&mut v, &[4, 0], rng).is_err());
+        assert_err!(
+            Init::TorchDefault.fill(&mut v, &[4, 0], rng),
+            crate::NnError::InvalidParameter { .. }
+        );
     }
 }

@@ -408,7 +408,10 @@ mod tests {
         gb[0] = 2.0;
         assert_eq!(s.grads()[0], 1.0);
         assert_eq!(s.grads()[12], 2.0);
-        assert!(disjoint_mut(s.grads_mut(), [w, w]).is_err());
+        assert_err!(
+            disjoint_mut(s.grads_mut(), [w, w]),
+            crate::NnError::InvalidParameter { .. }
+        );
         s.zero_grad();
         assert!(s.grads().iter().all(|&g| g == 0.0));
         let other = ParamStore::new(3);

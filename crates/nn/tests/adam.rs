@@ -141,7 +141,7 @@ fn state_round_trips_and_is_validated() {
     a2.step(&mut s2, Par::Seq).unwrap();
     assert_eq!(bits(s1.values()), bits(s2.values()));
 
-    let bad = |c: AdamConfig| Adam::new(c, 1).is_err();
+    let bad = |c: AdamConfig| matches!(Adam::new(c, 1), Err(NnError::InvalidParameter { .. }));
     let d = AdamConfig::default();
     assert!(bad(AdamConfig { lr: -1.0, ..d }));
     assert!(bad(AdamConfig { beta1: 1.0, ..d }));
@@ -159,5 +159,8 @@ fn state_round_trips_and_is_validated() {
             params: 10
         })
     ));
-    assert!(Adam::from_state(d, vec![0.0; 2], vec![0.0; 3], 0).is_err());
+    assert!(matches!(
+        Adam::from_state(d, vec![0.0; 2], vec![0.0; 3], 0),
+        Err(NnError::StateMismatch { .. })
+    ));
 }

@@ -477,7 +477,10 @@ fn dropout_masks_are_seeded_scaled_and_the_identity_in_eval() {
     assert_ne!(mask, mask2);
     dropout_forward(&mut y2, &mut mask2, &x, 0.25, Mode::Eval, &mut rng(9)).unwrap();
     assert_eq!(y2, x);
-    assert!(dropout_forward(&mut y2, &mut mask2, &x, 1.0, Mode::Train, &mut rng(9)).is_err());
+    assert!(matches!(
+        dropout_forward(&mut y2, &mut mask2, &x, 1.0, Mode::Train, &mut rng(9)),
+        Err(NnError::InvalidParameter { .. })
+    ));
 }
 
 /// The mask is rand's `random::<f32>() < p`, element by element from the generator, however
@@ -677,6 +680,9 @@ fn in_place_activations_match_the_out_of_place_ones_bit_for_bit() {
         let mut got = g.clone();
         relu_backward_in_place(&mut got, &y, par).unwrap();
         assert_eq!(bits(&got), bits(&want), "relu backward");
-        assert!(relu_backward_in_place(&mut got[1..], &y, par).is_err());
+        assert!(matches!(
+            relu_backward_in_place(&mut got[1..], &y, par),
+            Err(NnError::Shape { .. })
+        ));
     }
 }

@@ -134,10 +134,22 @@ fn fold_rejects_mismatched_shapes_and_bad_eps() {
     let one = [1.0f32];
     let two = [1.0f32, 1.0];
     let act = EpilogueActivation::Relu;
-    assert!(Epilogue::fold_batch_norm(None, &two, &one, &two, &two, 1e-5, act).is_err());
-    assert!(Epilogue::fold_batch_norm(Some(&one), &two, &two, &two, &two, 1e-5, act).is_err());
-    assert!(Epilogue::fold_batch_norm(None, &two, &two, &two, &two, 0.0, act).is_err());
-    assert!(Epilogue::new(vec![], vec![], act).is_err());
+    assert!(matches!(
+        Epilogue::fold_batch_norm(None, &two, &one, &two, &two, 1e-5, act),
+        Err(nn::NnError::Shape { .. })
+    ));
+    assert!(matches!(
+        Epilogue::fold_batch_norm(Some(&one), &two, &two, &two, &two, 1e-5, act),
+        Err(nn::NnError::Shape { .. })
+    ));
+    assert!(matches!(
+        Epilogue::fold_batch_norm(None, &two, &two, &two, &two, 0.0, act),
+        Err(nn::NnError::InvalidParameter { .. })
+    ));
+    assert!(matches!(
+        Epilogue::new(vec![], vec![], act),
+        Err(nn::NnError::InvalidParameter { .. })
+    ));
 }
 
 #[test]
@@ -224,10 +236,10 @@ fn residual_layer_norm_equals_add_then_layer_norm() {
     assert_eq!(got, want);
     let mut store = ParamStore::new(1);
     let ln = LayerNorm::new(&mut store, "ln", c).unwrap();
-    assert!(
-        ln.infer_residual(&store, &a, &b[1..], &mut got, rows, Par::Seq)
-            .is_err()
-    );
+    assert!(matches!(
+        ln.infer_residual(&store, &a, &b[1..], &mut got, rows, Par::Seq),
+        Err(nn::NnError::Shape { .. })
+    ));
 }
 
 #[test]
@@ -253,7 +265,10 @@ fn attention_without_statistics_matches_the_training_forward() {
         assert!(rel < 1e-5, "chunk {chunk}: {rel:e}");
     }
     let mut short = vec![0.0; q.len() - 1];
-    assert!(attention_infer(&mut short, &q, &k, &v, bh, n, dh, 64, Par::Seq).is_err());
+    assert!(matches!(
+        attention_infer(&mut short, &q, &k, &v, bh, n, dh, 64, Par::Seq),
+        Err(nn::NnError::Shape { .. })
+    ));
 }
 
 #[test]

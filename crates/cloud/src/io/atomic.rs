@@ -273,7 +273,13 @@ mod tests {
         assert!(!temp_path.exists());
         assert_eq!(fs::read(&target).unwrap(), b"new");
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
-        assert!(TempFileBeside::create(Path::new("/")).is_err());
+        assert_eq!(
+            TempFileBeside::create(Path::new("/"))
+                .map(|_| ())
+                .unwrap_err()
+                .kind(),
+            io::ErrorKind::InvalidInput
+        );
     }
 
     #[cfg(unix)]

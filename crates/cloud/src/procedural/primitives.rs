@@ -568,7 +568,10 @@ mod tests {
         assert!((mesh.signed_volume() - 1.5).abs() < 1e-6);
         let mut cw = l;
         cw.reverse();
-        assert!(triangulate_polygon(&cw).is_err());
+        assert_err!(
+            triangulate_polygon(&cw),
+            crate::CloudError::InvalidParameter { .. }
+        );
     }
 
     #[test]
