@@ -157,7 +157,7 @@ pub struct AtlasNet {
     batch: Option<usize>,
 }
 
-crate::net::impl_single_loss_model!(AtlasNet);
+crate::net::impl_completion_model!(AtlasNet);
 
 impl AtlasNet {
     /// A model with parameters initialised from `seed`. The encoder kind in `config` must be

@@ -45,7 +45,7 @@ pub struct TransSc {
     batch: Option<usize>,
 }
 
-crate::net::impl_single_loss_model!(TransSc);
+crate::net::impl_completion_model!(TransSc);
 
 impl TransSc {
     /// A model with parameters initialised from `seed` (PyTorch's default initialisers).

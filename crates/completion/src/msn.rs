@@ -32,7 +32,7 @@ use crate::expansion::{
 use crate::loss::Loss;
 use crate::mds::{mds_kernel_width, minimum_density_sampling};
 use crate::model::ModelConfig;
-use crate::net::{CompletionModel, StepLosses};
+use crate::net::StepLosses;
 use crate::residual::{RESIDUAL_INPUT_CHANNELS, ResidualNet, ResidualWidths};
 use nn::{Adam, Mode, Par, ParamStore};
 use rand::{Rng, RngCore};
@@ -91,44 +91,7 @@ pub struct Msn {
     batch: Option<usize>,
 }
 
-impl CompletionModel for Msn {
-    fn store(&self) -> &ParamStore {
-        &self.store
-    }
-
-    fn store_mut(&mut self) -> &mut ParamStore {
-        &mut self.store
-    }
-
-    fn set_par(&mut self, par: Par) {
-        self.par = par;
-    }
-
-    fn output_points(&self) -> usize {
-        Msn::output_points(self)
-    }
-
-    fn forward(
-        &mut self,
-        input: &[f32],
-        batch: usize,
-        points: usize,
-        mode: Mode,
-        mut rng: &mut dyn RngCore,
-    ) -> Result<&[f32]> {
-        Msn::forward(self, input, batch, points, mode, &mut rng)
-    }
-
-    fn infer(
-        &self,
-        input: &[f32],
-        batch: usize,
-        points: usize,
-        mut rng: &mut dyn RngCore,
-    ) -> Result<Vec<f32>> {
-        Msn::infer(self, input, batch, points, &mut rng)
-    }
-
+crate::net::impl_completion_model!(Msn {
     /// `d_output` is the gradient of the final cloud: the fine one for fusion, the coarse
     /// one otherwise.
     fn backward(&mut self, d_output: &[f32]) -> Result<()> {
@@ -163,7 +126,7 @@ impl CompletionModel for Msn {
         )?;
         Ok(StepLosses { loss, terms })
     }
-}
+});
 
 impl Msn {
     /// A network with parameters initialised from `seed`; `fusion` adds the sampling and

@@ -234,11 +234,47 @@ pub trait CompletionModel {
     ) -> Result<StepLosses>;
 }
 
-/// Implements [`CompletionModel`] for a network whose inherent methods have the trait's
-/// names and a single-term `train_step` (TransSC, AtlasNet): each trait method calls the
-/// inherent one.
-macro_rules! impl_single_loss_model {
+/// Implements [`CompletionModel`] for a network with a `store` and a `par` field and inherent
+/// `output_points`, `forward` and `infer` methods: those trait methods call them.
+/// `backward` and `train_step` are the inherent ones of a single-term loss (TransSC,
+/// AtlasNet), or given in braces after the type (MSN).
+macro_rules! impl_completion_model {
     ($net:ty) => {
+        $crate::net::impl_completion_model!($net {
+            fn backward(&mut self, d_output: &[f32]) -> $crate::error::Result<()> {
+                <$net>::backward(self, d_output)
+            }
+
+            fn train_step(
+                &mut self,
+                adam: &mut nn::Adam,
+                loss: &$crate::loss::Loss,
+                input: &[f32],
+                target: &[f32],
+                batch: usize,
+                points: usize,
+                target_points: usize,
+                mut rng: &mut dyn rand::RngCore,
+            ) -> $crate::error::Result<$crate::net::StepLosses> {
+                let loss = <$net>::train_step(
+                    self,
+                    adam,
+                    loss,
+                    input,
+                    target,
+                    batch,
+                    points,
+                    target_points,
+                    &mut rng,
+                )?;
+                Ok($crate::net::StepLosses {
+                    loss,
+                    terms: Vec::new(),
+                })
+            }
+        });
+    };
+    ($net:ty { $($own:tt)* }) => {
         impl $crate::net::CompletionModel for $net {
             fn store(&self) -> &nn::ParamStore {
                 &self.store
@@ -277,41 +313,11 @@ macro_rules! impl_single_loss_model {
                 <$net>::infer(self, input, batch, points, &mut rng)
             }
 
-            fn backward(&mut self, d_output: &[f32]) -> $crate::error::Result<()> {
-                <$net>::backward(self, d_output)
-            }
-
-            fn train_step(
-                &mut self,
-                adam: &mut nn::Adam,
-                loss: &$crate::loss::Loss,
-                input: &[f32],
-                target: &[f32],
-                batch: usize,
-                points: usize,
-                target_points: usize,
-                mut rng: &mut dyn rand::RngCore,
-            ) -> $crate::error::Result<$crate::net::StepLosses> {
-                let loss = <$net>::train_step(
-                    self,
-                    adam,
-                    loss,
-                    input,
-                    target,
-                    batch,
-                    points,
-                    target_points,
-                    &mut rng,
-                )?;
-                Ok($crate::net::StepLosses {
-                    loss,
-                    terms: Vec::new(),
-                })
-            }
+            $($own)*
         }
     };
 }
-pub(crate) use impl_single_loss_model;
+pub(crate) use impl_completion_model;
 
 #[derive(Clone, Debug)]
 enum Inner {
