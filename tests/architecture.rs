@@ -110,3 +110,54 @@ fn crates_depend_only_in_the_documented_direction() {
         "documented crates not in the workspace: {missing:?}"
     );
 }
+
+/// The section of docs/ARCHITECTURE.md about `crates/<dir>`: from its `### ` heading to the
+/// next one.
+fn crate_section<'a>(doc: &'a str, dir: &str) -> Option<&'a str> {
+    let start = doc.find(&format!("### `crates/{dir}`"))?;
+    let rest = &doc[start + 4..];
+    let end = rest.find("\n### ").map_or(rest.len(), |e| e);
+    Some(&rest[..end])
+}
+
+/// Every public module of every library crate is named (in backticks) in its crate's section
+/// of docs/ARCHITECTURE.md, and every crate has a section: a new module or crate fails here
+/// until the map says where it is. `error` is exempt: every crate has one, and the document
+/// says so once.
+#[test]
+fn the_code_map_names_every_crate_and_module() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let doc = std::fs::read_to_string(root.join("docs/ARCHITECTURE.md")).unwrap();
+    let mut unlisted = Vec::new();
+    let mut dirs: Vec<_> = std::fs::read_dir(root.join("crates"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    dirs.sort();
+    assert!(dirs.len() >= 9, "{dirs:?}");
+    for dir in dirs {
+        let lib =
+            std::fs::read_to_string(root.join("crates").join(&dir).join("src/lib.rs")).unwrap();
+        let Some(section) = crate_section(&doc, &dir) else {
+            unlisted.push(format!("crates/{dir} (no section)"));
+            continue;
+        };
+        for line in lib.lines() {
+            let Some(name) = line
+                .strip_prefix("pub mod ")
+                .and_then(|rest| rest.strip_suffix(';'))
+            else {
+                continue;
+            };
+            let named =
+                section.contains(&format!("`{name}`")) || section.contains(&format!("`{name}::"));
+            if name != "error" && !named {
+                unlisted.push(format!("{dir}::{name}"));
+            }
+        }
+    }
+    assert!(
+        unlisted.is_empty(),
+        "modules docs/ARCHITECTURE.md's code map does not name: {unlisted:?}"
+    );
+}

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use clap::Args;
 
-use crate::plot_runs::{RunCurve, write_run_comparison};
+use eval::plot_runs::{RunCurve, write_run_comparison};
 
 #[derive(Args)]
 #[command(after_help = "Example:\n  \

@@ -263,7 +263,7 @@ pub fn evaluate_net(
                 let x = batch.stored(&batch.input, b, inp)?;
                 std::fs::create_dir_all(dir)
                     .with_context(|| format!("creating {}", dir.display()))?;
-                crate::plot::render_clouds(
+                eval::plot::render_clouds(
                     &dir.join(format!("{name}-{rendered}.png")),
                     &[x.points(), p.points(), t.points()],
                     256,

@@ -213,7 +213,7 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
         write_grasps_json(out, &file)?;
     }
     if let Some(png) = &args.png {
-        crate::plot_grasps::render_grasps(png, cloud.points(), &top, &hand, 400)?;
+        eval::plot_grasps::render_grasps(png, cloud.points(), &top, &hand, 400)?;
     }
     if args.json {
         println!("{}", serde_json::to_string(&file)?);

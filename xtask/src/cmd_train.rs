@@ -542,7 +542,7 @@ fn train_in_pool(
     }
     bar.finish();
     drop(log);
-    crate::plot::write_loss_curve(&log_path, &out.join("loss.png"), &out.join("loss.md"))?;
+    eval::plot::write_loss_curve(&log_path, &out.join("loss.png"), &out.join("loss.md"))?;
     Ok(TrainOutcome {
         steps: end.max(start),
         epochs_done: end.max(start) / steps_per_epoch,

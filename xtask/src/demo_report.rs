@@ -20,8 +20,8 @@ use serde_json::{Value, json};
 use crate::cmd_eval_completion::{ObjectScores, render_tables};
 use crate::grasp_eval::{Method, TrialTally, wilson_interval};
 use crate::output::{MarkdownTable, write_text_atomically};
-use crate::plot::{Bar, render_clouds, write_bar_chart};
-use crate::plot_grasps::render_grasps;
+use eval::plot::{Bar, render_clouds, write_bar_chart};
+use eval::plot_grasps::render_grasps;
 
 /// The grippers of the with/without-completion trials.
 pub const GRIPPERS: [&str; 2] = ["parallel", "three-finger"];

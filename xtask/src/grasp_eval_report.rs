@@ -30,7 +30,7 @@ fn rate_cell(passed: usize, tried: usize) -> String {
     )
 }
 use crate::output::{MarkdownTable, write_text_atomically};
-use crate::plot::{Bar, write_bar_chart};
+use eval::plot::{Bar, write_bar_chart};
 
 /// The paper's real-robot table (PointNetGPD without / with TransSC, 10 trials each).
 pub const PAPER_SUCCESS: [(&str, f64, f64); 6] = [

@@ -30,9 +30,7 @@ pub mod grasp_eval_report;
 pub mod grasp_scoring;
 pub mod input;
 pub mod output;
-pub mod plot;
-pub mod plot_grasps;
-pub mod plot_runs;
+pub mod progress;
 pub mod train_config;
 pub mod train_limits;
 

@@ -30,8 +30,13 @@
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
 pub mod error;
+pub mod plot;
+pub mod plot_grasps;
+pub mod plot_runs;
+pub mod progress;
 pub mod shipped;
 pub mod table;
 pub mod tally;
 
 pub use error::{Context, EvalError, Result};
+pub use progress::{Progress, Silent};

@@ -1,4 +1,9 @@
-//! [`MarkdownTable`]: the tables every report and command prints.
+//! [`MarkdownTable`]: the tables every report and command prints, and the text files they go
+//! in ([`write_text_atomically`]).
+
+use std::path::Path;
+
+use crate::error::{Context, Result};
 
 /// A markdown table built row by row, printed with aligned columns.
 pub struct MarkdownTable {
@@ -49,6 +54,13 @@ impl MarkdownTable {
         }
         out
     }
+}
+
+/// Writes `text` to `path` atomically (a temporary file beside it, renamed over it): a
+/// reader never sees half a report, and a failed write leaves the old file.
+pub fn write_text_atomically(path: &Path, text: &str) -> Result<()> {
+    cloud::io::write_file_atomically(path, |w| w.write_all(text.as_bytes()))
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 #[cfg(test)]

@@ -5,6 +5,8 @@
 
 use std::path::Path;
 
+use crate::error::Result;
+
 use cloud::raster::{RgbImage, WHITE};
 use grasp_proposal::{Grasp, HandGeometry};
 use nalgebra::{Point3, Vector3};
@@ -42,7 +44,7 @@ pub fn render_grasps(
     grasps: &[Grasp],
     hand: &HandGeometry,
     size: usize,
-) -> anyhow::Result<()> {
+) -> Result<()> {
     Ok(draw_grasps(points, grasps, hand, size).write_png(path)?)
 }
 

@@ -5,7 +5,8 @@
 
 use std::path::Path;
 
-use anyhow::Context;
+use crate::error::{EvalError, Result};
+
 use cloud::raster::{RgbImage, WHITE};
 use nalgebra::Point3;
 
@@ -17,9 +18,8 @@ pub(crate) const AXIS_COLOR: [u8; 3] = [0, 0, 0];
 /// Draws `log.jsonl`'s per-step `loss` (blue) and validation `val_emd` (red dots) against the
 /// step on a log-scaled axis, and below them its per-step learning rate `lr` (green) on its
 /// own, into `png`; writes the axis ranges and tick values to `md`.
-pub fn write_loss_curve(log: &Path, png: &Path, md: &Path) -> anyhow::Result<()> {
-    let text =
-        std::fs::read_to_string(log).with_context(|| format!("reading {}", log.display()))?;
+pub fn write_loss_curve(log: &Path, png: &Path, md: &Path) -> Result<()> {
+    let text = std::fs::read_to_string(log).map_err(|e| EvalError::io(log, e))?;
     let (mut train, mut val, mut lr) = (Vec::new(), Vec::new(), Vec::new());
     for line in text.lines() {
         let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
@@ -119,7 +119,7 @@ pub fn write_loss_curve(log: &Path, png: &Path, md: &Path) -> anyhow::Result<()>
             best.0, best.1
         ));
     }
-    crate::output::write_text_atomically(md, &sidecar)
+    crate::table::write_text_atomically(md, &sidecar)
 }
 
 /// One panel of [`write_loss_curve`]: `height` pixels from `top`, a log10 axis from
@@ -178,7 +178,7 @@ impl Panel {
 
 /// Renders clouds side by side (normalised coordinates, looking along −y with z up), each
 /// panel `size` pixels square, one colour per panel.
-pub fn render_clouds(path: &Path, clouds: &[&[Point3<f32>]], size: usize) -> anyhow::Result<()> {
+pub fn render_clouds(path: &Path, clouds: &[&[Point3<f32>]], size: usize) -> Result<()> {
     const COLORS: [[u8; 3]; 3] = [[90, 90, 90], [31, 119, 180], [44, 160, 44]];
     let mut canvas = RgbImage::new((size * clouds.len().max(1)) as u32, size as u32, WHITE);
     let half = size as f32 / 2.0;
@@ -204,7 +204,9 @@ pub fn render_clouds(path: &Path, clouds: &[&[Point3<f32>]], size: usize) -> any
 /// One bar of [`write_bar_chart`]: a value and an optional interval (whisker).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Bar {
+    /// The bar's height.
     pub value: f64,
+    /// The whisker, low and high (`None`: no whisker).
     pub interval: Option<(f64, f64)>,
 }
 
@@ -216,7 +218,7 @@ pub fn write_bar_chart(
     colors: &[[u8; 3]],
     values: &[Vec<Bar>],
     y_max: f64,
-) -> anyhow::Result<()> {
+) -> Result<()> {
     const BAR: usize = 12;
     const GAP: usize = 18;
     const LEFT: usize = 40;

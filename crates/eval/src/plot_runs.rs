@@ -4,7 +4,8 @@
 
 use std::path::Path;
 
-use anyhow::{Context, bail};
+use crate::error::{Context, EvalError, Result};
+
 use cloud::raster::{RgbImage, WHITE};
 
 use crate::plot::AXIS_COLOR;
@@ -21,23 +22,28 @@ pub const RUN_COLORS: [([u8; 3], &str); 6] = [
 
 /// One run's validation EMD per step, from its `log.jsonl`.
 pub struct RunCurve {
+    /// The run's name in the legend and the table.
     pub name: String,
+    /// (step, validation EMD), in step order.
     pub points: Vec<(u64, f64)>,
 }
 
 impl RunCurve {
     /// Reads the `{step, val_emd}` lines of `log` (ours or tools/train_pytorch.py's). When a
     /// step was validated twice (an epoch end on an interval) the later line counts.
-    pub fn read(name: &str, log: &Path) -> anyhow::Result<RunCurve> {
-        let text =
-            std::fs::read_to_string(log).with_context(|| format!("reading {}", log.display()))?;
+    pub fn read(name: &str, log: &Path) -> Result<RunCurve> {
+        let text = std::fs::read_to_string(log).map_err(|e| EvalError::io(log, e))?;
         let mut points: Vec<(u64, f64)> = Vec::new();
         for (k, line) in text.lines().enumerate() {
             let v: serde_json::Value = serde_json::from_str(line)
                 .with_context(|| format!("{}: line {} is not JSON", log.display(), k + 1))?;
             if let (Some(step), Some(emd)) = (v["step"].as_u64(), v["val_emd"].as_f64()) {
                 if !emd.is_finite() {
-                    bail!("{}: line {}: val_emd is {emd}", log.display(), k + 1);
+                    return Err(EvalError::Invalid(format!(
+                        "{}: line {}: val_emd is {emd}",
+                        log.display(),
+                        k + 1
+                    )));
                 }
                 match points.last_mut() {
                     Some(last) if last.0 == step => last.1 = emd,
@@ -46,10 +52,10 @@ impl RunCurve {
             }
         }
         if points.is_empty() {
-            bail!(
+            return Err(EvalError::Invalid(format!(
                 "{} has no validation line ({{\"step\", \"val_emd\"}})",
                 log.display()
-            );
+            )));
         }
         Ok(RunCurve {
             name: name.to_string(),
@@ -66,9 +72,13 @@ impl RunCurve {
 /// Draws every run's validation EMD (lines through dots, one colour each) against the step,
 /// the y axis linear from 0, and writes `md`: ranges, colours and a table of every step
 /// validated, one column per run.
-pub fn write_run_comparison(runs: &[RunCurve], png: &Path, md: &Path) -> anyhow::Result<()> {
+pub fn write_run_comparison(runs: &[RunCurve], png: &Path, md: &Path) -> Result<()> {
     if runs.is_empty() || runs.len() > RUN_COLORS.len() {
-        bail!("compare 1 to {} runs, not {}", RUN_COLORS.len(), runs.len());
+        return Err(EvalError::Invalid(format!(
+            "compare 1 to {} runs, not {}",
+            RUN_COLORS.len(),
+            runs.len()
+        )));
     }
     let (w, h, margin) = (800i64, 480i64, 40i64);
     let x_max = runs
@@ -160,7 +170,7 @@ pub fn write_run_comparison(runs: &[RunCurve], png: &Path, md: &Path) -> anyhow:
         }
     }
     text.push('\n');
-    crate::output::write_text_atomically(md, &text)
+    crate::table::write_text_atomically(md, &text)
 }
 
 #[cfg(test)]
