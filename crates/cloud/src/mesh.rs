@@ -298,7 +298,7 @@ mod tests {
         let b = unit_cube();
         a.append(&b);
         assert_eq!(a.vertices().len(), 16);
-        assert_eq!(a.triangles()[12], [8, 10, 9]);
+        assert_eq!(a.triangles()[12], b.triangles()[0].map(|i| i + 8));
         assert!((a.signed_volume() - 2.0).abs() < 1e-9);
     }
 }
