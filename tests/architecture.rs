@@ -16,7 +16,12 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
         ("transsc-dataset", &["transsc-cloud"][..]),
         (
             "transsc-completion",
-            &["transsc-cloud", "transsc-nn", "transsc-metrics"][..],
+            &[
+                "transsc-cloud",
+                "transsc-nn",
+                "transsc-metrics",
+                "transsc-dataset",
+            ][..],
         ),
         ("transsc-grasp-proposal", &["transsc-cloud"][..]),
         (

@@ -18,6 +18,9 @@
 //!   ground-truth points exist), which is not a network;
 //! - the paper's Mirror baseline of the grasp table ([`mirror_completion`]: reflection through
 //!   a vertical symmetry plane), which is not a network either.
+//! - [`train`]: training a [`CompletionNet`] on a built dataset directory from a TOML
+//!   configuration ([`train::TrainConfig`]), resumable bit for bit, with the batch loaders
+//!   evaluation uses and the inference normalisation a run measures.
 //!
 //! What it is for: training a completion network on pairs of (partial, complete) clouds that
 //! have already been normalised into the unit sphere (`cloud::normalize::UnitSphereNormalization`
@@ -27,9 +30,10 @@
 //! to a picked point, so it lies in [-2, 2]). Coordinates are the normalised, dimensionless
 //! ones; `UnitSphereNormalization::undo` maps a completion back to metres.
 //!
-//! What it is not for: data loading, mesh rendering and normalisation (`transsc-cloud`),
-//! evaluation metrics beyond the losses (`transsc-metrics`), the layers and the optimiser
-//! (`transsc-nn`), and command-line training (`xtask`). Not here: MSN's STN (its released
+//! What it is not for: reading point-cloud files, mesh rendering and normalisation
+//! (`transsc-cloud`), building and reading datasets (`transsc-dataset`), evaluation metrics
+//! beyond the losses (`transsc-metrics`), the layers and the optimiser (`transsc-nn`), and
+//! the command line, progress bars and figures (`xtask`). Not here: MSN's STN (its released
 //! model declares one but never uses it) and GPU kernels; MSN's EMD is our auction EMD.
 //!
 //! Every random step (decoder seeds, dropout masks) draws from a generator the caller passes,
@@ -82,6 +86,7 @@ mod pointwise;
 mod pooled_head;
 pub mod residual;
 mod surface_input;
+pub mod train;
 
 pub use align::{SnapReport, fuse_with_partial, snap_to_partial};
 pub use atlasnet::{AtlasNet, AtlasNetEncoder};
