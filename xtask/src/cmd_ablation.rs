@@ -12,9 +12,9 @@ use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use dataset::reader::DatasetReader;
 
-use crate::cmd_eval_completion::{CD_SCALE, EMD_SCALE, ObjectScores, average, evaluate_checkpoint};
 use crate::output::{MarkdownTable, worker_pool};
 use crate::train_config::{Overrides, TrainConfig};
+use eval::completion_eval::{CD_SCALE, EMD_SCALE, ObjectScores, average, evaluate_checkpoint};
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum Study {
@@ -88,7 +88,7 @@ const PAPER_SEEDS: [(&str, PaperCell); 4] = [
 fn find(
     scores: &ObjectScores,
     pred: impl Fn(&str) -> bool,
-) -> Option<&crate::cmd_eval_completion::Score> {
+) -> Option<&eval::completion_eval::Score> {
     scores
         .iter()
         .find(|(k, _)| pred(&k.to_lowercase()))
@@ -184,7 +184,7 @@ pub fn run(args: AblationArgs) -> anyhow::Result<()> {
                 config.loss.epsilon,
                 (config.threads, None),
                 None,
-                true,
+                &crate::progress::StageBars::evaluation(),
             )
         })?;
         results.push((name, Some(scores)));

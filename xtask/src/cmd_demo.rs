@@ -44,9 +44,6 @@ use metrics::emd::AuctionEmd;
 use nalgebra::Point3;
 use nn::Par;
 
-use crate::cmd_eval_completion::{
-    LoadedNet, ObjectScores, evaluate_net, evaluate_oracle, score_partial_inputs,
-};
 use crate::demo_report::{
     CloudScores, DemoReport, GRIPPERS, SOURCES, SuccessRow, ViewScores, write_demo_report,
 };
@@ -55,6 +52,9 @@ use crate::grasp_eval::{
     unfit_reason,
 };
 use crate::output::worker_pool;
+use eval::completion_eval::{
+    LoadedNet, ObjectScores, evaluate_net, evaluate_oracle, score_partial_inputs,
+};
 use eval::shipped::{shipped_checkpoint, shipped_scans};
 
 #[derive(Args, Clone)]
@@ -440,7 +440,8 @@ fn score_completion(
         label: "completion",
         dense: None,
     };
-    let ours = evaluate_net(&loaded, &mut reader, &samples, epsilon, None, true)?;
+    let bars = crate::progress::StageBars::evaluation();
+    let ours = evaluate_net(&loaded, &mut reader, &samples, epsilon, None, &bars)?;
     let oracle = evaluate_oracle(&mut reader, &samples, epsilon)?;
     let partial = score_partial_inputs(&mut reader, &samples, sizes, epsilon)?;
     Ok((

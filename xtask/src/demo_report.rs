@@ -17,9 +17,9 @@ use nalgebra::Point3;
 use serde::Serialize;
 use serde_json::{Value, json};
 
-use crate::cmd_eval_completion::{ObjectScores, render_tables};
 use crate::grasp_eval::{Method, TrialTally, wilson_interval};
 use crate::output::{MarkdownTable, write_text_atomically};
+use eval::completion_eval::{ObjectScores, render_tables};
 use eval::plot::{Bar, render_clouds, write_bar_chart};
 use eval::plot_grasps::render_grasps;
 
@@ -306,10 +306,10 @@ pub fn write_demo_report(report: &DemoReport, out: &Path) -> anyhow::Result<Demo
     for (metric, pick, name) in [
         (
             "EMD",
-            (|s: &crate::cmd_eval_completion::Score| s.emd) as fn(&_) -> f64,
+            (|s: &eval::completion_eval::Score| s.emd) as fn(&_) -> f64,
             "emd",
         ),
-        ("CD-L2", |s: &crate::cmd_eval_completion::Score| s.cd, "cd"),
+        ("CD-L2", |s: &eval::completion_eval::Score| s.cd, "cd"),
     ] {
         let values: Vec<Vec<Bar>> = objects_with_scores
             .iter()

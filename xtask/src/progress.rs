@@ -22,6 +22,11 @@ impl StageBars {
         }
     }
 
+    /// The bars of a completion evaluation: `label [bar] done/total [eta]`.
+    pub fn evaluation() -> StageBars {
+        StageBars::new(|what| format!("{what} {{bar:30}} {{pos}}/{{len}} [{{eta}}]"))
+    }
+
     /// Bars that draw only when `show`.
     pub fn shown(self, show: bool) -> StageBars {
         StageBars {

@@ -19,6 +19,12 @@ pub enum EvalError {
     /// Loading or running a completion network.
     #[error(transparent)]
     Completion(#[from] completion::CompletionError),
+    /// Training a completion network, or reading its batches.
+    #[error(transparent)]
+    Train(#[from] completion::train::TrainError),
+    /// A training configuration.
+    #[error(transparent)]
+    Config(#[from] completion::train::ConfigError),
     /// Proposing grasps.
     #[error(transparent)]
     Grasp(#[from] grasp_proposal::GraspError),
