@@ -10,11 +10,11 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
+use completion::train::{Overrides, TrainConfig};
 use dataset::reader::DatasetReader;
 
 use crate::cmd_eval_completion::{CD_SCALE, EMD_SCALE, ObjectScores, average, evaluate_checkpoint};
 use crate::output::{MarkdownTable, worker_pool};
-use crate::train_config::{Overrides, TrainConfig};
 
 #[derive(Clone, Copy, ValueEnum)]
 pub enum Study {
@@ -167,14 +167,22 @@ pub fn run(args: AblationArgs) -> anyhow::Result<()> {
             config.model.surfaces = n;
         }
         if let Err(e) = config.net_config() {
-            eprintln!("{study} {name}: skipped ({e:#})");
+            eprintln!("{study} {name}: skipped ({:#})", anyhow::Error::from(e));
             results.push((name, None));
             continue;
         }
         let run_dir = args.out.join(format!("{study}-{name}"));
-        let resume = crate::cmd_train::checkpoint_path(&run_dir).exists();
+        let resume = completion::train::checkpoint_path(&run_dir).exists();
         eprintln!("{study} {name}: training into {}", run_dir.display());
-        let outcome = crate::cmd_train::train(&config, &args.data, None, &run_dir, resume, true)?;
+        let outcome = completion::train::train(
+            &config,
+            &args.data,
+            None,
+            &run_dir,
+            resume,
+            &mut crate::cmd_train::BarProgress::default(),
+        )?;
+        crate::cmd_train::write_loss_curve(&run_dir)?;
         let pool = worker_pool(config.threads)?;
         let scores = pool.install(|| {
             evaluate_checkpoint(

@@ -249,7 +249,7 @@ pub fn evaluate_net(
     let batch = 8;
     let mut rendered = 0;
     for chunk in samples.chunks(batch) {
-        let batch = crate::cmd_train::load_batch_in(reader, chunk, inp, outp, frame)?;
+        let batch = completion::train::load_batch_in(reader, chunk, inp, outp, frame)?;
         // One generator per chunk start: scores do not depend on what was evaluated before.
         let pred = infer_dense(net, &batch.input, (chunk.len(), inp), outp, chunk[0] as u64)?;
         for (b, &i) in chunk.iter().enumerate() {
@@ -306,7 +306,7 @@ pub fn score_partial_inputs(
     let auction = metrics::AuctionEmd::new(epsilon)?;
     let mut sums = Sums::default();
     for chunk in samples.chunks(8) {
-        let (input, target) = crate::cmd_train::load_batch(reader, chunk, inp, outp)?;
+        let (input, target) = completion::train::load_batch(reader, chunk, inp, outp)?;
         for (b, &i) in chunk.iter().enumerate() {
             let x = PointCloud::from_flat(&input[b * inp * 3..(b + 1) * inp * 3])?;
             let t = PointCloud::from_flat(&target[b * outp * 3..(b + 1) * outp * 3])?;

@@ -42,7 +42,7 @@ pub fn run(args: ExportModelArgs) -> anyhow::Result<()> {
     let step = meta.remove(OPTIMIZER_STEP_KEY);
     // Where the run's validation set lay matters to --resume only, and would tie the model's
     // bytes to that path.
-    meta.remove(crate::train_config::VALIDATION_DATA_KEY);
+    meta.remove(completion::train::VALIDATION_DATA_KEY);
     meta.insert(
         "export.source".into(),
         args.checkpoint.display().to_string(),

@@ -34,8 +34,6 @@ pub mod plot;
 pub mod plot_grasps;
 pub mod plot_runs;
 pub mod success_tally;
-pub mod train_config;
-pub mod train_limits;
 
 use clap::{Parser, Subcommand};
 

@@ -815,9 +815,9 @@ fn batches_in_the_estimated_frame_are_the_stored_pairs_moved_as_inference_moves_
         center_offset: nalgebra::Vector3::new(0.1, -0.05, 0.2),
     };
     let indices = [0usize, 1];
-    let stored = xtask::cmd_train::load_batch_in(&mut reader, &indices, 64, 32, None).unwrap();
+    let stored = completion::train::load_batch_in(&mut reader, &indices, 64, 32, None).unwrap();
     let moved =
-        xtask::cmd_train::load_batch_in(&mut reader, &indices, 64, 32, Some(&settings)).unwrap();
+        completion::train::load_batch_in(&mut reader, &indices, 64, 32, Some(&settings)).unwrap();
     for (b, &i) in indices.iter().enumerate() {
         assert!(stored.frames[b].is_none());
         let frame = moved.frames[b].as_ref().unwrap();
