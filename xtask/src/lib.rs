@@ -31,8 +31,6 @@ pub mod grasp_scoring;
 pub mod input;
 pub mod output;
 pub mod progress;
-pub mod train_config;
-pub mod train_limits;
 
 use clap::{Parser, Subcommand};
 

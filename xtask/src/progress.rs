@@ -1,7 +1,10 @@
-//! Progress bars on stderr for the libraries' progress callbacks (`eval::Progress`).
+//! Progress bars on stderr for the libraries' progress callbacks (`eval::Progress`,
+//! `completion::train::Progress`), and the loss curve a training run ends with.
 
+use std::path::Path;
 use std::sync::Mutex;
 
+use completion::train::{MemoryEstimate, Progress, log_path};
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Draws each stage an experiment reports as an indicatif bar, from a template per stage
@@ -71,6 +74,71 @@ impl eval::Progress for StageBars {
         let mut guard = self.bar.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(bar) = guard.take() {
             bar.finish_and_clear();
+        }
+    }
+}
+
+/// Draws `run/loss.png` and `run/loss.md` from the run's log.
+pub fn write_loss_curve(run: &Path) -> anyhow::Result<()> {
+    Ok(eval::plot::write_loss_curve(
+        &log_path(run),
+        &run.join("loss.png"),
+        &run.join("loss.md"),
+    )?)
+}
+
+/// A training run's progress on stderr: the memory estimate, notes, and a bar of steps with
+/// the loss and throughput, validations printed above it.
+#[derive(Default)]
+pub struct BarProgress {
+    bar: Option<ProgressBar>,
+}
+
+impl Progress for BarProgress {
+    fn memory_estimate(&mut self, estimate: &MemoryEstimate) {
+        eprintln!("memory estimate: {estimate}");
+    }
+
+    fn note(&mut self, message: &str) {
+        eprintln!("note: {message}");
+    }
+
+    fn start(&mut self, first: u64, end: u64) {
+        let bar = ProgressBar::new(end);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} steps  {msg}  [{elapsed_precise} < {eta_precise}]",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        bar.set_position(first);
+        self.bar = Some(bar);
+    }
+
+    fn step(&mut self, _step: u64, loss: f64, samples_per_s: f64) {
+        if let Some(bar) = &self.bar {
+            bar.set_message(format!("loss {loss:.5}  {samples_per_s:.1} samples/s"));
+            bar.inc(1);
+        }
+    }
+
+    fn validation(&mut self, step: u64, emd: f64, cd: f64) {
+        if let Some(bar) = &self.bar {
+            bar.println(format!(
+                "step {step}: validation EMD {emd:.5}, CD-L2 {cd:.6}"
+            ));
+        }
+    }
+
+    fn abandon(&mut self) {
+        if let Some(bar) = &self.bar {
+            bar.abandon();
+        }
+    }
+
+    fn finish(&mut self) {
+        if let Some(bar) = &self.bar {
+            bar.finish();
         }
     }
 }
