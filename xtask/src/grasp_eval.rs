@@ -64,9 +64,8 @@ const TABLE_MARGIN_M: f32 = 0.002;
 /// keeps [`TABLE_MARGIN_M`] above it over its last `approach_back_m` of approach.
 pub(crate) fn table_plane(z_m: f32, approach_back_m: f32) -> SupportPlane {
     SupportPlane {
-        approach_back_m,
         margin_m: TABLE_MARGIN_M,
-        ..SupportPlane::new(Point3::new(0.0, 0.0, z_m), Vector3::z())
+        ..SupportPlane::table(z_m, approach_back_m)
     }
 }
 

@@ -73,6 +73,17 @@ impl SupportPlane {
         }
     }
 
+    /// A horizontal table top at height `z_m` (z up, the free side above) that the hand
+    /// clears by [`DEFAULT_TABLE_MARGIN_M`] at the grasp and over its last
+    /// `approach_back_m` of approach (a trial starts that far back); any approach from
+    /// above.
+    pub fn table(z_m: f32, approach_back_m: f32) -> SupportPlane {
+        SupportPlane {
+            approach_back_m,
+            ..SupportPlane::new(Point3::new(0.0, 0.0, z_m), Vector3::z())
+        }
+    }
+
     /// The plane `a·x + b·y + c·z + d = 0` (normal `(a, b, c)` towards the
     /// free side), with the defaults of [`SupportPlane::new`]. Fails when a
     /// coefficient is not finite or the normal is zero.
@@ -235,6 +246,17 @@ mod tests {
         };
         let e = zero_cone.validate().unwrap_err().to_string();
         assert!(e.contains("approach_cone_rad"), "{e}");
+    }
+
+    #[test]
+    fn a_table_is_horizontal_at_its_height() {
+        let t = SupportPlane::table(0.3, 0.1);
+        assert_eq!(t.point_m, [0.0, 0.0, 0.3]);
+        assert_eq!(t.up, [0.0, 0.0, 1.0]);
+        assert_eq!(t.approach_back_m, 0.1);
+        assert_eq!(t.margin_m, DEFAULT_TABLE_MARGIN_M);
+        assert!((t.signed_distance(&Point3::new(1.0, -2.0, 0.5)) - 0.2).abs() < 1e-6);
+        t.validate().unwrap();
     }
 
     #[test]
