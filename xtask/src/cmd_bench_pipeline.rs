@@ -15,13 +15,13 @@ use cloud::PointCloud;
 use cloud::procedural::ProceduralObject;
 use completion::{CompletionNet, InferenceSettings};
 use grasp_proposal::{GpgConfig, Grasp, GraspProposals, HandGeometry, propose_gpg};
+use grasp_quality::{Scorer, rank_order};
 use indicatif::{ProgressBar, ProgressStyle};
 use nn::Par;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::cmd_grasps::Scorer;
 use crate::output::{MarkdownTable, worker_pool};
 
 /// Where the project's shipped checkpoint lives, relative to the workspace root.
@@ -218,23 +218,13 @@ impl Pipeline<'_> {
         proposals.grasps.truncate(GRASPS_WANTED);
         lap(2);
 
-        let scores = crate::grasp_scoring::score(
-            Scorer::Analytic,
-            &proposals.grasps,
-            completed.points(),
-            &self.hand,
-            None,
-            None,
-            self.seed,
-        )?;
+        let scores =
+            Scorer::Analytic.score(&proposals.grasps, completed.points(), &self.hand, self.seed)?;
         lap(3);
 
-        let mut order: Vec<usize> = (0..proposals.grasps.len()).collect();
-        let score = |i: usize| scores.get(i).copied().flatten().unwrap_or(0.0);
-        order.sort_by(|&a, &b| score(b).total_cmp(&score(a)).then(a.cmp(&b)));
-        let ranked: Vec<(Grasp, f32)> = order
-            .iter()
-            .map(|&i| (proposals.grasps[i], score(i)))
+        let ranked: Vec<(Grasp, f32)> = rank_order(&scores)
+            .into_iter()
+            .map(|i| (proposals.grasps[i], scores[i].unwrap_or(0.0)))
             .collect();
         lap(4);
         Ok(PipelineRun {

@@ -6,13 +6,14 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use grasp_proposal::json::{GraspRecord, GraspsFile, write_grasps_json};
-use grasp_proposal::{
-    GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane, propose_gpg,
-};
+use grasp_proposal::{GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane};
+use grasp_quality::pointnetgpd::PointNetGpd;
+use grasp_quality::{GraspPlanner, ObjectForQuality};
 
 use crate::input::read_metric_cloud;
-use crate::output::{MarkdownTable, refuse_overwriting_input, worker_pool};
+use crate::output::{MarkdownTable, check_threads, refuse_overwriting_input};
 
+/// `--scorer`: which `grasp_quality::Scorer` ranks the candidates.
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Scorer {
     /// A continuous score from force closure over PointNetGPD's friction steps, Ferrari–Canny
@@ -175,36 +176,22 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
             Some(v) => NormalOrientation::TowardsViewpoint(v),
             None => NormalOrientation::AwayFromCentroid,
         },
-        seed: args.seed,
         ..GpgConfig::default()
     };
-    let pool = worker_pool(args.threads)?;
-    let proposals = pool
-        .install(|| propose_gpg(&cloud, &hand, &config))
-        .with_context(|| format!("proposing grasps on {}", args.input.display()))?;
-    let scores: Vec<Option<f32>> = pool.install(|| {
-        crate::grasp_scoring::score(
-            args.scorer,
-            &proposals.grasps,
-            cloud.points(),
-            &hand,
-            args.mesh.as_deref(),
-            args.checkpoint.as_deref(),
-            args.seed,
-        )
-    })?;
-    let mut order: Vec<usize> = (0..proposals.grasps.len()).collect();
-    // Best first; ties (and no scorer) keep GPG's order, so the ranking is deterministic.
-    order.sort_by(|&a, &b| {
-        let (sa, sb) = (scores[a].unwrap_or(0.0), scores[b].unwrap_or(0.0));
-        sb.total_cmp(&sa).then(a.cmp(&b))
-    });
-    order.truncate(args.top);
-    let top: Vec<Grasp> = order.iter().map(|&i| proposals.grasps[i]).collect();
+    check_threads(args.threads)?;
+    let mut planner = GraspPlanner::new(hand)
+        .with_gpg(config)
+        .with_scorer(scorer(&args)?)
+        .with_threads(args.threads)
+        .context("starting the worker threads")?;
+    let planned = planner.plan(&cloud, args.seed)?;
+    let proposals = &planned.proposals;
+    let top: Vec<Grasp> = proposals.grasps.iter().take(args.top).copied().collect();
     let file = GraspsFile {
-        grasps: order
+        grasps: top
             .iter()
-            .map(|&i| GraspRecord::from_grasp(&proposals.grasps[i], scores[i]))
+            .zip(&planned.scores)
+            .map(|(g, &score)| GraspRecord::from_grasp(g, score))
             .collect(),
         rejected: proposals.rejected.clone(),
         input_non_finite_dropped: input.non_finite_dropped,
@@ -213,7 +200,7 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
         write_grasps_json(out, &file)?;
     }
     if let Some(png) = &args.png {
-        crate::plot_grasps::render_grasps(png, cloud.points(), &top, &hand, 400)?;
+        crate::plot_grasps::render_grasps(png, cloud.points(), &top, planner.hand(), 400)?;
     }
     if args.json {
         println!("{}", serde_json::to_string(&file)?);
@@ -228,6 +215,32 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The library's scorer for `--scorer` (with `--mesh` / `--checkpoint` loaded).
+fn scorer(args: &GraspsArgs) -> anyhow::Result<grasp_quality::Scorer> {
+    Ok(match args.scorer {
+        Scorer::None => grasp_quality::Scorer::None,
+        Scorer::Pointnetgpd => {
+            let path = args
+                .checkpoint
+                .as_deref()
+                .context("--scorer pointnetgpd needs --checkpoint")?;
+            let net = PointNetGpd::load(path)
+                .with_context(|| format!("loading PointNetGPD checkpoint {}", path.display()))?;
+            grasp_quality::Scorer::PointNetGpd(Box::new(net))
+        }
+        Scorer::Analytic => match &args.mesh {
+            Some(path) => {
+                let mesh = cloud::io::read_triangle_mesh(path)
+                    .with_context(|| format!("reading mesh {}", path.display()))?;
+                let object = ObjectForQuality::new(&mesh)
+                    .with_context(|| format!("preparing mesh {}", path.display()))?;
+                grasp_quality::Scorer::AnalyticOnMesh(Box::new(object))
+            }
+            None => grasp_quality::Scorer::Analytic,
+        },
+    })
 }
 
 fn print_table(file: &GraspsFile, candidates: usize, kept: usize) {

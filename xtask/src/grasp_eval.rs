@@ -43,7 +43,9 @@ use grasp_proposal::{
     AntipodalConfig, GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane,
     propose_antipodal, propose_gpg,
 };
-use grasp_quality::{CloudForQuality, ObjectForQuality};
+use grasp_quality::{
+    CloudForQuality, ObjectForQuality, analytic_scores_on_cloud, analytic_scores_on_mesh,
+};
 use grasp_sim::gripper::JointDrive;
 use grasp_sim::urdf::JointKind;
 use grasp_sim::{
@@ -53,7 +55,6 @@ use grasp_sim::{
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use serde::Serialize;
 
-use crate::grasp_scoring::{analytic_scores_on_cloud, analytic_scores_on_mesh};
 pub use crate::success_tally::TrialTally;
 
 /// Start of a trial behind the grasp along the approach (the protocol's 20 cm).

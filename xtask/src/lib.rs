@@ -27,7 +27,6 @@ pub mod cmd_train_grasp;
 pub mod demo_report;
 pub mod grasp_eval;
 pub mod grasp_eval_report;
-pub mod grasp_scoring;
 pub mod input;
 pub mod output;
 pub mod plot;

@@ -70,6 +70,15 @@ pub enum QualityError {
         /// The hull builder's message.
         message: String,
     },
+    /// A step of a longer job failed; `step` says which ("scoring grasps on the mesh").
+    #[error("{step}: {source}")]
+    Step {
+        /// The step, in words.
+        step: &'static str,
+        #[source]
+        /// Why it failed.
+        source: Box<QualityError>,
+    },
     /// An error from the cloud crate (sampling, I/O, parry conversion).
     #[error(transparent)]
     Cloud(#[from] cloud::CloudError),
@@ -79,6 +88,16 @@ pub enum QualityError {
     /// An error from the PointNetGPD classifier (crop, resampling, checkpoints).
     #[error(transparent)]
     PointNetGpd(#[from] crate::pointnetgpd::PointNetGpdError),
+}
+
+impl QualityError {
+    /// `source`, as the failure of `step`.
+    pub(crate) fn step(step: &'static str, source: impl Into<QualityError>) -> QualityError {
+        QualityError::Step {
+            step,
+            source: Box::new(source.into()),
+        }
+    }
 }
 
 /// Result alias for the grasp-quality crate.

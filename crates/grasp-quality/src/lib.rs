@@ -19,6 +19,9 @@
 //! wrench hull); [`ferrari_canny`] computes ε; [`label`] forms PointNetGPD's
 //! score and classes; [`quality`] ties them into [`evaluate_grasp`];
 //! [`ranking`] turns a quality into the continuous score grasps are ranked by;
+//! [`scoring`] scores a list of grasps by a [`Scorer`] (that score, or the
+//! classifier) and orders them; [`planner`] is the one call that proposes
+//! grasps on a cloud with GPG and ranks them ([`GraspPlanner`]);
 //! [`dataset`] writes labelled grasp datasets; [`pointnetgpd`] crops the
 //! points between the fingers (`crop_closing_region`) and is the classifier
 //! that learns the labels from them.
@@ -35,11 +38,13 @@ pub mod ferrari_canny;
 mod hull;
 pub mod label;
 pub mod object;
+pub mod planner;
 pub mod pointnetgpd;
 pub mod quality;
 pub mod ranking;
 mod resume;
 mod sampler;
+pub mod scoring;
 pub mod wrench;
 
 pub use cloud_quality::{CloudContactConfig, CloudForQuality, evaluate_grasp_on_cloud};
@@ -47,6 +52,8 @@ pub use contacts::{Contact, ContactConfig, Finger, GraspContacts, find_contacts}
 pub use error::{QualityError, Result};
 pub use label::{ClassThresholds, FRICTION_STEPS};
 pub use object::ObjectForQuality;
+pub use planner::{GraspPlanner, PlannedGrasps};
 pub use pointnetgpd::{crop_closing_region, resample_to};
 pub use quality::{GraspQuality, QualityConfig, evaluate_grasp};
 pub use ranking::{RANK_WEIGHTS, RankTerms};
+pub use scoring::{Scorer, analytic_scores_on_cloud, analytic_scores_on_mesh, rank_order};
