@@ -22,16 +22,15 @@ use std::path::PathBuf;
 use anyhow::{Context, bail};
 use clap::Args;
 use cloud::procedural::ProceduralObject;
+use grasp_proposal::Grasp;
 use grasp_proposal::json::{GraspRecord, read_grasps_json};
-use grasp_proposal::{AntipodalConfig, Grasp, propose_antipodal};
 use grasp_sim::{
-    BuiltinGripper, GripperModel, McapRecorder, ObjectOptions, SimObject, TrialConfig, TrialReport,
-    simulate_grasps, simulate_grasps_recorded,
+    BuiltinGripper, GraspTrials, GripperModel, McapRecorder, ObjectOptions, TrialReport,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
-use crate::output::{MarkdownTable, worker_pool};
+use crate::output::{MarkdownTable, check_threads};
 
 #[derive(Args)]
 #[command(
@@ -115,11 +114,7 @@ pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
     if args.trials == Some(0) {
         bail!("--trials 0: expected at least 1 trial");
     }
-    let pool = worker_pool(args.threads)?;
-    pool.install(|| run_trials(args))
-}
-
-fn run_trials(args: SimGraspArgs) -> anyhow::Result<()> {
+    check_threads(args.threads)?;
     let (name, mesh) = match (&args.mesh, args.procedural) {
         (Some(path), _) => (
             path.display().to_string(),
@@ -139,17 +134,17 @@ fn run_trials(args: SimGraspArgs) -> anyhow::Result<()> {
             extent * 1e-2
         );
     }
-    let object = SimObject::from_mesh(
-        &mesh,
-        &ObjectOptions {
-            density_kg_m3: args.density,
-            ..ObjectOptions::default()
-        },
-    )
-    .with_context(|| format!("building the collider of {name}"))?;
     let kind = BuiltinGripper::from_name(&args.gripper)
         .with_context(|| format!("unknown gripper `{}`", args.gripper))?;
     let gripper = GripperModel::builtin(kind)?;
+    let options = ObjectOptions {
+        density_kg_m3: args.density,
+        ..ObjectOptions::default()
+    };
+    let trials = GraspTrials::with_object_options(gripper, &mesh, &options)
+        .with_context(|| format!("building the collider of {name}"))?
+        .with_threads(args.threads)
+        .context("starting the worker threads")?;
 
     // The grasps file is checked element by element (errors name `grasps[i].field`).
     let (records, grasps): (Vec<GraspRecord>, Vec<Grasp>) = match &args.grasps {
@@ -167,7 +162,7 @@ fn run_trials(args: SimGraspArgs) -> anyhow::Result<()> {
         }
         None => {
             let n = args.trials.unwrap_or(20);
-            let grasps = sample_grasps(&mesh, &object, &gripper, n, args.seed)?;
+            let grasps = trials.sample_grasps(n, args.seed)?;
             (
                 grasps
                     .iter()
@@ -185,15 +180,15 @@ fn run_trials(args: SimGraspArgs) -> anyhow::Result<()> {
                  across; the hand opens {:.3} m): the object is too large or too small for it, \
                  or try another --seed",
                 args.gripper,
-                gripper.planning_hand().unwrap_or_default().max_width
+                trials
+                    .gripper()
+                    .planning_hand()
+                    .unwrap_or_default()
+                    .max_width
             ),
         }
     }
 
-    let config = TrialConfig {
-        seed: args.seed,
-        ..TrialConfig::default()
-    };
     let bar = ProgressBar::new(grasps.len() as u64).with_style(
         ProgressStyle::with_template(
             "{spinner} sim-grasp [{bar:20}] {pos}/{len} trials {per_sec} {eta}",
@@ -203,32 +198,27 @@ fn run_trials(args: SimGraspArgs) -> anyhow::Result<()> {
     let mut out = Vec::with_capacity(grasps.len());
     match &args.record {
         None => {
-            let reports = simulate_grasps(&object, &grasps, &gripper, &config, &|| bar.inc(1));
+            let reports = trials.run_with_progress(&grasps, args.seed, &|| bar.inc(1));
             bar.finish_and_clear();
-            for (i, (r, g)) in reports.into_iter().zip(records).enumerate() {
+            for (i, (r, g)) in reports?.into_iter().zip(records).enumerate() {
                 out.push(TrialRecord {
                     index: i,
                     grasp: g,
                     record_start_s: None,
-                    report: r.with_context(|| format!("trial {i}"))?,
+                    report: r,
                 });
             }
         }
         Some(path) => {
             let mut recorder = McapRecorder::create(path)?;
-            let trials = simulate_grasps_recorded(
-                &object,
-                &grasps,
-                &gripper,
-                &config,
-                &mut recorder,
-                args.record_hz,
-                &|| bar.inc(1),
-            )
-            .with_context(|| format!("recording the trials into {}", path.display()))?;
+            let recorded = trials
+                .run_recorded(&grasps, args.seed, &mut recorder, args.record_hz, &|| {
+                    bar.inc(1)
+                })
+                .with_context(|| format!("recording the trials into {}", path.display()))?;
             recorder.finish()?;
             bar.finish_and_clear();
-            for (i, (t, g)) in trials.into_iter().zip(records).enumerate() {
+            for (i, (t, g)) in recorded.into_iter().zip(records).enumerate() {
                 out.push(TrialRecord {
                     index: i,
                     grasp: g,
@@ -294,11 +284,6 @@ fn run_trials(args: SimGraspArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `n` antipodal grasps on `mesh` for `gripper`'s hand, spread evenly over
-/// the sampler's output (it lists each contact pair's approaches together,
-/// so the first `n` would cover only a few pairs). The sampler keeps the hand
-/// above the table the object stands on, from the grasp back to where the
-/// trial's approach starts.
 /// Objects a hand can be tried on, by bounding-box diagonal: a scan in millimetres reads as
 /// a kilometre-wide object and one in micrometres as a speck; both gave "no grasp to try".
 const MIN_OBJECT_M: f64 = 0.005;
@@ -307,29 +292,4 @@ const MAX_OBJECT_M: f64 = 2.0;
 fn mesh_extent_m(mesh: &cloud::TriangleMesh) -> f64 {
     mesh.aabb()
         .map_or(0.0, |(lo, hi)| f64::from((hi - lo).norm()))
-}
-
-fn sample_grasps(
-    mesh: &cloud::TriangleMesh,
-    object: &SimObject,
-    gripper: &GripperModel,
-    n: usize,
-    seed: u64,
-) -> anyhow::Result<Vec<Grasp>> {
-    let hand = gripper.planning_hand().unwrap_or_default();
-    let config = AntipodalConfig {
-        num_samples: (10 * n).max(200),
-        num_cone_samples: 2,
-        seed,
-        support: Some(crate::grasp_eval::table_plane(
-            object.aabb_min.z,
-            TrialConfig::default().approach_distance_m,
-        )),
-        ..AntipodalConfig::default()
-    };
-    let found = propose_antipodal(mesh, &hand, &config).context("sampling antipodal grasps")?;
-    let m = found.grasps.len();
-    Ok((0..n.min(m))
-        .map(|i| found.grasps[i * m / n.min(m)])
-        .collect())
 }

@@ -77,6 +77,18 @@ pub enum SimError {
         /// The writer's or encoder's message.
         message: String,
     },
+    /// Trial `index` of a batch failed.
+    #[error("trial {index}: {source}")]
+    Trial {
+        /// The trial's index in the batch (its grasp's).
+        index: usize,
+        #[source]
+        /// Why it failed.
+        source: Box<SimError>,
+    },
+    /// The antipodal sampler refused to plan grasps on the object.
+    #[error("sampling antipodal grasps: {0}")]
+    Sampling(#[source] grasp_proposal::GraspError),
     /// An error of the cloud crate (mesh I/O).
     #[error(transparent)]
     Cloud(#[from] cloud::CloudError),

@@ -42,7 +42,9 @@ pub mod trial;
 pub mod trial_record;
 pub mod urdf;
 
-pub use batch::{RecordedTrial, simulate_grasps, simulate_grasps_recorded, trial_seed};
+pub use batch::{
+    GraspTrials, RecordedTrial, simulate_grasps, simulate_grasps_recorded, trial_seed,
+};
 pub use coupling::ProximalStop;
 pub use error::{Result, SimError};
 pub use gripper::{BuiltinGripper, GripperModel, LoadReport};
