@@ -25,6 +25,36 @@
 //! [`dataset`] writes labelled grasp datasets; [`pointnetgpd`] crops the
 //! points between the fingers (`crop_closing_region`) and is the classifier
 //! that learns the labels from them.
+//!
+//! The main use, planning ranked grasps on an object's cloud standing on a
+//! table ([`GraspPlanner`]):
+//!
+//! ```
+//! use cloud::procedural::{BoxParams, ObjectParams, generate_with};
+//! use grasp_proposal::{HandGeometry, SupportPlane};
+//! use grasp_quality::{GraspPlanner, Scorer};
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! // 2000 points on a 6 × 4 × 10 cm box standing on the table z = 0.
+//! let size = BoxParams { size_x: 0.06, size_y: 0.04, size_z: 0.10 };
+//! let mesh = generate_with(&ObjectParams::Box(size))?;
+//! let cloud = cloud::sampling::sample_points_uniformly(&mesh, 2000, 0)?;
+//! let mut planner = GraspPlanner::new(HandGeometry::default())
+//!     .with_table(SupportPlane::table(0.0, 0.20))
+//!     .with_scorer(Scorer::Analytic)
+//!     .with_threads(2)?;
+//! let planned = planner.plan(&cloud, 0)?;
+//! let (grasps, scores) = (&planned.proposals.grasps, &planned.scores);
+//! assert!(!grasps.is_empty());
+//! // Best first, each score in [0, 1]; every grasp's hand stays above the table.
+//! assert!(scores.windows(2).all(|w| w[0] >= w[1]));
+//! assert!(scores.iter().all(|s| s.is_some_and(|s| (0.0..=1.0).contains(&s))));
+//! assert!(grasps.iter().all(|g| g.pose.translation.vector.z > 0.0));
+//! // The candidates GPG dropped, by filter ("collision", "table", ...).
+//! let dropped: usize = planned.proposals.rejected.values().sum();
+//! assert_eq!(planned.proposals.candidates, grasps.len() + dropped);
+//! # Ok(())
+//! # }
+//! ```
 
 #![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]

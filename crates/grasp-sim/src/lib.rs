@@ -23,6 +23,33 @@
 //! learns anything and prints nothing.
 //!
 //! Units: metres, kilograms, seconds, radians, newtons everywhere.
+//!
+//! The main use, trying grasps on an object with a shipped gripper
+//! ([`GraspTrials`]):
+//!
+//! ```
+//! use grasp_proposal::Grasp;
+//! use grasp_sim::{BuiltinGripper, GraspTrials, GripperModel, TrialPhase};
+//! use nalgebra::{Point3, Vector3};
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! // A 5 × 5 × 10 cm box (500 kg/m³: 125 g) on a table under its lowest point.
+//! let mesh = cloud::TriangleMesh::cuboid([0.05, 0.05, 0.10])?;
+//! let gripper = GripperModel::builtin(BuiltinGripper::ParallelJaw)?;
+//! let trials = GraspTrials::new(gripper, &mesh)?.with_threads(2)?;
+//! // From the side (approach +x) at half height, closing across the box (y) with the
+//! // fingers 5 cm apart; and the same grasp 15 cm beside the box.
+//! let side = |dy: f32| {
+//!     Grasp::from_axes(Point3::new(-0.035, dy, 0.0), Vector3::x(), Vector3::y(), 0.05)
+//! };
+//! let reports = trials.run(&[side(0.0)?, side(0.15)?], 0)?;
+//! assert!(reports[0].passed && reports[0].phase_reached == TrialPhase::Done);
+//! assert!(!reports[1].passed);
+//! // Grasps the antipodal sampler plans for this gripper's own hand.
+//! let planned = trials.sample_grasps(3, 0)?;
+//! assert_eq!(trials.run(&planned, 0)?.len(), planned.len());
+//! # Ok(())
+//! # }
+//! ```
 
 #![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
