@@ -126,10 +126,17 @@ mod tests {
     #[test]
     fn degenerate_axes_and_widths_are_refused() {
         let p = Point3::origin();
-        assert!(Grasp::from_axes(p, Vector3::x(), Vector3::x() * 3.0, 0.04).is_err());
-        assert!(Grasp::from_axes(p, Vector3::zeros(), Vector3::y(), 0.04).is_err());
-        assert!(Grasp::from_axes(p, Vector3::x(), Vector3::y(), 0.0).is_err());
-        assert!(Grasp::from_axes(p, Vector3::x(), Vector3::y(), f32::NAN).is_err());
+        for bad in [
+            Grasp::from_axes(p, Vector3::x(), Vector3::x() * 3.0, 0.04),
+            Grasp::from_axes(p, Vector3::zeros(), Vector3::y(), 0.04),
+            Grasp::from_axes(p, Vector3::x(), Vector3::y(), 0.0),
+            Grasp::from_axes(p, Vector3::x(), Vector3::y(), f32::NAN),
+        ] {
+            assert!(
+                matches!(bad, Err(crate::GraspError::InvalidInput { .. })),
+                "{bad:?}"
+            );
+        }
         let e = Grasp::from_axes(p, Vector3::x(), Vector3::y(), -1.0)
             .unwrap_err()
             .to_string();

@@ -5,7 +5,7 @@ use cloud::TriangleMesh;
 use cloud::nalgebra::{Point3, Vector3};
 use cloud::procedural::{BoxParams, ObjectParams, generate_with};
 use cloud::sampling::sample_points_uniformly;
-use grasp_proposal::{AntipodalConfig, Filter, HandGeometry, propose_antipodal};
+use grasp_proposal::{AntipodalConfig, Filter, GraspError, HandGeometry, propose_antipodal};
 
 const HALF: [f32; 3] = [0.03, 0.02, 0.05];
 
@@ -183,7 +183,14 @@ fn same_seed_same_grasps_and_bad_input_errors() {
     );
     // Zero-area mesh: every triangle degenerate.
     let flat = TriangleMesh::new(vec![Point3::origin(); 3], vec![[0, 1, 2]]).unwrap();
-    assert!(propose_antipodal(&flat, &hand, &config).is_err());
+    let e = propose_antipodal(&flat, &hand, &config);
+    assert!(
+        matches!(
+            e,
+            Err(GraspError::Cloud(_) | GraspError::InvalidInput { .. })
+        ),
+        "{e:?}"
+    );
 }
 
 #[test]

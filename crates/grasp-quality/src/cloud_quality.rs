@@ -364,7 +364,10 @@ mod tests {
         let r = evaluate_grasp_on_cloud(&c, &through, &hand, &Default::default(), &q).unwrap();
         assert_eq!(r.collides, Some(true));
         assert_eq!(r.label_score, None);
-        assert!(CloudForQuality::new(&pts.points()[..2]).is_err());
+        assert!(matches!(
+            CloudForQuality::new(&pts.points()[..2]),
+            Err(QualityError::InvalidInput { .. })
+        ));
         let mut bad = pts.points().to_vec();
         bad[7].y = f32::NAN;
         let e = CloudForQuality::new(&bad).err().unwrap().to_string();

@@ -155,7 +155,19 @@ mod tests {
             (sum / 8.0 - n).norm() < 1e-12,
             "edges are symmetric about n"
         );
-        assert!(friction_cone_edges(&n, &Vector3::x(), 0.0, 8).is_err());
-        assert!(friction_cone_edges(&n, &Vector3::x(), 0.5, 2).is_err());
+        assert!(matches!(
+            friction_cone_edges(&n, &Vector3::x(), 0.0, 8),
+            Err(QualityError::InvalidParameter {
+                field: "friction coefficient",
+                ..
+            })
+        ));
+        assert!(matches!(
+            friction_cone_edges(&n, &Vector3::x(), 0.5, 2),
+            Err(QualityError::InvalidParameter {
+                field: "friction_cone_edges",
+                ..
+            })
+        ));
     }
 }

@@ -9,8 +9,8 @@ use grasp_quality::closure::{antipodal_force_closure, force_closure_by_wrench_hu
 use grasp_quality::ferrari_canny::{WrenchSpace, epsilon_of_wrenches, ferrari_canny_epsilon};
 use grasp_quality::wrench::{ContactModel, contact_wrenches};
 use grasp_quality::{
-    ContactConfig, Finger, GraspContacts, ObjectForQuality, QualityConfig, evaluate_grasp,
-    find_contacts,
+    ContactConfig, Finger, GraspContacts, ObjectForQuality, QualityConfig, QualityError,
+    evaluate_grasp, find_contacts,
 };
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -304,12 +304,24 @@ fn bad_inputs_are_typed_errors() {
         assert!(e.to_string().contains("friction_steps"), "{e}");
     }
     let c = find_contacts(&object, &grasp, &hand(), &ContactConfig::default()).unwrap();
-    assert!(antipodal_force_closure(c.pair().unwrap(), 0.0).is_err());
+    assert!(matches!(
+        antipodal_force_closure(c.pair().unwrap(), 0.0),
+        Err(QualityError::InvalidParameter {
+            field: "friction coefficient",
+            ..
+        })
+    ));
     let config = QualityConfig {
         friction_cone_edges: 2,
         ..QualityConfig::default()
     };
-    assert!(evaluate_grasp(&object, &grasp, &hand(), &config).is_err());
+    assert!(matches!(
+        evaluate_grasp(&object, &grasp, &hand(), &config),
+        Err(QualityError::InvalidParameter {
+            field: "friction_cone_edges",
+            ..
+        })
+    ));
 }
 
 /// The oriented-box culling must not change parry's exact answer.

@@ -103,6 +103,7 @@ pub fn softmax_cross_entropy(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::pointnetgpd::PointNetGpdError;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -161,11 +162,29 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("label 1") && e.contains("class 2"), "{e}");
-        assert!(softmax_cross_entropy(&[0.0; 4], &[0], 2, None).is_err());
-        assert!(softmax_cross_entropy(&[0.0; 5], &[0, 0], 2, None).is_err());
-        assert!(softmax_cross_entropy(&[], &[], 2, None).is_err());
-        assert!(softmax_cross_entropy(&[f32::NAN, 0.0], &[0], 2, None).is_err());
-        assert!(softmax_cross_entropy(&[0.0; 4], &[0, 1], 2, Some(&mut [0.0; 3])).is_err());
-        assert!(softmax(&[0.0; 3], 2).is_err());
+        assert!(matches!(
+            softmax_cross_entropy(&[0.0; 4], &[0], 2, None),
+            Err(PointNetGpdError::InvalidInput { .. })
+        ));
+        assert!(matches!(
+            softmax_cross_entropy(&[0.0; 5], &[0, 0], 2, None),
+            Err(PointNetGpdError::InvalidInput { .. })
+        ));
+        assert!(matches!(
+            softmax_cross_entropy(&[], &[], 2, None),
+            Err(PointNetGpdError::InvalidInput { .. })
+        ));
+        assert!(matches!(
+            softmax_cross_entropy(&[f32::NAN, 0.0], &[0], 2, None),
+            Err(PointNetGpdError::InvalidInput { .. })
+        ));
+        assert!(matches!(
+            softmax_cross_entropy(&[0.0; 4], &[0, 1], 2, Some(&mut [0.0; 3])),
+            Err(PointNetGpdError::InvalidInput { .. })
+        ));
+        assert!(matches!(
+            softmax(&[0.0; 3], 2),
+            Err(PointNetGpdError::InvalidInput { .. })
+        ));
     }
 }

@@ -468,8 +468,14 @@ fn predictions_are_probabilities_and_bad_calls_are_errors() {
     nan[35] = f32::NAN;
     let e = net.forward(Mode::Eval, &nan, 4).unwrap_err().to_string();
     assert!(e.contains("grasp 1") && e.contains("point 1"), "{e}");
-    assert!(net.forward(Mode::Train, &x[..30], 1).is_err());
-    assert!(net.train_step(&x, &[0, 1, 3, 0]).is_err());
+    assert!(matches!(
+        net.forward(Mode::Train, &x[..30], 1),
+        Err(PointNetGpdError::InvalidInput { .. })
+    ));
+    assert!(matches!(
+        net.train_step(&x, &[0, 1, 3, 0]),
+        Err(PointNetGpdError::InvalidInput { .. })
+    ));
     for bad in [
         PointNetGpdConfig {
             n_classes: 1,
@@ -488,7 +494,12 @@ fn predictions_are_probabilities_and_bad_calls_are_errors() {
             ..tiny(10, 2, 0.0)
         },
     ] {
-        assert!(PointNetGpd::new(bad, 0).is_err());
+        let e = PointNetGpd::new(bad, 0);
+        assert!(
+            matches!(e, Err(PointNetGpdError::InvalidConfig { .. })),
+            "{:?}",
+            e.err()
+        );
     }
     // The paper's network registers PointNetGPD's tensors.
     let paper = PointNetGpd::new(PointNetGpdConfig::paper(1000, 2), 0).unwrap();
