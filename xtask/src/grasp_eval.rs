@@ -43,7 +43,9 @@ use grasp_proposal::{
     AntipodalConfig, GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane,
     propose_antipodal, propose_gpg,
 };
-use grasp_quality::{CloudForQuality, ObjectForQuality};
+use grasp_quality::{
+    CloudForQuality, ObjectForQuality, analytic_scores_on_cloud, analytic_scores_on_mesh,
+};
 use grasp_sim::gripper::JointDrive;
 use grasp_sim::urdf::JointKind;
 use grasp_sim::{
@@ -53,7 +55,6 @@ use grasp_sim::{
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use serde::Serialize;
 
-use crate::grasp_scoring::{analytic_scores_on_cloud, analytic_scores_on_mesh};
 pub use eval::tally::{TrialTally, wilson_interval};
 
 /// Start of a trial behind the grasp along the approach (the protocol's 20 cm).
@@ -64,9 +65,8 @@ const TABLE_MARGIN_M: f32 = 0.002;
 /// keeps [`TABLE_MARGIN_M`] above it over its last `approach_back_m` of approach.
 pub(crate) fn table_plane(z_m: f32, approach_back_m: f32) -> SupportPlane {
     SupportPlane {
-        approach_back_m,
         margin_m: TABLE_MARGIN_M,
-        ..SupportPlane::new(Point3::new(0.0, 0.0, z_m), Vector3::z())
+        ..SupportPlane::table(z_m, approach_back_m)
     }
 }
 
