@@ -4,25 +4,16 @@
 //! grasp success with vs without completion for each gripper, with 95 % Wilson intervals.
 //! See `grasp_eval` for the protocol.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
+use anyhow::bail;
 use clap::Args;
-use completion::{CompletionNet, InferenceSettings};
-use dataset::synthetic::ObjectCatalog;
-use dataset::views::{ViewConfig, render_object_views};
-use grasp_proposal::HandGeometry;
-use grasp_sim::{GripperModel, TrialConfig};
-use indicatif::{ProgressBar, ProgressStyle};
-use nn::Par;
 
-use crate::grasp_eval::{
-    Completer, GraspItView, Method, Protocol, RestView, SuccessView, builtin_gripper, graspit_view,
-    success_view, unfit_per_gripper,
-};
-use crate::grasp_eval_report::{EvalReport, write_report};
+use eval::grasp_experiments::{GraspExperiments, run_grasp_experiments};
+use eval::grasp_report::write_report;
+
 use crate::output::worker_pool;
+use crate::progress::StageBars;
 
 #[derive(Args, Clone)]
 #[command(after_help = "Examples:\n  \
@@ -94,7 +85,23 @@ pub fn run(args: EvalGraspArgs) -> anyhow::Result<()> {
         bail!("--views must be at least 1");
     }
     let pool = worker_pool(args.threads)?;
-    let report = pool.install(|| evaluate(&args))?;
+    let config = GraspExperiments {
+        checkpoint: args.checkpoint.clone(),
+        models: args.models.clone(),
+        objects: args.objects.clone(),
+        views: args.views,
+        grasps: args.grasps,
+        top: args.top,
+        graspit_gripper: args.graspit_gripper.clone(),
+        grippers: args.grippers.clone(),
+        experiments: args.experiments.clone(),
+        include_unfit: args.include_unfit,
+        seed: args.seed,
+        threads: args.threads,
+    };
+    let bars =
+        StageBars::new(|_| "{spinner} eval-grasp [{bar:20}] {pos}/{len} views {msg} {eta}".into());
+    let report = pool.install(|| run_grasp_experiments(&config, &bars))?;
     write_report(&report, &args.out)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report.to_json())?);
@@ -106,140 +113,4 @@ pub fn run(args: EvalGraspArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// Runs both experiments; also the demo's entry point.
-pub fn evaluate(args: &EvalGraspArgs) -> anyhow::Result<EvalReport> {
-    let catalog = match &args.models {
-        Some(dir) => ObjectCatalog::load_dir(dir)
-            .with_context(|| format!("loading the models in {}", dir.display()))?,
-        None => ObjectCatalog::procedural(),
-    };
-    let names: Vec<String> = if args.objects.is_empty() {
-        catalog.entries().iter().map(|e| e.name.clone()).collect()
-    } else {
-        catalog.select(&args.objects)?;
-        args.objects.clone()
-    };
-    let completer = match &args.checkpoint {
-        Some(path) => {
-            let (net, meta) = CompletionNet::load(path, Par::rayon(args.threads))
-                .with_context(|| format!("loading checkpoint {}", path.display()))?;
-            let settings = InferenceSettings::from_metadata(&meta, path)?;
-            Some(Completer { net, settings })
-        }
-        None => None,
-    };
-    let graspit = args.experiments.iter().any(|e| e == "graspit");
-    let success = args.experiments.iter().any(|e| e == "success");
-    let hand = HandGeometry::default();
-    let protocol = Protocol {
-        hand: &hand,
-        trial: TrialConfig {
-            seed: args.seed,
-            ..TrialConfig::default()
-        },
-        seed: args.seed,
-        try_unfit: args.include_unfit,
-    };
-    let graspit_gripper = builtin_gripper(&args.graspit_gripper)?;
-    let success_grippers: Vec<(String, GripperModel)> = args
-        .grippers
-        .iter()
-        .map(|n| Ok((n.clone(), builtin_gripper(n)?)))
-        .collect::<anyhow::Result<_>>()?;
-    let mut methods = vec![Method::Partial, Method::Mirror];
-    if completer.is_some() {
-        methods.extend([Method::OursCanonical, Method::OursCamera]);
-    }
-    methods.push(Method::GroundTruth);
-    let sources: Vec<Method> = if completer.is_some() {
-        vec![Method::Partial, Method::OursCamera, Method::GroundTruth]
-    } else {
-        vec![Method::Partial, Method::GroundTruth]
-    };
-    let per_view_grasps = args.grasps.div_ceil(args.views);
-
-    let bar = ProgressBar::new((names.len() * args.views) as u64).with_style(
-        ProgressStyle::with_template(
-            "{spinner} eval-grasp [{bar:20}] {pos}/{len} views {msg} {eta}",
-        )
-        .context("progress template")?,
-    );
-    let mut report = EvalReport {
-        objects: names.clone(),
-        views_per_object: args.views,
-        seed: args.seed,
-        checkpoint: args.checkpoint.clone(),
-        graspit_gripper: args.graspit_gripper.clone(),
-        grasps_per_object: args.grasps,
-        top_per_view: args.top,
-        grippers: args.grippers.clone(),
-        graspit: BTreeMap::new(),
-        success: BTreeMap::new(),
-    };
-    for (o, name) in names.iter().enumerate() {
-        bar.set_message(name.clone());
-        let views = render_object_views(
-            &catalog,
-            name,
-            args.views,
-            &ViewConfig::default(),
-            args.seed,
-        )
-        .with_context(|| format!("rendering views of {name}"))?;
-        for (v, view) in views.iter().enumerate() {
-            let rest = RestView::new(view)?;
-            let seed = args.seed ^ ((o as u64) << 32 | v as u64);
-            let view_protocol = Protocol { seed, ..protocol };
-            let unfit = if success {
-                unfit_per_gripper(&rest, &view_protocol, &success_grippers)?
-            } else {
-                Vec::new()
-            };
-            for &method in &methods {
-                let Some(points) = rest.cloud(method, completer.as_ref(), seed)? else {
-                    continue;
-                };
-                if graspit {
-                    let result: GraspItView = graspit_view(
-                        &rest,
-                        &points,
-                        &view_protocol,
-                        &graspit_gripper,
-                        per_view_grasps,
-                    )
-                    .with_context(|| format!("{name} view {v}, {}", method.name()))?;
-                    report
-                        .graspit
-                        .entry((method, name.clone()))
-                        .or_default()
-                        .add(result);
-                }
-                if success && sources.contains(&method) {
-                    let viewpoint = (method == Method::Partial).then(|| rest.viewpoint());
-                    let result: SuccessView = success_view(
-                        &rest,
-                        &points,
-                        viewpoint,
-                        &view_protocol,
-                        &success_grippers,
-                        &unfit,
-                        args.top,
-                    )
-                    .with_context(|| format!("{name} view {v}, {}", method.name()))?;
-                    for (gripper, tally) in result.per_gripper {
-                        report
-                            .success
-                            .entry((method, gripper, name.clone()))
-                            .or_default()
-                            .add(&tally);
-                    }
-                }
-            }
-            bar.inc(1);
-        }
-    }
-    bar.finish_and_clear();
-    Ok(report)
 }

@@ -16,6 +16,9 @@ use crate::net::CompletionNet;
 pub struct Completer {
     net: CompletionNet,
     settings: InferenceSettings,
+    /// The network was trained on inputs in the estimated frame
+    /// ([`crate::trained_in_estimated_frame`]).
+    estimated_frame: bool,
     /// `None`: one thread, the caller's.
     pool: Option<rayon::ThreadPool>,
 }
@@ -32,6 +35,7 @@ impl Completer {
         Ok(Completer {
             net,
             settings,
+            estimated_frame: crate::inference::trained_in_estimated_frame(&metadata),
             pool: None,
         })
     }
@@ -72,6 +76,13 @@ impl Completer {
         min_points: usize,
     ) -> Result<PointCloud> {
         self.run(|| complete_cloud_dense(&self.net, &self.settings, partial, seed, min_points))
+    }
+
+    /// Whether the network was trained on inputs in the frame [`InferenceSettings`] estimates
+    /// from a partial (new checkpoints are), rather than in the dataset's stored frame; an
+    /// evaluation on stored pairs feeds it the same way.
+    pub fn trained_in_estimated_frame(&self) -> bool {
+        self.estimated_frame
     }
 
     /// The network.

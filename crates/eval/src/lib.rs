@@ -30,7 +30,12 @@
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
 pub mod completion_eval;
+pub mod demo;
+pub mod demo_report;
 pub mod error;
+pub mod grasp_eval;
+pub mod grasp_experiments;
+pub mod grasp_report;
 pub mod plot;
 pub mod plot_grasps;
 pub mod plot_runs;

@@ -31,13 +31,9 @@
 
 use std::collections::BTreeMap;
 
-use anyhow::Context;
 use cloud::PointCloud;
 use cloud::reconstruction::{AlphaHullConfig, alpha_hull_mesh};
-use completion::{
-    CompletionNet, InferenceSettings, complete_cloud_dense, fuse_with_partial, mirror_completion,
-    snap_to_partial,
-};
+use completion::{Completer, fuse_with_partial, mirror_completion, snap_to_partial};
 use dataset::views::ObjectView;
 use grasp_proposal::{
     AntipodalConfig, GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane,
@@ -55,7 +51,8 @@ use grasp_sim::{
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use serde::Serialize;
 
-pub use eval::tally::{TrialTally, wilson_interval};
+use crate::error::{Context, Result};
+pub use crate::tally::{TrialTally, wilson_interval};
 
 /// Start of a trial behind the grasp along the approach (the protocol's 20 cm).
 const APPROACH_BACK_M: f32 = 0.20;
@@ -115,12 +112,6 @@ impl Method {
     }
 }
 
-/// A loaded completion network and how to feed it.
-pub struct Completer {
-    pub net: CompletionNet,
-    pub settings: InferenceSettings,
-}
-
 /// One view, moved into its rest frame.
 pub struct RestView<'a> {
     pub view: &'a ObjectView,
@@ -131,7 +122,7 @@ pub struct RestView<'a> {
 }
 
 impl<'a> RestView<'a> {
-    pub fn new(view: &'a ObjectView) -> anyhow::Result<Self> {
+    pub fn new(view: &'a ObjectView) -> Result<Self> {
         let t = view.world_from_object.translation.vector;
         let rest_from_world = Isometry3::from_parts(
             Translation3::new(-t.x, -t.y, 0.0),
@@ -169,7 +160,7 @@ impl<'a> RestView<'a> {
         method: Method,
         completer: Option<&Completer>,
         seed: u64,
-    ) -> anyhow::Result<Option<Vec<Point3<f32>>>> {
+    ) -> Result<Option<Vec<Point3<f32>>>> {
         let points = match method {
             Method::Partial => self.partial(),
             Method::Mirror => mirror_completion(&self.partial(), &self.viewpoint(), &Vector3::z())?,
@@ -193,8 +184,7 @@ impl<'a> RestView<'a> {
                 // where the object is better than the estimated normalisation did. Then
                 // fused: the seen points where seen, the completion only elsewhere.
                 let n = input.len();
-                let completed =
-                    complete_cloud_dense(&c.net, &c.settings, &PointCloud::new(input), seed, n)?;
+                let completed = c.complete_dense(&PointCloud::new(input), seed, n)?;
                 let in_rest = PointCloud::new(
                     completed
                         .points()
@@ -233,7 +223,7 @@ pub fn close_only(config: &TrialConfig) -> TrialConfig {
 }
 
 /// The shipped gripper called `name` (`parallel`, `three-finger`, `barrett`).
-pub fn builtin_gripper(name: &str) -> anyhow::Result<GripperModel> {
+pub fn builtin_gripper(name: &str) -> Result<GripperModel> {
     let kind =
         BuiltinGripper::from_name(name).with_context(|| format!("unknown gripper `{name}`"))?;
     Ok(GripperModel::builtin(kind)?)
@@ -340,7 +330,7 @@ pub fn graspit_view(
     protocol: &Protocol,
     gripper: &GripperModel,
     grasps: usize,
-) -> anyhow::Result<GraspItView> {
+) -> Result<GraspItView> {
     let (trial, seed) = (&protocol.trial, protocol.seed);
     let hand = &planning_hand(gripper, protocol.hand);
     let mesh = match alpha_hull_mesh(points, &AlphaHullConfig::default()) {
@@ -454,7 +444,7 @@ pub fn ranked_gpg_grasps(
     min_closing_height: f32,
     k: usize,
     seed: u64,
-) -> anyhow::Result<(Vec<Grasp>, Vec<f32>)> {
+) -> Result<(Vec<Grasp>, Vec<f32>)> {
     let config = GpgConfig {
         normal_orientation: match viewpoint {
             Some(v) => NormalOrientation::TowardsViewpoint([v.x, v.y, v.z]),
@@ -525,7 +515,7 @@ pub fn unfit_per_gripper(
     rest: &RestView,
     protocol: &Protocol,
     grippers: &[(String, GripperModel)],
-) -> anyhow::Result<Vec<Option<String>>> {
+) -> Result<Vec<Option<String>>> {
     grippers
         .iter()
         .map(|(_, gripper)| match protocol.try_unfit {
@@ -542,7 +532,7 @@ pub fn unfit_per_gripper(
 /// from below, so a box lying flat wider than the opening has none, while a clamp too wide
 /// overall has one across its handle. The reason names the narrowest horizontal width and
 /// the sampler's counts.
-pub fn unfit_reason(rest: &RestView, hand: &HandGeometry) -> anyhow::Result<Option<String>> {
+pub fn unfit_reason(rest: &RestView, hand: &HandGeometry) -> Result<Option<String>> {
     let mesh = rest.view.mesh.transformed(&rest.rest_from_object);
     let config = AntipodalConfig {
         num_samples: 400,
@@ -634,7 +624,7 @@ pub fn try_gpg_grasps(
     trial: &TrialConfig,
     k: usize,
     seed: u64,
-) -> anyhow::Result<GripperTrials> {
+) -> Result<GripperTrials> {
     let hand = planning_hand(gripper, base_hand);
     // The 3-finger gripper's pair straddles objects shorter than its gap: GPG must see
     // points under every finger.
@@ -662,7 +652,7 @@ pub fn success_view(
     grippers: &[(String, GripperModel)],
     unfit: &[Option<String>],
     k: usize,
-) -> anyhow::Result<SuccessView> {
+) -> Result<SuccessView> {
     let mut out = SuccessView::default();
     for ((name, gripper), unfit) in grippers.iter().zip(unfit) {
         if let Some(why) = unfit.clone() {

@@ -10,18 +10,18 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use cloud::normalize::UnitSphereNormalization;
 use grasp_proposal::{Grasp, HandGeometry};
 use nalgebra::Point3;
 use serde::Serialize;
 use serde_json::{Value, json};
 
+use crate::completion_eval::{ObjectScores, render_tables};
+use crate::error::{Context, EvalError, Result};
 use crate::grasp_eval::{Method, TrialTally, wilson_interval};
-use crate::output::{MarkdownTable, write_text_atomically};
-use eval::completion_eval::{ObjectScores, render_tables};
-use eval::plot::{Bar, render_clouds, write_bar_chart};
-use eval::plot_grasps::render_grasps;
+use crate::plot::{Bar, render_clouds, write_bar_chart};
+use crate::plot_grasps::render_grasps;
+use crate::table::{MarkdownTable, write_text_atomically};
 
 /// The grippers of the with/without-completion trials.
 pub const GRIPPERS: [&str; 2] = ["parallel", "three-finger"];
@@ -252,9 +252,9 @@ impl DemoReport {
 }
 
 /// Writes `figures/*.png`, `report.md` and `demo.json` into `out`; returns what it wrote.
-pub fn write_demo_report(report: &DemoReport, out: &Path) -> anyhow::Result<DemoFiles> {
+pub fn write_demo_report(report: &DemoReport, out: &Path) -> Result<DemoFiles> {
     let fig_dir = out.join("figures");
-    std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
+    std::fs::create_dir_all(&fig_dir).map_err(|e| EvalError::io(&fig_dir, e))?;
     let mut files = DemoFiles {
         report: "report.md".into(),
         json: "demo.json".into(),
@@ -306,10 +306,10 @@ pub fn write_demo_report(report: &DemoReport, out: &Path) -> anyhow::Result<Demo
     for (metric, pick, name) in [
         (
             "EMD",
-            (|s: &eval::completion_eval::Score| s.emd) as fn(&_) -> f64,
+            (|s: &crate::completion_eval::Score| s.emd) as fn(&_) -> f64,
             "emd",
         ),
-        ("CD-L2", |s: &eval::completion_eval::Score| s.cd, "cd"),
+        ("CD-L2", |s: &crate::completion_eval::Score| s.cd, "cd"),
     ] {
         let values: Vec<Vec<Bar>> = objects_with_scores
             .iter()

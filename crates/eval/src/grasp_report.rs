@@ -29,8 +29,9 @@ fn rate_cell(passed: usize, tried: usize) -> String {
         100.0 * hi
     )
 }
-use crate::output::{MarkdownTable, write_text_atomically};
-use eval::plot::{Bar, write_bar_chart};
+use crate::error::{EvalError, Result};
+use crate::plot::{Bar, write_bar_chart};
+use crate::table::{MarkdownTable, write_text_atomically};
 
 /// The paper's real-robot table (PointNetGPD without / with TransSC, 10 trials each).
 pub const PAPER_SUCCESS: [(&str, f64, f64); 6] = [
@@ -495,9 +496,8 @@ fn method_color(method: Method, light: bool) -> [u8; 3] {
 }
 
 /// Writes eval.json, the markdown and CSV tables and the two bar charts into `out`.
-pub fn write_report(report: &EvalReport, out: &Path) -> anyhow::Result<()> {
-    use anyhow::Context;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+pub fn write_report(report: &EvalReport, out: &Path) -> Result<()> {
+    std::fs::create_dir_all(out).map_err(|e| EvalError::io(out, e))?;
     write_text_atomically(
         &out.join("eval.json"),
         &serde_json::to_string_pretty(&report.to_json())?,

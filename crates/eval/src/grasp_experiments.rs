@@ -1,0 +1,185 @@
+//! Both grasp experiments over many objects and views (`cargo xtask eval-grasp`): the
+//! GraspIt!-style errors and success with and without completion, added up into an
+//! [`EvalReport`].
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use completion::Completer;
+use dataset::synthetic::ObjectCatalog;
+use dataset::views::{ViewConfig, render_object_views};
+use grasp_proposal::HandGeometry;
+use grasp_sim::{GripperModel, TrialConfig};
+
+use crate::error::{Context, Result};
+use crate::grasp_eval::{
+    GraspItView, Method, Protocol, RestView, SuccessView, builtin_gripper, graspit_view,
+    success_view, unfit_per_gripper,
+};
+use crate::grasp_report::EvalReport;
+use crate::progress::Progress;
+
+/// What [`run_grasp_experiments`] runs: `cargo xtask eval-grasp`'s flags.
+#[derive(Clone, Debug)]
+pub struct GraspExperiments {
+    /// Completion checkpoint for the Ours rows; without it only Partial, Mirror and the
+    /// ground truth run.
+    pub checkpoint: Option<PathBuf>,
+    /// Objects: the meshes in this folder, one subfolder per object (`None`: procedural).
+    pub models: Option<PathBuf>,
+    /// Only these objects (empty: all).
+    pub objects: Vec<String>,
+    /// Held-out views per object.
+    pub views: usize,
+    /// GraspIt!-style: grasps planned per object, split over its views.
+    pub grasps: usize,
+    /// With/without completion: top-ranked grasps tried per view and source.
+    pub top: usize,
+    /// Gripper of the GraspIt!-style experiment.
+    pub graspit_gripper: String,
+    /// Grippers of the with/without-completion experiment.
+    pub grippers: Vec<String>,
+    /// Which experiments: `graspit`, `success`.
+    pub experiments: Vec<String>,
+    /// Also try views where the object, as it rests, cannot fit the gripper.
+    pub include_unfit: bool,
+    /// Seeds views, planners and trials.
+    pub seed: u64,
+    /// Worker threads of the completion network.
+    pub threads: usize,
+}
+
+/// Runs the experiments `config` asks for over its objects and views; run it inside the
+/// caller's rayon pool.
+pub fn run_grasp_experiments(
+    args: &GraspExperiments,
+    progress: &dyn Progress,
+) -> Result<EvalReport> {
+    let catalog = match &args.models {
+        Some(dir) => ObjectCatalog::load_dir(dir)
+            .with_context(|| format!("loading the models in {}", dir.display()))?,
+        None => ObjectCatalog::procedural(),
+    };
+    let names: Vec<String> = if args.objects.is_empty() {
+        catalog.entries().iter().map(|e| e.name.clone()).collect()
+    } else {
+        catalog.select(&args.objects)?;
+        args.objects.clone()
+    };
+    let completer = match &args.checkpoint {
+        Some(path) => {
+            let completer = Completer::load(path)
+                .and_then(|c| c.with_threads(args.threads))
+                .with_context(|| format!("loading checkpoint {}", path.display()))?;
+            Some(completer)
+        }
+        None => None,
+    };
+    let graspit = args.experiments.iter().any(|e| e == "graspit");
+    let success = args.experiments.iter().any(|e| e == "success");
+    let hand = HandGeometry::default();
+    let protocol = Protocol {
+        hand: &hand,
+        trial: TrialConfig {
+            seed: args.seed,
+            ..TrialConfig::default()
+        },
+        seed: args.seed,
+        try_unfit: args.include_unfit,
+    };
+    let graspit_gripper = builtin_gripper(&args.graspit_gripper)?;
+    let success_grippers: Vec<(String, GripperModel)> = args
+        .grippers
+        .iter()
+        .map(|n| Ok((n.clone(), builtin_gripper(n)?)))
+        .collect::<Result<_>>()?;
+    let mut methods = vec![Method::Partial, Method::Mirror];
+    if completer.is_some() {
+        methods.extend([Method::OursCanonical, Method::OursCamera]);
+    }
+    methods.push(Method::GroundTruth);
+    let sources: Vec<Method> = if completer.is_some() {
+        vec![Method::Partial, Method::OursCamera, Method::GroundTruth]
+    } else {
+        vec![Method::Partial, Method::GroundTruth]
+    };
+    let per_view_grasps = args.grasps.div_ceil(args.views);
+
+    progress.begin("views", names.len() * args.views);
+    let mut report = EvalReport {
+        objects: names.clone(),
+        views_per_object: args.views,
+        seed: args.seed,
+        checkpoint: args.checkpoint.clone(),
+        graspit_gripper: args.graspit_gripper.clone(),
+        grasps_per_object: args.grasps,
+        top_per_view: args.top,
+        grippers: args.grippers.clone(),
+        graspit: BTreeMap::new(),
+        success: BTreeMap::new(),
+    };
+    for (o, name) in names.iter().enumerate() {
+        progress.item(name);
+        let views = render_object_views(
+            &catalog,
+            name,
+            args.views,
+            &ViewConfig::default(),
+            args.seed,
+        )
+        .with_context(|| format!("rendering views of {name}"))?;
+        for (v, view) in views.iter().enumerate() {
+            let rest = RestView::new(view)?;
+            let seed = args.seed ^ ((o as u64) << 32 | v as u64);
+            let view_protocol = Protocol { seed, ..protocol };
+            let unfit = if success {
+                unfit_per_gripper(&rest, &view_protocol, &success_grippers)?
+            } else {
+                Vec::new()
+            };
+            for &method in &methods {
+                let Some(points) = rest.cloud(method, completer.as_ref(), seed)? else {
+                    continue;
+                };
+                if graspit {
+                    let result: GraspItView = graspit_view(
+                        &rest,
+                        &points,
+                        &view_protocol,
+                        &graspit_gripper,
+                        per_view_grasps,
+                    )
+                    .with_context(|| format!("{name} view {v}, {}", method.name()))?;
+                    report
+                        .graspit
+                        .entry((method, name.clone()))
+                        .or_default()
+                        .add(result);
+                }
+                if success && sources.contains(&method) {
+                    let viewpoint = (method == Method::Partial).then(|| rest.viewpoint());
+                    let result: SuccessView = success_view(
+                        &rest,
+                        &points,
+                        viewpoint,
+                        &view_protocol,
+                        &success_grippers,
+                        &unfit,
+                        args.top,
+                    )
+                    .with_context(|| format!("{name} view {v}, {}", method.name()))?;
+                    for (gripper, tally) in result.per_gripper {
+                        report
+                            .success
+                            .entry((method, gripper, name.clone()))
+                            .or_default()
+                            .add(&tally);
+                    }
+                }
+            }
+            progress.advance(1);
+        }
+    }
+    progress.end();
+    Ok(report)
+}
