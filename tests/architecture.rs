@@ -166,3 +166,28 @@ fn the_code_map_names_every_crate_and_module() {
         "modules docs/ARCHITECTURE.md's code map does not name: {unlisted:?}"
     );
 }
+
+/// xtask's command files only wire libraries together: none reaches into another (what two
+/// commands share belongs in a library, or in xtask's `input`, `output` or `progress`).
+#[test]
+fn no_command_file_imports_another() {
+    let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../xtask/src");
+    let mut reaching = Vec::new();
+    for entry in std::fs::read_dir(&src).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if !name.starts_with("cmd_") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        for (k, line) in text.lines().enumerate() {
+            if line.contains("crate::cmd_") || line.contains("super::cmd_") {
+                reaching.push(format!("{name}:{}: {}", k + 1, line.trim()));
+            }
+        }
+    }
+    assert!(
+        reaching.is_empty(),
+        "cmd_* files importing another: {reaching:#?}"
+    );
+}

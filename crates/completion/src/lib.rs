@@ -110,8 +110,8 @@ pub use mirror::mirror_completion;
 pub use model::{ModelConfig, TransSc};
 pub use msn::{Msn, MsnConfig};
 pub use net::{
-    Architecture, CHECKPOINT_FORMAT, CONFIG_KEY, CompletionNet, FORMAT_KEY, NetConfig, StepLosses,
-    read_config,
+    Architecture, CHECKPOINT_FORMAT, CONFIG_KEY, CompletionModel, CompletionNet, FORMAT_KEY,
+    NetConfig, StepLosses, read_config,
 };
 pub use oracle::{oracle_from_mesh, oracle_from_points};
 pub use residual::{ResidualNet, ResidualWidths};

@@ -32,26 +32,37 @@ const SOURCE_COLORS: [[u8; 3]; 3] = [[150, 150, 150], [31, 119, 180], [44, 160, 
 /// EMD (m) and CD-L2 (m²) of one cloud against the true shape.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct CloudScores {
+    /// EMD, the mean unsquared matched distance, metres.
     pub emd_m: f64,
+    /// CD-L2, the sum of both mean squared nearest-neighbour distances, square metres.
     pub chamfer_l2_m2: f64,
 }
 
 /// The partial and the completed cloud of one held-out view, scored in metres.
 #[derive(Debug, Clone, Serialize)]
 pub struct ViewScores {
+    /// Name of the object.
     pub object: String,
+    /// Index of the held-out view of the object (0 first).
     pub view: usize,
+    /// Scores of the partial cloud as seen.
     pub partial: CloudScores,
+    /// Scores of the completed cloud.
     pub completed: CloudScores,
 }
 
 /// Trials of one source's top grasps with one gripper on one view.
 #[derive(Debug, Clone, Serialize)]
 pub struct SuccessRow {
+    /// Name of the object.
     pub object: String,
+    /// Index of the held-out view of the object (0 first).
     pub view: usize,
+    /// The cloud the grasps were proposed on.
     pub source: Method,
+    /// Name of the gripper that ran the trials (one of [`GRIPPERS`]).
     pub gripper: String,
+    /// Trials passed and tried, and the per-view counts.
     #[serde(flatten)]
     pub tally: TrialTally,
 }
@@ -61,31 +72,50 @@ pub type ViewFigures = (Vec<Vec<Point3<f32>>>, Vec<Vec<Grasp>>);
 
 /// Everything the demo measured.
 pub struct DemoReport {
+    /// The completion checkpoint used.
     pub checkpoint: PathBuf,
+    /// Folder of the object meshes (`None`: the procedural objects).
     pub models: Option<PathBuf>,
+    /// Seed of the scenes, views, completion and grasps.
     pub seed: u64,
+    /// Whether this was the `--quick` smoke run.
     pub quick: bool,
+    /// Names of the objects, in order.
     pub objects: Vec<String>,
+    /// Held-out grasp views per object.
     pub views_per_object: usize,
+    /// Top-ranked grasps tried per view, source and gripper.
     pub top: usize,
+    /// Folder of the held-out completion dataset.
     pub dataset: PathBuf,
     /// (row name, per-object scores), normalised units.
     pub completion: Vec<(String, ObjectScores)>,
+    /// Mean normalisation scale of the dataset samples, metres (metres = normalised · scale).
     pub mean_scale_m: f64,
+    /// Completion scores of every held-out view, metres.
     pub view_scores: Vec<ViewScores>,
+    /// Clouds and grasps for the figures, one entry per view, same order as `view_scores`.
     pub view_figures: Vec<ViewFigures>,
+    /// Grasp trials per object, view, source and gripper.
     pub success: Vec<SuccessRow>,
+    /// The planning hand of the first gripper (parallel jaw), for drawing grasps.
     pub hand: HandGeometry,
+    /// Path of the Foxglove MCAP recording.
     pub mcap: PathBuf,
+    /// Wall-clock time of the whole demo, seconds.
     pub elapsed_s: f64,
 }
 
 /// Files written by [`write_demo_report`], relative to the output folder.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct DemoFiles {
+    /// The markdown report (`report.md`).
     pub report: String,
+    /// The JSON of every number (`demo.json`).
     pub json: String,
+    /// File name of the MCAP recording.
     pub mcap: String,
+    /// The PNG figures (`figures/*.png`).
     pub figures: Vec<String>,
 }
 

@@ -90,6 +90,7 @@ pub enum Method {
 }
 
 impl Method {
+    /// The method's kebab-case name, as in tables and JSON.
     pub fn name(self) -> &'static str {
         match self {
             Method::Partial => "partial",
@@ -114,14 +115,18 @@ impl Method {
 
 /// One view, moved into its rest frame.
 pub struct RestView<'a> {
+    /// The held-out view (world frame).
     pub view: &'a ObjectView,
+    /// Camera frame to rest frame (metres).
     pub rest_from_camera: Isometry3<f32>,
+    /// Object frame to rest frame (metres).
     pub rest_from_object: Isometry3<f32>,
     /// The true object for trials.
     pub truth: SimObject,
 }
 
 impl<'a> RestView<'a> {
+    /// Moves `view` into its rest frame and builds the collider of its true object.
     pub fn new(view: &'a ObjectView) -> Result<Self> {
         let t = view.world_from_object.translation.vector;
         let rest_from_world = Isometry3::from_parts(
@@ -140,10 +145,12 @@ impl<'a> RestView<'a> {
         })
     }
 
+    /// The camera's position in the rest frame, metres.
     pub fn viewpoint(&self) -> Point3<f32> {
         self.rest_from_camera * Point3::origin()
     }
 
+    /// The partial cloud as seen, in the rest frame, metres.
     pub fn partial(&self) -> Vec<Point3<f32>> {
         self.view
             .partial_camera
@@ -243,7 +250,9 @@ pub struct Protocol<'a> {
     /// The hand planned for when a gripper gives no box model of its own
     /// ([`planning_hand`]); every shipped gripper gives one.
     pub hand: &'a HandGeometry,
+    /// The trial protocol (approach, close, lift, shake, hold).
     pub trial: TrialConfig,
+    /// Seed of the planners and trials.
     pub seed: u64,
     /// Try grasps also on views where the object, as it rests, cannot fit the gripper
     /// ([`unfit_reason`]); by default such views are counted apart and not tried.
@@ -265,6 +274,7 @@ pub struct GraspItRecord {
     pub joint_error_deg: Option<f64>,
     /// Mean |Δq| of the driven prismatic joints, millimetres (`None`: the gripper has none).
     pub joint_error_mm: Option<f64>,
+    /// |Δ| of where the approach stopped, planned vs executed, millimetres.
     pub pose_error_mm: f64,
     /// The full trial of the executed grasp on the true object passed.
     pub held: bool,
@@ -278,6 +288,7 @@ pub struct GraspItView {
     /// Grasps closed on the method's mesh (ranked, above the table) over all
     /// sampling rounds; `records` holds those that touched it with two fingers.
     pub planned: usize,
+    /// The planned grasps that touched the method's mesh with two fingers, executed.
     pub records: Vec<GraspItRecord>,
 }
 
@@ -320,10 +331,10 @@ pub fn joint_errors(
     )
 }
 
-/// The GraspIt!-style experiment of one method on one view (module doc).
 /// Antipodal sampling rounds [`graspit_view`] runs at most to keep the grasps it wants.
 pub const GRASPIT_SAMPLING_ROUNDS: usize = 4;
 
+/// The GraspIt!-style experiment of one method on one view (module doc).
 pub fn graspit_view(
     rest: &RestView,
     points: &[Point3<f32>],
@@ -602,6 +613,7 @@ pub struct GripperTrials {
 }
 
 impl GripperTrials {
+    /// How many of the trials passed.
     pub fn passed(&self) -> usize {
         self.reports.iter().filter(|r| r.passed).count()
     }

@@ -46,14 +46,18 @@ pub const PAPER_SUCCESS: [(&str, f64, f64); 6] = [
 /// Everything one method did on one object in the GraspIt!-style experiment.
 #[derive(Debug, Clone, Default)]
 pub struct GraspItCell {
+    /// Every executed grasp of the method on the object, over its views.
     pub records: Vec<GraspItRecord>,
+    /// Grasps closed on the method's meshes, summed over the views.
     pub planned: usize,
+    /// Views added to the cell.
     pub views: usize,
     /// Views whose cloud could not be meshed or gave no grasp, with why.
     pub failures: Vec<String>,
 }
 
 impl GraspItCell {
+    /// Adds one view's result.
     pub fn add(&mut self, view: GraspItView) {
         self.views += 1;
         self.planned += view.planned;
@@ -133,14 +137,23 @@ pub type SuccessCell = TrialTally;
 /// The whole evaluation.
 #[derive(Debug, Clone)]
 pub struct EvalReport {
+    /// Names of the objects, in order.
     pub objects: Vec<String>,
+    /// Held-out views per object.
     pub views_per_object: usize,
+    /// Seed of the views, planners and trials.
     pub seed: u64,
+    /// Completion checkpoint of the Ours rows (`None`: no Ours rows).
     pub checkpoint: Option<PathBuf>,
+    /// Gripper of the GraspIt!-style experiment.
     pub graspit_gripper: String,
+    /// GraspIt!-style: grasps planned per object, split over its views.
     pub grasps_per_object: usize,
+    /// With/without completion: top-ranked grasps tried per view and source.
     pub top_per_view: usize,
+    /// Grippers of the with/without-completion experiment.
     pub grippers: Vec<String>,
+    /// (method, object) → GraspIt!-style results.
     pub graspit: BTreeMap<(Method, String), GraspItCell>,
     /// (source, gripper, object) → trials.
     pub success: BTreeMap<(Method, String, String), SuccessCell>,
@@ -191,6 +204,7 @@ impl EvalReport {
         all.auc()
     }
 
+    /// The JSON of every number (errors in degrees / mm, success rates as fractions 0–1).
     pub fn to_json(&self) -> Value {
         let mut graspit = serde_json::Map::new();
         for method in self.graspit_methods() {
