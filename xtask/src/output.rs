@@ -85,6 +85,22 @@ pub fn write_text_atomically(path: &Path, text: &str) -> anyhow::Result<()> {
         .with_context(|| format!("writing {}", path.display()))
 }
 
+/// Peak resident set size of this process (the kernel's VmHWM, Linux), MiB.
+pub fn vm_hwm_mb() -> anyhow::Result<f64> {
+    let status =
+        std::fs::read_to_string("/proc/self/status").context("reading /proc/self/status")?;
+    let line = status
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .context("/proc/self/status has no VmHWM line")?;
+    let kib: f64 = line
+        .split_whitespace()
+        .nth(1)
+        .and_then(|v| v.parse().ok())
+        .with_context(|| format!("VmHWM line {line:?} holds no number"))?;
+    Ok(kib / 1024.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -113,20 +129,4 @@ mod tests {
         assert_eq!(lines[1], "|----------|-------|");
         assert_eq!(lines[3], "| scissors | 12.25 |");
     }
-}
-
-/// Peak resident set size of this process (the kernel's VmHWM, Linux), MiB.
-pub fn vm_hwm_mb() -> anyhow::Result<f64> {
-    let status =
-        std::fs::read_to_string("/proc/self/status").context("reading /proc/self/status")?;
-    let line = status
-        .lines()
-        .find(|l| l.starts_with("VmHWM:"))
-        .context("/proc/self/status has no VmHWM line")?;
-    let kib: f64 = line
-        .split_whitespace()
-        .nth(1)
-        .and_then(|v| v.parse().ok())
-        .with_context(|| format!("VmHWM line {line:?} holds no number"))?;
-    Ok(kib / 1024.0)
 }

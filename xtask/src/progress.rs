@@ -70,6 +70,10 @@ impl eval::Progress for StageBars {
         self.with_bar(|b| b.inc(n as u64));
     }
 
+    fn note(&self, line: &str) {
+        eprintln!("{line}");
+    }
+
     fn end(&self) {
         let mut guard = self.bar.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(bar) = guard.take() {

@@ -115,7 +115,7 @@ fn plan(args: &DemoConfig, catalog: &ObjectCatalog) -> Result<Plan> {
         }
     }
     if args.threads == 0 {
-        return Err(EvalError::Invalid(format!("--threads must be at least 1")));
+        return Err(EvalError::Invalid("--threads must be at least 1".into()));
     }
     Ok(plan)
 }

@@ -19,9 +19,10 @@ pub enum EvalError {
     /// Loading or running a completion network.
     #[error(transparent)]
     Completion(#[from] completion::CompletionError),
-    /// Training a completion network, or reading its batches.
+    /// Training a completion network, or reading its batches (boxed: it is the largest
+    /// error here, and every result of this crate would carry its size).
     #[error(transparent)]
-    Train(#[from] completion::train::TrainError),
+    Train(Box<completion::train::TrainError>),
     /// A training configuration.
     #[error(transparent)]
     Config(#[from] completion::train::ConfigError),
@@ -59,6 +60,12 @@ pub enum EvalError {
     },
 }
 
+impl From<completion::train::TrainError> for EvalError {
+    fn from(e: completion::train::TrainError) -> EvalError {
+        EvalError::Train(Box::new(e))
+    }
+}
+
 impl EvalError {
     /// An [`EvalError::Io`] for `path`.
     pub fn io(path: &Path, source: std::io::Error) -> EvalError {
@@ -67,6 +74,18 @@ impl EvalError {
             source,
         }
     }
+}
+
+/// `err` and its causes joined by `: ` (what anyhow's `{:#}` prints).
+pub fn chain_text(err: &dyn std::error::Error) -> String {
+    let mut text = err.to_string();
+    let mut cause = err.source();
+    while let Some(c) = cause {
+        text.push_str(": ");
+        text.push_str(&c.to_string());
+        cause = c.source();
+    }
+    text
 }
 
 /// Results of this crate.

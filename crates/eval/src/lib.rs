@@ -29,6 +29,7 @@
 #![warn(missing_docs)]
 #![cfg_attr(not(test), deny(clippy::print_stdout))]
 
+pub mod ablation;
 pub mod completion_eval;
 pub mod demo;
 pub mod demo_report;

@@ -13,6 +13,8 @@ pub trait Progress: Sync {
     fn advance(&self, _n: usize) {}
     /// The stage is done.
     fn end(&self) {}
+    /// A remark that does not stop the work (a variant skipped, where a run goes).
+    fn note(&self, _line: &str) {}
 }
 
 /// A [`Progress`] that reports nothing.
