@@ -135,6 +135,7 @@ pub fn fuse_with_partial(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::CompletionError;
     use nalgebra::Point3;
 
     fn sphere(n: usize, r: f32, c: Vector3<f32>) -> Vec<Point3<f32>> {
@@ -200,8 +201,17 @@ mod tests {
             "kept a phantom on the seen side"
         );
         assert!(added.len() > 300, "{} of 800 kept", added.len());
-        assert!(fuse_with_partial(&completed, &PointCloud::new(vec![]), radius).is_err());
-        assert!(fuse_with_partial(&completed, &PointCloud::new(seen), f32::NAN).is_err());
+        assert!(matches!(
+            fuse_with_partial(&completed, &PointCloud::new(vec![]), radius),
+            Err(CompletionError::InvalidConfig {
+                field: "fuse_with_partial",
+                ..
+            })
+        ));
+        assert!(matches!(
+            fuse_with_partial(&completed, &PointCloud::new(seen), f32::NAN),
+            Err(CompletionError::InvalidConfig { .. })
+        ));
     }
 
     #[test]
@@ -211,7 +221,19 @@ mod tests {
         let completed = PointCloud::new(truth.clone());
         let (_, report) = snap_to_partial(&completed, &PointCloud::new(seen)).unwrap();
         assert!(report.translation.norm() < 5e-4, "{report:?}");
-        assert!(snap_to_partial(&PointCloud::new(vec![]), &completed).is_err());
-        assert!(snap_to_partial(&completed, &PointCloud::new(vec![])).is_err());
+        assert!(matches!(
+            snap_to_partial(&PointCloud::new(vec![]), &completed),
+            Err(CompletionError::InvalidConfig {
+                field: "snap_to_partial",
+                ..
+            })
+        ));
+        assert!(matches!(
+            snap_to_partial(&completed, &PointCloud::new(vec![])),
+            Err(CompletionError::InvalidConfig {
+                field: "snap_to_partial",
+                ..
+            })
+        ));
     }
 }

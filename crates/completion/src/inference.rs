@@ -260,6 +260,9 @@ mod tests {
         let n = s.estimate(&partial).unwrap();
         assert!((n.center - Point3::new(1.0, 0.0, 0.5)).norm() < 1e-6);
         assert!((n.scale - 2.0).abs() < 1e-5);
-        assert!(s.estimate(&[Point3::new(1.0, 1.0, 1.0); 3]).is_err());
+        assert!(matches!(
+            s.estimate(&[Point3::new(1.0, 1.0, 1.0); 3]),
+            Err(CompletionError::Cloud(_))
+        ));
     }
 }

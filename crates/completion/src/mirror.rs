@@ -137,10 +137,28 @@ mod tests {
     #[test]
     fn bad_input_is_an_error() {
         let camera = Point3::origin();
-        assert!(mirror_completion(&[], &camera, &Vector3::z()).is_err());
+        assert!(matches!(
+            mirror_completion(&[], &camera, &Vector3::z()),
+            Err(CompletionError::InvalidConfig {
+                field: "mirror_completion",
+                ..
+            })
+        ));
         let nan = [Point3::new(f32::NAN, 0.0, 0.0)];
-        assert!(mirror_completion(&nan, &camera, &Vector3::z()).is_err());
+        assert!(matches!(
+            mirror_completion(&nan, &camera, &Vector3::z()),
+            Err(CompletionError::InvalidConfig {
+                field: "mirror_completion",
+                ..
+            })
+        ));
         let one = [Point3::new(1.0, 0.0, 0.0)];
-        assert!(mirror_completion(&one, &camera, &Vector3::zeros()).is_err());
+        assert!(matches!(
+            mirror_completion(&one, &camera, &Vector3::zeros()),
+            Err(CompletionError::InvalidConfig {
+                field: "mirror_completion",
+                ..
+            })
+        ));
     }
 }
