@@ -9,12 +9,11 @@
 use std::path::PathBuf;
 
 use completion::train::{Overrides, TrainConfig};
-use dataset::reader::DatasetReader;
 
 use crate::completion_eval::{
-    CD_SCALE, EMD_SCALE, ObjectScores, Score, average, evaluate_checkpoint,
+    CD_SCALE, EMD_SCALE, ObjectScores, Score, average, evaluate_checkpoint, open_test_split,
 };
-use crate::error::{Context, EvalError, Result};
+use crate::error::{EvalError, Result};
 use crate::progress::Progress;
 use crate::table::MarkdownTable;
 
@@ -149,18 +148,7 @@ pub fn run_ablation(
             .collect(),
     };
     let study = config.study.name();
-    let mut reader = DatasetReader::open(&config.data)
-        .with_context(|| format!("opening dataset {}", config.data.display()))?;
-    let mut test = reader.split("test");
-    if config.max_samples > 0 {
-        test.truncate(config.max_samples);
-    }
-    if test.is_empty() {
-        return Err(EvalError::Invalid(format!(
-            "dataset {} has no `test` samples",
-            config.data.display()
-        )));
-    }
+    let (mut reader, test) = open_test_split(&config.data, config.max_samples)?;
     let mut results: Vec<(String, Option<ObjectScores>)> = Vec::new();
     for (name, o) in variants {
         let mut variant = base.clone();

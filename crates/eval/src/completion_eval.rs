@@ -332,6 +332,24 @@ pub fn render_tables(models: &[(String, ObjectScores)], mean_scale_m: f64) -> St
     out
 }
 
+/// Opens the dataset in `data` and returns its `test` samples, the first `max_samples` of
+/// them (0: all); an error when there are none.
+pub fn open_test_split(data: &Path, max_samples: usize) -> Result<(DatasetReader, Vec<usize>)> {
+    let reader =
+        DatasetReader::open(data).with_context(|| format!("opening dataset {}", data.display()))?;
+    let mut test = reader.split("test");
+    if max_samples > 0 {
+        test.truncate(max_samples);
+    }
+    if test.is_empty() {
+        return Err(EvalError::Invalid(format!(
+            "dataset {} has no `test` samples",
+            data.display()
+        )));
+    }
+    Ok((reader, test))
+}
+
 /// What [`evaluate_completion`] compares: checkpoints on a dataset's test split.
 #[derive(Clone, Debug)]
 pub struct CompletionEvalConfig {
@@ -390,18 +408,7 @@ pub fn evaluate_completion(
     progress: &dyn Progress,
 ) -> Result<CompletionEval> {
     config.check()?;
-    let mut reader = DatasetReader::open(&config.data)
-        .with_context(|| format!("opening dataset {}", config.data.display()))?;
-    let mut test = reader.split("test");
-    if config.max_samples > 0 {
-        test.truncate(config.max_samples);
-    }
-    if test.is_empty() {
-        return Err(EvalError::Invalid(format!(
-            "dataset {} has no `test` samples",
-            config.data.display()
-        )));
-    }
+    let (mut reader, test) = open_test_split(&config.data, config.max_samples)?;
     // Refuse a bad checkpoint before spending time on any other.
     for path in &config.checkpoints {
         completion::read_config(path).with_context(|| format!("checkpoint {}", path.display()))?;
