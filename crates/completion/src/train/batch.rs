@@ -83,7 +83,10 @@ pub fn load_batch_augmented(
             let affine = aug
                 .draw(rng)
                 .stored_affine(&reader.samples()[i])
-                .map_err(|source| TrainError::Augment { sample: i, source })?;
+                .map_err(|source| TrainError::Augment {
+                    sample: i,
+                    source: Box::new(source),
+                })?;
             transform_flat(&affine, &mut partial);
             transform_flat(&affine, &mut complete);
         }
@@ -91,19 +94,23 @@ pub fn load_batch_augmented(
         let complete = PointCloud::from_flat(&complete)?;
         // Estimated on the whole partial before resampling, as `complete_cloud` does.
         let normalisation = match frame {
-            Some(settings) => Some(
-                settings
-                    .estimate(partial.points())
-                    .map_err(|source| TrainError::EstimateFrame { sample: i, source })?,
-            ),
+            Some(settings) => Some(settings.estimate(partial.points()).map_err(|source| {
+                TrainError::EstimateFrame {
+                    sample: i,
+                    source: Box::new(source),
+                }
+            })?),
             None => None,
         };
         for (cloud, n, buf) in [
             (partial, input_points, &mut input),
             (complete, output_points, &mut target),
         ] {
-            let cloud = resample_to_count(&cloud, n, i as u64)
-                .map_err(|source| TrainError::Resample { sample: i, source })?;
+            let cloud =
+                resample_to_count(&cloud, n, i as u64).map_err(|source| TrainError::Resample {
+                    sample: i,
+                    source: Box::new(source),
+                })?;
             let cloud = match &normalisation {
                 Some(f) => f.apply(&cloud),
                 None => cloud,

@@ -242,7 +242,7 @@ impl TrainConfig {
         let mut config: TrainConfig =
             toml::from_str(&text).map_err(|source| TrainError::ParseConfig {
                 path: path.to_path_buf(),
-                source,
+                source: Box::new(source),
             })?;
         if let Some(m) = &overrides.model {
             config.model.architecture = m.clone();
@@ -269,7 +269,7 @@ impl TrainConfig {
         }
         config.validate().map_err(|source| TrainError::Config {
             path: path.to_path_buf(),
-            source,
+            source: Box::new(source),
         })?;
         Ok(config)
     }
@@ -593,14 +593,14 @@ mod tests {
             ..Overrides::default()
         };
         let e = TrainConfig::load(&path, &o).unwrap_err();
+        let TrainError::Config { source, .. } = &e else {
+            panic!("{e:?}")
+        };
         assert!(
             matches!(
-                &e,
-                TrainError::Config {
-                    source: ConfigError::Model {
-                        field: "model.encoder",
-                        ..
-                    },
+                **source,
+                ConfigError::Model {
+                    field: "model.encoder",
                     ..
                 }
             ),

@@ -58,7 +58,8 @@ impl ConfigError {
     }
 }
 
-/// Why a training run, or loading its data, failed.
+/// Why a training run, or loading its data, failed. The causes of the variants that name a
+/// file or sample are boxed, to keep the error small.
 #[derive(Debug, Error)]
 pub enum TrainError {
     /// The configuration file could not be read.
@@ -78,7 +79,7 @@ pub enum TrainError {
         path: PathBuf,
         /// What the TOML parser reported, naming the key.
         #[source]
-        source: toml::de::Error,
+        source: Box<toml::de::Error>,
     },
     /// The configuration file, with the overrides applied, cannot run.
     #[error("config {} (after flags)", path.display())]
@@ -87,11 +88,11 @@ pub enum TrainError {
         path: PathBuf,
         /// The field at fault.
         #[source]
-        source: ConfigError,
+        source: Box<ConfigError>,
     },
     /// A configuration given in memory cannot run.
     #[error(transparent)]
-    InvalidConfig(#[from] ConfigError),
+    InvalidConfig(#[from] Box<ConfigError>),
     /// The run's memory estimate is above this machine's memory.
     #[error(
         "the run needs about {} but this machine has {}: lower `batch`, \
@@ -115,7 +116,7 @@ pub enum TrainError {
         path: PathBuf,
         /// Why.
         #[source]
-        source: dataset::DatasetError,
+        source: Box<dataset::DatasetError>,
     },
     /// The validation dataset directory could not be opened.
     #[error("opening --validation-data {}", path.display())]
@@ -124,7 +125,7 @@ pub enum TrainError {
         path: PathBuf,
         /// Why.
         #[source]
-        source: dataset::DatasetError,
+        source: Box<dataset::DatasetError>,
     },
     /// The training dataset has no `train` split.
     #[error("dataset {} has no `train` samples", path.display())]
@@ -154,7 +155,7 @@ pub enum TrainError {
         path: PathBuf,
         /// Why.
         #[source]
-        source: CompletionError,
+        source: Box<CompletionError>,
     },
     /// The checkpoint to resume from lacks a training key, or holds an unreadable one.
     #[error("{}: no readable `{key}`", path.display())]
@@ -206,7 +207,7 @@ pub enum TrainError {
         path: PathBuf,
         /// Why.
         #[source]
-        source: cloud::CloudError,
+        source: Box<cloud::CloudError>,
     },
     /// A directory could not be created.
     #[error("creating {}", path.display())]
@@ -251,7 +252,7 @@ pub enum TrainError {
         path: PathBuf,
         /// Why.
         #[source]
-        source: cloud::CloudError,
+        source: Box<cloud::CloudError>,
     },
     /// A checkpoint could not be written.
     #[error("writing {}", path.display())]
@@ -260,7 +261,7 @@ pub enum TrainError {
         path: PathBuf,
         /// Why.
         #[source]
-        source: CompletionError,
+        source: Box<CompletionError>,
     },
     /// A training step failed; nothing of it was saved.
     #[error(
@@ -276,7 +277,7 @@ pub enum TrainError {
         checkpoint: String,
         /// Why.
         #[source]
-        source: CompletionError,
+        source: Box<CompletionError>,
     },
     /// A step's loss or parameters became non-finite; the run stopped without saving it.
     #[error(
@@ -300,7 +301,7 @@ pub enum TrainError {
         sample: usize,
         /// Why.
         #[source]
-        source: dataset::DatasetError,
+        source: Box<dataset::DatasetError>,
     },
     /// A sample's inference frame could not be estimated from its partial cloud.
     #[error("sample {sample}: estimating its frame")]
@@ -309,7 +310,7 @@ pub enum TrainError {
         sample: usize,
         /// Why.
         #[source]
-        source: CompletionError,
+        source: Box<CompletionError>,
     },
     /// A sample's cloud could not be resampled to the network's size.
     #[error("resampling sample {sample}")]
@@ -318,7 +319,7 @@ pub enum TrainError {
         sample: usize,
         /// Why.
         #[source]
-        source: cloud::CloudError,
+        source: Box<cloud::CloudError>,
     },
     /// A training partial cannot be normalised (too few or degenerate points).
     #[error("sample {sample} ({object}): partial cloud")]
@@ -329,7 +330,7 @@ pub enum TrainError {
         object: String,
         /// Why.
         #[source]
-        source: cloud::CloudError,
+        source: Box<cloud::CloudError>,
     },
     /// There was no training pair to measure the partial → complete normalisation on.
     #[error("no training pair to measure the normalisation on")]
@@ -349,4 +350,10 @@ pub enum TrainError {
     /// The optimiser could not be built.
     #[error(transparent)]
     Nn(#[from] nn::NnError),
+}
+
+impl From<ConfigError> for TrainError {
+    fn from(e: ConfigError) -> Self {
+        TrainError::InvalidConfig(Box::new(e))
+    }
 }

@@ -34,11 +34,6 @@
 //! # }
 //! ```
 
-// A training error is built once per run, on its way out; its size (a dataset or network
-// error inside, with the file it names) costs nothing measurable, and boxing every source
-// would only make the variants harder to match.
-#![allow(clippy::result_large_err)]
-
 use std::path::{Path, PathBuf};
 
 mod batch;

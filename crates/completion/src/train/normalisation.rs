@@ -58,7 +58,7 @@ pub fn measure_normalisation(
             TrainError::Normalisation {
                 sample: i,
                 object: record.object.clone(),
-                source,
+                source: Box::new(source),
             }
         })?;
         ratios.push(1.0 / fit.scale as f64);

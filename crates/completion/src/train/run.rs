@@ -70,7 +70,7 @@ fn train_in_pool(
     let par = Par::rayon(config.threads);
     let mut reader = DatasetReader::open(data).map_err(|source| TrainError::OpenDataset {
         path: data.to_path_buf(),
-        source,
+        source: Box::new(source),
     })?;
     let train_set = reader.split("train");
     if train_set.is_empty() {
@@ -91,7 +91,7 @@ fn train_in_pool(
         Some(dir) => {
             let r = DatasetReader::open(dir).map_err(|source| TrainError::OpenValidation {
                 path: dir.to_path_buf(),
-                source,
+                source: Box::new(source),
             })?;
             let n = r.samples().len();
             if n == 0 {
@@ -134,7 +134,7 @@ fn train_in_pool(
         // Figures and logs a killed run left half-written; a live run's are kept.
         cloud::io::remove_stale_temp_files(out).map_err(|source| TrainError::Clean {
             path: out.to_path_buf(),
-            source,
+            source: Box::new(source),
         })?;
     }
     let (mut net, mut adam, start, settings, estimated) = if resume {
@@ -142,7 +142,7 @@ fn train_in_pool(
             CompletionNet::load_training(&ckpt, par, adam_config).map_err(|source| {
                 TrainError::LoadCheckpoint {
                     path: ckpt.clone(),
-                    source,
+                    source: Box::new(source),
                 }
             })?;
         let key = |key| TrainError::CheckpointKey {
@@ -262,7 +262,7 @@ fn train_in_pool(
         net.save_training(adam, path, Some(meta))
             .map_err(|source| TrainError::SaveCheckpoint {
                 path: path.to_path_buf(),
-                source,
+                source: Box::new(source),
             })
     };
     let save = |net: &CompletionNet, adam: &Adam, step: u64| save_to(&ckpt, net, adam, step, None);
@@ -312,7 +312,7 @@ fn train_in_pool(
                     step: step + 1,
                     parameter,
                     checkpoint: last_checkpoint(&ckpt),
-                    source,
+                    source: Box::new(source),
                 });
             }
         };
@@ -444,7 +444,7 @@ fn write_text_atomically(path: &Path, text: &str) -> Result<(), TrainError> {
     cloud::io::write_file_atomically(path, |w| w.write_all(text.as_bytes())).map_err(|source| {
         TrainError::WriteFile {
             path: path.to_path_buf(),
-            source,
+            source: Box::new(source),
         }
     })
 }
