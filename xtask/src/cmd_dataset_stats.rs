@@ -638,7 +638,8 @@ mod tests {
         let h = read_shard_header(&path).unwrap();
         assert_eq!((h.rows, h.points), (3, 5));
         assert_eq!(read_shard_row(&path, &h, 2).unwrap(), clouds[2]);
-        assert!(read_shard_row(&path, &h, 3).is_err());
+        let e = read_shard_row(&path, &h, 3).unwrap_err().to_string();
+        assert!(e.contains("row 3 requested, the shard has 3"), "{e}");
         // A truncated file is refused, naming it.
         let bytes = std::fs::read(&path).unwrap();
         std::fs::write(&path, &bytes[..bytes.len() - 4]).unwrap();

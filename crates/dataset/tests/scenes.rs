@@ -318,7 +318,13 @@ fn a_models_directory_gives_labelled_settled_scenes_and_ground_truth() {
     // Selection by name.
     let only = catalog.select(&["b_slab".to_string()]).unwrap();
     assert_eq!(only.entries()[0].class_index, 2);
-    assert!(catalog.select(&["nope".to_string()]).is_err());
+    assert!(matches!(
+        catalog.select(&["nope".to_string()]),
+        Err(dataset::DatasetError::InvalidParameter {
+            name: "objects",
+            ..
+        })
+    ));
 }
 
 #[test]

@@ -389,7 +389,8 @@ mod tests {
         let result = std::panic::catch_unwind(|| {
             let _ = write_file_atomically(&path, |_| panic!("writer panicked"));
         });
-        assert!(result.is_err());
+        let panic = result.unwrap_err();
+        assert_eq!(panic.downcast_ref::<&str>(), Some(&"writer panicked"));
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
     }
 
