@@ -6,8 +6,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::process::Command;
 
 /// Package → the workspace packages it may depend on (docs/ARCHITECTURE.md, "Dependency
-/// direction"). `xtask` sits on top and may use every library; the workspace test crate
-/// may use anything.
+/// direction"). `xtask` and `python` (the bindings) sit on top and may use the libraries;
+/// the workspace test crate may use anything.
 fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
     BTreeMap::from([
         ("transsc-cloud", &[][..]),
@@ -39,6 +39,17 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
                 "transsc-nn",
                 "transsc-metrics",
                 "transsc-dataset",
+                "transsc-completion",
+                "transsc-grasp-proposal",
+                "transsc-grasp-quality",
+                "transsc-grasp-sim",
+            ][..],
+        ),
+        (
+            "transsc-python",
+            &[
+                "transsc-cloud",
+                "transsc-metrics",
                 "transsc-completion",
                 "transsc-grasp-proposal",
                 "transsc-grasp-quality",

@@ -1,0 +1,92 @@
+//! `Completer`: a trained completion model, metres in, metres out.
+
+use std::path::PathBuf;
+
+use cloud::PointCloud;
+use completion::CompletionError;
+use numpy::PyArray2;
+use pyo3::exceptions::{PyFileNotFoundError, PyOSError};
+use pyo3::prelude::*;
+
+use crate::arrays::{self, to_numpy};
+use crate::errors::value_error;
+
+fn completion_error(e: CompletionError) -> PyErr {
+    match &e {
+        CompletionError::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+            PyFileNotFoundError::new_err(e.to_string())
+        }
+        CompletionError::Io { .. } => PyOSError::new_err(e.to_string()),
+        _ => value_error(e),
+    }
+}
+
+/// A loaded model (`completion::Completer`): the checkpoint's network with the
+/// normalisation it was trained with. `transsc.Completer` wraps it.
+#[pyclass(name = "Completer", module = "transsc._core", frozen)]
+pub struct PyCompleter {
+    inner: completion::Completer,
+    path: PathBuf,
+}
+
+#[pymethods]
+impl PyCompleter {
+    /// Loads the checkpoint at `path` to run on `threads` threads (1: the caller's).
+    #[new]
+    #[pyo3(signature = (path, threads=1))]
+    fn new(py: Python<'_>, path: PathBuf, threads: usize) -> PyResult<Self> {
+        let inner = py
+            .detach(|| completion::Completer::load(&path)?.with_threads(threads))
+            .map_err(completion_error)?;
+        Ok(PyCompleter { inner, path })
+    }
+
+    /// The completion of `points` (a partial view of one object, `(N, 3)` metres): the
+    /// network's output points in the same frame, metres. `seed` fixes the input resampling
+    /// and the decoder's seed points; with `min_points`, completions with seeds `seed,
+    /// seed + 1, ...` are gathered until there are at least that many points.
+    #[pyo3(signature = (points, seed=0, min_points=None))]
+    fn complete<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+        seed: u64,
+        min_points: Option<usize>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let partial = PointCloud::new(arrays::points(points, "points")?);
+        let completed = py
+            .detach(|| match min_points {
+                None => self.inner.complete(&partial, seed),
+                Some(n) => self.inner.complete_dense(&partial, seed, n),
+            })
+            .map_err(completion_error)?;
+        Ok(to_numpy(py, completed.points()))
+    }
+
+    /// Points the network outputs per completion.
+    #[getter]
+    fn output_points(&self) -> usize {
+        self.inner.net().output_points()
+    }
+
+    /// Points the network takes (the partial is resampled to this many).
+    #[getter]
+    fn input_points(&self) -> usize {
+        self.inner.settings().input_points
+    }
+
+    /// The checkpoint file.
+    #[getter]
+    fn path(&self) -> PathBuf {
+        self.path.clone()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Completer({:?}, input_points={}, output_points={})",
+            self.path.display().to_string(),
+            self.input_points(),
+            self.output_points()
+        )
+    }
+}
