@@ -25,6 +25,10 @@ use crate::errors::{cloud_error, value_error};
 /// Most GPG seed points one call takes (as `cargo xtask grasps --samples`).
 const MAX_SAMPLES: usize = 100_000;
 
+/// Objects a hand can be tried on, by bounding-box diagonal (as `cargo xtask sim-grasp`): a
+/// scan in millimetres would otherwise be simulated as a building.
+const OBJECT_DIAGONAL_M: std::ops::RangeInclusive<f64> = 0.005..=2.0;
+
 fn scorer(name: &str, mesh: Option<PathBuf>, checkpoint: Option<PathBuf>) -> PyResult<Scorer> {
     match (name, mesh, checkpoint) {
         ("none", None, None) => Ok(Scorer::None),
@@ -243,6 +247,18 @@ pub fn simulate_grasps(
     let mesh = py
         .detach(|| cloud::io::read_triangle_mesh(&mesh_path))
         .map_err(cloud_error)?;
+    let diagonal = mesh
+        .aabb()
+        .map_or(0.0, |(lo, hi)| f64::from((hi - lo).norm()));
+    if !OBJECT_DIAGONAL_M.contains(&diagonal) {
+        return Err(PyValueError::new_err(format!(
+            "{}: the mesh is {diagonal:.3e} m across; expected an object between {} m and {} m \
+             in metres (scale a mesh in millimetres by 0.001)",
+            mesh_path.display(),
+            OBJECT_DIAGONAL_M.start(),
+            OBJECT_DIAGONAL_M.end()
+        )));
+    }
     let reports = py.detach(|| {
         let mut trials = GraspTrials::new(GripperModel::builtin(kind)?, &mesh)?;
         if let Some(n) = threads {

@@ -79,3 +79,19 @@ def test_bad_grasp_arguments_raise(tmp_path, scan_mesh, scan_cloud):
         transsc.simulate_grasps(scan_mesh, (good[0], good[1], np.float32([0.05, 0.04])))
     with pytest.raises(ValueError, match="grasps"):
         transsc.simulate_grasps(scan_mesh, "grasps.json")
+    # The same scan in millimetres.
+    stl = tmp_path / "mm.stl"
+    _write_scaled_stl(scan_mesh.with_name("collision.stl"), stl, 1000.0)
+    with pytest.raises(ValueError, match=r"m across; expected an object between"):
+        transsc.simulate_grasps(stl, good)
+
+
+def _write_scaled_stl(src, dst, factor):
+    """A binary STL's vertices scaled by `factor` (header, normals and attributes kept)."""
+    data = bytearray(src.read_bytes())
+    count = int.from_bytes(data[80:84], "little")
+    triangles = np.frombuffer(bytes(data[84 : 84 + 50 * count]), dtype=np.uint8).reshape(count, 50)
+    vertices = triangles[:, 12:48].copy().view("<f4") * np.float32(factor)
+    out = triangles.copy()
+    out[:, 12:48] = vertices.view(np.uint8)
+    dst.write_bytes(bytes(data[:84]) + out.tobytes())
