@@ -127,10 +127,11 @@ pub enum CloudError {
         /// What is wrong with it.
         message: String,
     },
-    /// An MCAP file has no `sensor_msgs/msg/PointCloud2` channel with the requested topic.
-    /// `available` describes every topic of the file (`/name (type, N messages)`).
+    /// An MCAP file has no channel of the requested schema (`sensor_msgs/msg/PointCloud2`,
+    /// `geometry_msgs/msg/PoseArray`, ...) with the requested topic. `available` describes
+    /// every topic of the file (`/name (type, N messages)`).
     #[error(
-        "{}: no sensor_msgs/msg/PointCloud2 topic `{topic}`; topics in the file: {}",
+        "{}: no {schema} topic `{topic}`; topics in the file: {}",
         path.display(),
         if available.is_empty() { "none".to_owned() } else { available.join(", ") }
     )]
@@ -139,6 +140,8 @@ pub enum CloudError {
         path: PathBuf,
         /// The topic asked for.
         topic: String,
+        /// The schema name the topic was asked to carry.
+        schema: String,
         /// Every topic of the file, `/name (type, N messages)`.
         available: Vec<String>,
     },

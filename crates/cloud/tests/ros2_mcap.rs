@@ -118,6 +118,7 @@ fn asking_a_real_bag_for_a_missing_topic_lists_the_topics_it_has() {
                 path: p,
                 topic: t,
                 available,
+                ..
             }) => {
                 assert_eq!((p.as_path(), t.as_str()), (path.as_path(), topic));
                 assert_eq!(available.len(), 3);

@@ -1,5 +1,8 @@
-//! ROS 2 interop: `sensor_msgs/msg/PointCloud2` messages in MCAP files (rosbag2's default
-//! storage since Iron; what Foxglove opens), with `ros2msg` schemas and `cdr` messages.
+//! ROS 2 interop: `sensor_msgs/msg/PointCloud2` and `geometry_msgs/msg/PoseArray` messages in
+//! MCAP files (rosbag2's default storage since Iron; what Foxglove opens), with `ros2msg`
+//! schemas and `cdr` messages. Crates above this one write and read their own message types
+//! through the same machinery: [`Ros2McapWriter::write_message`] with a definition from
+//! [`ros2msg_definition`], [`CdrWriter`] / [`CdrReader`], and [`read_ros2_message_mcap`].
 //!
 //! Reading streams the file (memory follows the largest chunk, not the file) through zstd-
 //! and lz4-compressed chunks, unchunked data sections and the summary; a message is counted
@@ -8,11 +11,13 @@
 //! Points are in the message's `header.frame_id` frame, in metres if the producer follows
 //! REP 103 (every ROS 2 camera and lidar driver does).
 //!
-//! Writing produces what `ros2 bag record` would for the same messages: profile `ros2`,
-//! zstd chunks, chunk and message indexes, schema `sensor_msgs/msg/PointCloud2` with the
-//! full `ros2msg` definition text (dependencies after `====` lines, see
+//! Writing ([`Ros2McapWriter`]) produces what `ros2 bag record` would for the same messages:
+//! profile `ros2`, zstd chunks, chunk and message indexes, one schema per message type with
+//! the full `ros2msg` definition text (dependencies after `====` lines, see
 //! [`point_cloud2_message_definition`]), little-endian CDR, log and publish time from the
 //! header stamp. The file is replaced atomically ([`super::write_file_atomically`]).
+//! Poses are written as [`Ros2Pose`]: `float64` metres and a unit quaternion in ROS order
+//! (`x, y, z, w`), normalised in `f64`.
 //!
 //! Nothing here panics on a truncated or corrupt file: container problems are
 //! [`CloudError::Parse`], message problems [`CloudError::Ros2Message`] with the file, topic,
@@ -20,21 +25,28 @@
 
 mod cdr;
 mod definition;
+mod geometry;
 mod point_cloud2;
+mod writer;
 
-use std::collections::{BTreeMap, HashMap};
-use std::io::{Cursor, Read};
+use std::collections::HashMap;
+use std::io::Read;
 use std::ops::ControlFlow;
 use std::path::Path;
 
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
-pub use cdr::CdrEndianness;
+pub use cdr::{CdrEndianness, CdrError, CdrReader, CdrResult, CdrWriter};
 pub use definition::{
-    POINT_CLOUD2_SCHEMA_NAME, ROS2_MESSAGE_ENCODING, ROS2_SCHEMA_ENCODING,
-    point_cloud2_message_definition,
+    POINT_CLOUD2_SCHEMA_NAME, POSE_ARRAY_SCHEMA_NAME, ROS2_MESSAGE_ENCODING, ROS2_SCHEMA_ENCODING,
+    point_cloud2_message_definition, pose_array_message_definition, ros2msg_definition,
+};
+pub use geometry::{
+    POSE_CDR_LEN, PoseArray, Ros2Pose, UNIT_QUATERNION_TOLERANCE, cdr_length, read_header,
+    read_poses, write_header,
 };
 pub use point_cloud2::{PointCloud2, PointField, PointFieldDatatype, Ros2Header, Ros2Time};
+pub use writer::Ros2McapWriter;
 
 use super::write_file_atomically;
 use crate::error::{CloudError, Location, Result};
@@ -157,55 +169,42 @@ pub fn write_point_cloud2_messages_mcap(
 
 /// The bytes [`write_point_cloud2_messages_mcap`] writes.
 pub fn encode_point_cloud2_mcap(messages: &[(&str, &PointCloud2)]) -> Result<Vec<u8>> {
-    let internal = |e: mcap::McapError| {
-        CloudError::invalid("MCAP writer", format!("writing to memory failed: {e}"))
-    };
-    let mut writer = mcap::WriteOptions::new()
-        .profile("ros2")
-        .compression(Some(mcap::Compression::Zstd))
-        .create(Cursor::new(Vec::new()))
-        .map_err(internal)?;
-    let definition = point_cloud2_message_definition();
-    let schema = writer
-        .add_schema(
-            POINT_CLOUD2_SCHEMA_NAME,
-            ROS2_SCHEMA_ENCODING,
-            definition.as_bytes(),
-        )
-        .map_err(internal)?;
-    let mut channels: HashMap<&str, (u16, u32)> = HashMap::new();
+    let mut writer = Ros2McapWriter::new()?;
+    writer.add_schema(POINT_CLOUD2_SCHEMA_NAME, &point_cloud2_message_definition())?;
     for (topic, message) in messages {
-        let time = message.header.stamp.as_nanos().ok_or_else(|| {
-            CloudError::invalid(
-                "stamp",
-                format!(
-                    "{:?} on `{topic}` is before 1970; MCAP log times are unsigned",
-                    message.header.stamp
-                ),
-            )
-        })?;
-        let (channel_id, sequence) = match channels.get_mut(topic) {
-            Some(entry) => entry,
-            None => {
-                let id = writer
-                    .add_channel(schema, topic, ROS2_MESSAGE_ENCODING, &BTreeMap::new())
-                    .map_err(internal)?;
-                channels.entry(topic).or_insert((id, 0))
-            }
-        };
-        let header = mcap::records::MessageHeader {
-            channel_id: *channel_id,
-            sequence: *sequence,
-            log_time: time,
-            publish_time: time,
-        };
-        *sequence = sequence.wrapping_add(1);
-        writer
-            .write_to_known_channel(&header, &message.to_cdr(CdrEndianness::Little)?)
-            .map_err(internal)?;
+        writer.write_point_cloud2(topic, message)?;
     }
-    writer.finish().map_err(internal)?;
-    Ok(writer.into_inner().into_inner())
+    writer.finish()
+}
+
+/// The `geometry_msgs/msg/PoseArray` message number `index` (0-based, file order) on `topic`.
+pub fn read_pose_array_mcap(path: &Path, topic: &str, index: usize) -> Result<PoseArray> {
+    read_ros2_message_mcap(
+        path,
+        topic,
+        &[
+            POSE_ARRAY_SCHEMA_NAME,
+            definition::POSE_ARRAY_SCHEMA_NAME_OLD,
+        ],
+        index,
+        PoseArray::from_cdr,
+    )
+}
+
+/// Message number `index` (0-based, file order) on `topic`, whose schema must be one of
+/// `schema_names` (the first names it in errors) and whose encoding must be `cdr`, decoded by
+/// `decode` from its CDR bytes. A decoding error ([`CloudError::Ros2Message`]) gets the file,
+/// topic and index added. This is how crates above this one read their own message types.
+pub fn read_ros2_message_mcap<T>(
+    path: &Path,
+    topic: &str,
+    schema_names: &[&str],
+    index: usize,
+    decode: impl FnOnce(&[u8]) -> Result<T>,
+) -> Result<T> {
+    let (file, limit) = open(path)?;
+    let data = select_raw(file, limit, path, topic, schema_names, index)?;
+    decode(&data).map_err(|e| in_message(e, path, topic, index))
 }
 
 fn to_cloud(
@@ -255,10 +254,29 @@ fn select_message(
     topic: &str,
     index: usize,
 ) -> Result<PointCloud2> {
+    let schemas = [
+        POINT_CLOUD2_SCHEMA_NAME,
+        definition::POINT_CLOUD2_SCHEMA_NAME_OLD,
+    ];
+    let data = select_raw(source, limit, path, topic, &schemas, index)?;
+    PointCloud2::from_cdr(&data).map_err(|e| in_message(e, path, topic, index))
+}
+
+/// The CDR bytes of message `index` on the channel `topic` whose schema is one of
+/// `schema_names`.
+fn select_raw(
+    source: impl Read,
+    limit: usize,
+    path: &Path,
+    topic: &str,
+    schema_names: &[&str],
+    index: usize,
+) -> Result<Vec<u8>> {
+    let wanted = |t: &McapTopic| t.topic == topic && schema_names.contains(&t.schema_name.as_str());
     let mut seen = 0usize;
     let mut found: Option<(McapTopic, Vec<u8>)> = None;
     let scanned = scan(source, limit, path, |channel, data| {
-        if channel.topic != topic || !channel.is_point_cloud2() {
+        if !wanted(channel) {
             return ControlFlow::Continue(());
         }
         if seen == index {
@@ -269,26 +287,21 @@ fn select_message(
         ControlFlow::Continue(())
     })?;
     let Some((channel, data)) = found else {
-        return Err(
-            if scanned
-                .topics
-                .iter()
-                .any(|(_, t)| t.topic == topic && t.is_point_cloud2())
-            {
-                CloudError::MessageIndex {
-                    path: path.to_path_buf(),
-                    topic: topic.to_owned(),
-                    index,
-                    count: seen,
-                }
-            } else {
-                CloudError::TopicNotFound {
-                    path: path.to_path_buf(),
-                    topic: topic.to_owned(),
-                    available: scanned.topics.iter().map(|(_, t)| t.describe()).collect(),
-                }
-            },
-        );
+        return Err(if scanned.topics.iter().any(|(_, t)| wanted(t)) {
+            CloudError::MessageIndex {
+                path: path.to_path_buf(),
+                topic: topic.to_owned(),
+                index,
+                count: seen,
+            }
+        } else {
+            CloudError::TopicNotFound {
+                path: path.to_path_buf(),
+                topic: topic.to_owned(),
+                schema: schema_names.first().copied().unwrap_or("").to_owned(),
+                available: scanned.topics.iter().map(|(_, t)| t.describe()).collect(),
+            }
+        });
     };
     if channel.message_encoding != ROS2_MESSAGE_ENCODING {
         return Err(CloudError::Unsupported {
@@ -300,7 +313,7 @@ fn select_message(
             ),
         });
     }
-    PointCloud2::from_cdr(&data).map_err(|e| in_message(e, path, topic, index))
+    Ok(data)
 }
 
 /// Channels seen by [`scan`], by id, in the order of their first record.

@@ -2,9 +2,14 @@
 //! encapsulation header, then primitives aligned to their own size, counted from the first
 //! byte after that header.
 //!
-//! Only what `sensor_msgs/msg/PointCloud2` needs: `u8`, `bool`, `u32`, `i32`, strings and
-//! byte sequences. Every read is bounds-checked; a short or corrupt message is an error
-//! carrying the byte offset (from the start of the message, header included).
+//! What the messages of this crate and the grasp crates need: `u8`, `bool`, `u32`, `i32`,
+//! `f64`, strings, byte and `float64` sequences. Every read is bounds-checked; a short or
+//! corrupt message is an error carrying the byte offset (from the start of the message,
+//! header included). A sequence of `f64` is its `u32` length, then each element aligned to 8
+//! (no padding when it is empty), as Fast-CDR and mcap-ros2-support do.
+//!
+//! [`CdrReader`] and [`CdrWriter`] are public so that crates above this one encode their own
+//! ROS 2 messages (e.g. `grasp_proposal::ros2`'s grasp array) the same way.
 
 /// Byte order of a CDR message, from its encapsulation header.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -18,16 +23,22 @@ pub enum CdrEndianness {
 /// The encapsulation header is the 2-byte kind (big-endian on the wire) and 2 option bytes.
 pub(crate) const ENCAPSULATION_LEN: usize = 4;
 
-/// A decoding problem: where in the message and what was wrong.
+/// A decoding problem: where in the message and what was wrong. It converts into
+/// [`crate::CloudError::Ros2Message`] (`?` in a function returning [`crate::Result`]).
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub(crate) struct CdrError {
+pub struct CdrError {
+    /// Offset from the start of the message (encapsulation header included).
     pub byte: usize,
+    /// What was wrong, naming the field.
     pub message: String,
 }
 
-pub(crate) type CdrResult<T> = std::result::Result<T, CdrError>;
+/// The result of a CDR read.
+pub type CdrResult<T> = std::result::Result<T, CdrError>;
 
-pub(crate) struct CdrReader<'a> {
+/// Reads the fields of one CDR message in order; each read names its field (`what`) for the
+/// error.
+pub struct CdrReader<'a> {
     /// The message after the encapsulation header: alignment is relative to its start.
     body: &'a [u8],
     pos: usize,
@@ -35,6 +46,8 @@ pub(crate) struct CdrReader<'a> {
 }
 
 impl<'a> CdrReader<'a> {
+    /// A reader of `message` (encapsulation header included); an error unless the header is
+    /// plain CDR, big- or little-endian.
     pub fn new(message: &'a [u8]) -> CdrResult<Self> {
         let Some((header, body)) = message.split_first_chunk::<ENCAPSULATION_LEN>() else {
             return Err(CdrError {
@@ -66,7 +79,7 @@ impl<'a> CdrReader<'a> {
         })
     }
 
-    #[cfg(test)]
+    /// The byte order the encapsulation header declared.
     pub fn endianness(&self) -> CdrEndianness {
         self.endianness
     }
@@ -103,10 +116,17 @@ impl<'a> CdrReader<'a> {
         self.take(pad, what).map(|_| ())
     }
 
+    /// Bytes not read yet.
+    pub fn remaining(&self) -> usize {
+        self.body.len() - self.pos
+    }
+
+    /// A `uint8`.
     pub fn u8(&mut self, what: &str) -> CdrResult<u8> {
         Ok(self.take(1, what)?[0])
     }
 
+    /// A `bool` (a byte that must be 0 or 1).
     pub fn bool(&mut self, what: &str) -> CdrResult<bool> {
         let at = self.offset();
         match self.u8(what)? {
@@ -119,6 +139,7 @@ impl<'a> CdrReader<'a> {
         }
     }
 
+    /// A `uint32`, aligned to 4.
     pub fn u32(&mut self, what: &str) -> CdrResult<u32> {
         self.align(4, what)?;
         let b: [u8; 4] = self
@@ -131,8 +152,28 @@ impl<'a> CdrReader<'a> {
         })
     }
 
+    /// An `int32`, aligned to 4.
     pub fn i32(&mut self, what: &str) -> CdrResult<i32> {
         Ok(self.u32(what)? as i32)
+    }
+
+    /// A `float64`, aligned to 8.
+    pub fn f64(&mut self, what: &str) -> CdrResult<f64> {
+        self.align(8, what)?;
+        let b: [u8; 8] = self
+            .take(8, what)?
+            .try_into()
+            .map_err(|_| self.error(format!("{what}: short read")))?;
+        Ok(match self.endianness {
+            CdrEndianness::Big => f64::from_be_bytes(b),
+            CdrEndianness::Little => f64::from_le_bytes(b),
+        })
+    }
+
+    /// A `float64[]` sequence.
+    pub fn f64_sequence(&mut self, what: &str) -> CdrResult<Vec<f64>> {
+        let n = self.sequence_len(what, 8)?;
+        (0..n).map(|_| self.f64(what)).collect()
     }
 
     /// A sequence length, checked against the bytes left so that a corrupt length cannot
@@ -182,12 +223,15 @@ impl<'a> CdrReader<'a> {
     }
 }
 
-pub(crate) struct CdrWriter {
+/// Writes the fields of one CDR message in order, aligned as [`CdrReader`] reads them.
+pub struct CdrWriter {
     buf: Vec<u8>,
     endianness: CdrEndianness,
 }
 
 impl CdrWriter {
+    /// A message with the encapsulation header of `endianness`, room for `capacity` more
+    /// bytes.
     pub fn new(endianness: CdrEndianness, capacity: usize) -> Self {
         let mut buf = Vec::with_capacity(capacity + ENCAPSULATION_LEN);
         let kind: u8 = match endianness {
@@ -204,14 +248,17 @@ impl CdrWriter {
         self.buf.resize(self.buf.len() + pad, 0);
     }
 
+    /// A `uint8`.
     pub fn u8(&mut self, v: u8) {
         self.buf.push(v);
     }
 
+    /// A `bool`.
     pub fn bool(&mut self, v: bool) {
         self.buf.push(u8::from(v));
     }
 
+    /// A `uint32`, aligned to 4.
     pub fn u32(&mut self, v: u32) {
         self.align(4);
         let b = match self.endianness {
@@ -221,22 +268,44 @@ impl CdrWriter {
         self.buf.extend_from_slice(&b);
     }
 
+    /// An `int32`, aligned to 4.
     pub fn i32(&mut self, v: i32) {
         self.u32(v as u32);
     }
 
-    /// Callers check that lengths fit `u32` before writing.
+    /// A `float64`, aligned to 8.
+    pub fn f64(&mut self, v: f64) {
+        self.align(8);
+        let b = match self.endianness {
+            CdrEndianness::Big => v.to_be_bytes(),
+            CdrEndianness::Little => v.to_le_bytes(),
+        };
+        self.buf.extend_from_slice(&b);
+    }
+
+    /// A `float64[]` sequence. Callers check that lengths fit `u32` before writing.
+    pub fn f64_sequence(&mut self, values: &[f64]) {
+        self.u32(values.len() as u32);
+        for &v in values {
+            self.f64(v);
+        }
+    }
+
+    /// A string (length counting the NUL, bytes, NUL). Callers check that lengths fit `u32`
+    /// before writing.
     pub fn string(&mut self, s: &str) {
         self.u32(s.len() as u32 + 1);
         self.buf.extend_from_slice(s.as_bytes());
         self.buf.push(0);
     }
 
+    /// A `uint8[]` sequence. Callers check that lengths fit `u32` before writing.
     pub fn byte_sequence(&mut self, bytes: &[u8]) {
         self.u32(bytes.len() as u32);
         self.buf.extend_from_slice(bytes);
     }
 
+    /// The message bytes, encapsulation header included.
     pub fn finish(self) -> Vec<u8> {
         self.buf
     }
