@@ -1,17 +1,22 @@
 //! `cargo xtask grasps`: proposes parallel-jaw grasps on a cloud with GPG, scores them, and
-//! prints or writes the top K (metres, the cloud's frame) with the count each filter removed.
+//! prints or writes the top K (metres, the cloud's frame) with the count each filter removed:
+//! as JSON, or with an `.mcap` `--output` as ROS 2 messages (`grasp_proposal::ros2`).
 
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
+use cloud::io::ros2::{Ros2Header, Ros2Time};
 use grasp_proposal::json::{GraspRecord, GraspsFile, write_grasps_json};
+use grasp_proposal::ros2::{
+    CLOUD_TOPIC, GRASPS_TOPIC, GraspArray, grasp_topics, write_grasps_mcap,
+};
 use grasp_proposal::{GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane};
 use grasp_quality::pointnetgpd::PointNetGpd;
 use grasp_quality::{GraspPlanner, ObjectForQuality};
 
 use crate::input::read_metric_cloud;
-use crate::output::{MarkdownTable, check_threads, refuse_overwriting_input};
+use crate::output::{MarkdownTable, check_threads, is_mcap, refuse_overwriting_input};
 
 /// `--scorer`: which `grasp_quality::Scorer` ranks the candidates.
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -33,7 +38,13 @@ cargo xtask grasps --input completed.ply --top 10 --json\n  \
 cargo xtask grasps --input object.ply --table 0,0,1,0 --top 10   # standing on z = 0\n  \
 cargo xtask grasps --input partial.pcd --viewpoint 0,0,0 --scorer pointnetgpd --checkpoint runs/gpd/pointnetgpd.safetensors --png grasps.png\n\n\
 Grasp position is the palm centre between the finger bases, rotation the hand frame\n\
-(x approach, y closing) as a [w, x, y, z] quaternion, width the finger opening; metres.")]
+(x approach, y closing) as a [w, x, y, z] quaternion, width the finger opening; metres.\n\n\
+An .mcap --output is a ROS 2 bag: the cloud as sensor_msgs/msg/PointCloud2 on /transsc/cloud,\n\
+the grasps as geometry_msgs/msg/PoseArray on /transsc/grasps/poses and as\n\
+transsc_msgs/msg/GraspArray (poses, widths, scores, finger length; its definition is in the\n\
+file) on /transsc/grasps/grasp_array, all with header.frame_id --frame-id. The poses follow\n\
+the JSON's convention; quaternions are x, y, z, w there, as in every ROS message.\n\
+See README \"Handing grasps to MoveIt\".")]
 pub struct GraspsArgs {
     /// Object cloud, metres (PLY, PCD, NPY, XYZ, ...).
     #[arg(long)]
@@ -73,9 +84,14 @@ pub struct GraspsArgs {
     /// Seeds GPG's sampling and the scorer's resampling.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Write the grasps file here (same JSON as `--json`).
+    /// Write the grasps file here: `.mcap` gives a ROS 2 bag of the cloud and the grasps (see
+    /// below), any other extension the same JSON as `--json`.
     #[arg(long)]
     output: Option<PathBuf>,
+    /// The tf frame the input cloud's coordinates are in (a cloud file names none), written
+    /// as header.frame_id of every message of an `.mcap` `--output` [default: cloud].
+    #[arg(long)]
+    frame_id: Option<String>,
     /// Draw the cloud and the top grasps into this PNG.
     #[arg(long)]
     png: Option<PathBuf>,
@@ -133,6 +149,10 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
     };
     for out in args.output.iter().chain(&args.png) {
         refuse_overwriting_input(&args.input, out)?;
+    }
+    let mcap_output = args.output.as_deref().filter(|p| is_mcap(p));
+    if args.frame_id.is_some() && mcap_output.is_none() {
+        bail!("--frame-id names the frame of an .mcap --output; there is none");
     }
     if args.samples == 0 || args.samples > MAX_SAMPLES {
         bail!(
@@ -196,7 +216,24 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
         rejected: proposals.rejected.clone(),
         input_non_finite_dropped: input.non_finite_dropped,
     };
-    if let Some(out) = &args.output {
+    if let Some(out) = mcap_output {
+        let header = Ros2Header {
+            stamp: Ros2Time::default(),
+            frame_id: args.frame_id.clone().unwrap_or_else(|| "cloud".into()),
+        };
+        let scores: Vec<Option<f32>> = planned.scores.iter().take(top.len()).copied().collect();
+        let array = GraspArray::from_grasps(header, &top, &scores, planner.hand())?;
+        write_grasps_mcap(out, &cloud, &array)
+            .with_context(|| format!("writing {}", out.display()))?;
+        let (poses, grasps) = grasp_topics(GRASPS_TOPIC);
+        eprintln!(
+            "{}: {} grasps on {poses} (PoseArray) and {grasps} (GraspArray), the cloud on \
+             {CLOUD_TOPIC}, frame `{}`",
+            out.display(),
+            top.len(),
+            array.header.frame_id
+        );
+    } else if let Some(out) = &args.output {
         write_grasps_json(out, &file)?;
     }
     if let Some(png) = &args.png {

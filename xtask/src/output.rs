@@ -53,6 +53,13 @@ pub fn check_threads(threads: usize) -> anyhow::Result<()> {
 
 /// Errors when `output` names the same file as `input` (through any spelling or link):
 /// writing it would destroy the input the command is reading.
+/// Whether `path` names an MCAP file (extension `.mcap`, any case).
+pub fn is_mcap(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+}
+
 pub fn refuse_overwriting_input(input: &Path, output: &Path) -> anyhow::Result<()> {
     let canonical = |p: &Path| -> Option<std::path::PathBuf> {
         if let Ok(c) = std::fs::canonicalize(p) {

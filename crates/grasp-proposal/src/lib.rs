@@ -8,6 +8,10 @@
 //! filter removed ([`GraspProposals::rejected`], keys from [`Filter::name`]),
 //! so "no grasp" is always explained.
 //!
+//! Grasps leave as JSON ([`json`]) or as ROS 2 messages in an MCAP file ([`ros2`]: a
+//! `geometry_msgs/msg/PoseArray` and a `transsc_msgs/msg/GraspArray` with widths and scores,
+//! beside the cloud as PointCloud2), one pose convention for both.
+//!
 //! Not for: scoring grasps (the `grasp-quality` crate), simulating them
 //! (`grasp-sim`), or point-cloud I/O and normals (the `cloud` crate, which this
 //! one builds on).
@@ -61,6 +65,7 @@ pub mod grasp;
 pub mod hand;
 pub mod json;
 pub mod proposals;
+pub mod ros2;
 pub mod support;
 
 pub use antipodal::{AntipodalConfig, propose_antipodal};
