@@ -80,12 +80,30 @@ fn the_quick_demo_writes_a_report_figures_and_a_readable_recording() {
         "/demo/grasps/ours-camera/three-finger",
         "/sim/scene",
         "/tf",
+        // The same clouds and grasps as ROS 2 messages.
+        "/demo/partial/points",
+        "/demo/grasps/partial/parallel/poses",
+        "/demo/grasps/partial/parallel/grasp_array",
     ] {
         assert!(
             topics.get(t).copied().unwrap_or(0) >= objects.len().min(1),
             "{t} missing from {topics:?}"
         );
     }
+    let recording = out.join("demo.mcap");
+    let poses =
+        cloud::io::ros2::read_pose_array_mcap(&recording, "/demo/grasps/partial/parallel/poses", 0)
+            .unwrap();
+    let (_, cloud_header) =
+        cloud::io::ros2::read_point_cloud2_mcap(&recording, "/demo/partial/points", 0).unwrap();
+    assert_eq!(poses.header.frame_id, "world");
+    assert_eq!(cloud_header.frame_id, "world");
+    assert!(
+        poses
+            .poses
+            .iter()
+            .all(|p| p.orientation_norm_error() < 1e-12)
+    );
 
     // Success: every rate inside its interval, intervals inside [0, 1]; each view is tried,
     // counted unfit or found without a grasp, and tries at most K grasps.

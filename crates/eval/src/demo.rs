@@ -19,7 +19,10 @@
 //!    intervals. The completion is also scored in metres on these views.
 //! 4. **Report**: `OUT/report.md` with tables and PNGs (renders, top grasps, success bars,
 //!    EMD/CD bars), `OUT/demo.json`, and `OUT/demo.mcap`: the clouds, grasps and the best
-//!    grasp's trial per source and gripper of every object's first view, for Foxglove.
+//!    grasp's trial per source and gripper of every object's first view, for Foxglove, and
+//!    the same clouds and ranked grasps as ROS 2 messages (`/demo/SOURCE/points`:
+//!    PointCloud2; `/demo/grasps/SOURCE/GRIPPER/poses` and `.../grasp_array`: PoseArray and
+//!    `transsc_msgs/msg/GraspArray`, see `grasp_proposal::ros2`), all in frame `world`.
 //!
 //! Frames: clouds and grasps of step 3 are in each view's rest frame (table top z = 0, z up,
 //! object over the origin), metres. Determinism: same flags and threads ⇒ same numbers.
@@ -29,12 +32,14 @@ use std::time::Instant;
 
 use cloud::PointCloud;
 use cloud::fps::farthest_point_down_sample;
+use cloud::io::ros2::{Ros2Header, Ros2Time};
 use completion::Completer;
 use dataset::build::{BuildConfig, Source, build_dataset};
 use dataset::pairs::{PairConfig, PairFrame};
 use dataset::reader::DatasetReader;
 use dataset::synthetic::{ObjectCatalog, SceneConfig, SensorModel};
 use dataset::views::{ViewConfig, render_object_views};
+use grasp_proposal::ros2::GraspArray;
 use grasp_proposal::{Grasp, HandGeometry};
 use grasp_sim::{GripperModel, McapRecorder, TrialConfig, TrialRecording, simulate_grasp_recorded};
 use metrics::emd::AuctionEmd;
@@ -50,6 +55,9 @@ use crate::grasp_eval::{
 };
 use crate::progress::Progress;
 use crate::shipped::{shipped_checkpoint, shipped_scans};
+
+/// The frame of every cloud and grasp in the recording (each view's rest frame).
+const DEMO_FRAME: &str = "world";
 
 /// What the demo runs: `cargo xtask demo`'s flags.
 #[derive(Clone, Debug)]
@@ -227,7 +235,8 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
                 let t = clock_ns;
                 let topics = ["/demo/partial", "/demo/completed", "/demo/ground_truth"];
                 for (topic, points) in topics.iter().zip(&clouds) {
-                    recorder.log_point_cloud(topic, t, points, "world")?;
+                    recorder.log_point_cloud(topic, t, points, DEMO_FRAME)?;
+                    recorder.log_point_cloud2(&format!("{topic}/points"), t, points, DEMO_FRAME)?;
                 }
             }
             // Figures show the parallel jaw's grasps (the first gripper).
@@ -268,7 +277,16 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
                     let grasps = trials.grasps.clone();
                     if record {
                         let topic = format!("/demo/grasps/{}/{gripper_name}", method.name());
-                        recorder.log_grasps(&topic, clock_ns, &grasps, &trials.hand, "world")?;
+                        recorder.log_grasps(&topic, clock_ns, &grasps, &trials.hand, DEMO_FRAME)?;
+                        let header = Ros2Header {
+                            stamp: Ros2Time::from_nanos(clock_ns)?,
+                            frame_id: DEMO_FRAME.into(),
+                        };
+                        let scores: Vec<Option<f32>> =
+                            trials.scores.iter().map(|&s| Some(s)).collect();
+                        let array =
+                            GraspArray::from_grasps(header, &grasps, &scores, &trials.hand)?;
+                        recorder.log_ros2_grasps(&topic, clock_ns, &array)?;
                     }
                     success.push(SuccessRow {
                         object: name.clone(),

@@ -301,7 +301,9 @@ pub fn write_demo_report(report: &DemoReport, out: &Path) -> Result<DemoFiles> {
         "Checkpoint `{}`; objects: {} ({}); seed {}; {} held-out views per object; top {} \
          grasps per source and gripper; {:.0} s on this machine. Recording for Foxglove: \
          `{}` (clouds on `/demo/*`, grasps on `/demo/grasps/<source>/<gripper>`, the best grasp's trial per \
-         source and gripper on `/sim/*` and `/tf`).\n\n",
+         source and gripper on `/sim/*` and `/tf`; for ROS 2, the clouds as PointCloud2 on \
+         `/demo/<source>/points` and the ranked grasps as PoseArray and GraspArray on \
+         `/demo/grasps/<source>/<gripper>/poses` and `.../grasp_array`, frame `world`).\n\n",
         report.checkpoint.display(),
         report.objects.join(", "),
         match &report.models {

@@ -89,6 +89,9 @@ pub enum SimError {
     /// The antipodal sampler refused to plan grasps on the object.
     #[error("sampling antipodal grasps: {0}")]
     Sampling(#[source] grasp_proposal::GraspError),
+    /// Grasps could not be turned into ROS 2 messages (`grasp_proposal::ros2`).
+    #[error("grasp message: {0}")]
+    GraspMessage(#[source] grasp_proposal::GraspError),
     /// An error of the cloud crate (mesh I/O).
     #[error(transparent)]
     Cloud(#[from] cloud::CloudError),

@@ -1,6 +1,10 @@
 //! Recordings for Foxglove: an MCAP file of protobuf messages in Foxglove's
 //! own schemas (`foxglove.SceneUpdate`, `foxglove.FrameTransforms`,
-//! `foxglove.PointCloud`), which Foxglove's 3D panel opens as it is.
+//! `foxglove.PointCloud`), which Foxglove's 3D panel opens as it is, and, on
+//! their own topics, ROS 2 messages (`ros2msg` schemas, `cdr`) that ROS 2
+//! readers decode: clouds as `sensor_msgs/msg/PointCloud2`, ranked grasps as
+//! `geometry_msgs/msg/PoseArray` and `transsc_msgs/msg/GraspArray`
+//! ([`McapRecorder::log_ros2_grasps`]).
 //!
 //! [`McapRecorder`] writes one file. Messages go to a temporary file beside
 //! the target (`.<name>.<pid>.<n>.tmp`, so the rename cannot cross file
@@ -38,6 +42,14 @@ use nalgebra::{Isometry3, Point3};
 use parry3d::shape::Shape;
 
 use cloud::io::TempFileBeside;
+use cloud::io::ros2::{
+    CdrEndianness, POINT_CLOUD2_SCHEMA_NAME, POSE_ARRAY_SCHEMA_NAME, PointCloud2,
+    ROS2_MESSAGE_ENCODING, ROS2_SCHEMA_ENCODING, Ros2Header, Ros2Time,
+    point_cloud2_message_definition, pose_array_message_definition,
+};
+use grasp_proposal::ros2::{
+    GRASP_ARRAY_SCHEMA_NAME, GraspArray, grasp_array_message_definition, grasp_topics,
+};
 
 use crate::error::{Result, SimError};
 
@@ -100,13 +112,110 @@ impl McapRecorder {
 
     /// Logs `message` (any Foxglove schema type) on `topic` at `time_ns`.
     pub fn log<M: Encode>(&mut self, topic: &str, time_ns: u64, message: &M) -> Result<()> {
+        let schema = M::get_schema();
+        let mut data = Vec::with_capacity(message.encoded_len().unwrap_or(256));
+        message
+            .encode(&mut data)
+            .map_err(|err| SimError::Recording {
+                path: self.path.clone(),
+                message: format!("encoding a message: {err}"),
+            })?;
+        let schema = schema
+            .as_ref()
+            .map(|s| (s.name.as_str(), s.encoding.as_str(), &s.data[..]));
+        self.log_encoded(topic, time_ns, schema, &M::get_message_encoding(), &data)
+    }
+
+    /// Logs one ROS 2 message (CDR bytes `cdr`, encapsulation header included) of type
+    /// `schema_name` whose full `ros2msg` text is `definition` (see
+    /// `cloud::io::ros2::ros2msg_definition`), so that ROS 2 readers (mcap-ros2-support,
+    /// Foxglove, rosbags) decode it from the file alone.
+    pub fn log_ros2(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        schema_name: &str,
+        definition: &str,
+        cdr: &[u8],
+    ) -> Result<()> {
+        self.log_encoded(
+            topic,
+            time_ns,
+            Some((schema_name, ROS2_SCHEMA_ENCODING, definition.as_bytes())),
+            ROS2_MESSAGE_ENCODING,
+            cdr,
+        )
+    }
+
+    /// Logs `points` (metres, in `frame_id`) as a ROS 2 `sensor_msgs/msg/PointCloud2`
+    /// stamped `time_ns` (unorganised, float32 `x y z`).
+    pub fn log_point_cloud2(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        points: &[Point3<f32>],
+        frame_id: &str,
+    ) -> Result<()> {
+        let header = Ros2Header {
+            stamp: Ros2Time::from_nanos(time_ns)?,
+            frame_id: frame_id.to_string(),
+        };
+        let message =
+            PointCloud2::from_point_cloud(header, &cloud::PointCloud::new(points.to_vec()))?;
+        self.log_ros2(
+            topic,
+            time_ns,
+            POINT_CLOUD2_SCHEMA_NAME,
+            &point_cloud2_message_definition(),
+            &message.to_cdr(CdrEndianness::Little)?,
+        )
+    }
+
+    /// Logs ranked grasps as ROS 2 messages on `base`'s topics
+    /// (`grasp_proposal::ros2::grasp_topics`): a `geometry_msgs/msg/PoseArray` and a
+    /// `transsc_msgs/msg/GraspArray` (widths, scores), stamped `time_ns`, in
+    /// `array.header.frame_id`.
+    pub fn log_ros2_grasps(&mut self, base: &str, time_ns: u64, array: &GraspArray) -> Result<()> {
+        let (poses_topic, array_topic) = grasp_topics(base);
+        let mut array = array.clone();
+        array.header.stamp = Ros2Time::from_nanos(time_ns)?;
+        let poses = array.pose_array().to_cdr(CdrEndianness::Little)?;
+        self.log_ros2(
+            &poses_topic,
+            time_ns,
+            POSE_ARRAY_SCHEMA_NAME,
+            &pose_array_message_definition(),
+            &poses,
+        )?;
+        let cdr = array
+            .to_cdr(CdrEndianness::Little)
+            .map_err(SimError::GraspMessage)?;
+        let definition = grasp_array_message_definition().map_err(SimError::GraspMessage)?;
+        self.log_ros2(
+            &array_topic,
+            time_ns,
+            GRASP_ARRAY_SCHEMA_NAME,
+            &definition,
+            &cdr,
+        )
+    }
+
+    /// Logs encoded bytes on `topic`; `schema` is `(name, encoding, data)`, `None` for a
+    /// schemaless channel.
+    fn log_encoded(
+        &mut self,
+        topic: &str,
+        time_ns: u64,
+        schema: Option<(&str, &str, &[u8])>,
+        message_encoding: &str,
+        data: &[u8],
+    ) -> Result<()> {
         let path = self.path.clone();
         let writer = self.writer.as_mut().ok_or_else(|| SimError::Recording {
             path: path.clone(),
             message: "the recorder was already finished".into(),
         })?;
-        let schema = M::get_schema();
-        let schema_name = schema.as_ref().map_or("", |s| s.name.as_str()).to_string();
+        let schema_name = schema.map_or("", |s| s.0).to_string();
         let channel = match self.channels.entry(topic.to_string()) {
             Entry::Occupied(e) => {
                 let (id, name) = e.get();
@@ -119,31 +228,19 @@ impl McapRecorder {
                 *id
             }
             Entry::Vacant(e) => {
-                let schema_id = match &schema {
-                    Some(s) => writer
-                        .add_schema(&s.name, &s.encoding, &s.data)
+                let schema_id = match schema {
+                    Some((name, encoding, data)) => writer
+                        .add_schema(name, encoding, data)
                         .map_err(|err| SimError::recording(&path, err))?,
                     None => 0,
                 };
                 let id = writer
-                    .add_channel(
-                        schema_id,
-                        topic,
-                        &M::get_message_encoding(),
-                        &Default::default(),
-                    )
+                    .add_channel(schema_id, topic, message_encoding, &Default::default())
                     .map_err(|err| SimError::recording(&path, err))?;
                 e.insert((id, schema_name));
                 id
             }
         };
-        let mut data = Vec::with_capacity(message.encoded_len().unwrap_or(256));
-        message
-            .encode(&mut data)
-            .map_err(|err| SimError::Recording {
-                path: path.clone(),
-                message: format!("encoding a message: {err}"),
-            })?;
         let sequence = self.sequences.entry(channel).or_insert(0);
         *sequence += 1;
         writer
@@ -154,7 +251,7 @@ impl McapRecorder {
                     log_time: time_ns,
                     publish_time: time_ns,
                 },
-                &data,
+                data,
             )
             .map_err(|err| SimError::recording(&path, err))?;
         self.messages += 1;
