@@ -436,28 +436,9 @@ fn bop_root(root: &std::path::Path) -> std::path::PathBuf {
     use dataset::synthetic::{LabeledMesh, render_labeled};
     use dataset::ycb::{GrayImage, isometry_to_pose};
     use nalgebra::{Isometry3, Point3, Vector3};
-    let h = 0.03f32;
-    let vertices = (0..8)
-        .map(|i| {
-            let s = |bit: i32| if i & bit == 0 { -h } else { h };
-            Point3::new(s(1), s(2), s(4))
-        })
-        .collect();
-    let triangles = vec![
-        [0, 2, 1],
-        [1, 2, 3],
-        [4, 5, 6],
-        [5, 7, 6],
-        [0, 1, 4],
-        [1, 5, 4],
-        [2, 6, 3],
-        [3, 6, 7],
-        [0, 4, 2],
-        [2, 4, 6],
-        [1, 3, 5],
-        [3, 7, 5],
-    ];
-    let cube = cloud::TriangleMesh::new(vertices, triangles).unwrap();
+    // The mixed split, as the cube these renders were first made with.
+    let h = Point3::new(0.03f32, 0.03, 0.03);
+    let cube = cloud::TriangleMesh::axis_aligned_box(-h, h, cloud::FaceDiagonal::Mixed).unwrap();
     let camera = cloud::camera::PinholeCamera {
         fx: 200.0,
         fy: 200.0,

@@ -74,7 +74,7 @@ pub mod segmentation;
 pub mod validate;
 
 pub use error::{CloudError, Location, Result};
-pub use mesh::TriangleMesh;
+pub use mesh::{FaceDiagonal, TriangleMesh};
 pub use nalgebra;
 pub use point_cloud::{Color, PointCloud};
 pub use validate::{MAX_EXTENT_M, MIN_EXTENT_M, check_metric_extent};

@@ -5,6 +5,23 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use crate::error::{CloudError, Result};
 use crate::point_cloud::{aabb, check_finite_points};
 
+/// Which diagonal of each face a box's two triangles share
+/// ([`TriangleMesh::axis_aligned_box`]). Both give the same closed surface; the
+/// choice only matters where results must repeat bit for bit, as rasterised depth
+/// does.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+pub enum FaceDiagonal {
+    /// The diagonal from the face's corner with both in-plane coordinates at their
+    /// minimum to the one with both at their maximum: [`TriangleMesh::cuboid`] and
+    /// the procedural objects.
+    #[default]
+    MinMax,
+    /// The other diagonal, joining the two corners that mix a minimum and a
+    /// maximum: the synthetic scenes' table, so their rendered depth stays as it
+    /// was.
+    Mixed,
+}
+
 /// An indexed triangle soup in metres. Triangles are counter-clockwise seen from
 /// outside when the producer follows that convention (OBJ/STL/PLY exporters
 /// usually do); nothing here relies on it except [`TriangleMesh::signed_volume`].
@@ -43,12 +60,37 @@ impl TriangleMesh {
     }
 
     /// A closed box of edge lengths `size` (metres) centred on the origin, with
-    /// counter-clockwise (outward-facing) triangles. The procedural `Box` object instead
-    /// stands on z = 0. Errors when a size is not finite.
+    /// counter-clockwise (outward-facing) triangles, each face split along its
+    /// [`FaceDiagonal::MinMax`] diagonal. The procedural `Box` object instead
+    /// stands on z = 0. Errors when a size is not finite or is negative.
     pub fn cuboid(size: [f32; 3]) -> Result<TriangleMesh> {
-        let h = Point3::from(nalgebra::Vector3::from(size.map(|s| 0.5 * s)));
+        let h = Point3::from(Vector3::from(size.map(|s| 0.5 * s)));
+        TriangleMesh::axis_aligned_box(Point3::from(-h.coords), h, FaceDiagonal::MinMax)
+    }
+
+    /// A closed box with opposite corners `min` and `max` (metres), counter-clockwise
+    /// (outward-facing) triangles, each face split in two along `diagonal`. The eight
+    /// vertices are the corners in order, bit 0 of the index choosing max x, bit 1
+    /// max y, bit 2 max z. Errors when a coordinate is not finite or `min` exceeds
+    /// `max` on an axis (the box would face inward).
+    pub fn axis_aligned_box(
+        min: Point3<f32>,
+        max: Point3<f32>,
+        diagonal: FaceDiagonal,
+    ) -> Result<TriangleMesh> {
+        if let Some(axis) = (0..3).find(|&i| min[i] > max[i]) {
+            return Err(CloudError::InvalidParameter {
+                name: "box corners",
+                message: format!(
+                    "min {} > max {} on axis {}",
+                    min[axis],
+                    max[axis],
+                    ["x", "y", "z"][axis]
+                ),
+            });
+        }
         let mut b = crate::procedural::primitives::MeshBuilder::new();
-        crate::procedural::primitives::cuboid(&mut b, Point3::from(-h.coords), h);
+        crate::procedural::primitives::cuboid(&mut b, min, max, diagonal);
         b.build()
     }
 
@@ -244,6 +286,10 @@ mod tests {
             TriangleMesh::cuboid([f32::NAN, 1.0, 1.0]),
             crate::CloudError::NonFinite { .. }
         );
+        assert_err!(
+            TriangleMesh::cuboid([0.1, -1.0, 1.0]),
+            crate::CloudError::InvalidParameter { .. }
+        );
         assert!((m.signed_volume() - 0.05 * 0.07 * 0.12).abs() < 1e-9);
         let area = 2.0 * (0.05 * 0.07 + 0.05 * 0.12 + 0.07 * 0.12);
         assert!((m.surface_area() - area).abs() < 1e-7);
@@ -255,6 +301,89 @@ mod tests {
             let centre = (a.coords + b.coords + c.coords) / 3.0;
             assert!(m.triangle_normal(t).dot(&centre) > 0.0, "triangle {t}");
         }
+    }
+
+    /// The triangles the synthetic table and the test cubes were written out with by
+    /// hand before [`FaceDiagonal::Mixed`]; datasets rendered from them must not move.
+    const HAND_WRITTEN_BOX: [[u32; 3]; 12] = [
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
+    ];
+
+    #[test]
+    fn both_box_diagonals_are_closed_outward_and_differ_only_in_the_diagonal() {
+        let (min, max) = (Point3::new(-0.1, 0.2, -0.3), Point3::new(0.05, 0.27, 0.12));
+        let e = (max - min).cast::<f64>();
+        let boxes = [FaceDiagonal::MinMax, FaceDiagonal::Mixed]
+            .map(|d| TriangleMesh::axis_aligned_box(min, max, d).unwrap());
+        let centre = nalgebra::center(&min, &max);
+        for m in &boxes {
+            assert!(m.open_edges().is_empty(), "{:?}", m.open_edges());
+            assert!((m.signed_volume() - e.x * e.y * e.z).abs() < 1e-8);
+            let area = 2.0 * (e.x * e.y + e.x * e.z + e.y * e.z);
+            assert!((m.surface_area() - area).abs() < 1e-6);
+            for t in 0..m.triangles().len() {
+                let [a, b, c] = m.triangle(t);
+                let mid = Point3::from((a.coords + b.coords + c.coords) / 3.0);
+                assert!(
+                    m.triangle_normal(t).dot(&(mid - centre)) > 0.0,
+                    "triangle {t}"
+                );
+            }
+        }
+        assert_eq!(boxes[0].vertices(), boxes[1].vertices());
+        assert_eq!(boxes[1].triangles(), HAND_WRITTEN_BOX);
+        // Triangles 2f and 2f + 1 are face f: the same four corners either way, and
+        // the two corners the halves share are the face's min–max or mixed diagonal.
+        let face = |m: &TriangleMesh, f: usize| {
+            let [s, t] = [m.triangles()[2 * f], m.triangles()[2 * f + 1]];
+            let mut corners: Vec<u32> = s.iter().chain(&t).copied().collect();
+            corners.sort_unstable();
+            corners.dedup();
+            let shared: Vec<u32> = s.iter().filter(|v| t.contains(v)).copied().collect();
+            (corners, shared)
+        };
+        for f in 0..6 {
+            let ((corners, min_max), (mixed_corners, mixed)) =
+                (face(&boxes[0], f), face(&boxes[1], f));
+            assert_eq!(corners.len(), 4, "face {f}");
+            assert_eq!(corners, mixed_corners, "face {f}");
+            let mut both = [min_max.clone(), mixed.clone()].concat();
+            both.sort_unstable();
+            assert_eq!(
+                both, corners,
+                "face {f}: the diagonals are not complementary"
+            );
+            // Bits of a corner index choose max x, y, z; the in-plane bits are those
+            // the diagonal's ends differ in.
+            let in_plane = |d: &[u32]| (d[0] ^ d[1], d[0].min(d[1]));
+            let (bits, low) = in_plane(&min_max);
+            assert_eq!((bits.count_ones(), low & bits), (2, 0), "face {f}");
+            let (bits, low) = in_plane(&mixed);
+            assert_eq!((bits.count_ones(), (low & bits).count_ones()), (2, 1));
+        }
+        assert_err!(
+            TriangleMesh::axis_aligned_box(max, min, FaceDiagonal::Mixed),
+            CloudError::InvalidParameter { .. }
+        );
+        assert_err!(
+            TriangleMesh::axis_aligned_box(
+                min,
+                Point3::new(f32::NAN, 1.0, 1.0),
+                FaceDiagonal::Mixed
+            ),
+            CloudError::NonFinite { .. }
+        );
     }
 
     /// A unit cube [0,1]^3 with outward counter-clockwise faces.

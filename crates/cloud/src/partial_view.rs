@@ -436,9 +436,8 @@ mod tests {
             Point3::new(-0.05f32, -0.03, 0.0),
             Point3::new(0.05f32, 0.03, 0.12),
         );
-        let mut b = crate::procedural::primitives::MeshBuilder::new();
-        crate::procedural::primitives::cuboid(&mut b, lo, hi);
-        let mesh = b.build().unwrap();
+        let mesh =
+            crate::TriangleMesh::axis_aligned_box(lo, hi, crate::FaceDiagonal::MinMax).unwrap();
         let eye = Point3::new(0.35f32, -0.4, 0.3);
         let pose = look_at(&eye, &Point3::new(0.0, 0.0, 0.06), &Vector3::z()).unwrap();
         let image = render_depth(&mesh, &cam, &pose).unwrap();

@@ -6,7 +6,7 @@ mod common;
 
 use std::path::Path;
 
-use cloud::TriangleMesh;
+use cloud::{FaceDiagonal, TriangleMesh};
 use dataset::synthetic::models::convex_hull_collider;
 use dataset::synthetic::physics::{DropObject, PhysicsConfig, settle_on_table};
 use dataset::synthetic::{
@@ -16,32 +16,16 @@ use dataset::synthetic::{
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 /// Axis-aligned box `[-a, a]³` shifted by `offset` (so its frame is not at
-/// its centre of mass).
+/// its centre of mass), split along the mixed diagonals: with the other split the
+/// 6 mm cube renders differently and no longer warns `no_pairs`.
 fn cube(a: f32, offset: Vector3<f32>) -> TriangleMesh {
-    let v = (0..8)
-        .map(|i| {
-            Point3::new(
-                if i & 1 == 0 { -a } else { a },
-                if i & 2 == 0 { -a } else { a },
-                if i & 4 == 0 { -a } else { a },
-            ) + offset
-        })
-        .collect();
-    let t = vec![
-        [0, 2, 1],
-        [1, 2, 3],
-        [4, 5, 6],
-        [5, 7, 6],
-        [0, 1, 4],
-        [1, 5, 4],
-        [2, 6, 3],
-        [3, 6, 7],
-        [0, 4, 2],
-        [2, 4, 6],
-        [1, 3, 5],
-        [3, 7, 5],
-    ];
-    TriangleMesh::new(v, t).unwrap()
+    let a = Vector3::repeat(a);
+    TriangleMesh::axis_aligned_box(
+        Point3::from(-a + offset),
+        Point3::from(a + offset),
+        FaceDiagonal::Mixed,
+    )
+    .unwrap()
 }
 
 fn lowest_z(mesh: &TriangleMesh, pose: &Isometry3<f32>) -> f32 {

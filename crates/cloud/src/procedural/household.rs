@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use super::primitives::{MeshBuilder, Ring, cuboid, lathe};
 use super::{LATHE_SEGMENTS, check, check_range, uniform};
 use crate::error::Result;
-use crate::mesh::TriangleMesh;
+use crate::mesh::{FaceDiagonal, TriangleMesh};
 
 /// A closed box resting on z = 0, centred on the z axis, sides along the axes.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,6 +48,7 @@ impl BoxParams {
             &mut b,
             Point3::new(-hx, -hy, 0.0),
             Point3::new(hx, hy, self.size_z),
+            FaceDiagonal::MinMax,
         );
         b.build()
     }

@@ -13,7 +13,7 @@ use std::f32::consts::TAU;
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 
 use crate::error::{CloudError, Result};
-use crate::mesh::TriangleMesh;
+use crate::mesh::{FaceDiagonal, TriangleMesh};
 
 /// Accumulates vertices and triangles; parts are appended into one builder and
 /// indices stay valid because nothing is ever removed.
@@ -262,8 +262,13 @@ fn perpendicular(axis: &Vector3<f32>, hint: &Vector3<f32>) -> Vector3<f32> {
         .unwrap_or_else(Vector3::x)
 }
 
-/// Closed box with corners `min`, `max`.
-pub(crate) fn cuboid(b: &mut MeshBuilder, min: Point3<f32>, max: Point3<f32>) {
+/// Closed box with corners `min`, `max`, each face split along `diagonal`.
+pub(crate) fn cuboid(
+    b: &mut MeshBuilder,
+    min: Point3<f32>,
+    max: Point3<f32>,
+    diagonal: FaceDiagonal,
+) {
     let v: Vec<u32> = (0..8)
         .map(|i| {
             b.vertex(Point3::new(
@@ -274,7 +279,8 @@ pub(crate) fn cuboid(b: &mut MeshBuilder, min: Point3<f32>, max: Point3<f32>) {
         })
         .collect();
     // Corner i has bit 0 = x, bit 1 = y, bit 2 = z; each face counter-clockwise
-    // seen from outside.
+    // seen from outside, starting at its lowest corner so that a–c is its
+    // min–max diagonal.
     for [a, bb, c, d] in [
         [0, 2, 3, 1],
         [4, 5, 7, 6],
@@ -283,7 +289,17 @@ pub(crate) fn cuboid(b: &mut MeshBuilder, min: Point3<f32>, max: Point3<f32>) {
         [0, 4, 6, 2],
         [1, 3, 7, 5],
     ] {
-        b.quad(v[a], v[bb], v[c], v[d]);
+        let halves = match diagonal {
+            FaceDiagonal::MinMax => [[a, bb, c], [a, c, d]],
+            FaceDiagonal::Mixed => [[a, bb, d], [bb, c, d]],
+        };
+        // Each triangle starts at its lowest corner: the meshes that datasets were
+        // rendered from list them so, and the rasteriser's rounding depends on it.
+        for t in halves {
+            let first = (0..3).min_by_key(|&k| t[k]).unwrap_or(0);
+            let [p, q, r] = [0, 1, 2].map(|k| v[t[(first + k) % 3]]);
+            b.triangle(p, q, r);
+        }
     }
 }
 
@@ -587,7 +603,12 @@ mod tests {
     #[test]
     fn cuboid_and_capped_sweep_are_closed_and_outward() {
         let mut b = MeshBuilder::new();
-        cuboid(&mut b, Point3::new(0., 0., 0.), Point3::new(1., 2., 3.));
+        cuboid(
+            &mut b,
+            Point3::new(0., 0., 0.),
+            Point3::new(1., 2., 3.),
+            FaceDiagonal::MinMax,
+        );
         let mesh = b.build().unwrap();
         assert_eq!(manifold_defects(&mesh), (0, 0));
         assert!((mesh.signed_volume() - 6.0).abs() < 1e-6);

@@ -13,7 +13,7 @@ use super::primitives::{
 };
 use super::{check, check_range, uniform};
 use crate::error::Result;
-use crate::mesh::TriangleMesh;
+use crate::mesh::{FaceDiagonal, TriangleMesh};
 
 const DRILL_SEGMENTS: usize = 32;
 
@@ -119,6 +119,7 @@ impl DrillParams {
             &mut b,
             Point3::new(-bl / 2.0, -bw / 2.0, 0.0),
             Point3::new(bl / 2.0, bw / 2.0, bh),
+            FaceDiagonal::MinMax,
         );
 
         let axis_z = bh + self.grip_length;
@@ -202,6 +203,7 @@ impl DrillParams {
                 0.005,
                 trigger_z + 0.004,
             ),
+            FaceDiagonal::MinMax,
         );
         b.centre_on_base();
         b.build()

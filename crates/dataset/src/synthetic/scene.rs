@@ -25,9 +25,9 @@ use std::f32::consts::TAU;
 use std::path::Path;
 use std::sync::Arc;
 
-use cloud::TriangleMesh;
 use cloud::camera::{PinholeCamera, look_at};
 use cloud::procedural::ProceduralObject;
+use cloud::{FaceDiagonal, TriangleMesh};
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use parry3d::shape::SharedShape;
 use rand::seq::SliceRandom;
@@ -137,32 +137,15 @@ pub fn procedural_class_index(family: ProceduralObject) -> u32 {
         .map_or(0, |i| i as u32 + 1)
 }
 
-/// An axis-aligned box mesh with its top face at z = 0.
+/// An axis-aligned box mesh with its top face at z = 0, each face split along its
+/// mixed diagonal as the table always was (rendered depth depends on the split).
 fn table_mesh(sx: f32, sy: f32, thickness: f32) -> Result<TriangleMesh> {
-    let (x, y, z) = (sx / 2.0, sy / 2.0, -thickness);
-    let v = |i: u32| {
-        Point3::new(
-            if i & 1 == 0 { -x } else { x },
-            if i & 2 == 0 { -y } else { y },
-            if i & 4 == 0 { z } else { 0.0 },
-        )
-    };
-    let vertices = (0..8).map(v).collect();
-    let triangles = vec![
-        [0, 2, 1],
-        [1, 2, 3],
-        [4, 5, 6],
-        [5, 7, 6],
-        [0, 1, 4],
-        [1, 5, 4],
-        [2, 6, 3],
-        [3, 6, 7],
-        [0, 4, 2],
-        [2, 4, 6],
-        [1, 3, 5],
-        [3, 7, 5],
-    ];
-    Ok(TriangleMesh::new(vertices, triangles)?)
+    let (x, y) = (sx / 2.0, sy / 2.0);
+    Ok(TriangleMesh::axis_aligned_box(
+        Point3::new(-x, -y, -thickness),
+        Point3::new(x, y, 0.0),
+        FaceDiagonal::Mixed,
+    )?)
 }
 
 fn uniform(rng: &mut ChaCha8Rng, (lo, hi): (f32, f32)) -> f32 {
