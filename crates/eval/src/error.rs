@@ -23,9 +23,6 @@ pub enum EvalError {
     /// error here, and every result of this crate would carry its size).
     #[error(transparent)]
     Train(Box<completion::train::TrainError>),
-    /// A training configuration.
-    #[error(transparent)]
-    Config(#[from] completion::train::ConfigError),
     /// Proposing grasps.
     #[error(transparent)]
     Grasp(#[from] grasp_proposal::GraspError),
