@@ -170,7 +170,9 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
         jobs: args.jobs,
     };
     let piece = match (args.shard_index, args.num_shards) {
-        (Some(i), Some(k)) => Some(Piece::new(i, k)?),
+        (Some(i), Some(k)) => {
+            Some(Piece::new(i, k).with_context(|| format!("--shard-index {i} --num-shards {k}"))?)
+        }
         _ => None,
     };
     let options = BuildOptions {

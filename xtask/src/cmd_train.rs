@@ -67,7 +67,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if let Some(steps) = args.max_steps
         && let Some(warning) = schedule_warning(&config.lr_schedule()?, steps)
     {
-        eprintln!("warning: {warning}");
+        eprintln!("warning: {}", warning.describe("--max-steps"));
     }
     let outcome = completion::train::train(
         &config,

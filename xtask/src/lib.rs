@@ -24,6 +24,7 @@ pub mod cmd_metrics;
 pub mod cmd_sim_grasp;
 pub mod cmd_train;
 pub mod cmd_train_grasp;
+pub mod flag_errors;
 pub mod input;
 pub mod output;
 pub mod progress;

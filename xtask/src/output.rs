@@ -20,10 +20,11 @@ pub fn worker_pool(threads: usize) -> anyhow::Result<rayon::ThreadPool> {
 /// `err` and its causes joined by `: `, as `{:#}` does, but without a cause whose text an
 /// outer message already quotes: the libraries' errors print their source (`file: No such
 /// file or directory`), and repeating it read as "…(os error 2): No such file…(os error 2)".
+/// A library error that a flag answers is worded with the flag ([`crate::flag_errors`]).
 pub fn error_text(err: &anyhow::Error) -> String {
     let mut text = String::new();
     for cause in err.chain() {
-        let message = cause.to_string();
+        let message = crate::flag_errors::cli_text(cause).unwrap_or_else(|| cause.to_string());
         if text.contains(&message) {
             continue;
         }

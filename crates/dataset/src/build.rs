@@ -185,7 +185,7 @@ impl Piece {
     pub fn new(index: usize, count: usize) -> Result<Piece> {
         if index >= count {
             return Err(DatasetError::invalid(
-                "shard-index",
+                "piece",
                 format!("piece {index} of {count}: the index must be below the count"),
             ));
         }

@@ -55,16 +55,20 @@ pub enum DatasetError {
     },
     /// A build would resume in a directory holding a build of other parameters.
     #[error(
-        "{}: holds a build with {parameter} {recorded}, but this run has {parameter} {requested}; \
-         its shards would mix with this run's. Rebuild it from scratch with --force, or choose \
-         another --out",
+        "{}: holds a build with {parameter} = {recorded}, but this run has {parameter} = \
+         {requested}; its shards would mix with this run's. Rebuild it from scratch (`force`), \
+         or choose another output directory",
         dir.display()
     )]
     ResumeMismatch {
         /// The output directory.
         dir: PathBuf,
-        /// The differing parameter.
+        /// The differing parameter, as [`BuildConfig`](crate::build::BuildConfig) names it
+        /// (`seed`, `scene.frames`).
         parameter: String,
+        /// Its key in `build-params.json`: the flag of `cargo xtask build-dataset` that sets
+        /// it (`--seed`), or the library name of a setting without one.
+        key: String,
         /// Its value in the existing build.
         recorded: String,
         /// Its value in this run.
@@ -74,7 +78,7 @@ pub enum DatasetError {
     #[error(
         "{}: holds shards but no build-params.json or manifest saying how they were built \
          (an older version's interrupted build?), so they cannot be resumed safely; rebuild \
-         with --force, or choose another --out",
+         from scratch (`force`), or choose another output directory",
         dir.display()
     )]
     UnrecordedBuild {

@@ -75,7 +75,7 @@ pub fn merge_pieces(out: &Path, piece_dirs: &[PathBuf]) -> Result<MergeReport> {
         if found.len() == before {
             return Err(DatasetError::MissingField {
                 path: dir.clone(),
-                field: "manifest.piece-I-of-K.json (a piece of a --num-shards build)".into(),
+                field: "manifest.piece-I-of-K.json (a piece of a build split into pieces)".into(),
             });
         }
     }

@@ -215,13 +215,13 @@ fn build_from_real_ycb_video_frames() {
             .iter()
             .all(|s| s["frame"] == 1)
     );
-    // Resuming with other parameters is refused, naming the flag and both values.
+    // Resuming with other parameters is refused, naming the field and both values.
     c.every = 1;
     let err = build_dataset(&c, &|| {}).unwrap_err().to_string();
     assert!(
-        err.contains("--every 5")
-            && err.contains("this run has --every 1")
-            && err.contains("--force"),
+        err.contains("every = 5")
+            && err.contains("this run has every = 1")
+            && err.contains("(`force`)"),
         "{err}"
     );
     // Asking for more scenes than exist names the directory.

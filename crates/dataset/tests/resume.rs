@@ -81,7 +81,7 @@ fn other_parameters_are_refused_by_name_and_force_rebuilds() {
     for (flag, was, now, other) in &cases {
         let e = build(other).unwrap_err();
         let DatasetError::ResumeMismatch {
-            parameter,
+            key,
             recorded,
             requested,
             ..
@@ -90,10 +90,10 @@ fn other_parameters_are_refused_by_name_and_force_rebuilds() {
             panic!("{flag}: {e}");
         };
         assert_eq!(
-            (parameter.as_str(), recorded.as_str(), requested.as_str()),
+            (key.as_str(), recorded.as_str(), requested.as_str()),
             (*flag, *was, *now)
         );
-        assert!(e.to_string().contains("--force"), "{e}");
+        assert!(e.to_string().contains("(`force`)"), "{e}");
         assert_eq!(snapshot(out.path()), before, "{flag} changed the directory");
     }
 
@@ -205,7 +205,7 @@ fn directories_without_a_parameter_record_are_judged_by_their_manifest() {
     })
     .unwrap_err();
     assert!(
-        matches!(&e, DatasetError::ResumeMismatch { parameter, .. } if parameter == "--seed"),
+        matches!(&e, DatasetError::ResumeMismatch { parameter, key, .. } if (parameter.as_str(), key.as_str()) == ("seed", "--seed")),
         "{e}"
     );
     // The same parameters resume (and the record is written).
@@ -216,7 +216,7 @@ fn directories_without_a_parameter_record_are_judged_by_their_manifest() {
     std::fs::remove_file(out.path().join("manifest.json")).unwrap();
     let e = build(&c).unwrap_err();
     assert!(matches!(e, DatasetError::UnrecordedBuild { .. }), "{e}");
-    assert!(e.to_string().contains("--force"), "{e}");
+    assert!(e.to_string().contains("(`force`)"), "{e}");
 }
 
 #[test]

@@ -377,14 +377,13 @@ impl CompletionEvalConfig {
     /// refused before anything is read).
     pub fn check(&self) -> Result<()> {
         if !self.names.is_empty() && self.names.len() != self.checkpoints.len() {
-            return Err(EvalError::Invalid(format!(
-                "--name gives {} names for {} checkpoints",
-                self.names.len(),
-                self.checkpoints.len()
-            )));
+            return Err(EvalError::NameCount {
+                names: self.names.len(),
+                checkpoints: self.checkpoints.len(),
+            });
         }
         if self.threads == 0 {
-            return Err(EvalError::Invalid("--threads must be at least 1".into()));
+            return Err(EvalError::ZeroCount { setting: "threads" });
         }
         Ok(())
     }
@@ -445,9 +444,7 @@ pub fn evaluate_completion(
             .cloned()
             .unwrap_or_else(|| model_name(path));
         if models.iter().any(|(n, _)| *n == name) {
-            return Err(EvalError::Invalid(format!(
-                "two models are named {name:?}; give --name for each checkpoint"
-            )));
+            return Err(EvalError::DuplicateName { name });
         }
         let renders = config
             .renders

@@ -105,17 +105,15 @@ fn plan(args: &DemoConfig, catalog: &ObjectCatalog) -> Result<Plan> {
         scenes: args.scenes.unwrap_or(if args.quick { 1 } else { 4 }),
         frames: if args.quick { 10 } else { 20 },
     };
-    for (flag, v) in [
-        ("--views", plan.views),
-        ("--top", plan.top),
-        ("--scenes", plan.scenes),
+    for (setting, v) in [
+        ("views", plan.views),
+        ("top", plan.top),
+        ("scenes", plan.scenes),
+        ("threads", args.threads),
     ] {
         if v == 0 {
-            return Err(EvalError::Invalid(format!("{flag} must be at least 1")));
+            return Err(EvalError::ZeroCount { setting });
         }
-    }
-    if args.threads == 0 {
-        return Err(EvalError::Invalid("--threads must be at least 1".into()));
     }
     Ok(plan)
 }
@@ -149,11 +147,7 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
     let plan = plan(args, &catalog)?;
     let checkpoint = args.checkpoint.clone().unwrap_or_else(shipped_checkpoint);
     if !checkpoint.is_file() {
-        return Err(EvalError::Invalid(format!(
-            "checkpoint {} not found; give --checkpoint FILE (train one with `cargo xtask train`, \
-             see README)",
-            checkpoint.display()
-        )));
+        return Err(EvalError::CheckpointNotFound { path: checkpoint });
     }
     std::fs::create_dir_all(&args.out)
         .map_err(|e| EvalError::io(&args.out, e))

@@ -46,6 +46,47 @@ pub enum EvalError {
     /// A setting or an input the experiment cannot run with; the text says which and why.
     #[error("{0}")]
     Invalid(String),
+    /// A count that must be positive is 0.
+    #[error("{setting} must be at least 1")]
+    ZeroCount {
+        /// The setting, as the configuration names it (`views`, `threads`).
+        setting: &'static str,
+    },
+    /// The checkpoint to run does not exist.
+    #[error(
+        "checkpoint {} not found (train one with `cargo xtask train`, see README)",
+        path.display()
+    )]
+    CheckpointNotFound {
+        /// The checkpoint asked for, or the shipped one.
+        path: PathBuf,
+    },
+    /// No checkpoint was given, and the shipped one it would default to is missing.
+    #[error(
+        "no checkpoint given and the shipped checkpoint {} is missing ({}); give a \
+         checkpoint such as RUN/checkpoint.safetensors (train one with `cargo xtask train`, \
+         see README)",
+        crate::shipped::SHIPPED_CHECKPOINT,
+        path.display()
+    )]
+    NoShippedCheckpoint {
+        /// Where the shipped checkpoint was looked for.
+        path: PathBuf,
+    },
+    /// Model names were given, but not one per checkpoint.
+    #[error("{names} model names for {checkpoints} checkpoints")]
+    NameCount {
+        /// Names given.
+        names: usize,
+        /// Checkpoints given.
+        checkpoints: usize,
+    },
+    /// Two checkpoints would be reported under one model name.
+    #[error("two models are named {name:?}; give a name for each checkpoint")]
+    DuplicateName {
+        /// The name.
+        name: String,
+    },
     /// `source`, met while doing `step`.
     #[error("{step}")]
     Context {

@@ -38,12 +38,7 @@ pub fn checkpoint_or_shipped(checkpoint: Option<&Path>) -> Result<PathBuf> {
     }
     let p = shipped_checkpoint();
     if !p.is_file() {
-        return Err(EvalError::Invalid(format!(
-            "no --checkpoint given and the shipped checkpoint {SHIPPED_CHECKPOINT} is \
-             missing ({}); pass --checkpoint RUN/checkpoint.safetensors (train one with \
-             `cargo xtask train --config configs/cpu.toml`)",
-            p.display()
-        )));
+        return Err(EvalError::NoShippedCheckpoint { path: p });
     }
     Ok(p)
 }

@@ -493,7 +493,7 @@ fn header_mismatch(path: &Path, found: &str, expected: &str) -> QualityError {
             .unwrap_or_else(|| ("header".into(), found.into(), expected.into()));
     QualityError::ResumeMismatch {
         path: path.to_path_buf(),
-        parameter: crate::resume::with_flag(&field),
+        parameter: field,
         recorded: recorded.to_string(),
         requested: requested.to_string(),
     }
@@ -531,11 +531,7 @@ fn check_manifest(
     if let Some((field, was, now)) =
         crate::resume::first_difference(&recorded["config"], &requested)
     {
-        return Err(mismatch(
-            crate::resume::with_flag(&field),
-            was.to_string(),
-            now.to_string(),
-        ));
+        return Err(mismatch(field, was.to_string(), now.to_string()));
     }
     let names: Vec<&str> = recorded["objects"]
         .as_array()
@@ -553,11 +549,7 @@ fn check_manifest(
                 if v.len() > 4 { ", ..." } else { "" }
             )
         };
-        return Err(mismatch(
-            crate::resume::with_flag("objects"),
-            show(&names),
-            show(&wanted),
-        ));
+        return Err(mismatch("objects".into(), show(&names), show(&wanted)));
     }
     Ok(recorded["objects"]
         .as_array()

@@ -43,16 +43,16 @@ pub enum QualityError {
         message: String,
     },
     /// A run would resume over files written with other settings; `parameter` names the
-    /// field (and its flag), the values are JSON.
+    /// field (a dotted path, `config.seed`), the values are JSON.
     #[error(
         "{}: written with {parameter} = {recorded}, but this run has {requested}; \
-         rerun with --force to start afresh, or choose another --out",
+         remove the old files to start afresh, or choose another output directory",
         path.display()
     )]
     ResumeMismatch {
         /// The file holding the recorded settings.
         path: PathBuf,
-        /// The differing field and its flag.
+        /// The differing field, as a dotted path.
         parameter: String,
         /// Its value in the existing files, as JSON.
         recorded: String,

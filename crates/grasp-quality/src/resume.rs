@@ -1,7 +1,6 @@
 //! Naming what differs when a run would resume over files of other settings: the first
-//! field (as a dotted path) whose value differs between two JSON records, and the flag of
-//! `cargo xtask` that sets it, so the refusal can say "--seed 0, this run --seed 5" rather
-//! than "another configuration".
+//! field (as a dotted path) whose value differs between two JSON records, so the refusal
+//! can say "seed = 0, this run has 5" rather than "another configuration".
 
 use serde_json::Value;
 
@@ -36,29 +35,6 @@ pub(crate) fn first_difference(
     walk("", recorded, requested)
 }
 
-/// `field` with the command-line flag that sets it, where one does (`seed (--seed)`).
-pub(crate) fn with_flag(field: &str) -> String {
-    let flag = match field {
-        "seed" | "config.seed" => Some("--seed"),
-        "grasps_per_object" | "config.grasps_per_object" => Some("--grasps-per-object"),
-        "points_per_grasp" | "config.points_per_grasp" => Some("--points"),
-        f if f.starts_with("hand") || f.starts_with("config.hand") => Some("--hand"),
-        f if f.starts_with("quality.classes") || f.starts_with("config.quality.classes") => {
-            Some("--classes")
-        }
-        "object" | "objects" => Some("--procedural/--per-family/--models"),
-        "batch_size" => Some("--batch"),
-        "val_fraction" => Some("--val-fraction"),
-        f if f.starts_with("model") => Some("--size"),
-        "samples" | "samples_fnv1a" => Some("--data"),
-        _ => None,
-    };
-    match flag {
-        Some(flag) => format!("{field} ({flag})"),
-        None => field.to_string(),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -83,7 +59,5 @@ mod tests {
             first_difference(&a, &d),
             Some(("x".into(), Value::Null, json!(1)))
         );
-        assert_eq!(with_flag("config.seed"), "config.seed (--seed)");
-        assert_eq!(with_flag("max_tilt"), "max_tilt");
     }
 }

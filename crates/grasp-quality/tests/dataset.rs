@@ -114,7 +114,7 @@ fn a_foreign_file_and_bad_config_are_errors() {
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("manifest.json") && e.contains("seed (--seed) = 11") && e.contains("has 12"),
+        e.contains("manifest.json") && e.contains("seed = 11") && e.contains("has 12"),
         "{e}"
     );
     // Without the manifest the object file's own header says the same.
@@ -125,7 +125,7 @@ fn a_foreign_file_and_bad_config_are_errors() {
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("grasps_0000_box_1.jsonl") && e.contains("config.seed (--seed) = 11"),
+        e.contains("grasps_0000_box_1.jsonl") && e.contains("config.seed = 11"),
         "{e}"
     );
     std::fs::write(&manifest, kept).unwrap();

@@ -167,8 +167,8 @@ impl LrSchedule {
 /// Why a run of `steps` steps in all does not end a cosine schedule where it was meant to
 /// end, or `None` when it does (or the rate is constant, or `steps` is 0: epochs decide). The
 /// schedule is not rescaled: a run's schedule is part of it, and resuming with a longer
-/// `--max-steps` must continue it. The text names the `--max-steps` flag that sets `steps`.
-pub fn schedule_warning(schedule: &LrSchedule, steps: u64) -> Option<String> {
+/// `max_steps` must continue it.
+pub fn schedule_warning(schedule: &LrSchedule, steps: u64) -> Option<ScheduleWarning> {
     let LrSchedule::Cosine {
         lr_min,
         decay_steps,
@@ -177,27 +177,63 @@ pub fn schedule_warning(schedule: &LrSchedule, steps: u64) -> Option<String> {
     else {
         return None;
     };
-    // `--max-steps 0` leaves the length to `epochs`: nothing to compare.
-    if steps == 0 {
+    // `max_steps = 0` leaves the length to `epochs`: nothing to compare.
+    if steps == 0 || steps == decay_steps {
         return None;
     }
-    if steps < decay_steps {
-        Some(format!(
-            "--max-steps {steps} stops the cosine schedule at {:.0} % of its {decay_steps} \
-             decay steps: the last step runs at learning rate {:.3e}, not lr_min {lr_min:.1e} \
-             (set optimizer.decay_steps = {steps} in the config to decay fully)",
-            100.0 * steps as f64 / decay_steps as f64,
-            schedule.lr_at(steps - 1)
-        ))
-    } else if steps > decay_steps {
-        Some(format!(
-            "--max-steps {steps} runs {} steps past the cosine schedule's {decay_steps} decay \
-             steps, at lr_min {lr_min:.1e} (set optimizer.decay_steps = {steps} to spread the \
-             decay over the run)",
-            steps - decay_steps
-        ))
-    } else {
-        None
+    Some(ScheduleWarning {
+        steps,
+        decay_steps,
+        lr_min,
+        last_lr: schedule.lr_at(steps - 1),
+    })
+}
+
+/// A run length that ends a cosine schedule before or after its decay
+/// ([`schedule_warning`]). `Display` calls the length `max_steps`; a front end whose
+/// users set it otherwise names it with [`ScheduleWarning::describe`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScheduleWarning {
+    /// The run's steps in all.
+    pub steps: u64,
+    /// The schedule's decay steps.
+    pub decay_steps: u64,
+    /// The rate the schedule decays to.
+    pub lr_min: f32,
+    /// The rate of the run's last step.
+    pub last_lr: f32,
+}
+
+impl ScheduleWarning {
+    /// The warning, with the run length called `steps_name` (`max_steps`, a flag, ...).
+    pub fn describe(&self, steps_name: &str) -> String {
+        let ScheduleWarning {
+            steps,
+            decay_steps,
+            lr_min,
+            last_lr,
+        } = *self;
+        if steps < decay_steps {
+            format!(
+                "{steps_name} {steps} stops the cosine schedule at {:.0} % of its {decay_steps} \
+                 decay steps: the last step runs at learning rate {last_lr:.3e}, not lr_min \
+                 {lr_min:.1e} (set optimizer.decay_steps = {steps} in the config to decay fully)",
+                100.0 * steps as f64 / decay_steps as f64,
+            )
+        } else {
+            format!(
+                "{steps_name} {steps} runs {} steps past the cosine schedule's {decay_steps} \
+                 decay steps, at lr_min {lr_min:.1e} (set optimizer.decay_steps = {steps} to \
+                 spread the decay over the run)",
+                steps - decay_steps
+            )
+        }
+    }
+}
+
+impl std::fmt::Display for ScheduleWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.describe("max_steps"))
     }
 }
 
@@ -579,10 +615,17 @@ mod tests {
             schedule_warning(&LrSchedule::Constant { lr: 1e-3 }, 3),
             None
         );
-        let short = schedule_warning(&cosine, 3).unwrap();
-        assert!(short.contains("at 75 % of its 4"), "{short}");
+        let short = schedule_warning(&cosine, 3).unwrap().to_string();
+        assert!(
+            short.starts_with("max_steps 3 stops the cosine schedule at 75 % of its 4"),
+            "{short}"
+        );
         let long = schedule_warning(&cosine, 6).unwrap();
-        assert!(long.contains("runs 2 steps past"), "{long}");
+        assert!(long.to_string().contains("runs 2 steps past"), "{long}");
+        assert!(
+            long.describe("--max-steps")
+                .starts_with("--max-steps 6 runs")
+        );
     }
 
     #[test]

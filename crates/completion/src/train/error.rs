@@ -119,7 +119,7 @@ pub enum TrainError {
         source: Box<dataset::DatasetError>,
     },
     /// The validation dataset directory could not be opened.
-    #[error("opening --validation-data {}", path.display())]
+    #[error("opening validation dataset {}", path.display())]
     OpenValidation {
         /// The directory.
         path: PathBuf,
@@ -134,14 +134,14 @@ pub enum TrainError {
         path: PathBuf,
     },
     /// The validation dataset is empty.
-    #[error("--validation-data {} has no samples", path.display())]
+    #[error("validation dataset {} has no samples", path.display())]
     NoValidationSamples {
         /// The directory.
         path: PathBuf,
     },
     /// A new run was asked for in a directory that already holds one.
     #[error(
-        "{} already holds a run (checkpoint.safetensors); pass --resume to continue it or choose another --out",
+        "{} already holds a run (checkpoint.safetensors); resume it or choose another run directory",
         run.display()
     )]
     RunExists {
@@ -149,7 +149,7 @@ pub enum TrainError {
         run: PathBuf,
     },
     /// The checkpoint to resume from could not be loaded.
-    #[error("--resume: loading {}", path.display())]
+    #[error("resuming: loading {}", path.display())]
     LoadCheckpoint {
         /// The checkpoint.
         path: PathBuf,
@@ -166,7 +166,7 @@ pub enum TrainError {
         key: &'static str,
     },
     /// Resuming with a configuration that differs from the run's in more than its length.
-    #[error("--resume: the configuration differs from the run in {} in field {field}", run.display())]
+    #[error("resuming: the configuration differs from the run in {} in field {field}", run.display())]
     ConfigChanged {
         /// The run directory.
         run: PathBuf,
@@ -175,7 +175,7 @@ pub enum TrainError {
     },
     /// Resuming on a dataset with another number of training samples.
     #[error(
-        "--resume: {} was trained on {} training samples, {} has {now}",
+        "resuming: {} was trained on {} training samples, {} has {now}",
         run.display(),
         stored.as_deref().unwrap_or("?"),
         data.display()
@@ -191,7 +191,7 @@ pub enum TrainError {
         now: usize,
     },
     /// Resuming with another validation set than the run began with.
-    #[error("--resume: {} validated on {stored}, this run would validate on {now}", run.display())]
+    #[error("resuming: {} validated on {stored}, this run would validate on {now}", run.display())]
     ValidationChanged {
         /// The run directory.
         run: PathBuf,

@@ -46,7 +46,7 @@ mod run;
 pub use batch::{Batch, load_batch, load_batch_augmented, load_batch_in};
 pub use config::{
     AugmentSection, LossSection, LrSchedule, ModelSection, OptimizerSection, Overrides,
-    TrainConfig, schedule_warning,
+    ScheduleWarning, TrainConfig, schedule_warning,
 };
 pub use error::{ConfigError, TrainError};
 pub use limits::{MAX_THREADS, MemoryEstimate, check_sizes, estimate_memory, machine_memory};

@@ -119,7 +119,7 @@ fn train_in_pool(
             progress.note(&format!(
                 "{canonical} of {} training pairs are in the object frame; they are augmented \
                  about their camera too, but inference sees camera-frame partials \
-                 (build the dataset with --frame camera)",
+                 (build the dataset with camera-frame pairs)",
                 train_set.len()
             ));
         }

@@ -29,7 +29,7 @@ pub(super) fn list_scenes(data_dir: &Path, count: usize) -> Result<Vec<String>> 
         return Err(DatasetError::bad_field(
             data_dir,
             "scene directories",
-            format!("at least {count} (--scenes)"),
+            format!("at least {count} (scenes)"),
             names.len().to_string(),
         ));
     }
@@ -55,7 +55,7 @@ pub(super) fn bop_scene_names(split_dir: &Path, count: usize) -> Result<Vec<Stri
         return Err(DatasetError::bad_field(
             split_dir,
             "scene directories (holding scene_gt.json)",
-            format!("at least {count} (--scenes)"),
+            format!("at least {count} (scenes)"),
             names.len().to_string(),
         ));
     }

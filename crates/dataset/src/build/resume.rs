@@ -124,6 +124,20 @@ impl BuildParams {
     }
 }
 
+/// The [`BuildConfig`] field a record key stands for: the keys are the CLI's flags, and a
+/// library caller knows the fields.
+fn config_field(key: &str) -> &str {
+    match key {
+        "--models" => "source.dir",
+        "--ycb-video" => "source.root",
+        "--bop" => "source.split_dir",
+        "--bop-models" => "source.models_dir",
+        "--frames" => "scene.frames",
+        "--frame" => "variants",
+        other => other.strip_prefix("--").unwrap_or(other),
+    }
+}
+
 fn path_value(path: &Path) -> Value {
     // Canonical, so that `../data/ycb` and its absolute spelling are one parameter.
     let path = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
@@ -215,7 +229,7 @@ pub(crate) fn check_merge_params(out: &Path, piece_dirs: &[PathBuf]) -> Result<(
                 if let Some((name, was, now)) = params.first_difference(&expected.params, None) {
                     return Err(DatasetError::bad_field(
                         &path,
-                        &name,
+                        config_field(&name),
                         format!("{was} (as in {})", first.display()),
                         now.to_string(),
                     ));
@@ -229,10 +243,11 @@ pub(crate) fn check_merge_params(out: &Path, piece_dirs: &[PathBuf]) -> Result<(
     }
 }
 
-fn mismatch(out: &Path, name: &str, was: &Value, now: &Value) -> DatasetError {
+fn mismatch(out: &Path, key: &str, was: &Value, now: &Value) -> DatasetError {
     DatasetError::ResumeMismatch {
         dir: out.to_path_buf(),
-        parameter: name.to_string(),
+        parameter: config_field(key).to_string(),
+        key: key.to_string(),
         recorded: was.to_string(),
         requested: now.to_string(),
     }

@@ -44,6 +44,23 @@ pub enum PointNetGpdError {
         /// What is wrong, naming the tensor or header key.
         message: String,
     },
+    /// A checkpoint to resume from was trained with other settings or samples; `parameter`
+    /// names the field (a dotted path), the values are JSON.
+    #[error(
+        "checkpoint {}: was written with {parameter} = {recorded}, but this run has \
+         {requested}; remove it to start afresh, or choose another output directory",
+        path.display()
+    )]
+    ResumeMismatch {
+        /// The checkpoint.
+        path: PathBuf,
+        /// The differing field, as a dotted path.
+        parameter: String,
+        /// Its value in the checkpoint, as JSON.
+        recorded: String,
+        /// Its value in this run, as JSON.
+        requested: String,
+    },
     /// Writing a file atomically failed.
     #[error(transparent)]
     Cloud(#[from] cloud::CloudError),

@@ -286,14 +286,14 @@ fn an_interrupted_run_resumes_to_the_same_network() {
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("train.safetensors") && e.contains("seed (--seed) = ") && e.contains("has 9"),
+        e.contains("train.safetensors") && e.contains("seed = ") && e.contains("has 9"),
         "{e}"
     );
     let e = train_pointnetgpd(&samples[1..], &resumed_config, &mut |_| {})
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("train.safetensors") && e.contains("samples (--data)"),
+        e.contains("train.safetensors") && e.contains("was written with samples"),
         "{e}"
     );
     // The training checkpoint restores Adam exactly; a weights-only one has no Adam to restore.

@@ -209,11 +209,12 @@ fn start(config: &TrainConfig, print: &str) -> Result<(PointNetGpd, Vec<EpochSta
         let found = parse(recorded.unwrap_or("{}"));
         return Err(
             match crate::resume::first_difference(&found, &parse(print)) {
-                Some((field, was, now)) => bad(format!(
-                    "was written with {} = {was}, but this run has {now}; rerun with --force to \
-                 start afresh, or choose another --out",
-                    crate::resume::with_flag(&field)
-                )),
+                Some((field, was, now)) => PointNetGpdError::ResumeMismatch {
+                    path: path.to_path_buf(),
+                    parameter: field,
+                    recorded: was.to_string(),
+                    requested: now.to_string(),
+                },
                 None => bad(format!(
                     "was written for other samples or settings (`{FINGERPRINT_KEY}` differs); \
                  remove it to start afresh"
