@@ -76,6 +76,7 @@ pub mod preview;
 pub mod reader;
 pub mod shards;
 pub mod skips;
+pub mod stats;
 pub mod synthetic;
 pub mod views;
 pub mod ycb;
