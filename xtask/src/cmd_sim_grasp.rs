@@ -25,7 +25,8 @@ use cloud::procedural::ProceduralObject;
 use grasp_proposal::Grasp;
 use grasp_proposal::json::{GraspRecord, read_grasps_json};
 use grasp_sim::{
-    BuiltinGripper, GraspTrials, GripperModel, McapRecorder, ObjectOptions, TrialReport,
+    BuiltinGripper, GraspTrials, GripperModel, MAX_OBJECT_DIAGONAL_M, MIN_OBJECT_DIAGONAL_M,
+    McapRecorder, ObjectOptions, TrialReport, object_diagonal_m,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -124,11 +125,11 @@ pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
         (None, Some(p)) => (p.name().to_string(), p.generate(args.seed)),
         (None, None) => bail!("give --mesh FILE or --procedural NAME"),
     };
-    let extent = mesh_extent_m(&mesh);
-    if !(MIN_OBJECT_M..=MAX_OBJECT_M).contains(&extent) {
+    let extent = object_diagonal_m(&mesh);
+    if !(MIN_OBJECT_DIAGONAL_M..=MAX_OBJECT_DIAGONAL_M).contains(&extent) {
         bail!(
             "{name}: the mesh is {extent:.3e} m across; expected an object between \
-             {MIN_OBJECT_M} m and {MAX_OBJECT_M} m in metres (in millimetres it would be \
+             {MIN_OBJECT_DIAGONAL_M} m and {MAX_OBJECT_DIAGONAL_M} m in metres (in millimetres it would be \
              {:.3} m, in centimetres {:.3} m: scale it to metres)",
             extent * 1e-3,
             extent * 1e-2
@@ -282,14 +283,4 @@ pub fn run(args: SimGraspArgs) -> anyhow::Result<()> {
         println!("recording: {} (open in Foxglove)", path.display());
     }
     Ok(())
-}
-
-/// Objects a hand can be tried on, by bounding-box diagonal: a scan in millimetres reads as
-/// a kilometre-wide object and one in micrometres as a speck; both gave "no grasp to try".
-const MIN_OBJECT_M: f64 = 0.005;
-const MAX_OBJECT_M: f64 = 2.0;
-
-fn mesh_extent_m(mesh: &cloud::TriangleMesh) -> f64 {
-    mesh.aabb()
-        .map_or(0.0, |(lo, hi)| f64::from((hi - lo).norm()))
 }

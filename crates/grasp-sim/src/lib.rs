@@ -75,7 +75,10 @@ pub use batch::{
 pub use coupling::ProximalStop;
 pub use error::{Result, SimError};
 pub use gripper::{BuiltinGripper, GripperModel, LoadReport};
-pub use object::{ObjectCollision, ObjectOptions, SimObject};
+pub use object::{
+    MAX_OBJECT_DIAGONAL_M, MIN_OBJECT_DIAGONAL_M, ObjectCollision, ObjectOptions, SimObject,
+    object_diagonal_m,
+};
 pub use package::PackageMap;
 pub use pass_rule::{FrictionModel, PassRule};
 pub use record::McapRecorder;

@@ -43,6 +43,21 @@ use crate::error::{Result, SimError};
 /// Default uniform object density, kg/m³.
 pub const DEFAULT_OBJECT_DENSITY_KG_M3: f32 = 500.0;
 
+/// Smallest bounding-box diagonal (m) of an object a hand can be tried on: a scan in
+/// micrometres reads as a speck.
+pub const MIN_OBJECT_DIAGONAL_M: f64 = 0.005;
+
+/// Largest bounding-box diagonal (m) of an object a hand can be tried on: a scan in
+/// millimetres reads as a kilometre-wide object.
+pub const MAX_OBJECT_DIAGONAL_M: f64 = 2.0;
+
+/// The diagonal of `mesh`'s bounding box, metres (0 for an empty mesh); callers check it
+/// against [`MIN_OBJECT_DIAGONAL_M`]..=[`MAX_OBJECT_DIAGONAL_M`] before any trial.
+pub fn object_diagonal_m(mesh: &cloud::TriangleMesh) -> f64 {
+    mesh.aabb()
+        .map_or(0.0, |(lo, hi)| f64::from((hi - lo).norm()))
+}
+
 /// A mesh whose enclosed volume is at least this fraction of its convex
 /// hull's counts as convex.
 pub const CONVEX_VOLUME_RATIO: f64 = 0.98;

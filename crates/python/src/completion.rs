@@ -5,20 +5,17 @@ use std::path::PathBuf;
 use cloud::PointCloud;
 use completion::CompletionError;
 use numpy::PyArray2;
-use pyo3::exceptions::{PyFileNotFoundError, PyOSError};
 use pyo3::prelude::*;
 
 use crate::arrays::{self, to_numpy};
-use crate::errors::value_error;
+use crate::errors::io_or_value_error;
 
 fn completion_error(e: CompletionError) -> PyErr {
-    match &e {
-        CompletionError::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
-            PyFileNotFoundError::new_err(e.to_string())
-        }
-        CompletionError::Io { .. } => PyOSError::new_err(e.to_string()),
-        _ => value_error(e),
-    }
+    let source = match &e {
+        CompletionError::Io { source, .. } => Some(source),
+        _ => None,
+    };
+    io_or_value_error(&e, source)
 }
 
 /// A loaded model (`completion::Completer`): the checkpoint's network with the

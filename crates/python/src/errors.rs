@@ -15,15 +15,25 @@ pub fn value_error(e: impl Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
-/// A cloud-crate error: I/O failures as `OSError`, the rest as `ValueError`.
-pub fn cloud_error(e: cloud::CloudError) -> PyErr {
-    match &e {
-        cloud::CloudError::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+/// An error whose cause is the I/O failure `source` (when there is one): `FileNotFoundError`
+/// for a missing file, `OSError` for any other, and `ValueError` when it is no I/O failure.
+pub fn io_or_value_error(e: impl Display, source: Option<&std::io::Error>) -> PyErr {
+    match source {
+        Some(io) if io.kind() == std::io::ErrorKind::NotFound => {
             PyFileNotFoundError::new_err(e.to_string())
         }
-        cloud::CloudError::Io { .. } => PyOSError::new_err(e.to_string()),
-        _ => value_error(e),
+        Some(_) => PyOSError::new_err(e.to_string()),
+        None => value_error(e),
     }
+}
+
+/// A cloud-crate error: I/O failures as `OSError`, the rest as `ValueError`.
+pub fn cloud_error(e: cloud::CloudError) -> PyErr {
+    let source = match &e {
+        cloud::CloudError::Io { source, .. } => Some(source),
+        _ => None,
+    };
+    io_or_value_error(&e, source)
 }
 
 /// Runs `job` on a pool of `threads` workers of its own, or on rayon's global pool (every

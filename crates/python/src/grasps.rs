@@ -12,7 +12,9 @@ use cloud::PointCloud;
 use grasp_proposal::{GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane};
 use grasp_quality::pointnetgpd::PointNetGpd;
 use grasp_quality::{GraspPlanner, ObjectForQuality, Scorer};
-use grasp_sim::{BuiltinGripper, GraspTrials, GripperModel};
+use grasp_sim::{
+    BuiltinGripper, GraspTrials, GripperModel, MAX_OBJECT_DIAGONAL_M, MIN_OBJECT_DIAGONAL_M,
+};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use numpy::PyArray1;
 use pyo3::exceptions::PyValueError;
@@ -24,10 +26,6 @@ use crate::errors::{cloud_error, value_error};
 
 /// Most GPG seed points one call takes (as `cargo xtask grasps --samples`).
 const MAX_SAMPLES: usize = 100_000;
-
-/// Objects a hand can be tried on, by bounding-box diagonal (as `cargo xtask sim-grasp`): a
-/// scan in millimetres would otherwise be simulated as a building.
-const OBJECT_DIAGONAL_M: std::ops::RangeInclusive<f64> = 0.005..=2.0;
 
 fn scorer(name: &str, mesh: Option<PathBuf>, checkpoint: Option<PathBuf>) -> PyResult<Scorer> {
     match (name, mesh, checkpoint) {
@@ -247,16 +245,14 @@ pub fn simulate_grasps(
     let mesh = py
         .detach(|| cloud::io::read_triangle_mesh(&mesh_path))
         .map_err(cloud_error)?;
-    let diagonal = mesh
-        .aabb()
-        .map_or(0.0, |(lo, hi)| f64::from((hi - lo).norm()));
-    if !OBJECT_DIAGONAL_M.contains(&diagonal) {
+    let diagonal = grasp_sim::object_diagonal_m(&mesh);
+    if !(MIN_OBJECT_DIAGONAL_M..=MAX_OBJECT_DIAGONAL_M).contains(&diagonal) {
         return Err(PyValueError::new_err(format!(
             "{}: the mesh is {diagonal:.3e} m across; expected an object between {} m and {} m \
              in metres (scale a mesh in millimetres by 0.001)",
             mesh_path.display(),
-            OBJECT_DIAGONAL_M.start(),
-            OBJECT_DIAGONAL_M.end()
+            MIN_OBJECT_DIAGONAL_M,
+            MAX_OBJECT_DIAGONAL_M
         )));
     }
     let reports = py.detach(|| {
