@@ -13,7 +13,7 @@ use cloud::nalgebra::Point3;
 use cloud::segmentation::{PlaneRansac, TabletopSegmentation, crop_box, segment_tabletop_object};
 use completion::Completer;
 
-use crate::input::{check_metric, ensure_finite, read_metric_cloud};
+use crate::input::{check_metric, ensure_finite, parse_point, read_metric_cloud};
 use crate::output::{refuse_overwriting_input, worker_pool};
 
 #[derive(Args)]
@@ -89,8 +89,19 @@ pub struct CompleteArgs {
         requires = "segment"
     )]
     cluster_tolerance: f32,
+    /// Keep the seen points as measured and add the completion only where the camera could
+    /// not see: snapped onto the seen points, then each completion point dropped when it lies
+    /// in front of the seen surface on its ray from --viewpoint (space the camera saw through)
+    /// or within 1 cm of it (a blurred copy of it). The completion is drawn as densely as the
+    /// object's points.
+    #[arg(long)]
+    fuse: bool,
+    /// --fuse: the camera's position `X,Y,Z` in the cloud's frame, metres (default the origin,
+    /// a camera-frame cloud's sensor).
+    #[arg(long, value_parser = parse_point, requires = "fuse")]
+    viewpoint: Option<[f32; 3]>,
     /// Print one JSON object (input, output, point counts, frame, topics, bounds in metres,
-    /// what --crop-box and --segment kept).
+    /// what --crop-box and --segment kept, what --fuse kept).
     #[arg(long)]
     json: bool,
 }
@@ -291,9 +302,41 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
     let completer = Completer::load(&checkpoint)
         .and_then(|c| c.with_threads(args.threads))
         .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
-    let completed = completer
-        .complete(partial, args.seed)
-        .with_context(|| format!("completing {source}"))?;
+    let (completed, fusion) = if args.fuse {
+        let [x, y, z] = args.viewpoint.unwrap_or([0.0; 3]);
+        let viewpoint = nalgebra::Point3::new(x, y, z);
+        let fused = completer
+            .complete_fused(partial, &viewpoint, args.seed)
+            .with_context(|| format!("completing and fusing {source}"))?;
+        let v = fused.visibility;
+        eprintln!(
+            "fused from viewpoint [{x}, {y}, {z}]: {} seen points, {} completion points kept \
+             ({} behind the seen surface, {} outside its silhouette), {} dropped in seen free \
+             space, {} on the seen surface; completion snapped by {:.1} mm",
+            fused.seen_points,
+            v.occluded_kept + v.outside_kept,
+            v.occluded_kept,
+            v.outside_kept,
+            v.free_space_dropped,
+            v.on_surface_dropped,
+            fused.snap.translation.norm() * 1e3
+        );
+        let summary = serde_json::json!({
+            "viewpoint_m": [x, y, z],
+            "seen_points": fused.seen_points,
+            "occluded_kept": v.occluded_kept,
+            "outside_kept": v.outside_kept,
+            "free_space_dropped": v.free_space_dropped,
+            "on_surface_dropped": v.on_surface_dropped,
+            "snap_translation_m": fused.snap.translation.as_slice(),
+        });
+        (fused.cloud, Some(summary))
+    } else {
+        let completed = completer
+            .complete(partial, args.seed)
+            .with_context(|| format!("completing {source}"))?;
+        (completed, None)
+    };
     ensure_finite(completed.points(), "the completion")?;
     let mut output_topic = None;
     let mut frame_id = header.as_ref().map(|h| h.frame_id.clone());
@@ -352,6 +395,7 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
             "input_bounds_m": bounds(&scene),
             "object_bounds_m": bounds(partial),
             "output_bounds_m": bounds(&completed),
+            "fusion": fusion,
         });
         println!("{}", serde_json::to_string_pretty(&summary)?);
     }

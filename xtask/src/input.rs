@@ -87,3 +87,16 @@ pub fn ensure_finite(points: &[nalgebra::Point3<f32>], what: &str) -> anyhow::Re
     }
     Ok(())
 }
+
+/// A flag's `X,Y,Z` point in metres (`--viewpoint`), for clap's `value_parser`.
+pub fn parse_point(s: &str) -> Result<[f32; 3], String> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f32>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("expected X,Y,Z in metres: {e}"))?;
+    match v.as_slice() {
+        &[x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
+        _ => Err(format!("expected three finite numbers X,Y,Z, found {s:?}")),
+    }
+}

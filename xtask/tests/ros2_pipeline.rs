@@ -476,3 +476,74 @@ fn the_issue_command_line_completes_a_bag_with_the_shipped_model() {
         .count();
     assert!(far < 10, "{far} of 512 points over 15 cm from a 7 cm patch");
 }
+
+#[test]
+fn complete_fuse_keeps_the_seen_points_and_adds_only_what_the_camera_could_not_see() {
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/transsc-cpu.safetensors");
+    let dir = tempfile::tempdir().unwrap();
+    let partial = camera_partial(0.0);
+    let input = dir.path().join("patch.ply");
+    cloud::io::write_point_cloud(&input, &partial).unwrap();
+    let run = |extra: &[&str], name: &str| -> (PointCloud, serde_json::Value) {
+        let output = dir.path().join(name);
+        let out = complete_cmd(&shipped, &input)
+            .arg("--output")
+            .arg(&output)
+            .args(["--json", "--fuse"])
+            .args(extra)
+            .output()
+            .unwrap();
+        let json: serde_json::Value = serde_json::from_str(&ok(&out)).unwrap();
+        (cloud::io::read_point_cloud(&output).unwrap(), json)
+    };
+    let (fused, json) = run(&[], "fused.ply");
+    let f = &json["fusion"];
+    let seen = partial.len();
+    assert_eq!(f["seen_points"], seen);
+    assert_eq!(f["viewpoint_m"], serde_json::json!([0.0, 0.0, 0.0]));
+    // The seen points come first, exactly as read.
+    assert_eq!(&fused.points()[..seen], partial.points());
+    let count = |k: &str| f[k].as_u64().unwrap() as usize;
+    assert_eq!(
+        fused.len() - seen,
+        count("occluded_kept") + count("outside_kept")
+    );
+    assert_eq!(json["output_points"], fused.len());
+    // The completion was drawn as densely as the seen points (512 per draw: one draw).
+    let drawn = count("occluded_kept")
+        + count("outside_kept")
+        + count("free_space_dropped")
+        + count("on_surface_dropped");
+    assert_eq!(drawn, 512);
+    assert!(count("free_space_dropped") + count("on_surface_dropped") > 0);
+    // What the camera saw through is gone: no kept point is nearer the camera than the
+    // patch along a ray through the patch's middle (a 2 cm cone about the optical axis
+    // through the patch, whose depth there is 0.6–0.61 m).
+    for p in &fused.points()[seen..] {
+        if (p.x.powi(2) + p.y.powi(2)).sqrt() < 0.01 * p.z / 0.6 {
+            assert!(p.z > 0.6, "{p:?} lies in front of the seen patch");
+        }
+    }
+    // Another viewpoint judges other rays.
+    let (other, json2) = run(&["--viewpoint", "0.5,0,0"], "fused-side.ply");
+    assert_eq!(
+        json2["fusion"]["viewpoint_m"],
+        serde_json::json!([0.5, 0.0, 0.0])
+    );
+    assert_ne!(other.points(), fused.points());
+    // --viewpoint belongs to --fuse, and must be three finite numbers.
+    let bad = complete_cmd(&shipped, &input)
+        .args(["--viewpoint", "0,0,0"])
+        .output()
+        .unwrap();
+    assert!(failed(&bad).contains("--fuse"));
+    let bad = complete_cmd(&shipped, &input)
+        .args(["--fuse", "--viewpoint", "0,nan,0"])
+        .output()
+        .unwrap();
+    let err = failed(&bad);
+    assert!(
+        err.contains("--viewpoint") && err.contains("X,Y,Z"),
+        "{err}"
+    );
+}

@@ -6,11 +6,28 @@
 use std::path::Path;
 
 use cloud::PointCloud;
+use nalgebra::Point3;
 use nn::Par;
+
+use crate::align::{SnapReport, snap_to_partial};
+use crate::visibility::{VisibilityReport, fuse_by_visibility};
 
 use crate::error::{Result, invalid};
 use crate::inference::{InferenceSettings, complete_cloud, complete_cloud_dense};
 use crate::net::CompletionNet;
+
+/// What [`Completer::complete_fused`] gives: the fused cloud and how it was made.
+#[derive(Debug, Clone)]
+pub struct FusedCompletion {
+    /// The seen points first, then the kept completion points, metres.
+    pub cloud: PointCloud,
+    /// How many of `cloud`'s points (the first ones) are the seen points.
+    pub seen_points: usize,
+    /// How far the completion was moved onto the seen points.
+    pub snap: SnapReport,
+    /// Which completion points the view ruled out.
+    pub visibility: VisibilityReport,
+}
 
 /// A loaded model ready to complete partial clouds (metres in, metres out).
 pub struct Completer {
@@ -76,6 +93,33 @@ impl Completer {
         min_points: usize,
     ) -> Result<PointCloud> {
         self.run(|| complete_cloud_dense(&self.net, &self.settings, partial, seed, min_points))
+    }
+
+    /// The whole single-view job: the completion, as dense as `partial`
+    /// ([`Completer::complete_dense`]), snapped onto it ([`crate::snap_to_partial`]) and fused
+    /// with it by what a camera at `viewpoint` could see ([`crate::fuse_by_visibility`] with
+    /// [`crate::visibility::DEFAULT_MARGIN_M`]): the seen points as measured, the completion
+    /// only where the view could not see. All in the partial's frame, metres.
+    pub fn complete_fused(
+        &self,
+        partial: &PointCloud,
+        viewpoint: &Point3<f32>,
+        seed: u64,
+    ) -> Result<FusedCompletion> {
+        let completed = self.complete_dense(partial, seed, partial.len())?;
+        let (snapped, snap) = snap_to_partial(&completed, partial)?;
+        let (cloud, visibility) = fuse_by_visibility(
+            &snapped,
+            partial,
+            viewpoint,
+            crate::visibility::DEFAULT_MARGIN_M,
+        )?;
+        Ok(FusedCompletion {
+            cloud,
+            seen_points: partial.len(),
+            snap,
+            visibility,
+        })
     }
 
     /// Whether the network was trained on inputs in the frame [`InferenceSettings`] estimates

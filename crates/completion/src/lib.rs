@@ -87,13 +87,14 @@ mod pooled_head;
 pub mod residual;
 mod surface_input;
 pub mod train;
+pub mod visibility;
 
 pub use align::{SnapReport, fuse_with_partial, snap_to_partial};
 pub use atlasnet::{AtlasNet, AtlasNetEncoder};
 pub use checkpoint::{
     load_checkpoint, load_training_checkpoint, save_checkpoint, save_training_checkpoint,
 };
-pub use completer::Completer;
+pub use completer::{Completer, FusedCompletion};
 pub use decoder::{DecoderConfig, ManifoldDecoder, SeedKind};
 pub use encoder::{
     ConcatPoolEncoder, Encoder, EncoderKind, EncoderWidths, PointNetEncoder, TmlpEncoder,
@@ -115,3 +116,4 @@ pub use net::{
 };
 pub use oracle::{oracle_from_mesh, oracle_from_points};
 pub use residual::{ResidualNet, ResidualWidths};
+pub use visibility::{VisibilityReport, fuse_by_visibility};

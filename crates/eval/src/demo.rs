@@ -223,6 +223,12 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
                     truth,
                     completer.net().output_points(),
                 )?,
+                fused_visible: cloud_scores(
+                    &auction,
+                    &rest.fused_by_visibility(&completer, seed)?,
+                    truth,
+                    completer.net().output_points(),
+                )?,
             };
             let record = v == 0;
             if record {

@@ -47,8 +47,12 @@ pub struct ViewScores {
     pub view: usize,
     /// Scores of the partial cloud as seen.
     pub partial: CloudScores,
-    /// Scores of the completed cloud.
+    /// Scores of the completed cloud the grasps were planned on (snapped, fused by radius:
+    /// `grasp_eval::Method::OursCamera`).
     pub completed: CloudScores,
+    /// Scores of the completion fused by visibility, as `complete --fuse` gives it
+    /// (`completion::Completer::complete_fused`).
+    pub fused_visible: CloudScores,
 }
 
 /// Trials of one source's top grasps with one gripper on one view.
@@ -213,18 +217,52 @@ impl DemoReport {
             "completed EMD (mm)",
             "partial CD-L2 (mm²)",
             "completed CD-L2 (mm²)",
+            "fused by visibility EMD (mm)",
+            "fused by visibility CD-L2 (mm²)",
         ]);
+        let cells = |object: String, view: String, s: [&CloudScores; 3]| {
+            [
+                object,
+                view,
+                format!("{:.1}", s[0].emd_m * 1e3),
+                format!("{:.1}", s[1].emd_m * 1e3),
+                format!("{:.1}", s[0].chamfer_l2_m2 * 1e6),
+                format!("{:.1}", s[1].chamfer_l2_m2 * 1e6),
+                format!("{:.1}", s[2].emd_m * 1e3),
+                format!("{:.1}", s[2].chamfer_l2_m2 * 1e6),
+            ]
+        };
         for v in &self.view_scores {
-            table.push([
-                v.object.clone(),
-                v.view.to_string(),
-                format!("{:.1}", v.partial.emd_m * 1e3),
-                format!("{:.1}", v.completed.emd_m * 1e3),
-                format!("{:.1}", v.partial.chamfer_l2_m2 * 1e6),
-                format!("{:.1}", v.completed.chamfer_l2_m2 * 1e6),
-            ]);
+            let s = [&v.partial, &v.completed, &v.fused_visible];
+            table.push(cells(v.object.clone(), v.view.to_string(), s));
         }
+        let mean = self.mean_view_scores();
+        table.push(cells(
+            "mean".into(),
+            self.view_scores.len().to_string(),
+            [&mean[0], &mean[1], &mean[2]],
+        ));
         table.render()
+    }
+
+    /// Mean over the views of the partial's, the completed cloud's and the visibility-fused
+    /// cloud's scores (NaN without views).
+    pub fn mean_view_scores(&self) -> [CloudScores; 3] {
+        let n = self.view_scores.len() as f64;
+        let mean = |f: &dyn Fn(&ViewScores) -> &CloudScores| CloudScores {
+            emd_m: self.view_scores.iter().map(|v| f(v).emd_m).sum::<f64>() / n,
+            chamfer_l2_m2: self
+                .view_scores
+                .iter()
+                .map(|v| f(v).chamfer_l2_m2)
+                .sum::<f64>()
+                / n,
+        };
+        [
+            mean(&|v| &v.partial),
+            mean(&|v| &v.completed),
+            mean(&|v| &v.fused_visible),
+        ]
     }
 
     /// The short summary printed to stdout.
@@ -418,7 +456,11 @@ pub fn write_demo_report(report: &DemoReport, out: &Path) -> Result<DemoFiles> {
         ));
     }
     md.push_str(
-        "Completion scored in metres on every view (512 FPS points against 512 of the truth):\n\n",
+        "Completion scored in metres on every view (512 FPS points against 512 of the truth): \
+         the partial; the completed cloud the grasps below were planned on (snapped onto the \
+         seen points, fused by a 3 cm radius); and the completion fused by visibility, as \
+         `complete --fuse` gives it (the seen points, and the completion where the camera \
+         could not see):\n\n",
     );
     md.push_str(&report.view_table());
 

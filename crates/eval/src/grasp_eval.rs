@@ -159,6 +159,28 @@ impl<'a> RestView<'a> {
             .collect()
     }
 
+    /// The completion of the partial as seen, fused with it by what the camera could see
+    /// (`completion::Completer::complete_fused` in the camera frame, then moved to the rest
+    /// frame; points below the table top dropped): what `complete --fuse` writes.
+    pub fn fused_by_visibility(
+        &self,
+        completer: &Completer,
+        seed: u64,
+    ) -> Result<Vec<Point3<f32>>> {
+        let fused = completer.complete_fused(
+            &PointCloud::new(self.view.partial_camera.clone()),
+            &Point3::origin(),
+            seed,
+        )?;
+        Ok(fused
+            .cloud
+            .points()
+            .iter()
+            .map(|p| self.rest_from_camera * p)
+            .filter(|p| p.z >= -TABLE_MARGIN_M)
+            .collect())
+    }
+
     /// The cloud `method` gives for this view (rest frame, metres), points
     /// below the table top dropped. `None` when the method needs a network
     /// and there is none.

@@ -6,6 +6,7 @@ use cloud::PointCloud;
 use completion::CompletionError;
 use numpy::PyArray2;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use crate::arrays::{self, to_numpy};
 use crate::errors::io_or_value_error;
@@ -58,6 +59,34 @@ impl PyCompleter {
             })
             .map_err(completion_error)?;
         Ok(to_numpy(py, completed.points()))
+    }
+
+    /// The completion snapped onto `points` and fused with them by what a camera at
+    /// `viewpoint` could see (`completion::Completer::complete_fused`): the seen points
+    /// first, then the completion points the view could not rule out, and the counts.
+    #[pyo3(signature = (points, viewpoint=(0.0, 0.0, 0.0), seed=0))]
+    fn complete_fused<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+        viewpoint: (f32, f32, f32),
+        seed: u64,
+    ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyDict>)> {
+        let partial = PointCloud::new(arrays::points(points, "points")?);
+        let eye = nalgebra::Point3::new(viewpoint.0, viewpoint.1, viewpoint.2);
+        let fused = py
+            .detach(|| self.inner.complete_fused(&partial, &eye, seed))
+            .map_err(completion_error)?;
+        let info = PyDict::new(py);
+        let v = fused.visibility;
+        info.set_item("seen_points", fused.seen_points)?;
+        info.set_item("occluded_kept", v.occluded_kept)?;
+        info.set_item("outside_kept", v.outside_kept)?;
+        info.set_item("free_space_dropped", v.free_space_dropped)?;
+        info.set_item("on_surface_dropped", v.on_surface_dropped)?;
+        let t = fused.snap.translation;
+        info.set_item("snap_translation_m", (t.x, t.y, t.z))?;
+        Ok((to_numpy(py, fused.cloud.points()), info))
     }
 
     /// Points the network outputs per completion.

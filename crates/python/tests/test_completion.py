@@ -46,3 +46,26 @@ def test_bad_models_and_inputs_raise(tmp_path, partial_view):
     bad[5, 1] = np.nan
     with pytest.raises(ValueError, match="finite"):
         completer.complete(bad)
+
+
+def test_complete_fused_equals_xtask_complete_fuse_and_keeps_the_seen_points(
+    tmp_path, partial_view, xtask
+):
+    src = tmp_path / "partial.npy"
+    np.save(src, partial_view)
+    out = tmp_path / "fused.npy"
+    eye = (0.1, -0.05, 0.0)
+    xtask(
+        "complete", "--input", src, "--output", out, "--seed", 2, "--threads", 1,
+        "--fuse", "--viewpoint", ",".join(str(c) for c in eye),
+    )
+    partial = transsc.read_cloud(src)
+    fused = transsc.Completer().complete_fused(partial, viewpoint=eye, seed=2)
+    assert transsc.read_cloud(out).tobytes() == fused.points.tobytes()
+    assert fused.seen_points == len(partial)
+    np.testing.assert_array_equal(fused.points[: len(partial)], partial)
+    assert len(fused) - len(partial) == fused.occluded_kept + fused.outside_kept
+    assert fused.free_space_dropped + fused.on_surface_dropped > 0
+    assert len(fused.snap_translation_m) == 3
+    with pytest.raises(ValueError, match="viewpoint"):
+        transsc.Completer().complete_fused(partial, viewpoint=(0.0, float("inf"), 0.0))

@@ -37,6 +37,7 @@ __all__ = [
     "Grasps",
     "Trials",
     "Completer",
+    "FusedCompletion",
     "emd",
     "emd_batch",
     "chamfer",
@@ -165,6 +166,16 @@ class Completer:
         least that many). The same cloud and seed give the same bytes."""
         return self._inner.complete(points, seed, min_points)
 
+    def complete_fused(self, points, viewpoint=(0.0, 0.0, 0.0), seed: int = 0) -> "FusedCompletion":
+        """The single-view job, as ``cargo xtask complete --fuse``: the completion (as dense as
+        ``points``) snapped onto the seen points and fused with them by what a camera at
+        ``viewpoint`` (metres, the cloud's frame; the origin for a camera-frame cloud) could
+        see. The seen points stay as measured and come first; a completion point is dropped
+        when it lies in front of the seen surface on its ray (space the camera saw through)
+        or within 1 cm of it."""
+        cloud, info = self._inner.complete_fused(points, tuple(float(c) for c in viewpoint), seed)
+        return FusedCompletion(points=cloud, **info)
+
     @property
     def input_points(self) -> int:
         """Points the network takes (the partial is resampled to this many)."""
@@ -182,6 +193,27 @@ class Completer:
 
     def __repr__(self) -> str:
         return repr(self._inner)
+
+
+@dataclasses.dataclass
+class FusedCompletion:
+    """What ``Completer.complete_fused`` gives: ``points`` ``(N, 3)`` metres, the first
+    ``seen_points`` of them the partial as given; how many completion points were kept behind
+    the seen surface (``occluded_kept``) or outside its silhouette (``outside_kept``), and
+    dropped in seen free space (``free_space_dropped``) or on the seen surface
+    (``on_surface_dropped``); and the shift that snapped the completion onto the seen points
+    (``snap_translation_m``)."""
+
+    points: np.ndarray
+    seen_points: int
+    occluded_kept: int
+    outside_kept: int
+    free_space_dropped: int
+    on_surface_dropped: int
+    snap_translation_m: tuple
+
+    def __len__(self) -> int:
+        return len(self.points)
 
 
 @dataclasses.dataclass
