@@ -162,6 +162,15 @@ fn demo_is_deterministic_and_names_a_missing_checkpoint() {
     };
     let (first, d1) = run("one");
     let (second, d2) = run("two");
+    // Each view is scored as planned on and as `complete --fuse` fuses it, in metres.
+    let views = first["view_scores"].as_array().unwrap();
+    assert!(!views.is_empty());
+    for v in views {
+        for cloud in ["partial", "completed", "fused_visible"] {
+            let emd = v[cloud]["emd_m"].as_f64().unwrap();
+            assert!(emd.is_finite() && emd > 0.0 && emd < 1.0, "{cloud}: {v}");
+        }
+    }
     for key in [
         "completion_normalised",
         "view_scores",
