@@ -303,8 +303,8 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
         .and_then(|c| c.with_threads(args.threads))
         .with_context(|| format!("loading checkpoint {}", checkpoint.display()))?;
     let (completed, fusion) = if args.fuse {
-        let [x, y, z] = args.viewpoint.unwrap_or([0.0; 3]);
-        let viewpoint = nalgebra::Point3::new(x, y, z);
+        let [x, y, z] = args.viewpoint.unwrap_or_default();
+        let viewpoint = Point3::new(x, y, z);
         let fused = completer
             .complete_fused(partial, &viewpoint, args.seed)
             .with_context(|| format!("completing and fusing {source}"))?;
@@ -313,7 +313,7 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
             "fused from viewpoint [{x}, {y}, {z}]: {} seen points, {} completion points kept \
              ({} behind the seen surface, {} outside its silhouette), {} dropped in seen free \
              space, {} on the seen surface; completion snapped by {:.1} mm",
-            fused.seen_points,
+            partial.len(),
             v.occluded_kept + v.outside_kept,
             v.occluded_kept,
             v.outside_kept,
@@ -323,7 +323,7 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
         );
         let summary = serde_json::json!({
             "viewpoint_m": [x, y, z],
-            "seen_points": fused.seen_points,
+            "seen_points": partial.len(),
             "occluded_kept": v.occluded_kept,
             "outside_kept": v.outside_kept,
             "free_space_dropped": v.free_space_dropped,

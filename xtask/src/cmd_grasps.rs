@@ -15,7 +15,7 @@ use grasp_proposal::{GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportP
 use grasp_quality::pointnetgpd::PointNetGpd;
 use grasp_quality::{GraspPlanner, ObjectForQuality};
 
-use crate::input::{parse_point, read_metric_cloud};
+use crate::input::{parse_plane, parse_point, read_metric_cloud};
 use crate::output::{MarkdownTable, check_threads, is_mcap, refuse_overwriting_input};
 
 /// `--scorer`: which `grasp_quality::Scorer` ranks the candidates.
@@ -101,18 +101,6 @@ pub struct GraspsArgs {
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     threads: usize,
-}
-
-fn parse_plane(s: &str) -> Result<[f32; 4], String> {
-    let v: Vec<f32> = s
-        .split(',')
-        .map(|t| t.trim().parse::<f32>())
-        .collect::<Result<_, _>>()
-        .map_err(|e| format!("expected A,B,C,D (the plane A·x + B·y + C·z + D = 0): {e}"))?;
-    match v.as_slice() {
-        &[a, b, c, d] if v.iter().all(|c| c.is_finite()) => Ok([a, b, c, d]),
-        _ => Err(format!("expected four finite numbers A,B,C,D, found {s:?}")),
-    }
 }
 
 /// The largest cloud `grasps` plans on, and the size above which it warns.

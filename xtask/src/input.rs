@@ -90,13 +90,31 @@ pub fn ensure_finite(points: &[nalgebra::Point3<f32>], what: &str) -> anyhow::Re
 
 /// A flag's `X,Y,Z` point in metres (`--viewpoint`), for clap's `value_parser`.
 pub fn parse_point(s: &str) -> Result<[f32; 3], String> {
+    parse_finite_numbers(s, "X,Y,Z", " in metres", "three")
+}
+
+/// A flag's `A,B,C,D` plane A·x + B·y + C·z + D = 0 (`--table`), for clap's `value_parser`.
+pub fn parse_plane(s: &str) -> Result<[f32; 4], String> {
+    parse_finite_numbers(s, "A,B,C,D", " (the plane A·x + B·y + C·z + D = 0)", "four")
+}
+
+/// `N` comma-separated finite numbers; the errors name the expected `fields` (`"X,Y,Z"`),
+/// with `hint` after them when a number does not parse and `count` when there are not `N`.
+fn parse_finite_numbers<const N: usize>(
+    s: &str,
+    fields: &str,
+    hint: &str,
+    count: &str,
+) -> Result<[f32; N], String> {
     let v: Vec<f32> = s
         .split(',')
         .map(|t| t.trim().parse::<f32>())
         .collect::<Result<_, _>>()
-        .map_err(|e| format!("expected X,Y,Z in metres: {e}"))?;
-    match v.as_slice() {
-        &[x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
-        _ => Err(format!("expected three finite numbers X,Y,Z, found {s:?}")),
+        .map_err(|e| format!("expected {fields}{hint}: {e}"))?;
+    match <[f32; N]>::try_from(v) {
+        Ok(a) if a.iter().all(|c| c.is_finite()) => Ok(a),
+        _ => Err(format!(
+            "expected {count} finite numbers {fields}, found {s:?}"
+        )),
     }
 }

@@ -19,10 +19,9 @@ use crate::net::CompletionNet;
 /// What [`Completer::complete_fused`] gives: the fused cloud and how it was made.
 #[derive(Debug, Clone)]
 pub struct FusedCompletion {
-    /// The seen points first, then the kept completion points, metres.
+    /// The seen points first (all of them, in their order), then the kept completion
+    /// points, metres.
     pub cloud: PointCloud,
-    /// How many of `cloud`'s points (the first ones) are the seen points.
-    pub seen_points: usize,
     /// How far the completion was moved onto the seen points.
     pub snap: SnapReport,
     /// Which completion points the view ruled out.
@@ -116,7 +115,6 @@ impl Completer {
         )?;
         Ok(FusedCompletion {
             cloud,
-            seen_points: partial.len(),
             snap,
             visibility,
         })

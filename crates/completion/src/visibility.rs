@@ -29,8 +29,8 @@ use nalgebra::{Point3, Vector3};
 use crate::error::{Result, invalid};
 
 /// Depth band about the seen surface in which a completion point counts as a copy of it,
-/// metres. 5, 10 and 20 mm scored within 1 % of each other on 24 ycb-val views (EMD and
-/// CD-L2); 10 mm is about a consumer depth camera's noise at a metre.
+/// metres. In a one-off comparison on 24 ycb-val views (not kept in the repository), 5, 10
+/// and 20 mm gave EMD and CD-L2 within 1 % of each other; the middle one was taken.
 pub const DEFAULT_MARGIN_M: f32 = 0.01;
 /// Directions closer than this many median spacings of the seen points are one ray.
 pub const RAY_TOLERANCE_SPACINGS: f32 = 2.0;
@@ -209,8 +209,8 @@ mod tests {
             0.02,
         )
         .unwrap();
-        // Brute force over every seen point with the same tolerance (the grid's spacing at
-        // its centre bounds the median from below; all neighbours within the tolerance).
+        // Brute force: the median spacing and every seen ray within the tolerance, found by
+        // comparing all pairs instead of through the tree.
         let dir = |p: &Point3<f32>| (p - eye).normalize();
         let spacing = {
             let mut nn: Vec<f32> = seen

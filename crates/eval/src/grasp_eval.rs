@@ -172,13 +172,13 @@ impl<'a> RestView<'a> {
             &Point3::origin(),
             seed,
         )?;
-        Ok(fused
-            .cloud
-            .points()
-            .iter()
-            .map(|p| self.rest_from_camera * p)
-            .filter(|p| p.z >= -TABLE_MARGIN_M)
-            .collect())
+        Ok(above_table(
+            fused
+                .cloud
+                .points()
+                .iter()
+                .map(|p| self.rest_from_camera * p),
+        ))
     }
 
     /// The cloud `method` gives for this view (rest frame, metres), points
@@ -228,12 +228,17 @@ impl<'a> RestView<'a> {
                     .to_vec()
             }
         };
-        let kept: Vec<Point3<f32>> = points
-            .into_iter()
-            .filter(|p| p.z >= -TABLE_MARGIN_M)
-            .collect();
+        let kept = above_table(points);
         Ok((kept.len() >= 3).then_some(kept))
     }
+}
+
+/// The points not below the table top (rest frame: the table is z = 0).
+fn above_table(points: impl IntoIterator<Item = Point3<f32>>) -> Vec<Point3<f32>> {
+    points
+        .into_iter()
+        .filter(|p| p.z >= -TABLE_MARGIN_M)
+        .collect()
 }
 
 /// Trials of the GraspIt! protocol: approach and close on a static object, nothing after.

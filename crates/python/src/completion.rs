@@ -79,7 +79,7 @@ impl PyCompleter {
             .map_err(completion_error)?;
         let info = PyDict::new(py);
         let v = fused.visibility;
-        info.set_item("seen_points", fused.seen_points)?;
+        info.set_item("seen_points", partial.len())?;
         info.set_item("occluded_kept", v.occluded_kept)?;
         info.set_item("outside_kept", v.outside_kept)?;
         info.set_item("free_space_dropped", v.free_space_dropped)?;
