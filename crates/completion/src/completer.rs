@@ -94,6 +94,18 @@ impl Completer {
         self.run(|| complete_cloud_dense(&self.net, &self.settings, partial, seed, min_points))
     }
 
+    /// The first two steps of [`Completer::complete_fused`]: the completion, as dense as
+    /// `partial` ([`Completer::complete_dense`]), snapped onto it ([`crate::snap_to_partial`]),
+    /// with how far it moved. For callers that fuse it more than one way. Metres.
+    pub fn complete_snapped(
+        &self,
+        partial: &PointCloud,
+        seed: u64,
+    ) -> Result<(PointCloud, SnapReport)> {
+        let completed = self.complete_dense(partial, seed, partial.len())?;
+        snap_to_partial(&completed, partial)
+    }
+
     /// The whole single-view job: the completion, as dense as `partial`
     /// ([`Completer::complete_dense`]), snapped onto it ([`crate::snap_to_partial`]) and fused
     /// with it by what a camera at `viewpoint` could see ([`crate::fuse_by_visibility`] with
@@ -105,8 +117,7 @@ impl Completer {
         viewpoint: &Point3<f32>,
         seed: u64,
     ) -> Result<FusedCompletion> {
-        let completed = self.complete_dense(partial, seed, partial.len())?;
-        let (snapped, snap) = snap_to_partial(&completed, partial)?;
+        let (snapped, snap) = self.complete_snapped(partial, seed)?;
         let (cloud, visibility) = fuse_by_visibility(
             &snapped,
             partial,

@@ -205,10 +205,17 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
         for (v, view) in views.iter().enumerate() {
             let rest = RestView::new(view)?;
             let seed = args.seed ^ ((o as u64) << 32 | v as u64);
+            // One completion for both its fusions: planned on, and scored in metres.
+            let ours = rest.ours_camera_clouds(&completer, seed)?;
             let mut clouds = Vec::new();
             for method in SOURCES {
-                let points = rest
-                    .cloud(method, Some(&completer), seed)?
+                let points = if method == Method::OursCamera {
+                    Some(ours.planning.clone())
+                } else {
+                    rest.cloud(method, None, seed)?
+                };
+                let points = points
+                    .filter(|p| p.len() >= 3)
                     .with_context(|| format!("{name} view {v}: {} gave no cloud", method.name()))?;
                 clouds.push(points);
             }
@@ -225,7 +232,7 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
                 )?,
                 fused_visible: cloud_scores(
                     &auction,
-                    &rest.fused_by_visibility(&completer, seed)?,
+                    &ours.fused_visible,
                     truth,
                     completer.net().output_points(),
                 )?,

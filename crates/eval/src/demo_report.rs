@@ -50,8 +50,8 @@ pub struct ViewScores {
     /// Scores of the completed cloud the grasps were planned on (snapped, fused by radius:
     /// `grasp_eval::Method::OursCamera`).
     pub completed: CloudScores,
-    /// Scores of the completion fused by visibility, as `complete --fuse` gives it
-    /// (`completion::Completer::complete_fused`).
+    /// Scores of the same completion fused by visibility instead, the steps of `complete
+    /// --fuse` (`grasp_eval::RestView::ours_camera_clouds`).
     pub fused_visible: CloudScores,
 }
 

@@ -33,7 +33,8 @@ use std::collections::BTreeMap;
 
 use cloud::PointCloud;
 use cloud::reconstruction::{AlphaHullConfig, alpha_hull_mesh};
-use completion::{Completer, fuse_with_partial, mirror_completion, snap_to_partial};
+use completion::visibility::DEFAULT_MARGIN_M;
+use completion::{Completer, fuse_by_visibility, fuse_with_partial, mirror_completion};
 use dataset::views::ObjectView;
 use grasp_proposal::{
     AntipodalConfig, GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane,
@@ -159,26 +160,45 @@ impl<'a> RestView<'a> {
             .collect()
     }
 
-    /// The completion of the partial as seen, fused with it by what the camera could see
-    /// (`completion::Completer::complete_fused` in the camera frame, then moved to the rest
-    /// frame; points below the table top dropped): what `complete --fuse` writes.
-    pub fn fused_by_visibility(
+    /// The network's completion of the partial (`method` picks the input frame: the
+    /// object's or the camera's), as dense as the partial, snapped onto the seen points
+    /// (`completion::Completer::complete_snapped` in the input frame), then moved to the
+    /// rest frame; with the partial in the rest frame. Metres.
+    fn snapped_completion(
         &self,
+        method: Method,
         completer: &Completer,
         seed: u64,
-    ) -> Result<Vec<Point3<f32>>> {
-        let fused = completer.complete_fused(
-            &PointCloud::new(self.view.partial_camera.clone()),
-            &Point3::origin(),
-            seed,
-        )?;
-        Ok(above_table(
-            fused
-                .cloud
-                .points()
-                .iter()
-                .map(|p| self.rest_from_camera * p),
-        ))
+    ) -> Result<(PointCloud, PointCloud)> {
+        let (input, rest_from_input) = if method == Method::OursCanonical {
+            (self.view.partial_object(), self.rest_from_object)
+        } else {
+            (self.view.partial_camera.clone(), self.rest_from_camera)
+        };
+        // As dense as the partial: GPG's collision test needs density. Snapped: the seen
+        // surface fixes where the object is better than the estimated normalisation did.
+        let (snapped, _) = completer.complete_snapped(&PointCloud::new(input), seed)?;
+        let in_rest = snapped
+            .points()
+            .iter()
+            .map(|p| rest_from_input * p)
+            .collect();
+        Ok((PointCloud::new(in_rest), PointCloud::new(self.partial())))
+    }
+
+    /// The two clouds of one completion of the partial as seen ([`Method::OursCamera`]),
+    /// rest frame, metres, points below the table top dropped: the cloud grasps are planned
+    /// on (what [`RestView::cloud`] gives) and the same completion fused by what the camera
+    /// could see instead (`completion::fuse_by_visibility`, the steps of `complete --fuse`).
+    pub fn ours_camera_clouds(&self, completer: &Completer, seed: u64) -> Result<OursCameraClouds> {
+        let (snapped, partial) = self.snapped_completion(Method::OursCamera, completer, seed)?;
+        let planning = fuse_with_partial(&snapped, &partial, FUSE_RADIUS_M)?;
+        let (fused, _) =
+            fuse_by_visibility(&snapped, &partial, &self.viewpoint(), DEFAULT_MARGIN_M)?;
+        Ok(OursCameraClouds {
+            planning: above_table(planning.points().iter().copied()),
+            fused_visible: above_table(fused.points().iter().copied()),
+        })
     }
 
     /// The cloud `method` gives for this view (rest frame, metres), points
@@ -203,26 +223,8 @@ impl<'a> RestView<'a> {
                 let Some(c) = completer else {
                     return Ok(None);
                 };
-                let (input, rest_from_input) = if method == Method::OursCanonical {
-                    (self.view.partial_object(), self.rest_from_object)
-                } else {
-                    (self.view.partial_camera.clone(), self.rest_from_camera)
-                };
-                // As dense as the partial (decoder passes joined), then snapped onto the seen
-                // points: GPG's collision test needs density, and the seen surface fixes
-                // where the object is better than the estimated normalisation did. Then
-                // fused: the seen points where seen, the completion only elsewhere.
-                let n = input.len();
-                let completed = c.complete_dense(&PointCloud::new(input), seed, n)?;
-                let in_rest = PointCloud::new(
-                    completed
-                        .points()
-                        .iter()
-                        .map(|p| rest_from_input * p)
-                        .collect(),
-                );
-                let partial = PointCloud::new(self.partial());
-                let (snapped, _) = snap_to_partial(&in_rest, &partial)?;
+                // The seen points where seen, the completion only elsewhere.
+                let (snapped, partial) = self.snapped_completion(method, c, seed)?;
                 fuse_with_partial(&snapped, &partial, FUSE_RADIUS_M)?
                     .points()
                     .to_vec()
@@ -231,6 +233,14 @@ impl<'a> RestView<'a> {
         let kept = above_table(points);
         Ok((kept.len() >= 3).then_some(kept))
     }
+}
+
+/// What [`RestView::ours_camera_clouds`] gives: one completion fused two ways.
+pub struct OursCameraClouds {
+    /// Fused with the seen points by a radius ([`FUSE_RADIUS_M`]): what grasps are planned on.
+    pub planning: Vec<Point3<f32>>,
+    /// Fused by what the camera could see: what the completion is scored by in metres.
+    pub fused_visible: Vec<Point3<f32>>,
 }
 
 /// The points not below the table top (rest frame: the table is z = 0).
@@ -758,6 +768,54 @@ mod tests {
             assert_eq!(view.grasps_per_gripper[name], 10, "{name}");
             assert!(tally.passed >= 7, "{name}: {}/10 held", tally.passed);
         }
+    }
+
+    /// One completion fused two ways: the planning cloud is `cloud(OursCamera)`'s point for
+    /// point, and the visibility fusion is `complete_fused`'s (camera frame, viewpoint at the
+    /// origin) moved to the rest frame, to rounding.
+    #[test]
+    fn ours_camera_clouds_are_the_planning_cloud_and_complete_fused_moved_to_rest() {
+        use dataset::synthetic::ObjectCatalog;
+        use dataset::views::{ViewConfig, render_object_views};
+        let catalog = ObjectCatalog::procedural();
+        let views = render_object_views(&catalog, "mug", 1, &ViewConfig::default(), 2).unwrap();
+        let rest = RestView::new(&views[0]).unwrap();
+        let completer = Completer::load(&crate::shipped::shipped_checkpoint()).unwrap();
+        let ours = rest.ours_camera_clouds(&completer, 3).unwrap();
+        let planning = rest.cloud(Method::OursCamera, Some(&completer), 3).unwrap();
+        assert_eq!(Some(ours.planning.clone()), planning);
+        let partial = PointCloud::new(views[0].partial_camera.clone());
+        let fused = completer
+            .complete_fused(&partial, &Point3::origin(), 3)
+            .unwrap();
+        let expected = above_table(
+            fused
+                .cloud
+                .points()
+                .iter()
+                .map(|p| rest.rest_from_camera * p),
+        );
+        let (got, n) = (&ours.fused_visible, expected.len());
+        assert!(
+            got.len().abs_diff(n) * 100 <= n,
+            "{} vs {n} points",
+            got.len()
+        );
+        // Every point of each has one of the other within rounding (brute force).
+        for (a, b) in [(got, &expected), (&expected, got)] {
+            let far = a
+                .iter()
+                .filter(|p| b.iter().all(|q| (*p - q).norm() > 1e-4))
+                .count();
+            assert!(
+                far * 100 <= a.len(),
+                "{far} of {} points unmatched",
+                a.len()
+            );
+        }
+        // The seen points come first, all of them that are above the table.
+        let seen = above_table(rest.partial());
+        assert_eq!(got[..seen.len()], seen[..]);
     }
 
     #[test]
