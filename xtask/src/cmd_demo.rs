@@ -40,7 +40,7 @@ pub struct DemoArgs {
     /// The smoke version: two objects, one scene, one view, the top 4 grasps.
     #[arg(long)]
     pub quick: bool,
-    /// Held-out grasp views per object (default 2; --quick 1).
+    /// Held-out grasp views per object (default 4; --quick 1).
     #[arg(long)]
     pub views: Option<usize>,
     /// Top-ranked grasps tried per view, source and gripper (default 10; --quick 4).

@@ -73,7 +73,7 @@ pub struct DemoConfig {
     pub objects: Vec<String>,
     /// The smoke version: two objects, one scene, one view, the top 4 grasps.
     pub quick: bool,
-    /// Held-out grasp views per object (default 2; `quick` 1).
+    /// Held-out grasp views per object (default 4; `quick` 1).
     pub views: Option<usize>,
     /// Top-ranked grasps tried per view, source and gripper (default 10; `quick` 4).
     pub top: Option<usize>,
@@ -108,7 +108,8 @@ fn plan(args: &DemoConfig, catalog: &ObjectCatalog) -> Result<Plan> {
     };
     let plan = Plan {
         names,
-        views: args.views.unwrap_or(if args.quick { 1 } else { 2 }),
+        // Four views of each object: at two, grasp success swung by ±15 points between seeds.
+        views: args.views.unwrap_or(if args.quick { 1 } else { 4 }),
         top: args.top.unwrap_or(if args.quick { 4 } else { 10 }),
         scenes: args.scenes.unwrap_or(if args.quick { 1 } else { 4 }),
         frames: if args.quick { 10 } else { 20 },
