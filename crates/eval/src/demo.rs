@@ -211,12 +211,11 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
             let mut clouds = Vec::new();
             for method in SOURCES {
                 let points = if method == Method::OursCamera {
-                    Some(ours.planning.clone())
+                    ours.planning.clone()
                 } else {
                     rest.cloud(method, None, seed)?
                 };
                 let points = points
-                    .filter(|p| p.len() >= 3)
                     .with_context(|| format!("{name} view {v}: {} gave no cloud", method.name()))?;
                 clouds.push(points);
             }

@@ -196,7 +196,7 @@ impl<'a> RestView<'a> {
         let (fused, _) =
             fuse_by_visibility(&snapped, &partial, &self.viewpoint(), DEFAULT_MARGIN_M)?;
         Ok(OursCameraClouds {
-            planning: above_table(planning.points().iter().copied()),
+            planning: usable(planning.points().iter().copied()),
             fused_visible: above_table(fused.points().iter().copied()),
         })
     }
@@ -230,17 +230,23 @@ impl<'a> RestView<'a> {
                     .to_vec()
             }
         };
-        let kept = above_table(points);
-        Ok((kept.len() >= 3).then_some(kept))
+        Ok(usable(points))
     }
 }
 
 /// What [`RestView::ours_camera_clouds`] gives: one completion fused two ways.
 pub struct OursCameraClouds {
-    /// Fused with the seen points by a radius ([`FUSE_RADIUS_M`]): what grasps are planned on.
-    pub planning: Vec<Point3<f32>>,
+    /// Fused with the seen points by a radius ([`FUSE_RADIUS_M`]): what grasps are planned on;
+    /// `None` as in [`RestView::cloud`] when fewer than three points are above the table.
+    pub planning: Option<Vec<Point3<f32>>>,
     /// Fused by what the camera could see: what the completion is scored by in metres.
     pub fused_visible: Vec<Point3<f32>>,
+}
+
+/// The points not below the table top, if there are at least three: a cloud to plan on.
+fn usable(points: impl IntoIterator<Item = Point3<f32>>) -> Option<Vec<Point3<f32>>> {
+    let kept = above_table(points);
+    (kept.len() >= 3).then_some(kept)
 }
 
 /// The points not below the table top (rest frame: the table is z = 0).
@@ -783,7 +789,7 @@ mod tests {
         let completer = Completer::load(&crate::shipped::shipped_checkpoint()).unwrap();
         let ours = rest.ours_camera_clouds(&completer, 3).unwrap();
         let planning = rest.cloud(Method::OursCamera, Some(&completer), 3).unwrap();
-        assert_eq!(Some(ours.planning.clone()), planning);
+        assert_eq!(ours.planning, planning);
         let partial = PointCloud::new(views[0].partial_camera.clone());
         let fused = completer
             .complete_fused(&partial, &Point3::origin(), 3)
