@@ -93,6 +93,10 @@ pub struct BuildDatasetArgs {
     /// names, YCB-Video class names, or BOP obj_XXXXXX).
     #[arg(long, value_delimiter = ',', value_name = "NAMES")]
     objects: Vec<String>,
+    /// Skip objects whose mask touches the image border (counted in the manifest's
+    /// "rejected" as off_image): the camera saw only the piece inside its frame.
+    #[arg(long)]
+    skip_off_image: bool,
     /// Stop at the first bad input (exit non-zero) instead of skipping it.
     #[arg(long)]
     strict: bool,
@@ -160,7 +164,10 @@ pub fn run(args: BuildDatasetArgs) -> anyhow::Result<()> {
         every: args.every,
         variants,
         seed: args.seed,
-        pair: PairConfig::default(),
+        pair: PairConfig {
+            skip_off_image: args.skip_off_image,
+            ..PairConfig::default()
+        },
         scene: SceneConfig {
             frames: args.frames,
             ..SceneConfig::default()
@@ -325,11 +332,12 @@ fn print_skips(skipped: &[SkipRecord], rejected: &RejectedCounts) {
     }
     if rejected.total() > 0 {
         eprintln!(
-            "rejected {} objects by the pair thresholds (too few points {}, no model {}); \
-             not errors, counted in the manifest's \"rejected\"",
+            "rejected {} objects by the pair thresholds (too few points {}, no model {}, off \
+             the image {}); not errors, counted in the manifest's \"rejected\"",
             rejected.total(),
             rejected.too_few_points,
-            rejected.no_model
+            rejected.no_model,
+            rejected.off_image
         );
     }
 }

@@ -409,6 +409,7 @@ pub fn build_dataset_with(
         outlier_nb_points: config.pair.outlier_nb_points,
         outlier_radius_m: config.pair.outlier_radius_m,
         min_visible_points: config.pair.min_visible_points,
+        skip_off_image: config.pair.skip_off_image,
         train_scenes: scenes_in("train"),
         test_scenes: scenes_in("test"),
         piece: piece.map(|p| PieceInfo {

@@ -145,6 +145,10 @@ pub struct Manifest {
     pub outlier_radius_m: f32,
     /// Fewest points a partial needed after filtering.
     pub min_visible_points: usize,
+    /// Objects running off the image were skipped (`PairConfig::skip_off_image`); absent
+    /// (false) in manifests built without the rule.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub skip_off_image: bool,
     /// Names of the training scenes.
     pub train_scenes: Vec<String>,
     /// Names of the test scenes.

@@ -68,6 +68,10 @@ pub struct PairConfig {
     pub outlier_radius_m: f32,
     /// Objects with fewer points after outlier removal are skipped.
     pub min_visible_points: usize,
+    /// Skip objects whose mask touches the image border ([`SkipReason::OffImage`]): the
+    /// camera saw a piece cut by its frame, whose rest no completion can know. Off by
+    /// default, so that datasets built before it are rebuilt byte for byte.
+    pub skip_off_image: bool,
 }
 
 impl Default for PairConfig {
@@ -77,6 +81,7 @@ impl Default for PairConfig {
             outlier_nb_points: 10,
             outlier_radius_m: 0.01,
             min_visible_points: 100,
+            skip_off_image: false,
         }
     }
 }
@@ -268,6 +273,11 @@ pub enum SkipReason {
         /// The minimum required.
         required: usize,
     },
+    /// The object runs off the image ([`PairConfig::skip_off_image`]).
+    OffImage {
+        /// Its label pixels on the image's outermost rows and columns.
+        border_pixels: usize,
+    },
 }
 
 /// The pairs of one frame and the objects skipped (class index, reason).
@@ -330,6 +340,14 @@ pub fn extract_pairs(
                     config.points
                 ),
             ));
+        }
+        if config.skip_off_image {
+            let border_pixels = frame.mask_border_pixels(class_index);
+            if border_pixels > 0 {
+                out.skipped
+                    .push((class_index, SkipReason::OffImage { border_pixels }));
+                continue;
+            }
         }
         let raw = frame.back_project_mask(class_index);
         let depth_points = raw.len();

@@ -204,6 +204,14 @@ pub struct RejectedCounts {
     pub too_few_points: usize,
     /// No model for the object's class.
     pub no_model: usize,
+    /// Running off the image (`PairConfig::skip_off_image`); absent from manifests built
+    /// without that rule, which stay byte for byte as they were.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub off_image: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl RejectedCounts {
@@ -212,6 +220,7 @@ impl RejectedCounts {
         match reason {
             SkipReason::TooFewPoints { .. } => self.too_few_points += 1,
             SkipReason::NoModel => self.no_model += 1,
+            SkipReason::OffImage { .. } => self.off_image += 1,
         }
     }
 
@@ -219,11 +228,12 @@ impl RejectedCounts {
     pub fn add(&mut self, other: &RejectedCounts) {
         self.too_few_points += other.too_few_points;
         self.no_model += other.no_model;
+        self.off_image += other.off_image;
     }
 
     /// All rejections.
     pub fn total(&self) -> usize {
-        self.too_few_points + self.no_model
+        self.too_few_points + self.no_model + self.off_image
     }
 }
 

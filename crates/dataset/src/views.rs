@@ -7,8 +7,10 @@
 //! Each view is its own scene ([`generate_scene_from`] with one object and a
 //! one-frame trajectory), so views differ in how the object came to rest and
 //! where the camera stands. A view whose partial keeps fewer than
-//! [`PairConfig::min_visible_points`] points is drawn again with the next
-//! seed (up to [`MAX_ATTEMPTS_PER_VIEW`] times).
+//! [`PairConfig::min_visible_points`] points, or (by default) whose object runs
+//! off the image ([`PairConfig::skip_off_image`]: a robot looking at an object
+//! to grasp has it in frame), is drawn again with the next seed (up to
+//! [`MAX_ATTEMPTS_PER_VIEW`] times per view).
 //!
 //! Frames: `world` has its origin at the table centre, z up, the table top at
 //! z = 0; `camera` is OpenCV's (x right, y down, z forward); `object` is the
@@ -25,10 +27,11 @@ use crate::synthetic::scene::frame_seed;
 use crate::synthetic::{ObjectCatalog, SceneConfig, SensorModel, generate_scene_from};
 
 /// Draws per requested view before giving up on an object.
-pub const MAX_ATTEMPTS_PER_VIEW: usize = 4;
+pub const MAX_ATTEMPTS_PER_VIEW: usize = 10;
 
 /// How views are made; [`Default`] is the training data's scene, sensor and
-/// pair settings with one object and one frame per scene.
+/// pair settings with one object and one frame per scene, and objects running off
+/// the image drawn again.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewConfig {
     /// How the one-object scene is laid out.
@@ -48,7 +51,10 @@ impl Default for ViewConfig {
                 ..SceneConfig::default()
             },
             sensor: SensorModel::default(),
-            pair: PairConfig::default(),
+            pair: PairConfig {
+                skip_off_image: true,
+                ..PairConfig::default()
+            },
         }
     }
 }
@@ -121,9 +127,14 @@ pub fn render_object_views(
             return Err(DatasetError::invalid(
                 "views",
                 format!(
-                    "{name}: only {} of {count} views kept {} points after {attempt} draws",
+                    "{name}: only {} of {count} views kept {} points{} after {attempt} draws",
                     views.len(),
-                    config.pair.min_visible_points
+                    config.pair.min_visible_points,
+                    if config.pair.skip_off_image {
+                        " inside the image"
+                    } else {
+                        ""
+                    }
                 ),
             ));
         }
@@ -227,6 +238,43 @@ mod tests {
                 .fold(f32::INFINITY, f32::min);
             assert!(lowest.abs() < 0.01, "lowest point at z = {lowest}");
         }
+    }
+
+    /// How far (pixels) the true object's projection reaches outside the image.
+    fn pixels_off_image(view: &ObjectView, camera: &cloud::camera::PinholeCamera) -> f32 {
+        let camera_from_object = view.camera_from_object();
+        let (w, h) = (camera.width as f32, camera.height as f32);
+        view.complete_object
+            .iter()
+            .map(|p| {
+                let (u, v) = camera.project(&(camera_from_object * p)).unwrap();
+                (-u).max(u - w).max(-v).max(v - h).max(0.0)
+            })
+            .fold(0.0, f32::max)
+    }
+
+    #[test]
+    fn default_views_hold_the_whole_object_in_the_image() {
+        let catalog = ObjectCatalog::procedural();
+        let config = ViewConfig::default();
+        let camera = config.scene.camera;
+        assert!(config.pair.skip_off_image);
+        let inside = render_object_views(&catalog, "bottle", 8, &config, 5).unwrap();
+        for view in &inside {
+            // The truth projects into the object's silhouette, a pixel's rounding aside.
+            let off = pixels_off_image(view, &camera);
+            assert!(off <= 1.5, "the true object reaches {off} px off the image");
+        }
+        // Without the rule the same draws include objects cut by the image edge.
+        let any = ViewConfig {
+            pair: PairConfig::default(),
+            ..config
+        };
+        let all = render_object_views(&catalog, "bottle", 8, &any, 5).unwrap();
+        assert!(
+            all.iter().any(|v| pixels_off_image(v, &camera) > 10.0),
+            "no view of 8 ran off the image: the test shows nothing"
+        );
     }
 
     #[test]

@@ -596,3 +596,68 @@ fn pieces_of_a_split_build_merge_into_the_one_shot_dataset() {
         Err(dataset::DatasetError::InvalidParameter { .. })
     ));
 }
+
+#[test]
+fn off_image_rule_is_recorded_and_refuses_to_resume_a_build_without_it() {
+    // Without the rule the records carry no trace of it, spelled as before it existed.
+    let plain = tempfile::tempdir().unwrap();
+    let base = build_dataset(&config(plain.path(), 2), &|| {}).unwrap();
+    let manifest = manifest_of(plain.path());
+    assert!(manifest.get("skip_off_image").is_none());
+    assert!(manifest["rejected"].get("off_image").is_none());
+    let params: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(plain.path().join("build-params.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        params["params"]["pair settings"],
+        "PairConfig { points: 2048, outlier_nb_points: 10, outlier_radius_m: 0.01, \
+         min_visible_points: 100 }"
+    );
+    assert!(params["params"].get("--skip-off-image").is_none());
+
+    // With it: recorded, counted, and the kept samples are a subset of the plain build's.
+    let ruled = tempfile::tempdir().unwrap();
+    let mut c = config(ruled.path(), 2);
+    c.pair.skip_off_image = true;
+    let report = build_dataset(&c, &|| {}).unwrap();
+    let manifest = manifest_of(ruled.path());
+    assert_eq!(manifest["skip_off_image"], true);
+    let off = report.rejected.off_image;
+    assert!(
+        off > 0,
+        "the 5 procedural scenes have objects cut by the image edge"
+    );
+    assert_eq!(manifest["rejected"]["off_image"], off);
+    // Two variants per object, each object kept or dropped as a whole, and every object
+    // counted once: as a pair, too few points, or (first) off the image.
+    assert!(report.samples < base.samples);
+    assert_eq!(
+        report.samples / 2 + report.rejected.too_few_points + off,
+        base.samples / 2 + base.rejected.too_few_points
+    );
+    let key = |s: &serde_json::Value| {
+        format!(
+            "{}/{}/{}/{}",
+            s["scene"], s["frame"], s["object"], s["frame_variant"]
+        )
+    };
+    let all: std::collections::BTreeSet<String> = manifest_of(plain.path())["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(key)
+        .collect();
+    for s in manifest["samples"].as_array().unwrap() {
+        assert!(all.contains(&key(s)), "{}", key(s));
+    }
+    let params: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(ruled.path().join("build-params.json")).unwrap())
+            .unwrap();
+    assert_eq!(params["params"]["--skip-off-image"], true);
+
+    // Resuming the plain build with the rule is refused, naming it.
+    let mut resume = config(plain.path(), 2);
+    resume.pair.skip_off_image = true;
+    let e = build_dataset(&resume, &|| {}).unwrap_err().to_string();
+    assert!(e.contains("skip-off-image"), "{e}");
+}

@@ -117,3 +117,79 @@ fn too_few_points_are_skipped_with_the_reason() {
         }
     )));
 }
+
+/// Label pixels of `class` on the image's four edges, walked edge by edge (the corners
+/// once each): the reference for `YcbFrame::mask_border_pixels`.
+fn border_pixels_by_edges(frame: &YcbFrame, class: u32) -> usize {
+    let (w, h) = (frame.label.width as usize, frame.label.height as usize);
+    let at = |u: usize, v: usize| frame.label.data[v * w + u] as u32 == class;
+    let mut n = (0..w).filter(|&u| at(u, 0)).count() + (0..w).filter(|&u| at(u, h - 1)).count();
+    n += (1..h - 1).filter(|&v| at(0, v)).count() + (1..h - 1).filter(|&v| at(w - 1, v)).count();
+    n
+}
+
+#[test]
+fn objects_running_off_the_image_are_skipped_only_when_asked() {
+    let (Some(data), Some(models)) = (
+        common::shared_data("formats/ycb_video/data"),
+        common::shared_data("formats/ycb_video/models"),
+    ) else {
+        return;
+    };
+    let keep = PairConfig::default();
+    assert!(
+        !keep.skip_off_image,
+        "off by default: old builds rebuild byte for byte"
+    );
+    let skip = PairConfig {
+        skip_off_image: true,
+        ..PairConfig::default()
+    };
+    let library = ModelLibrary::load_ycb_video(&models, keep.points).unwrap();
+    let mut frame = YcbFrame::read(&data, 1).unwrap();
+    let cut = |frame: &YcbFrame, config: &PairConfig| {
+        extract_pairs(frame, &library, config, &[PairFrame::Camera], "0000", 1, 7).unwrap()
+    };
+    let before = cut(&frame, &keep);
+    // Put one object's label on the image's last row, as if it ran off the bottom edge.
+    let target = before.samples[0].class_index;
+    let (w, h) = (frame.label.width as usize, frame.label.height as usize);
+    for u in 100..140 {
+        frame.label.data[(h - 1) * w + u] = target as u8;
+    }
+    for &cls in &frame.meta.cls_indexes {
+        assert_eq!(
+            frame.mask_border_pixels(cls),
+            border_pixels_by_edges(&frame, cls),
+            "class {cls}"
+        );
+    }
+    let expected = border_pixels_by_edges(&frame, target);
+    assert!(expected >= 40);
+
+    // Without the rule the object still gives a pair; with it, it is skipped, by name.
+    let kept = cut(&frame, &keep);
+    assert!(kept.samples.iter().any(|s| s.class_index == target));
+    let skipped = cut(&frame, &skip);
+    assert!(!skipped.samples.iter().any(|s| s.class_index == target));
+    assert!(skipped.skipped.contains(&(
+        target,
+        SkipReason::OffImage {
+            border_pixels: expected
+        }
+    )));
+    // Every other object is skipped exactly when its own label touches an edge, and the
+    // pairs kept are those cut without the rule.
+    for s in &kept.samples {
+        let off = border_pixels_by_edges(&frame, s.class_index) > 0;
+        let same = skipped
+            .samples
+            .iter()
+            .find(|t| t.class_index == s.class_index);
+        assert_eq!(same.is_none(), off, "class {}", s.class_index);
+        if let Some(t) = same {
+            assert_eq!(t.partial, s.partial);
+            assert_eq!(t.complete, s.complete);
+        }
+    }
+}

@@ -367,8 +367,10 @@ fn build_heldout_dataset(
         Some(dir) => Source::Models { dir: dir.clone() },
         None => Source::Procedural,
     };
+    // Objects running off the image are skipped, as in the grasp views; the key says so,
+    // so that a held-out set built before the rule is not resumed.
     let key = format!(
-        "{source:?}|{:?}|{}|{}|{}",
+        "{source:?}|{:?}|{}|{}|{}|skip_off_image",
         plan.names, plan.scenes, plan.frames, args.seed
     );
     let dir = args.out.join("dataset").join(fingerprint(&key));
@@ -379,7 +381,10 @@ fn build_heldout_dataset(
         every: 5,
         variants: vec![PairFrame::Camera],
         seed: args.seed,
-        pair: PairConfig::default(),
+        pair: PairConfig {
+            skip_off_image: true,
+            ..PairConfig::default()
+        },
         scene: SceneConfig {
             frames: plan.frames,
             ..SceneConfig::default()

@@ -66,7 +66,21 @@ impl BuildParams {
         put("--objects", config.objects.clone().into());
         put("schema_version", SCHEMA_VERSION.into());
         // Settings without a flag: a library caller may change them.
-        put("pair settings", format!("{:?}", config.pair).into());
+        // Spelled as `PairConfig`'s Debug was before `skip_off_image`, which gets a key of
+        // its own only when set: records of earlier builds stay valid byte for byte.
+        let pair = &config.pair;
+        put(
+            "pair settings",
+            format!(
+                "PairConfig {{ points: {}, outlier_nb_points: {}, outlier_radius_m: {:?}, \
+                 min_visible_points: {} }}",
+                pair.points, pair.outlier_nb_points, pair.outlier_radius_m, pair.min_visible_points
+            )
+            .into(),
+        );
+        if pair.skip_off_image {
+            put("--skip-off-image", true.into());
+        }
         let scene = super::SceneConfig {
             frames: 0,
             ..config.scene

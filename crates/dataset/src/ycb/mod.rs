@@ -134,6 +134,22 @@ impl YcbFrame {
         self.depth.depth_m(u, v, self.meta.factor_depth)
     }
 
+    /// Number of pixels labelled `class_index` on the image's outermost rows and columns:
+    /// more than none means the object runs off the image, and the view shows only part of
+    /// it however little is hidden by other objects.
+    pub fn mask_border_pixels(&self, class_index: u32) -> usize {
+        let (w, h) = (self.label.width as usize, self.label.height as usize);
+        self.label
+            .data
+            .iter()
+            .enumerate()
+            .filter(|&(i, &l)| {
+                let (u, v) = (i % w, i / w);
+                l as u32 == class_index && (u == 0 || v == 0 || u + 1 == w || v + 1 == h)
+            })
+            .count()
+    }
+
     /// Number of pixels labelled `class_index`.
     pub fn mask_pixel_count(&self, class_index: u32) -> usize {
         self.label
