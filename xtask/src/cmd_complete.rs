@@ -11,7 +11,7 @@ use cloud::PointCloud;
 use cloud::io::ros2::{PointCloud2, Ros2Header, write_point_cloud2_messages_mcap};
 use cloud::nalgebra::Point3;
 use cloud::segmentation::{PlaneRansac, TabletopSegmentation, crop_box, segment_tabletop_object};
-use completion::Completer;
+use completion::{Completer, Silhouette};
 
 use crate::input::{check_metric, ensure_finite, parse_point, read_metric_cloud};
 use crate::output::{refuse_overwriting_input, worker_pool};
@@ -100,6 +100,12 @@ pub struct CompleteArgs {
     /// a camera-frame cloud's sensor).
     #[arg(long, value_parser = parse_point, requires = "fuse")]
     viewpoint: Option<[f32; 3]>,
+    /// --fuse: the object stood alone and wholly inside the image, so the camera saw past it
+    /// on every other ray: also drop the completion points outside the seen silhouette
+    /// (`completion::Silhouette::Whole`). Not for an object cut by the image edge or partly
+    /// hidden by another.
+    #[arg(long, requires = "fuse")]
+    whole_silhouette: bool,
     /// Print one JSON object (input, output, point counts, frame, topics, bounds in metres,
     /// what --crop-box and --segment kept, what --fuse kept).
     #[arg(long)]
@@ -305,19 +311,26 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
     let (completed, fusion) = if args.fuse {
         let [x, y, z] = args.viewpoint.unwrap_or_default();
         let viewpoint = Point3::new(x, y, z);
+        let silhouette = if args.whole_silhouette {
+            Silhouette::Whole
+        } else {
+            Silhouette::Partial
+        };
         let fused = completer
-            .complete_fused(partial, &viewpoint, args.seed)
+            .complete_fused_in(partial, &viewpoint, silhouette, args.seed)
             .with_context(|| format!("completing and fusing {source}"))?;
         let v = fused.visibility;
         eprintln!(
             "fused from viewpoint [{x}, {y}, {z}]: {} seen points, {} completion points kept \
              ({} behind the seen surface, {} outside its silhouette), {} dropped in seen free \
-             space, {} on the seen surface; completion snapped by {:.1} mm",
+             space ({} of them outside the silhouette), {} on the seen surface; completion \
+             snapped by {:.1} mm",
             partial.len(),
             v.occluded_kept + v.outside_kept,
             v.occluded_kept,
             v.outside_kept,
-            v.free_space_dropped,
+            v.free_space_dropped + v.outside_dropped,
+            v.outside_dropped,
             v.on_surface_dropped,
             fused.snap.translation.norm() * 1e3
         );
@@ -326,6 +339,7 @@ pub fn run(args: CompleteArgs) -> anyhow::Result<()> {
             "seen_points": partial.len(),
             "occluded_kept": v.occluded_kept,
             "outside_kept": v.outside_kept,
+            "outside_dropped": v.outside_dropped,
             "free_space_dropped": v.free_space_dropped,
             "on_surface_dropped": v.on_surface_dropped,
             "snap_translation_m": fused.snap.translation.as_slice(),

@@ -515,7 +515,31 @@ fn complete_fuse_keeps_the_seen_points_and_adds_only_what_the_camera_could_not_s
         + count("free_space_dropped")
         + count("on_surface_dropped");
     assert_eq!(drawn, 512);
+    assert_eq!(count("outside_dropped"), 0);
     assert!(count("free_space_dropped") + count("on_surface_dropped") > 0);
+    assert!(
+        count("outside_kept") > 0,
+        "the test shows --whole-silhouette nothing"
+    );
+    // The patch as the whole silhouette: the same completion, less what lay outside it.
+    let (whole, json_whole) = run(&["--whole-silhouette"], "fused-whole.ply");
+    let w = &json_whole["fusion"];
+    let count_whole = |k: &str| w[k].as_u64().unwrap() as usize;
+    assert_eq!(count_whole("outside_kept"), 0);
+    assert_eq!(count_whole("outside_dropped"), count("outside_kept"));
+    for k in ["occluded_kept", "free_space_dropped", "on_surface_dropped"] {
+        assert_eq!(count_whole(k), count(k), "{k}");
+    }
+    assert_eq!(whole.len(), seen + count("occluded_kept"));
+    // Every point it kept is one of the plain fusion's.
+    for p in whole.points() {
+        assert!(fused.points().contains(p), "{p:?}");
+    }
+    let bad = complete_cmd(&shipped, &input)
+        .arg("--whole-silhouette")
+        .output()
+        .unwrap();
+    assert!(failed(&bad).contains("--fuse"));
     // What the camera saw through is gone: no kept point is nearer the camera than the
     // patch along a ray through the patch's middle (a 2 cm cone about the optical axis
     // through the patch, whose depth there is 0.6–0.61 m).

@@ -10,7 +10,7 @@ use nalgebra::Point3;
 use nn::Par;
 
 use crate::align::{SnapReport, snap_to_partial};
-use crate::visibility::{VisibilityReport, fuse_by_visibility};
+use crate::visibility::{Silhouette, VisibilityReport, fuse_by_visibility};
 
 use crate::error::{Result, invalid};
 use crate::inference::{InferenceSettings, complete_cloud, complete_cloud_dense};
@@ -111,10 +111,26 @@ impl Completer {
     /// with it by what a camera at `viewpoint` could see ([`crate::fuse_by_visibility`] with
     /// [`crate::visibility::DEFAULT_MARGIN_M`]): the seen points as measured, the completion
     /// only where the view could not see. All in the partial's frame, metres.
+    ///
+    /// Completion points outside the seen silhouette are kept ([`Silhouette::Partial`]);
+    /// [`Completer::complete_fused_in`] says when the partial is the whole silhouette.
     pub fn complete_fused(
         &self,
         partial: &PointCloud,
         viewpoint: &Point3<f32>,
+        seed: u64,
+    ) -> Result<FusedCompletion> {
+        self.complete_fused_in(partial, viewpoint, Silhouette::Partial, seed)
+    }
+
+    /// [`Completer::complete_fused`] for a partial that is `silhouette` of the object's:
+    /// [`Silhouette::Whole`] (a lone object wholly inside the image) also drops the
+    /// completion points outside the seen silhouette.
+    pub fn complete_fused_in(
+        &self,
+        partial: &PointCloud,
+        viewpoint: &Point3<f32>,
+        silhouette: Silhouette,
         seed: u64,
     ) -> Result<FusedCompletion> {
         let (snapped, snap) = self.complete_snapped(partial, seed)?;
@@ -123,6 +139,7 @@ impl Completer {
             partial,
             viewpoint,
             crate::visibility::DEFAULT_MARGIN_M,
+            silhouette,
         )?;
         Ok(FusedCompletion {
             cloud,

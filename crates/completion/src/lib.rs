@@ -116,4 +116,4 @@ pub use net::{
 };
 pub use oracle::{oracle_from_mesh, oracle_from_points};
 pub use residual::{ResidualNet, ResidualWidths};
-pub use visibility::{VisibilityReport, fuse_by_visibility};
+pub use visibility::{Silhouette, VisibilityReport, fuse_by_visibility};

@@ -6,8 +6,16 @@
 //! saw through (in front of the seen point: wrong), a second, blurred copy of
 //! the seen surface (within a margin of it: the measured point is better), or
 //! hidden behind it (the completion's job: kept). A point on no seen ray lies
-//! outside the silhouette; the view cannot rule it out (a neighbour or the
-//! segmentation may have hidden it), so it is kept too.
+//! outside the silhouette. What that means depends on what the partial is
+//! ([`Silhouette`]): where a neighbour, the segmentation or the image border may
+//! have hidden part of the object, the view cannot rule the point out, and it is
+//! kept ([`Silhouette::Partial`]); where the object stood alone and wholly inside
+//! the image, the camera saw the table or the room beyond it on every other ray,
+//! the object's true surface all projects inside the seen silhouette, and such a
+//! point lies in space the camera saw through ([`Silhouette::Whole`]: dropped).
+//! On the demo's 24 views of the six unseen ycb-val objects (`demo --seed 1`, objects
+//! inside the image) dropping them took the fused EMD of the model shipped before
+//! 2026-12-24 from 0.61× to 0.48× the partial's and CD-L2 from 0.30× to 0.21×.
 //!
 //! [`fuse_by_visibility`] applies that test, ray by ray, where
 //! [`crate::fuse_with_partial`] drops every completion point within a radius of
@@ -37,13 +45,29 @@ pub const RAY_TOLERANCE_SPACINGS: f32 = 2.0;
 /// Seen rays compared per completion point (the nearest directions).
 const RAY_NEIGHBOURS: usize = 32;
 
+/// What the seen points are of the object's silhouette: whether a completion point on no
+/// seen ray may still be on the object (module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Silhouette {
+    /// Part of it: neighbours, the segmentation or the image border may hide some of the
+    /// object, so points outside the seen silhouette are kept.
+    #[default]
+    Partial,
+    /// All of it: a lone object wholly inside the image, every other ray seen to end
+    /// beyond it, so points outside the seen silhouette are dropped as seen-through space.
+    Whole,
+}
+
 /// What [`fuse_by_visibility`] kept and dropped of the completion.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct VisibilityReport {
     /// Completion points behind the seen surface, kept.
     pub occluded_kept: usize,
-    /// Completion points on no seen ray (outside the silhouette), kept.
+    /// Completion points on no seen ray (outside the silhouette), kept
+    /// ([`Silhouette::Partial`]).
     pub outside_kept: usize,
+    /// Completion points on no seen ray, dropped ([`Silhouette::Whole`]).
+    pub outside_dropped: usize,
     /// Completion points in front of the seen surface (in space the camera saw through).
     pub free_space_dropped: usize,
     /// Completion points within the margin of the seen surface, dropped for the seen points.
@@ -51,14 +75,15 @@ pub struct VisibilityReport {
 }
 
 /// The seen points, then the points of `completed` the camera at `viewpoint` could not have
-/// seen (module doc): behind the seen surface by more than `margin_m` along their ray, or on
-/// no seen ray. All in one frame, metres; seen points first, in their order, then the kept
-/// completion points in theirs.
+/// seen (module doc): behind the seen surface by more than `margin_m` along their ray, or,
+/// unless `silhouette` is [`Silhouette::Whole`], on no seen ray. All in one frame, metres;
+/// seen points first, in their order, then the kept completion points in theirs.
 pub fn fuse_by_visibility(
     completed: &PointCloud,
     partial: &PointCloud,
     viewpoint: &Point3<f32>,
     margin_m: f32,
+    silhouette: Silhouette,
 ) -> Result<(PointCloud, VisibilityReport)> {
     const FIELD: &str = "fuse_by_visibility";
     if !(margin_m.is_finite() && margin_m >= 0.0) {
@@ -100,6 +125,7 @@ pub fn fuse_by_visibility(
             .map(|(i, _)| seen[i].1)
             .reduce(f32::min);
         match front {
+            None if silhouette == Silhouette::Whole => report.outside_dropped += 1,
             None => {
                 report.outside_kept += 1;
                 points.push(*q);
@@ -163,13 +189,17 @@ mod tests {
             Point3::new(0.0, 0.0, 0.0),    // at the camera: seen through
             Point3::new(0.02, -0.02, 0.7), // behind, off-centre: kept
         ];
-        let (fused, report) = fuse_by_visibility(
-            &PointCloud::new(completed.clone()),
-            &PointCloud::new(seen.clone()),
-            &eye,
-            margin,
-        )
-        .unwrap();
+        let fuse = |silhouette| {
+            fuse_by_visibility(
+                &PointCloud::new(completed.clone()),
+                &PointCloud::new(seen.clone()),
+                &eye,
+                margin,
+                silhouette,
+            )
+            .unwrap()
+        };
+        let (fused, report) = fuse(Silhouette::Partial);
         assert_eq!(&fused.points()[..seen.len()], &seen[..]);
         assert_eq!(
             &fused.points()[seen.len()..],
@@ -180,6 +210,21 @@ mod tests {
             VisibilityReport {
                 occluded_kept: 2,
                 outside_kept: 1,
+                outside_dropped: 0,
+                free_space_dropped: 2,
+                on_surface_dropped: 2,
+            }
+        );
+        // The wall as the whole silhouette: the point beside it is in seen-through space.
+        let (fused, report) = fuse(Silhouette::Whole);
+        assert_eq!(&fused.points()[..seen.len()], &seen[..]);
+        assert_eq!(&fused.points()[seen.len()..], &[completed[3], completed[6]]);
+        assert_eq!(
+            report,
+            VisibilityReport {
+                occluded_kept: 2,
+                outside_kept: 0,
+                outside_dropped: 1,
                 free_space_dropped: 2,
                 on_surface_dropped: 2,
             }
@@ -202,13 +247,17 @@ mod tests {
             })
             .collect();
         let eye = Point3::from(offset);
-        let (fused, report) = fuse_by_visibility(
-            &PointCloud::new(completed.clone()),
-            &PointCloud::new(seen.clone()),
-            &eye,
-            0.02,
-        )
-        .unwrap();
+        let fuse = |silhouette| {
+            fuse_by_visibility(
+                &PointCloud::new(completed.clone()),
+                &PointCloud::new(seen.clone()),
+                &eye,
+                0.02,
+                silhouette,
+            )
+            .unwrap()
+        };
+        let (fused, report) = fuse(Silhouette::Partial);
         // Brute force: the median spacing and every seen ray within the tolerance, found by
         // comparing all pairs instead of through the tree.
         let dir = |p: &Point3<f32>| (p - eye).normalize();
@@ -226,22 +275,31 @@ mod tests {
             nn[nn.len() / 2]
         };
         let tol = RAY_TOLERANCE_SPACINGS * spacing;
+        let front = |q: &Point3<f32>| {
+            seen.iter()
+                .filter(|p| (dir(p) - dir(q)).norm() <= tol)
+                .map(|p| (p - eye).norm())
+                .reduce(f32::min)
+        };
         let kept: Vec<Point3<f32>> = completed
             .iter()
             .copied()
-            .filter(|q| {
-                let front = seen
-                    .iter()
-                    .filter(|p| (dir(p) - dir(q)).norm() <= tol)
-                    .map(|p| (p - eye).norm())
-                    .reduce(f32::min);
-                front.is_none_or(|f| (q - eye).norm() > f + 0.02)
-            })
+            .filter(|q| front(q).is_none_or(|f| (q - eye).norm() > f + 0.02))
             .collect();
         assert_eq!(&fused.points()[seen.len()..], &kept[..]);
         assert_eq!(report.occluded_kept + report.outside_kept, kept.len());
         assert!(report.free_space_dropped > 0 && report.on_surface_dropped > 0);
         assert!(report.occluded_kept > 0 && report.outside_kept > 0);
+        // The whole silhouette keeps only the points behind a seen one.
+        let (fused, whole) = fuse(Silhouette::Whole);
+        let behind: Vec<Point3<f32>> = completed
+            .iter()
+            .copied()
+            .filter(|q| front(q).is_some_and(|f| (q - eye).norm() > f + 0.02))
+            .collect();
+        assert_eq!(&fused.points()[seen.len()..], &behind[..]);
+        assert_eq!(whole.outside_dropped, report.outside_kept);
+        assert_eq!(whole.occluded_kept, report.occluded_kept);
     }
 
     #[test]
@@ -261,7 +319,7 @@ mod tests {
             (&PointCloud::new(vec![]), eye, 0.01),
         ] {
             assert!(matches!(
-                fuse_by_visibility(&completed, partial, &eye, margin),
+                fuse_by_visibility(&completed, partial, &eye, margin, Silhouette::Whole),
                 Err(CompletionError::InvalidConfig {
                     field: "fuse_by_visibility",
                     ..

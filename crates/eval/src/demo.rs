@@ -33,7 +33,7 @@ use std::time::Instant;
 use cloud::PointCloud;
 use cloud::fps::farthest_point_down_sample;
 use cloud::io::ros2::{Ros2Header, Ros2Time};
-use completion::Completer;
+use completion::{Completer, Silhouette};
 use dataset::build::{BuildConfig, Source, build_dataset};
 use dataset::pairs::{PairConfig, PairFrame};
 use dataset::reader::DatasetReader;
@@ -207,7 +207,8 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
             let rest = RestView::new(view)?;
             let seed = args.seed ^ ((o as u64) << 32 | v as u64);
             // One completion for both its fusions: planned on, and scored in metres.
-            let ours = rest.ours_camera_clouds(&completer, seed)?;
+            // The views are lone objects wholly inside the image: the whole silhouette.
+            let ours = rest.ours_camera_clouds(&completer, Silhouette::Whole, seed)?;
             let mut clouds = Vec::new();
             for method in SOURCES {
                 let points = if method == Method::OursCamera {

@@ -34,7 +34,7 @@ use std::collections::BTreeMap;
 use cloud::PointCloud;
 use cloud::reconstruction::{AlphaHullConfig, alpha_hull_mesh};
 use completion::visibility::DEFAULT_MARGIN_M;
-use completion::{Completer, fuse_by_visibility, fuse_with_partial, mirror_completion};
+use completion::{Completer, Silhouette, fuse_by_visibility, fuse_with_partial, mirror_completion};
 use dataset::views::ObjectView;
 use grasp_proposal::{
     AntipodalConfig, GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane,
@@ -190,11 +190,28 @@ impl<'a> RestView<'a> {
     /// rest frame, metres, points below the table top dropped: the cloud grasps are planned
     /// on (what [`RestView::cloud`] gives) and the same completion fused by what the camera
     /// could see instead (`completion::fuse_by_visibility`, the steps of `complete --fuse`).
-    pub fn ours_camera_clouds(&self, completer: &Completer, seed: u64) -> Result<OursCameraClouds> {
+    ///
+    /// `silhouette`: what the partial is of the object's silhouette
+    /// (`completion::Silhouette`); the views of `dataset::views` with its default settings
+    /// are lone objects wholly inside the image, [`Silhouette::Whole`].
+    pub fn ours_camera_clouds(
+        &self,
+        completer: &Completer,
+        silhouette: Silhouette,
+        seed: u64,
+    ) -> Result<OursCameraClouds> {
         let (snapped, partial) = self.snapped_completion(Method::OursCamera, completer, seed)?;
+        let (fused, _) = fuse_by_visibility(
+            &snapped,
+            &partial,
+            &self.viewpoint(),
+            DEFAULT_MARGIN_M,
+            silhouette,
+        )?;
+        // Planned on the radius fusion whatever the silhouette: dropping the points outside
+        // it as well moved grasp success by less than its scatter (demo seed 1, the model
+        // shipped before 2026-12-24: parallel jaw 83 → 87 of 160, 3-finger 55 → 53).
         let planning = fuse_with_partial(&snapped, &partial, FUSE_RADIUS_M)?;
-        let (fused, _) =
-            fuse_by_visibility(&snapped, &partial, &self.viewpoint(), DEFAULT_MARGIN_M)?;
         Ok(OursCameraClouds {
             planning: usable(planning.points().iter().copied()),
             fused_visible: above_table(fused.points().iter().copied()),
@@ -787,12 +804,14 @@ mod tests {
         let views = render_object_views(&catalog, "mug", 1, &ViewConfig::default(), 2).unwrap();
         let rest = RestView::new(&views[0]).unwrap();
         let completer = Completer::load(&crate::shipped::shipped_checkpoint()).unwrap();
-        let ours = rest.ours_camera_clouds(&completer, 3).unwrap();
+        let ours = rest
+            .ours_camera_clouds(&completer, Silhouette::Whole, 3)
+            .unwrap();
         let planning = rest.cloud(Method::OursCamera, Some(&completer), 3).unwrap();
         assert_eq!(ours.planning, planning);
         let partial = PointCloud::new(views[0].partial_camera.clone());
         let fused = completer
-            .complete_fused(&partial, &Point3::origin(), 3)
+            .complete_fused_in(&partial, &Point3::origin(), Silhouette::Whole, 3)
             .unwrap();
         let expected = above_table(
             fused
