@@ -764,9 +764,7 @@ mod tests {
         use dataset::synthetic::ObjectCatalog;
         use dataset::views::{ViewConfig, render_object_views};
         let catalog = ObjectCatalog::procedural();
-        let views = render_object_views(&catalog, "box", 1, &ViewConfig::default(), 1).unwrap();
-        let rest = RestView::new(&views[0]).unwrap();
-        let points = rest.cloud(Method::GroundTruth, None, 1).unwrap().unwrap();
+        let views = render_object_views(&catalog, "box", 6, &ViewConfig::default(), 1).unwrap();
         let grippers: Vec<(String, GripperModel)> = [
             grasp_sim::BuiltinGripper::ParallelJaw,
             grasp_sim::BuiltinGripper::ThreeFinger,
@@ -784,7 +782,18 @@ mod tests {
             seed: 1,
             try_unfit: false,
         };
-        let unfit = unfit_per_gripper(&rest, &protocol, &grippers).unwrap();
+        // The first view both grippers fit: redrawing views cut by the image edge changed
+        // which comes first, and not every rest pose fits both.
+        let (rest, unfit) = views
+            .iter()
+            .map(|v| {
+                let rest = RestView::new(v).unwrap();
+                let unfit = unfit_per_gripper(&rest, &protocol, &grippers).unwrap();
+                (rest, unfit)
+            })
+            .find(|(_, unfit)| unfit.iter().all(Option::is_none))
+            .expect("no view of six that both grippers fit");
+        let points = rest.cloud(Method::GroundTruth, None, 1).unwrap().unwrap();
         let view = success_view(&rest, &points, None, &protocol, &grippers, &unfit, 10).unwrap();
         for (name, tally) in &view.per_gripper {
             assert_eq!(tally.trials, 10);
