@@ -517,24 +517,6 @@ fn complete_fuse_keeps_the_seen_points_and_adds_only_what_the_camera_could_not_s
     assert_eq!(drawn, 512);
     assert_eq!(count("outside_dropped"), 0);
     assert!(count("free_space_dropped") + count("on_surface_dropped") > 0);
-    assert!(
-        count("outside_kept") > 0,
-        "the test shows --whole-silhouette nothing"
-    );
-    // The patch as the whole silhouette: the same completion, less what lay outside it.
-    let (whole, json_whole) = run(&["--whole-silhouette"], "fused-whole.ply");
-    let w = &json_whole["fusion"];
-    let count_whole = |k: &str| w[k].as_u64().unwrap() as usize;
-    assert_eq!(count_whole("outside_kept"), 0);
-    assert_eq!(count_whole("outside_dropped"), count("outside_kept"));
-    for k in ["occluded_kept", "free_space_dropped", "on_surface_dropped"] {
-        assert_eq!(count_whole(k), count(k), "{k}");
-    }
-    assert_eq!(whole.len(), seen + count("occluded_kept"));
-    // Every point it kept is one of the plain fusion's.
-    for p in whole.points() {
-        assert!(fused.points().contains(p), "{p:?}");
-    }
     let bad = complete_cmd(&shipped, &input)
         .arg("--whole-silhouette")
         .output()
@@ -555,6 +537,30 @@ fn complete_fuse_keeps_the_seen_points_and_adds_only_what_the_camera_could_not_s
         serde_json::json!([0.5, 0.0, 0.0])
     );
     assert_ne!(other.points(), fused.points());
+    // Seen from the side the patch's silhouette is a sliver, and much of the completion lies
+    // outside it. As the whole silhouette: the same completion, less what lay outside.
+    let f2 = &json2["fusion"];
+    let count2 = |k: &str| f2[k].as_u64().unwrap() as usize;
+    assert!(
+        count2("outside_kept") > 0,
+        "the test shows --whole-silhouette nothing"
+    );
+    let (whole, json_whole) = run(
+        &["--viewpoint", "0.5,0,0", "--whole-silhouette"],
+        "fused-side-whole.ply",
+    );
+    let w = &json_whole["fusion"];
+    let count_whole = |k: &str| w[k].as_u64().unwrap() as usize;
+    assert_eq!(count_whole("outside_kept"), 0);
+    assert_eq!(count_whole("outside_dropped"), count2("outside_kept"));
+    for k in ["occluded_kept", "free_space_dropped", "on_surface_dropped"] {
+        assert_eq!(count_whole(k), count2(k), "{k}");
+    }
+    assert_eq!(whole.len(), seen + count2("occluded_kept"));
+    // Every point it kept is one of the plain fusion's.
+    for p in whole.points() {
+        assert!(other.points().contains(p), "{p:?}");
+    }
     // --viewpoint belongs to --fuse, and must be three finite numbers.
     let bad = complete_cmd(&shipped, &input)
         .args(["--viewpoint", "0,0,0"])
