@@ -64,24 +64,36 @@ impl PyCompleter {
     /// The completion snapped onto `points` and fused with them by what a camera at
     /// `viewpoint` could see (`completion::Completer::complete_fused`): the seen points
     /// first, then the completion points the view could not rule out, and the counts.
-    #[pyo3(signature = (points, viewpoint=(0.0, 0.0, 0.0), seed=0))]
+    /// `whole_silhouette`: the object stood alone and wholly inside the image
+    /// (`completion::Silhouette::Whole`), so points outside the seen silhouette go too.
+    #[pyo3(signature = (points, viewpoint=(0.0, 0.0, 0.0), seed=0, whole_silhouette=false))]
     fn complete_fused<'py>(
         &self,
         py: Python<'py>,
         points: &Bound<'py, PyAny>,
         viewpoint: (f32, f32, f32),
         seed: u64,
+        whole_silhouette: bool,
     ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyDict>)> {
         let partial = PointCloud::new(arrays::points(points, "points")?);
         let eye = nalgebra::Point3::new(viewpoint.0, viewpoint.1, viewpoint.2);
+        let silhouette = if whole_silhouette {
+            completion::Silhouette::Whole
+        } else {
+            completion::Silhouette::Partial
+        };
         let fused = py
-            .detach(|| self.inner.complete_fused(&partial, &eye, seed))
+            .detach(|| {
+                self.inner
+                    .complete_fused_in(&partial, &eye, silhouette, seed)
+            })
             .map_err(completion_error)?;
         let info = PyDict::new(py);
         let v = fused.visibility;
         info.set_item("seen_points", partial.len())?;
         info.set_item("occluded_kept", v.occluded_kept)?;
         info.set_item("outside_kept", v.outside_kept)?;
+        info.set_item("outside_dropped", v.outside_dropped)?;
         info.set_item("free_space_dropped", v.free_space_dropped)?;
         info.set_item("on_surface_dropped", v.on_surface_dropped)?;
         let t = fused.snap.translation;

@@ -67,5 +67,16 @@ def test_complete_fused_equals_xtask_complete_fuse_and_keeps_the_seen_points(
     assert len(fused) - len(partial) == fused.occluded_kept + fused.outside_kept
     assert fused.free_space_dropped + fused.on_surface_dropped > 0
     assert len(fused.snap_translation_m) == 3
+    assert fused.outside_dropped == 0
+    # The whole silhouette: as `--whole-silhouette`, the plain fusion less its outside points.
+    out_whole = tmp_path / "fused-whole.npy"
+    xtask(
+        "complete", "--input", src, "--output", out_whole, "--seed", 2, "--threads", 1,
+        "--fuse", "--viewpoint", ",".join(str(c) for c in eye), "--whole-silhouette",
+    )
+    whole = transsc.Completer().complete_fused(partial, viewpoint=eye, seed=2, whole_silhouette=True)
+    assert transsc.read_cloud(out_whole).tobytes() == whole.points.tobytes()
+    assert whole.outside_kept == 0 and whole.outside_dropped == fused.outside_kept
+    assert len(whole) == len(partial) + fused.occluded_kept
     with pytest.raises(ValueError, match="viewpoint"):
         transsc.Completer().complete_fused(partial, viewpoint=(0.0, float("inf"), 0.0))

@@ -166,14 +166,20 @@ class Completer:
         least that many). The same cloud and seed give the same bytes."""
         return self._inner.complete(points, seed, min_points)
 
-    def complete_fused(self, points, viewpoint=(0.0, 0.0, 0.0), seed: int = 0) -> "FusedCompletion":
+    def complete_fused(
+        self, points, viewpoint=(0.0, 0.0, 0.0), seed: int = 0, whole_silhouette: bool = False
+    ) -> "FusedCompletion":
         """The single-view job, as ``cargo xtask complete --fuse``: the completion (as dense as
         ``points``) snapped onto the seen points and fused with them by what a camera at
         ``viewpoint`` (metres, the cloud's frame; the origin for a camera-frame cloud) could
         see. The seen points stay as measured and come first; a completion point is dropped
         when it lies in front of the seen surface on its ray (space the camera saw through)
-        or within 1 cm of it."""
-        cloud, info = self._inner.complete_fused(points, tuple(float(c) for c in viewpoint), seed)
+        or within 1 cm of it. ``whole_silhouette=True`` (``--whole-silhouette``): the object
+        stood alone and wholly inside the image, so completion points outside the seen
+        silhouette are dropped too."""
+        cloud, info = self._inner.complete_fused(
+            points, tuple(float(c) for c in viewpoint), seed, bool(whole_silhouette)
+        )
         return FusedCompletion(points=cloud, **info)
 
     @property
@@ -200,14 +206,15 @@ class FusedCompletion:
     """What ``Completer.complete_fused`` gives: ``points`` ``(N, 3)`` metres, the first
     ``seen_points`` of them the partial as given; how many completion points were kept behind
     the seen surface (``occluded_kept``) or outside its silhouette (``outside_kept``), and
-    dropped in seen free space (``free_space_dropped``) or on the seen surface
-    (``on_surface_dropped``); and the shift that snapped the completion onto the seen points
+    dropped in seen free space (``free_space_dropped``), outside a whole silhouette
+    (``outside_dropped``) or on the seen surface (``on_surface_dropped``); and the shift that snapped the completion onto the seen points
     (``snap_translation_m``)."""
 
     points: np.ndarray
     seen_points: int
     occluded_kept: int
     outside_kept: int
+    outside_dropped: int
     free_space_dropped: int
     on_surface_dropped: int
     snap_translation_m: tuple
