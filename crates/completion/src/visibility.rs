@@ -13,9 +13,10 @@
 //! the image, the camera saw the table or the room beyond it on every other ray,
 //! the object's true surface all projects inside the seen silhouette, and such a
 //! point lies in space the camera saw through ([`Silhouette::Whole`]: dropped).
-//! On the demo's 24 views of the six unseen ycb-val objects (`demo --seed 1`, objects
-//! inside the image) dropping them took the fused EMD of the model shipped before
-//! 2026-12-24 from 0.61× to 0.48× the partial's and CD-L2 from 0.30× to 0.21×.
+//! In a one-off comparison on the demo's 24 views of the six unseen ycb-val objects
+//! (`demo --seed 1`, objects inside the image; the demo now always drops them, so it
+//! cannot repeat the other side), dropping them took the fused EMD of the model shipped
+//! before 2026-12-24 from 0.61× to 0.48× the partial's and CD-L2 from 0.30× to 0.21×.
 //!
 //! [`fuse_by_visibility`] applies that test, ray by ray, where
 //! [`crate::fuse_with_partial`] drops every completion point within a radius of

@@ -208,9 +208,10 @@ impl<'a> RestView<'a> {
             DEFAULT_MARGIN_M,
             silhouette,
         )?;
-        // Planned on the radius fusion whatever the silhouette: dropping the points outside
-        // it as well moved grasp success by less than its scatter (demo seed 1, the model
-        // shipped before 2026-12-24: parallel jaw 83 → 87 of 160, 3-finger 55 → 53).
+        // Planned on the radius fusion whatever the silhouette: in a one-off comparison (not
+        // kept in the repository; demo seed 1, the model shipped before 2026-12-24) dropping
+        // the points outside it as well moved grasp success by less than its scatter
+        // (parallel jaw 83 → 87 of 160, 3-finger 55 → 53).
         let planning = fuse_with_partial(&snapped, &partial, FUSE_RADIUS_M)?;
         Ok(OursCameraClouds {
             planning: usable(planning.points().iter().copied()),
