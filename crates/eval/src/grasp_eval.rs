@@ -74,6 +74,16 @@ pub(crate) fn table_plane(z_m: f32, approach_back_m: f32) -> SupportPlane {
 /// the partial 20 %), not on the default seed's views that the README reports.
 const FUSE_RADIUS_M: f32 = 0.03;
 
+/// Spacing of the columns under every cloud point that GPG plans on and the ranking scores
+/// (`grasp_proposal::SupportPlane::fill_below`): the space under the object, which no
+/// camera above the table sees, is an obstacle. Chosen on the validation objects, `demo
+/// --seed` 7, 8 and 9 (72 views, the top 10 grasps each); grasps that held without → with
+/// the fill: parallel jaw partial 280 → 300 of 490, completed 292 of 490 → 305 of 489,
+/// truth 368 of 480 → 367 of 481; 3-finger partial 173 → 193, completed 172 → 205, truth
+/// 223 → 253, each of 480. Most fingertips that struck the true object on the lying windex
+/// bottle, planned on the completion, had reached under its widest part.
+const SUPPORT_FILL_STEP_M: f32 = 0.004;
+
 /// Where a method's cloud comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -507,8 +517,10 @@ pub fn graspit_view(
     })
 }
 
-/// Top-K GPG grasps of one cloud, ranked by the analytic cloud score, with their scores.
-/// `min_closing_height` is the gripper's ([`GpgConfig::min_closing_height`]).
+/// Top-K GPG grasps of one cloud (rest frame: the table is z = 0), ranked by the analytic
+/// cloud score, with their scores; both plan on the cloud filled down to the table
+/// ([`SUPPORT_FILL_STEP_M`]). `min_closing_height` is the gripper's
+/// ([`GpgConfig::min_closing_height`]).
 pub fn ranked_gpg_grasps(
     points: &[Point3<f32>],
     viewpoint: Option<Point3<f32>>,
@@ -517,6 +529,8 @@ pub fn ranked_gpg_grasps(
     k: usize,
     seed: u64,
 ) -> Result<(Vec<Grasp>, Vec<f32>)> {
+    let table = table_plane(0.0, APPROACH_BACK_M);
+    let points = table.fill_below(points, SUPPORT_FILL_STEP_M)?;
     let config = GpgConfig {
         normal_orientation: match viewpoint {
             Some(v) => NormalOrientation::TowardsViewpoint([v.x, v.y, v.z]),
@@ -529,16 +543,16 @@ pub fn ranked_gpg_grasps(
         normal_rotations: 8,
         seed,
         // The table top of the rest frame: GPG places and deepens the hand around it.
-        support: Some(table_plane(0.0, APPROACH_BACK_M)),
+        support: Some(table),
         min_closing_height,
         ..GpgConfig::default()
     };
-    let proposals = propose_gpg(&PointCloud::new(points.to_vec()), hand, &config)?;
+    let proposals = propose_gpg(&PointCloud::new(points.clone()), hand, &config)?;
     let candidates = proposals.grasps;
     if candidates.is_empty() {
         return Ok((Vec::new(), Vec::new()));
     }
-    let prepared = CloudForQuality::new(points).context("preparing the cloud for scoring")?;
+    let prepared = CloudForQuality::new(&points).context("preparing the cloud for scoring")?;
     let scores = analytic_scores_on_cloud(&candidates, &prepared, hand)?;
     let order = top_k_order(&scores, k);
     Ok((

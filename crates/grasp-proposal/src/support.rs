@@ -169,6 +169,35 @@ impl SupportPlane {
         )
     }
 
+    /// `points` followed by, under each point on the free side, a column of points down to
+    /// the plane `step_m` apart (along −normal, while more than `step_m / 2` above it): the
+    /// object's underside as an obstacle. A camera above a table never sees under an
+    /// object's widest part, and a completion only guesses it; planning on the filled cloud
+    /// keeps fingers from reaching under a bulge the cloud may have wrong (a lying bottle's
+    /// lower half), at the price of the grasps that truly tuck under an overhang.
+    ///
+    /// Errors: `step_m` not a finite positive length, or an invalid plane.
+    pub fn fill_below(&self, points: &[Point3<f32>], step_m: f32) -> Result<Vec<Point3<f32>>> {
+        self.validate()?;
+        if !(step_m.is_finite() && step_m > 0.0) {
+            return Err(GraspError::InvalidConfig {
+                config: "support fill",
+                field: "step_m",
+                expected: "a finite length > 0 (metres)",
+                found: format!("{step_m}"),
+            });
+        }
+        let down = -self.unit_up();
+        let mut out = points.to_vec();
+        for p in points {
+            // Whole steps that stay more than half a step above the plane.
+            let height = self.signed_distance(p);
+            let steps = ((height - 0.5 * step_m) / step_m).ceil() as i64 - 1;
+            out.extend((1..=steps.max(0)).map(|k| p + down * (k as f32 * step_m)));
+        }
+        Ok(out)
+    }
+
     /// Whether the grasp passes both tests: its approach is in the cone and
     /// its hand clears the plane.
     pub fn admits(&self, grasp: &Grasp, hand: &HandGeometry) -> bool {
@@ -274,6 +303,47 @@ mod tests {
         };
         assert!(narrow.admits_approach(&Vector3::new(0.4, 0.0, -1.0)));
         assert!(!narrow.admits_approach(&Vector3::new(1.0, 0.0, -1.0)));
+    }
+
+    /// Columns by brute force: walk down from each point in steps, keep while above half a
+    /// step; on a tilted plane too; points below the plane get no column.
+    #[test]
+    fn fill_below_adds_a_column_down_to_the_plane() {
+        let table = SupportPlane::table(0.0, 0.2);
+        let points = [
+            Point3::new(0.01, 0.02, 0.0175),
+            Point3::new(0.0, 0.0, 0.003),
+            Point3::new(0.0, 0.0, -0.01),
+            Point3::new(0.0, 0.0, 0.008),
+        ];
+        let got = table.fill_below(&points, 0.004).unwrap();
+        assert_eq!(&got[..4], &points);
+        // 0.0175 → 0.0135, 0.0095, 0.0055 (0.0015 is under half a step); 0.008 → 0.004
+        // (0.004 > 0.002; the next, 0, is not).
+        let want_z = [0.0135, 0.0095, 0.0055, 0.004];
+        assert_eq!(got.len(), 4 + want_z.len());
+        for (q, z) in got[4..].iter().zip(want_z) {
+            assert!((q.z - z).abs() < 1e-6, "{q:?}");
+        }
+        assert!(got[4..7].iter().all(|q| q.x == 0.01 && q.y == 0.02));
+        // Tilted: a plane through the origin with normal (1, 0, 1)/√2.
+        let tilted = SupportPlane::new(Point3::origin(), Vector3::new(1.0, 0.0, 1.0));
+        let p = Point3::new(0.01, 0.0, 0.01);
+        let column = tilted.fill_below(&[p], 0.003).unwrap();
+        let mut brute = vec![p];
+        let mut q = p - tilted.unit_up() * 0.003;
+        while tilted.signed_distance(&q) > 0.0015 {
+            brute.push(q);
+            q -= tilted.unit_up() * 0.003;
+        }
+        assert_eq!(column.len(), brute.len());
+        for (a, b) in column.iter().zip(&brute) {
+            assert!((a - b).norm() < 1e-6);
+        }
+        for bad in [0.0, -0.004, f32::NAN] {
+            let e = table.fill_below(&points, bad).unwrap_err().to_string();
+            assert!(e.contains("step_m"), "{e}");
+        }
     }
 
     /// The closed form against the corner test of `hand_clears_plane`, on

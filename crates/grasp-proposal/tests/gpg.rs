@@ -485,3 +485,57 @@ fn a_closing_height_beyond_the_hand_leaves_only_too_short_candidates() {
     let e = propose_gpg(&cloud, &hand, &bad).unwrap_err().to_string();
     assert!(e.contains("min_closing_height"), "{e}");
 }
+
+/// A 6 × 6 cm plate's top face 5 cm above the table, as a camera above sees it (nothing of
+/// what holds it up). Planned on as seen, GPG pinches it with a finger in the space under
+/// it, which the camera never saw; on the cloud filled down to the table
+/// (`SupportPlane::fill_below`) no hand reaches under it. Checked against a grid filling
+/// the space under the plate with the box test written out from hand.rs's documentation.
+#[test]
+fn filled_below_the_table_no_finger_reaches_under_what_the_camera_saw() {
+    let n = 25;
+    let plate: Vec<Point3<f32>> = (0..n * n)
+        .map(|i| {
+            let (u, v) = (
+                (i % n) as f32 / (n - 1) as f32,
+                (i / n) as f32 / (n - 1) as f32,
+            );
+            Point3::new(-0.03 + 0.06 * u, -0.03 + 0.06 * v, 0.05)
+        })
+        .collect();
+    let under: Vec<Point3<f32>> = (0..12 * 12 * 10)
+        .map(|i| {
+            let (a, b, c) = (i % 12, (i / 12) % 12, i / 144);
+            Point3::new(
+                -0.0275 + 0.005 * a as f32,
+                -0.0275 + 0.005 * b as f32,
+                0.004 + 0.0045 * c as f32,
+            )
+        })
+        .collect();
+    let hand = HandGeometry::default();
+    let table = grasp_proposal::SupportPlane::from_coefficients([0.0, 0.0, 1.0, 0.0]).unwrap();
+    let config = GpgConfig {
+        num_samples: 150,
+        normal_rotations: 4,
+        seed: 2,
+        support: Some(table),
+        ..GpgConfig::default()
+    };
+    let reaches_under = |g: &Grasp| {
+        under
+            .iter()
+            .any(|p| in_hand_solid(&hand, g.width, &local(g, p)))
+    };
+    let seen = propose_gpg(&PointCloud::new(plate.clone()), &hand, &config).unwrap();
+    assert!(
+        seen.grasps.iter().any(reaches_under),
+        "as seen, some grasp should reach under the plate"
+    );
+    let filled = table.fill_below(&plate, 0.004).unwrap();
+    let out = propose_gpg(&PointCloud::new(filled), &hand, &config).unwrap();
+    assert!(!out.grasps.is_empty(), "{:?}", out.rejected);
+    for g in &out.grasps {
+        assert!(!reaches_under(g), "{g:?} reaches under the plate");
+    }
+}
