@@ -134,6 +134,51 @@ fn the_quick_demo_writes_a_report_figures_and_a_readable_recording() {
         assert!(s["trials"].as_u64().unwrap() <= 4 * tried, "{s}");
     }
 
+    // The completion's gain: the pooled difference recomputed from the per-view rows, over
+    // the views both sources were tried on, inside its own interval.
+    let rows = json["success_per_view"].as_array().unwrap();
+    let gains = json["completion_gain"].as_array().unwrap();
+    assert_eq!(gains.len(), 2, "one per gripper");
+    for g in gains {
+        let tried = |source: &str| {
+            rows.iter()
+                .filter(|r| r["gripper"] == g["gripper"] && r["source"] == source)
+                .filter(|r| r["views"].as_u64().unwrap() > 0)
+                .map(|r| {
+                    let key = (r["object"].to_string(), r["view"].as_u64().unwrap());
+                    (
+                        key,
+                        (r["passed"].as_u64().unwrap(), r["trials"].as_u64().unwrap()),
+                    )
+                })
+                .collect::<std::collections::BTreeMap<_, _>>()
+        };
+        let (partial, ours) = (tried("partial"), tried("ours-camera"));
+        let both: Vec<_> = ours.keys().filter(|k| partial.contains_key(*k)).collect();
+        assert_eq!(g["views"].as_u64().unwrap() as usize, both.len(), "{g}");
+        let pooled = |side: &std::collections::BTreeMap<_, (u64, u64)>| {
+            let (p, n) = both.iter().fold((0, 0), |(p, n), k| {
+                let (a, b) = side[*k];
+                (p + a, n + b)
+            });
+            (n > 0).then(|| p as f64 / n as f64)
+        };
+        match (pooled(&ours), pooled(&partial), g["difference"].as_f64()) {
+            (Some(o), Some(p), Some(d)) => {
+                assert!((d - (o - p)).abs() < 1e-12, "{g}");
+                let (lo, hi) = (
+                    g["ci95"][0].as_f64().unwrap(),
+                    g["ci95"][1].as_f64().unwrap(),
+                );
+                assert!(
+                    lo <= d + 1e-12 && d <= hi + 1e-12 && -1.0 <= lo && hi <= 1.0,
+                    "{g}"
+                );
+            }
+            (o, p, d) => assert!(d.is_none() && (o.is_none() || p.is_none()), "{g}"),
+        }
+    }
+
     // Completion: better than its input, not better than a resampling of the truth.
     let c = &json["completion_normalised"];
     let (partial, ours, oracle) = (

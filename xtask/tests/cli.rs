@@ -176,6 +176,7 @@ fn demo_is_deterministic_and_names_a_missing_checkpoint() {
         "view_scores",
         "success",
         "success_per_view",
+        "completion_gain",
     ] {
         assert_eq!(first[key], second[key], "{key} differs between runs");
     }

@@ -22,6 +22,7 @@ use crate::grasp_eval::{Method, TrialTally, wilson_interval};
 use crate::plot::{Bar, render_clouds, write_bar_chart};
 use crate::plot_grasps::render_grasps;
 use crate::table::{MarkdownTable, write_text_atomically};
+use crate::tally::{PairedView, paired_rate_difference};
 
 /// The grippers of the with/without-completion trials.
 pub const GRIPPERS: [&str; 2] = ["parallel", "three-finger"];
@@ -108,6 +109,21 @@ pub struct DemoReport {
     pub mcap: PathBuf,
     /// Wall-clock time of the whole demo, seconds.
     pub elapsed_s: f64,
+}
+
+/// Bootstrap resamples of [`DemoReport::completion_gains`].
+pub const GAIN_RESAMPLES: usize = 2000;
+
+/// What completing the partial first did to one gripper's success ([`DemoReport::completion_gains`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CompletionGain {
+    /// Name of the gripper.
+    pub gripper: String,
+    /// Views tried with grasps on both the partial and the completed cloud.
+    pub views: usize,
+    /// Completed minus partial success rate over those views' trials, with its 95 % paired
+    /// bootstrap interval; `None` when either has no trial.
+    pub gain: Option<(f64, (f64, f64))>,
 }
 
 /// Files written by [`write_demo_report`], relative to the output folder.
@@ -209,6 +225,57 @@ impl DemoReport {
         table.render()
     }
 
+    /// Per gripper: the views both the partial and the completion were tried on, and the
+    /// completion's gain in success rate over the partial on them with its paired 95 %
+    /// bootstrap interval ([`paired_rate_difference`], [`GAIN_RESAMPLES`] resamples seeded
+    /// by the run's seed); `None` without trials.
+    pub fn completion_gains(&self) -> Vec<CompletionGain> {
+        GRIPPERS
+            .iter()
+            .map(|&gripper| {
+                let tried = |source: Method| {
+                    self.success
+                        .iter()
+                        .filter(move |r| r.gripper == gripper && r.source == source)
+                        .filter(|r| r.tally.views > 0)
+                        .map(|r| {
+                            (
+                                (r.object.as_str(), r.view),
+                                (r.tally.passed, r.tally.trials),
+                            )
+                        })
+                };
+                let partial: BTreeMap<_, _> = tried(Method::Partial).collect();
+                let views: Vec<PairedView> = tried(Method::OursCamera)
+                    .filter_map(|(key, ours)| partial.get(&key).map(|&p| [p, ours]))
+                    .collect();
+                CompletionGain {
+                    gripper: gripper.to_string(),
+                    views: views.len(),
+                    gain: paired_rate_difference(&views, GAIN_RESAMPLES, self.seed),
+                }
+            })
+            .collect()
+    }
+
+    fn gain_table(&self) -> String {
+        let mut table = MarkdownTable::new([
+            "gripper",
+            "views tried by both",
+            "completed − partial, points of success rate [95 % paired interval]",
+        ]);
+        for g in self.completion_gains() {
+            let cell = match g.gain {
+                Some((d, (lo, hi))) => {
+                    format!("{:+.1} [{:+.1}, {:+.1}]", d * 100.0, lo * 100.0, hi * 100.0)
+                }
+                None => "no trials".into(),
+            };
+            table.push([g.gripper, g.views.to_string(), cell]);
+        }
+        table.render()
+    }
+
     fn view_table(&self) -> String {
         let mut table = MarkdownTable::new([
             "object",
@@ -270,13 +337,14 @@ impl DemoReport {
         format!(
             "demo: {} objects, {} views each, top {} grasps, {:.0} s\n\n\
              Completion on the held-out dataset:\n\n{}\n\
-             Grasp success on the true objects (passed/tried, 95 % interval):\n\n{}",
+             Grasp success on the true objects (passed/tried, 95 % interval):\n\n{}\n{}",
             self.objects.len(),
             self.views_per_object,
             self.top,
             self.elapsed_s,
             render_tables(&self.completion, self.mean_scale_m),
-            self.success_table()
+            self.success_table(),
+            self.gain_table()
         )
     }
 
@@ -313,6 +381,12 @@ impl DemoReport {
             "view_scores": self.view_scores,
             "success": success,
             "success_per_view": self.success,
+            "completion_gain": self.completion_gains().iter().map(|g| json!({
+                "gripper": g.gripper,
+                "views": g.views,
+                "difference": g.gain.map(|(d, _)| d),
+                "ci95": g.gain.map(|(_, ci)| [ci.0, ci.1]),
+            })).collect::<Vec<_>>(),
             "elapsed_s": self.elapsed_s,
             "files": files,
         })
@@ -474,6 +548,12 @@ pub fn write_demo_report(report: &DemoReport, out: &Path) -> Result<DemoFiles> {
          grasp is a failed view, and adds no trial).\n\n",
     );
     md.push_str(&report.success_table());
+    md.push_str(
+        "\nWhat completing first changed, on the views both clouds were tried on: the \
+         difference of the pooled rates, and a 95 % interval from resampling the views \
+         (their trials share the object's pose, so they move together):\n\n",
+    );
+    md.push_str(&report.gain_table());
     md.push_str(
         "\nThe paper (Table VI, real UR5 + Robotiq 3-finger, six YCB objects, 10 tries each): \
          PointNetGPD 71.67 % without completion, 83.33 % with TransSC.\n\n",

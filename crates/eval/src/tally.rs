@@ -180,9 +180,102 @@ pub fn auc(scored: &[(f32, bool)]) -> Option<f64> {
     Some(wins / (positives as f64 * negatives as f64))
 }
 
+/// One view tried by two sources on the same true object: `(passed, trials)` of each.
+pub type PairedView = [(usize, usize); 2];
+
+/// How much the second source's pooled success rate beats the first's over the same views
+/// (Σ passed / Σ trials, second minus first), with a 95 % percentile bootstrap interval:
+/// the views resampled with replacement `resamples` times (ChaCha8 of `seed`), so trials of
+/// one view, which share its object pose, move together. Separate Wilson intervals ignore
+/// that pairing and overlap even where the same views clearly favour one source. `None`
+/// when either source has no trial or `resamples` is 0.
+pub fn paired_rate_difference(
+    views: &[PairedView],
+    resamples: usize,
+    seed: u64,
+) -> Option<(f64, (f64, f64))> {
+    use rand::{Rng, SeedableRng};
+    let difference = |sample: &mut dyn Iterator<Item = &PairedView>| {
+        let mut sums = [0usize; 4];
+        for [(pa, na), (pb, nb)] in sample {
+            sums[0] += pa;
+            sums[1] += na;
+            sums[2] += pb;
+            sums[3] += nb;
+        }
+        (sums[1] > 0 && sums[3] > 0)
+            .then(|| sums[2] as f64 / sums[3] as f64 - sums[0] as f64 / sums[1] as f64)
+    };
+    let point = difference(&mut views.iter())?;
+    if resamples == 0 {
+        return None;
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut draws: Vec<f64> = (0..resamples)
+        .filter_map(|_| {
+            let mut picks = (0..views.len()).map(|_| &views[rng.random_range(0..views.len())]);
+            difference(&mut picks)
+        })
+        .collect();
+    draws.sort_by(f64::total_cmp);
+    let at = |q: f64| draws[((draws.len() - 1) as f64 * q).round() as usize];
+    Some((point, (at(0.025), at(0.975))))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Against the cases with a known answer, and against the normal approximation: with one
+    /// trial per source and view, the difference is the mean of per-view differences, whose
+    /// 95 % interval is ±1.96·sd/√n; the interval's width shrinks as 1/√n.
+    #[test]
+    fn paired_difference_matches_known_cases_and_the_normal_approximation() {
+        let same: Vec<PairedView> = (0..30).map(|i| [(i % 4, 10), (i % 4, 10)]).collect();
+        assert_eq!(
+            paired_rate_difference(&same, 500, 1),
+            Some((0.0, (0.0, 0.0)))
+        );
+        let better: Vec<PairedView> = (0..30).map(|_| [(0, 10), (10, 10)]).collect();
+        assert_eq!(
+            paired_rate_difference(&better, 500, 1),
+            Some((1.0, (1.0, 1.0)))
+        );
+        assert_eq!(paired_rate_difference(&[[(0, 0), (3, 10)]], 500, 1), None);
+        assert_eq!(paired_rate_difference(&better, 0, 1), None);
+
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let views: Vec<PairedView> = (0..400)
+            .map(|_| {
+                [
+                    (rng.random_bool(0.4) as usize, 1),
+                    (rng.random_bool(0.55) as usize, 1),
+                ]
+            })
+            .collect();
+        let d: Vec<f64> = views.iter().map(|[a, b]| b.0 as f64 - a.0 as f64).collect();
+        let n = d.len() as f64;
+        let mean = d.iter().sum::<f64>() / n;
+        let sd = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        let (point, (lo, hi)) = paired_rate_difference(&views, 4000, 3).unwrap();
+        assert!((point - mean).abs() < 1e-12);
+        let half = 1.959_964 * sd / n.sqrt();
+        assert!(
+            ((hi - lo) / (2.0 * half) - 1.0).abs() < 0.1,
+            "{lo} {hi} ±{half}"
+        );
+        assert!(lo < point && point < hi);
+        // A quarter of the views: twice the width, give or take the bootstrap's scatter.
+        let (_, (lo4, hi4)) = paired_rate_difference(&views[..100], 4000, 3).unwrap();
+        let ratio = (hi4 - lo4) / (hi - lo);
+        assert!((1.7..2.3).contains(&ratio), "{ratio}");
+        // Same seed, same bytes.
+        assert_eq!(
+            paired_rate_difference(&views, 500, 5),
+            paired_rate_difference(&views, 500, 5)
+        );
+    }
 
     #[test]
     fn wilson_interval_matches_published_values() {
