@@ -78,6 +78,12 @@ pub struct GraspsArgs {
     /// the table normal; the default π/2 allows the whole free half-space.
     #[arg(long, requires = "table")]
     approach_cone: Option<f32>,
+    /// With `--table`: plan and score on the cloud filled down to the table, a column of
+    /// points under each point this many metres apart (0.004 in the experiments): the space
+    /// under the object, which no camera above the table sees, is an obstacle. The outputs
+    /// show the cloud as given.
+    #[arg(long, requires = "table")]
+    fill_below: Option<f32>,
     /// GPG seed points.
     #[arg(long, default_value_t = 100)]
     samples: usize,
@@ -177,7 +183,11 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
     check_threads(args.threads)?;
     let mut planner = GraspPlanner::new(hand)
         .with_gpg(config)
-        .with_scorer(scorer(&args)?)
+        .with_scorer(scorer(&args)?);
+    if let Some(step) = args.fill_below {
+        planner = planner.with_fill_below(step);
+    }
+    let mut planner = planner
         .with_threads(args.threads)
         .context("starting the worker threads")?;
     let planned = planner.plan(&cloud, args.seed)?;

@@ -158,6 +158,63 @@ fn bad_grasp_input_is_refused_naming_the_problem() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("cloud.ply"));
 }
 
+/// `--fill-below` plans on the cloud filled down to the table: the same grasps as planning
+/// on a file filled by the library first; it needs `--table` and a positive spacing.
+#[test]
+fn fill_below_plans_as_on_a_cloud_filled_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let plate: Vec<Point3<f32>> = (0..400)
+        .map(|i| {
+            let (u, v) = ((i % 20) as f32 / 19.0, (i / 20) as f32 / 19.0);
+            Point3::new(-0.03 + 0.06 * u, -0.03 + 0.06 * v, 0.05)
+        })
+        .collect();
+    let table = grasp_proposal::SupportPlane::table(0.0, 0.2);
+    let filled = PointCloud::new(table.fill_below(&plate, 0.004).unwrap());
+    let input = write_cloud(dir.path(), "plate.ply", &PointCloud::new(plate));
+    let by_hand = write_cloud(dir.path(), "filled.ply", &filled);
+    let plan = [
+        "--table",
+        "0,0,1,0",
+        "--top",
+        "5",
+        "--samples",
+        "60",
+        "--json",
+    ];
+    let got = ok(&xtask(
+        &[
+            &["grasps", "--input", &input, "--fill-below", "0.004"][..],
+            &plan[..],
+        ]
+        .concat(),
+    ));
+    let want = ok(&xtask(
+        &[&["grasps", "--input", &by_hand][..], &plan[..]].concat(),
+    ));
+    let grasps = |s: &str| serde_json::from_str::<serde_json::Value>(s).unwrap()["grasps"].clone();
+    assert_eq!(grasps(&got), grasps(&want));
+    assert!(!grasps(&got).as_array().unwrap().is_empty());
+    let unfilled = ok(&xtask(
+        &[&["grasps", "--input", &input][..], &plan[..]].concat(),
+    ));
+    assert_ne!(grasps(&got), grasps(&unfilled));
+
+    let out = xtask(&["grasps", "--input", &input, "--fill-below", "0.004"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--table"));
+    let out = xtask(
+        &[
+            &["grasps", "--input", &input, "--fill-below", "0"][..],
+            &plan[..],
+        ]
+        .concat(),
+    );
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("step_m"), "{e}");
+}
+
 #[test]
 fn grasp_dataset_resumes_and_trains_a_classifier_that_scores_grasps() {
     let dir = tempfile::tempdir().unwrap();

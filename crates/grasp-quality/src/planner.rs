@@ -25,6 +25,8 @@ pub struct GraspPlanner {
     hand: HandGeometry,
     gpg: GpgConfig,
     scorer: Scorer,
+    /// Spacing of the columns the cloud is filled with down to the table, metres.
+    fill_below_m: Option<f32>,
     /// `None`: the current rayon pool of whoever calls [`GraspPlanner::plan`].
     pool: Option<rayon::ThreadPool>,
 }
@@ -38,6 +40,7 @@ impl GraspPlanner {
             hand,
             gpg: GpgConfig::default(),
             scorer: Scorer::Analytic,
+            fill_below_m: None,
             pool: None,
         }
     }
@@ -53,6 +56,15 @@ impl GraspPlanner {
     /// approaches only from its free side (`grasp_proposal::support`).
     pub fn with_table(mut self, plane: SupportPlane) -> GraspPlanner {
         self.gpg.support = Some(plane);
+        self
+    }
+
+    /// Plan and score on the cloud filled down to the table, columns `step_m` metres apart
+    /// (`grasp_proposal::SupportPlane::fill_below`): the space under the object, which a
+    /// camera above the table never sees, becomes an obstacle. The experiments plan so, at
+    /// 4 mm. [`GraspPlanner::plan`] fails without a table.
+    pub fn with_fill_below(mut self, step_m: f32) -> GraspPlanner {
+        self.fill_below_m = Some(step_m);
         self
     }
 
@@ -98,8 +110,25 @@ impl GraspPlanner {
             hand,
             gpg,
             scorer,
+            fill_below_m,
             pool,
         } = self;
+        let filled = match (*fill_below_m, &gpg.support) {
+            (None, _) => None,
+            (Some(step), Some(table)) => Some(PointCloud::new(
+                table
+                    .fill_below(cloud.points(), step)
+                    .map_err(|e| QualityError::step("filling the cloud down to the table", e))?,
+            )),
+            (Some(step), None) => {
+                return Err(QualityError::InvalidParameter {
+                    field: "fill_below",
+                    expected: "a table to fill down to (with_table)",
+                    found: format!("{step} m and no table"),
+                });
+            }
+        };
+        let cloud = filled.as_ref().unwrap_or(cloud);
         let mut job = || -> Result<PlannedGrasps> {
             let config = GpgConfig {
                 seed,
@@ -158,6 +187,42 @@ mod tests {
             ),
             "{:?}",
             e.err()
+        );
+    }
+
+    /// Filling is planning on the filled cloud: the same grasps and scores as filling by
+    /// hand first; without a table it is refused.
+    #[test]
+    fn fill_below_plans_on_the_filled_cloud() {
+        let cloud: Vec<nalgebra::Point3<f32>> = (0..400)
+            .map(|i| {
+                let (u, v) = ((i % 20) as f32 / 19.0, (i / 20) as f32 / 19.0);
+                nalgebra::Point3::new(-0.03 + 0.06 * u, -0.03 + 0.06 * v, 0.05)
+            })
+            .collect();
+        let table = SupportPlane::table(0.0, 0.2);
+        let mut filling = GraspPlanner::new(HandGeometry::default())
+            .with_table(table)
+            .with_fill_below(0.004);
+        let got = filling.plan(&PointCloud::new(cloud.clone()), 3).unwrap();
+        let by_hand = PointCloud::new(table.fill_below(&cloud, 0.004).unwrap());
+        let mut plain = GraspPlanner::new(HandGeometry::default()).with_table(table);
+        assert_eq!(got, plain.plan(&by_hand, 3).unwrap());
+        assert!(!got.proposals.grasps.is_empty());
+        assert_ne!(got, plain.plan(&PointCloud::new(cloud.clone()), 3).unwrap());
+        let e = GraspPlanner::new(HandGeometry::default())
+            .with_fill_below(0.004)
+            .plan(&PointCloud::new(cloud), 3)
+            .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                QualityError::InvalidParameter {
+                    field: "fill_below",
+                    ..
+                }
+            ),
+            "{e}"
         );
     }
 }
