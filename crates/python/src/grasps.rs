@@ -66,7 +66,8 @@ fn scorer(name: &str, mesh: Option<PathBuf>, checkpoint: Option<PathBuf>) -> PyR
 #[pyfunction]
 #[pyo3(signature = (
     points, table=None, approach_cone=None, top=None, scorer="analytic", mesh=None,
-    checkpoint=None, hand=None, viewpoint=None, samples=100, seed=0, threads=None
+    checkpoint=None, hand=None, viewpoint=None, samples=100, seed=0, threads=None,
+    fill_below=None
 ))]
 #[allow(clippy::too_many_arguments)]
 pub fn propose_grasps<'py>(
@@ -83,6 +84,7 @@ pub fn propose_grasps<'py>(
     samples: usize,
     seed: u64,
     threads: Option<usize>,
+    fill_below: Option<f32>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let cloud = PointCloud::new(arrays::points(points, "points")?);
     if top == Some(0) {
@@ -97,6 +99,9 @@ pub fn propose_grasps<'py>(
     }
     if approach_cone.is_some() && table.is_none() {
         return Err(PyValueError::new_err("approach_cone= needs table="));
+    }
+    if fill_below.is_some() && table.is_none() {
+        return Err(PyValueError::new_err("fill_below= needs table="));
     }
     let hand = match &hand {
         Some(path) => HandGeometry::from_json_file(path).map_err(value_error)?,
@@ -127,6 +132,9 @@ pub fn propose_grasps<'py>(
     let scorer = self::scorer(scorer, mesh, checkpoint)?;
     let planned = py.detach(|| {
         let mut planner = GraspPlanner::new(hand).with_gpg(config).with_scorer(scorer);
+        if let Some(step) = fill_below {
+            planner = planner.with_fill_below(step);
+        }
         if let Some(n) = threads {
             planner = planner.with_threads(n)?;
         }

@@ -35,6 +35,20 @@ def test_propose_grasps_equals_xtask_grasps(tmp_path, scan_cloud, xtask):
     assert (np.diff(grasps.scores) <= 0).all()
     np.testing.assert_allclose(np.linalg.norm(grasps.quaternions, axis=1), 1.0, atol=1e-5)
     assert (grasps.approaches[:, 2] <= 1e-6).all()
+    # Filled down to the table, as `grasps --fill-below`.
+    filled = transsc.propose_grasps(
+        scan_cloud, table=table, top=8, samples=60, seed=1, threads=2, fill_below=0.004
+    )
+    cli = json.loads(
+        xtask(
+            "grasps", "--input", src, "--top", 8, "--samples", 60, "--seed", 1, "--json",
+            f"--table={','.join(map(str, table))}", "--fill-below", 0.004,
+        )
+    )
+    assert len(filled) == len(cli["grasps"]) > 0
+    for i, g in enumerate(cli["grasps"]):
+        np.testing.assert_array_equal(filled.positions[i], np.float32(g["position"]))
+        assert filled.scores[i] == np.float32(g["score"])
 
 
 def test_simulated_trials_equal_xtask_sim_grasp(tmp_path, scan_mesh, scan_cloud, xtask):
@@ -67,6 +81,10 @@ def test_bad_grasp_arguments_raise(tmp_path, scan_mesh, scan_cloud):
         transsc.propose_grasps(scan_cloud, scorer="pointnetgpd")
     with pytest.raises(ValueError, match="table"):
         transsc.propose_grasps(scan_cloud, table=(0, 0, 0, 1))
+    with pytest.raises(ValueError, match="fill_below= needs table="):
+        transsc.propose_grasps(scan_cloud, fill_below=0.004)
+    with pytest.raises(ValueError, match="step_m"):
+        transsc.propose_grasps(scan_cloud, table=(0, 0, 1, 0), fill_below=-1.0)
     one = (np.zeros((1, 3)), np.float32([[2.0, 0, 0, 0]]), np.float32([0.05]))
     with pytest.raises(ValueError, match=r"quaternions\[0\].*unit"):
         transsc.simulate_grasps(scan_mesh, one)

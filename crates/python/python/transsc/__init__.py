@@ -275,6 +275,7 @@ def propose_grasps(
     samples: int = 100,
     seed: int = 0,
     threads: Optional[int] = None,
+    fill_below: Optional[float] = None,
 ) -> Grasps:
     """GPG grasps on one object's cloud ``(N, 3)``, ranked best first, the ``top`` best kept
     (``None``: all), as ``cargo xtask grasps`` plans them.
@@ -286,7 +287,9 @@ def propose_grasps(
     (a trained classifier at ``checkpoint``) or ``"none"``. ``hand``: a PointNetGPD
     ``params.json`` (default Robotiq 2F-85). ``viewpoint``: the camera position for a
     single-view cloud (normals turned towards it); without it normals point away from the
-    centroid, right for complete clouds."""
+    centroid, right for complete clouds. ``fill_below`` (with ``table``): plan and score on the
+    cloud filled down to the table, a column of points under each point this many metres
+    apart (0.004 in the experiments), since no camera above the table sees under an object."""
     fs = lambda p: None if p is None else os.fspath(p)  # noqa: E731
     out = _core.propose_grasps(
         points,
@@ -301,6 +304,7 @@ def propose_grasps(
         samples=samples,
         seed=seed,
         threads=threads,
+        fill_below=fill_below,
     )
     return Grasps(**out)
 
