@@ -80,8 +80,9 @@ const FUSE_RADIUS_M: f32 = 0.03;
 /// --seed` 7, 8 and 9 (72 views, the top 10 grasps each); grasps that held without → with
 /// the fill: parallel jaw partial 280 → 300 of 490, completed 292 of 490 → 305 of 489,
 /// truth 368 of 480 → 367 of 481; 3-finger partial 173 → 193, completed 172 → 205, truth
-/// 223 → 253, each of 480. Most fingertips that struck the true object on the lying windex
-/// bottle, planned on the completion, had reached under its widest part.
+/// 223 → 253, each of 480. What led to it: of the parallel-jaw grasps planned on the
+/// completed windex bottle, lying (seeds 1 and 7), that struck the true object, 30 of 59 did
+/// so with fingertips under its widest part; that bottle itself did not gain.
 const SUPPORT_FILL_STEP_M: f32 = 0.004;
 
 /// Where a method's cloud comes from.
