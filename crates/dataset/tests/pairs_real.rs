@@ -118,14 +118,21 @@ fn too_few_points_are_skipped_with_the_reason() {
     )));
 }
 
-/// Label pixels of `class` on the image's four edges, walked edge by edge (the corners
-/// once each): the reference for `YcbFrame::mask_border_pixels`.
-fn border_pixels_by_edges(frame: &YcbFrame, class: u32) -> usize {
+/// Label pixels of `class` on the image's four edges, found by testing every pixel of the
+/// image for lying on one: the reference for `YcbFrame::mask_border_pixels`, which walks
+/// the edges.
+fn border_pixels_by_scan(frame: &YcbFrame, class: u32) -> usize {
     let (w, h) = (frame.label.width as usize, frame.label.height as usize);
-    let at = |u: usize, v: usize| frame.label.data[v * w + u] as u32 == class;
-    let mut n = (0..w).filter(|&u| at(u, 0)).count() + (0..w).filter(|&u| at(u, h - 1)).count();
-    n += (1..h - 1).filter(|&v| at(0, v)).count() + (1..h - 1).filter(|&v| at(w - 1, v)).count();
-    n
+    frame
+        .label
+        .data
+        .iter()
+        .enumerate()
+        .filter(|&(i, &l)| {
+            let (u, v) = (i % w, i / w);
+            l as u32 == class && (u == 0 || v == 0 || u + 1 == w || v + 1 == h)
+        })
+        .count()
 }
 
 #[test]
@@ -160,11 +167,11 @@ fn objects_running_off_the_image_are_skipped_only_when_asked() {
     for &cls in &frame.meta.cls_indexes {
         assert_eq!(
             frame.mask_border_pixels(cls),
-            border_pixels_by_edges(&frame, cls),
+            border_pixels_by_scan(&frame, cls),
             "class {cls}"
         );
     }
-    let expected = border_pixels_by_edges(&frame, target);
+    let expected = border_pixels_by_scan(&frame, target);
     assert!(expected >= 40);
 
     // Without the rule the object still gives a pair; with it, it is skipped, by name.
@@ -181,7 +188,7 @@ fn objects_running_off_the_image_are_skipped_only_when_asked() {
     // Every other object is skipped exactly when its own label touches an edge, and the
     // pairs kept are those cut without the rule.
     for s in &kept.samples {
-        let off = border_pixels_by_edges(&frame, s.class_index) > 0;
+        let off = border_pixels_by_scan(&frame, s.class_index) > 0;
         let same = skipped
             .samples
             .iter()

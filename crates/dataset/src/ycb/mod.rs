@@ -139,15 +139,27 @@ impl YcbFrame {
     /// it however little is hidden by other objects.
     pub fn mask_border_pixels(&self, class_index: u32) -> usize {
         let (w, h) = (self.label.width as usize, self.label.height as usize);
-        self.label
-            .data
+        if w == 0 || h == 0 {
+            return 0;
+        }
+        let at = |u: usize, v: usize| {
+            self.label
+                .data
+                .get(v * w + u)
+                .is_some_and(|&l| l as u32 == class_index)
+        };
+        // Walk the edges only: the top and bottom rows whole, then the two side columns
+        // between them, each pixel once however thin the image.
+        let rows = if h > 1 { vec![0, h - 1] } else { vec![0] };
+        let columns = if w > 1 { vec![0, w - 1] } else { vec![0] };
+        let on_rows: usize = rows
             .iter()
-            .enumerate()
-            .filter(|&(i, &l)| {
-                let (u, v) = (i % w, i / w);
-                l as u32 == class_index && (u == 0 || v == 0 || u + 1 == w || v + 1 == h)
-            })
-            .count()
+            .map(|&v| (0..w).filter(|&u| at(u, v)).count())
+            .sum();
+        let on_columns: usize = (1..h.saturating_sub(1))
+            .map(|v| columns.iter().filter(|&&u| at(u, v)).count())
+            .sum();
+        on_rows + on_columns
     }
 
     /// Number of pixels labelled `class_index`.
