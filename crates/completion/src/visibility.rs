@@ -48,11 +48,10 @@ const RAY_NEIGHBOURS: usize = 32;
 
 /// What the seen points are of the object's silhouette: whether a completion point on no
 /// seen ray may still be on the object (module doc).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Silhouette {
     /// Part of it: neighbours, the segmentation or the image border may hide some of the
     /// object, so points outside the seen silhouette are kept.
-    #[default]
     Partial,
     /// All of it: a lone object wholly inside the image, every other ray seen to end
     /// beyond it, so points outside the seen silhouette are dropped as seen-through space.
