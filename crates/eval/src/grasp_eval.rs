@@ -38,11 +38,9 @@ use completion::{Completer, Silhouette, fuse_by_visibility, fuse_with_partial, m
 use dataset::views::ObjectView;
 use grasp_proposal::{
     AntipodalConfig, GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane,
-    propose_antipodal, propose_gpg,
+    propose_antipodal,
 };
-use grasp_quality::{
-    CloudForQuality, ObjectForQuality, analytic_scores_on_cloud, analytic_scores_on_mesh,
-};
+use grasp_quality::{GraspPlanner, ObjectForQuality, analytic_scores_on_mesh};
 use grasp_sim::gripper::JointDrive;
 use grasp_sim::urdf::JointKind;
 use grasp_sim::{
@@ -519,8 +517,8 @@ pub fn graspit_view(
 }
 
 /// Top-K GPG grasps of one cloud (rest frame: the table is z = 0), ranked by the analytic
-/// cloud score, with their scores; both plan on the cloud filled down to the table
-/// ([`SUPPORT_FILL_STEP_M`]). `min_closing_height` is the gripper's
+/// cloud score, with their scores: `grasp_quality::GraspPlanner` with the table and the
+/// cloud filled down to it ([`SUPPORT_FILL_STEP_M`]). `min_closing_height` is the gripper's
 /// ([`GpgConfig::min_closing_height`]).
 pub fn ranked_gpg_grasps(
     points: &[Point3<f32>],
@@ -530,8 +528,6 @@ pub fn ranked_gpg_grasps(
     k: usize,
     seed: u64,
 ) -> Result<(Vec<Grasp>, Vec<f32>)> {
-    let table = table_plane(0.0, APPROACH_BACK_M);
-    let points = table.fill_below(points, SUPPORT_FILL_STEP_M)?;
     let config = GpgConfig {
         normal_orientation: match viewpoint {
             Some(v) => NormalOrientation::TowardsViewpoint([v.x, v.y, v.z]),
@@ -542,23 +538,25 @@ pub fn ranked_gpg_grasps(
         // own frame gives one random heading per seed, and a box fits between the fingers
         // only across its narrow side.
         normal_rotations: 8,
-        seed,
-        // The table top of the rest frame: GPG places and deepens the hand around it.
-        support: Some(table),
         min_closing_height,
         ..GpgConfig::default()
     };
-    let proposals = propose_gpg(&PointCloud::new(points.clone()), hand, &config)?;
-    let candidates = proposals.grasps;
-    if candidates.is_empty() {
-        return Ok((Vec::new(), Vec::new()));
-    }
-    let prepared = CloudForQuality::new(&points).context("preparing the cloud for scoring")?;
-    let scores = analytic_scores_on_cloud(&candidates, &prepared, hand)?;
-    let order = top_k_order(&scores, k);
+    // The table top of the rest frame: GPG places and deepens the hand around it.
+    let mut planner = GraspPlanner::new(*hand)
+        .with_gpg(config)
+        .with_table(table_plane(0.0, APPROACH_BACK_M))
+        .with_fill_below(SUPPORT_FILL_STEP_M);
+    let planned = planner
+        .plan(&PointCloud::new(points.to_vec()), seed)
+        .context("planning GPG grasps")?;
+    let kept = planned.proposals.grasps.len().min(k);
     Ok((
-        order.iter().map(|&i| candidates[i]).collect(),
-        order.iter().map(|&i| scores[i]).collect(),
+        planned.proposals.grasps[..kept].to_vec(),
+        // The analytic scorer scores every grasp.
+        planned.scores[..kept]
+            .iter()
+            .map(|s| s.unwrap_or(0.0))
+            .collect(),
     ))
 }
 
