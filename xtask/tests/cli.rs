@@ -162,11 +162,11 @@ fn demo_is_deterministic_and_names_a_missing_checkpoint() {
     };
     let (first, d1) = run("one");
     let (second, d2) = run("two");
-    // Each view is scored as planned on and as `complete --fuse` fuses it, in metres.
+    // Each view's partial and the completed cloud grasps are planned on, scored in metres.
     let views = first["view_scores"].as_array().unwrap();
     assert!(!views.is_empty());
     for v in views {
-        for cloud in ["partial", "completed", "fused_visible"] {
+        for cloud in ["partial", "completed"] {
             let emd = v[cloud]["emd_m"].as_f64().unwrap();
             assert!(emd.is_finite() && emd > 0.0 && emd < 1.0, "{cloud}: {v}");
         }

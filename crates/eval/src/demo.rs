@@ -15,8 +15,9 @@
 //!    of each run through full trials (approach from 20 cm, close, lift, shake, hold) on the
 //!    true object with the parallel-jaw and the 3-finger gripper. The completion is snapped
 //!    onto the partial first (`completion::snap_to_partial`: the seen surface says where the
-//!    object is better than the estimated normalisation). Success rates carry 95 % Wilson
-//!    intervals. The completion is also scored in metres on these views.
+//!    object is better than the estimated normalisation), then fused with the seen points by
+//!    visibility (`grasp_eval::RestView::cloud`). Success rates carry 95 % Wilson intervals.
+//!    That completed cloud is also scored in metres on these views.
 //! 4. **Report**: `OUT/report.md` with tables and PNGs (renders, top grasps, success bars,
 //!    EMD/CD bars), `OUT/demo.json`, and `OUT/demo.mcap`: the clouds, grasps and the best
 //!    grasp's trial per source and gripper of every object's first view, for Foxglove, and
@@ -33,7 +34,7 @@ use std::time::Instant;
 use cloud::PointCloud;
 use cloud::fps::farthest_point_down_sample;
 use cloud::io::ros2::{Ros2Header, Ros2Time};
-use completion::{Completer, Silhouette};
+use completion::Completer;
 use dataset::build::{BuildConfig, Source, build_dataset};
 use dataset::pairs::{PairConfig, PairFrame};
 use dataset::reader::DatasetReader;
@@ -206,37 +207,20 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
         for (v, view) in views.iter().enumerate() {
             let rest = RestView::new(view)?;
             let seed = args.seed ^ ((o as u64) << 32 | v as u64);
-            // One completion for both its fusions: planned on, and scored in metres.
-            // The views are lone objects wholly inside the image: the whole silhouette.
-            let ours = rest.ours_camera_clouds(&completer, Silhouette::Whole, seed)?;
             let mut clouds = Vec::new();
             for method in SOURCES {
-                let points = if method == Method::OursCamera {
-                    ours.planning.clone()
-                } else {
-                    rest.cloud(method, None, seed)?
-                };
-                let points = points
+                let points = rest
+                    .cloud(method, Some(&completer), seed)?
                     .with_context(|| format!("{name} view {v}: {} gave no cloud", method.name()))?;
                 clouds.push(points);
             }
             let [partial, completed, truth] = [&clouds[0], &clouds[1], &clouds[2]];
+            let n = completer.net().output_points();
             let scores = ViewScores {
                 object: name.clone(),
                 view: v,
-                partial: cloud_scores(&auction, partial, truth, completer.net().output_points())?,
-                completed: cloud_scores(
-                    &auction,
-                    completed,
-                    truth,
-                    completer.net().output_points(),
-                )?,
-                fused_visible: cloud_scores(
-                    &auction,
-                    &ours.fused_visible,
-                    truth,
-                    completer.net().output_points(),
-                )?,
+                partial: cloud_scores(&auction, partial, truth, n)?,
+                completed: cloud_scores(&auction, completed, truth, n)?,
             };
             let record = v == 0;
             if record {

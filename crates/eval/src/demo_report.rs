@@ -48,12 +48,10 @@ pub struct ViewScores {
     pub view: usize,
     /// Scores of the partial cloud as seen.
     pub partial: CloudScores,
-    /// Scores of the completed cloud the grasps were planned on (snapped, fused by radius:
-    /// `grasp_eval::Method::OursCamera`).
+    /// Scores of the completed cloud the grasps were planned on: the completion snapped and
+    /// fused with the seen points by visibility, the steps of `complete --fuse
+    /// --whole-silhouette` (`grasp_eval::Method::OursCamera`).
     pub completed: CloudScores,
-    /// Scores of the same completion fused by visibility instead, the steps of `complete
-    /// --fuse` (`grasp_eval::RestView::ours_camera_clouds`).
-    pub fused_visible: CloudScores,
 }
 
 /// Trials of one source's top grasps with one gripper on one view.
@@ -284,10 +282,8 @@ impl DemoReport {
             "completed EMD (mm)",
             "partial CD-L2 (mm²)",
             "completed CD-L2 (mm²)",
-            "fused by visibility EMD (mm)",
-            "fused by visibility CD-L2 (mm²)",
         ]);
-        let cells = |object: String, view: String, s: [&CloudScores; 3]| {
+        let cells = |object: String, view: String, s: [&CloudScores; 2]| {
             [
                 object,
                 view,
@@ -295,26 +291,24 @@ impl DemoReport {
                 format!("{:.1}", s[1].emd_m * 1e3),
                 format!("{:.1}", s[0].chamfer_l2_m2 * 1e6),
                 format!("{:.1}", s[1].chamfer_l2_m2 * 1e6),
-                format!("{:.1}", s[2].emd_m * 1e3),
-                format!("{:.1}", s[2].chamfer_l2_m2 * 1e6),
             ]
         };
         for v in &self.view_scores {
-            let s = [&v.partial, &v.completed, &v.fused_visible];
+            let s = [&v.partial, &v.completed];
             table.push(cells(v.object.clone(), v.view.to_string(), s));
         }
         let mean = self.mean_view_scores();
         table.push(cells(
             "mean".into(),
             self.view_scores.len().to_string(),
-            [&mean[0], &mean[1], &mean[2]],
+            [&mean[0], &mean[1]],
         ));
         table.render()
     }
 
-    /// Mean over the views of the partial's, the completed cloud's and the visibility-fused
-    /// cloud's scores (NaN without views).
-    pub fn mean_view_scores(&self) -> [CloudScores; 3] {
+    /// Mean over the views of the partial's and the completed cloud's scores (NaN without
+    /// views).
+    pub fn mean_view_scores(&self) -> [CloudScores; 2] {
         let n = self.view_scores.len() as f64;
         let mean = |f: &dyn Fn(&ViewScores) -> &CloudScores| CloudScores {
             emd_m: self.view_scores.iter().map(|v| f(v).emd_m).sum::<f64>() / n,
@@ -325,11 +319,7 @@ impl DemoReport {
                 .sum::<f64>()
                 / n,
         };
-        [
-            mean(&|v| &v.partial),
-            mean(&|v| &v.completed),
-            mean(&|v| &v.fused_visible),
-        ]
+        [mean(&|v| &v.partial), mean(&|v| &v.completed)]
     }
 
     /// The short summary printed to stdout.
@@ -531,10 +521,10 @@ pub fn write_demo_report(report: &DemoReport, out: &Path) -> Result<DemoFiles> {
     }
     md.push_str(
         "Completion scored in metres on every view (512 FPS points against 512 of the truth): \
-         the partial; the completed cloud the grasps below were planned on (snapped onto the \
-         seen points, fused by a 3 cm radius); and the completion fused by visibility, as \
-         `complete --fuse` gives it (the seen points, and the completion where the camera \
-         could not see):\n\n",
+         the partial, and the completed cloud the grasps below were planned on: the \
+         completion snapped onto the seen points and fused with them by visibility, as \
+         `complete --fuse --whole-silhouette` gives it (the seen points, and the completion \
+         only where the camera could not see):\n\n",
     );
     md.push_str(&report.view_table());
 
