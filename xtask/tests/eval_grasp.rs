@@ -123,3 +123,103 @@ fn bad_flags_are_refused_with_the_flag_named() {
     let out = xtask(&["eval-grasp", "--experiments", "sideways"]);
     assert!(!out.status.success());
 }
+
+/// An axis-aligned box of `size` metres, base on z = 0, as an OBJ (outward faces).
+fn write_box_obj(path: &std::path::Path, size: [f32; 3]) {
+    let [x, y, z] = size.map(|s| s / 2.0);
+    let mut text = String::new();
+    for (i, j, k) in [
+        (-1., -1., 0.),
+        (1., -1., 0.),
+        (1., 1., 0.),
+        (-1., 1., 0.),
+        (-1., -1., 2.),
+        (1., -1., 2.),
+        (1., 1., 2.),
+        (-1., 1., 2.),
+    ] {
+        text += &format!("v {} {} {}\n", i * x, j * y, k * z);
+    }
+    for f in [
+        [1, 3, 2],
+        [1, 4, 3],
+        [5, 6, 7],
+        [5, 7, 8],
+        [1, 2, 6],
+        [1, 6, 5],
+        [2, 3, 7],
+        [2, 7, 6],
+        [3, 4, 8],
+        [3, 8, 7],
+        [4, 1, 5],
+        [4, 5, 8],
+    ] {
+        text += &format!("f {} {} {}\n", f[0], f[1], f[2]);
+    }
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    std::fs::write(path, text).unwrap();
+}
+
+/// A board too large for the camera to see whole (60 × 40 cm on a 90 × 60 cm table) is left
+/// out with its reason, and the run goes on with the others; with nothing left it fails.
+#[test]
+fn an_object_never_seen_whole_is_left_out_and_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let models = dir.path().join("models");
+    write_box_obj(&models.join("board/board.obj"), [0.6, 0.4, 0.03]);
+    write_box_obj(&models.join("small/small.obj"), [0.05, 0.05, 0.08]);
+    let out_dir = dir.path().join("eval");
+    let out = xtask(&[
+        "eval-grasp",
+        "--models",
+        models.to_str().unwrap(),
+        "--views",
+        "1",
+        "--top",
+        "1",
+        "--grippers",
+        "parallel",
+        "--experiments",
+        "success",
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--json",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("left out: board: only 0 of 1 views"), "{err}");
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["objects"], serde_json::json!(["small"]));
+    let skipped = json["skipped_objects"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1, "{skipped:?}");
+    assert_eq!(skipped[0]["object"], "board");
+    let reason = skipped[0]["reason"].as_str().unwrap();
+    assert!(reason.contains("inside the image"), "{reason}");
+    let report = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
+    assert!(report.contains(reason), "{report}");
+    let table = &json["success"]["sources"]["ground-truth"]["parallel"]["objects"];
+    assert!(
+        table.get("small").is_some() && table.get("board").is_none(),
+        "{table}"
+    );
+
+    let out = xtask(&[
+        "eval-grasp",
+        "--models",
+        models.to_str().unwrap(),
+        "--objects",
+        "board",
+        "--views",
+        "1",
+        "--experiments",
+        "success",
+        "--out",
+        dir.path().join("none").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("no object gave its views") && err.contains("board"),
+        "{err}"
+    );
+}

@@ -85,6 +85,28 @@ pub enum DatasetError {
         /// The output directory.
         dir: PathBuf,
     },
+    /// Too few views of an object kept enough points (inside the image, where asked) in the
+    /// draws allowed (`views::render_object_views`): a property of the object and the scene
+    /// settings (a mesh too large for the camera to see whole, too small to yield points),
+    /// so an experiment over many objects can leave this one out and go on.
+    #[error(
+        "{object}: only {kept} of {wanted} views kept {min_points} points{} after {draws} draws",
+        if *inside_image { " inside the image" } else { "" }
+    )]
+    TooFewViews {
+        /// The object's name.
+        object: String,
+        /// Views that kept enough points.
+        kept: usize,
+        /// Views asked for.
+        wanted: usize,
+        /// Fewest visible points a view must keep (`PairConfig::min_visible_points`).
+        min_points: usize,
+        /// Whether views had to lie wholly inside the image (`PairConfig::skip_off_image`).
+        inside_image: bool,
+        /// Scenes drawn.
+        draws: u32,
+    },
     /// A caller-supplied parameter is out of range.
     #[error("invalid parameter `{name}`: {message}")]
     InvalidParameter {

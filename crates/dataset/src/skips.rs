@@ -79,6 +79,7 @@ impl SkipKind {
             DatasetError::MissingField { .. } => SkipKind::MissingField,
             DatasetError::BadField { .. } => SkipKind::BadField,
             DatasetError::InvalidParameter { .. }
+            | DatasetError::TooFewViews { .. }
             | DatasetError::Cloud(_)
             | DatasetError::ResumeMismatch { .. }
             | DatasetError::UnrecordedBuild { .. } => return None,
@@ -137,6 +138,7 @@ impl SkipRecord {
                 (path.display().to_string(), Some(field.clone()))
             }
             DatasetError::InvalidParameter { name, .. } => (String::new(), Some(name.to_string())),
+            DatasetError::TooFewViews { .. } => (String::new(), Some("views".to_string())),
             DatasetError::Cloud(_) => (String::new(), None),
             DatasetError::ResumeMismatch { dir, parameter, .. } => {
                 (dir.display().to_string(), Some(parameter.clone()))

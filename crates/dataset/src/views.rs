@@ -124,19 +124,14 @@ pub fn render_object_views(
             if let Some(e) = last_error {
                 return Err(e);
             }
-            return Err(DatasetError::invalid(
-                "views",
-                format!(
-                    "{name}: only {} of {count} views kept {} points{} after {attempt} draws",
-                    views.len(),
-                    config.pair.min_visible_points,
-                    if config.pair.skip_off_image {
-                        " inside the image"
-                    } else {
-                        ""
-                    }
-                ),
-            ));
+            return Err(DatasetError::TooFewViews {
+                object: name.to_string(),
+                kept: views.len(),
+                wanted: count,
+                min_points: config.pair.min_visible_points,
+                inside_image: config.pair.skip_off_image,
+                draws: attempt,
+            });
         }
         let scene_seed = sample_seed(seed, name, attempt, 0);
         attempt += 1;
@@ -289,5 +284,37 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("teapot"), "{e}");
+    }
+
+    /// No view can keep more points than the sensor has pixels: every draw fails, and the
+    /// error says which object, how many views of how many, and after how many draws.
+    #[test]
+    fn an_object_no_view_keeps_enough_points_of_is_a_typed_error() {
+        let catalog = ObjectCatalog::procedural();
+        let mut config = ViewConfig::default();
+        config.pair.min_visible_points = usize::MAX;
+        let e = render_object_views(&catalog, "box", 2, &config, 3).unwrap_err();
+        match &e {
+            DatasetError::TooFewViews {
+                object,
+                kept,
+                wanted,
+                inside_image,
+                draws,
+                ..
+            } => {
+                assert_eq!(
+                    (object.as_str(), *kept, *wanted, *inside_image),
+                    ("box", 0, 2, true)
+                );
+                assert_eq!(*draws as usize, 2 * MAX_ATTEMPTS_PER_VIEW);
+            }
+            other => panic!("expected TooFewViews, got {other}"),
+        }
+        let text = e.to_string();
+        assert!(
+            text.starts_with("box: only 0 of 2 views kept") && text.contains("inside the image"),
+            "{text}"
+        );
     }
 }

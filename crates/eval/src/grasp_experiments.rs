@@ -6,12 +6,13 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use completion::Completer;
+use dataset::DatasetError;
 use dataset::synthetic::ObjectCatalog;
 use dataset::views::{ViewConfig, render_object_views};
 use grasp_proposal::HandGeometry;
 use grasp_sim::{GripperModel, TrialConfig};
 
-use crate::error::{Context, Result};
+use crate::error::{Context, EvalError, Result};
 use crate::grasp_eval::{
     GraspItView, Method, Protocol, RestView, SuccessView, builtin_gripper, graspit_view,
     success_view, unfit_per_gripper,
@@ -117,17 +118,28 @@ pub fn run_grasp_experiments(
         grippers: args.grippers.clone(),
         graspit: BTreeMap::new(),
         success: BTreeMap::new(),
+        skipped: Vec::new(),
     };
     for (o, name) in names.iter().enumerate() {
         progress.item(name);
-        let views = render_object_views(
+        let views = match render_object_views(
             &catalog,
             name,
             args.views,
             &ViewConfig::default(),
             args.seed,
-        )
-        .with_context(|| format!("rendering views of {name}"))?;
+        ) {
+            Ok(views) => views,
+            // An object the camera cannot see whole often enough (a toy airplane wider than
+            // the image) is left out with its reason rather than ending a long run.
+            Err(e @ DatasetError::TooFewViews { .. }) => {
+                progress.note(&format!("left out: {e}"));
+                progress.advance(args.views);
+                report.skipped.push((name.clone(), e.to_string()));
+                continue;
+            }
+            Err(e) => return Err(e).with_context(|| format!("rendering views of {name}")),
+        };
         for (v, view) in views.iter().enumerate() {
             let rest = RestView::new(view)?;
             let seed = args.seed ^ ((o as u64) << 32 | v as u64);
@@ -181,5 +193,15 @@ pub fn run_grasp_experiments(
         }
     }
     progress.end();
+    if report.skipped.len() == names.len() {
+        let reasons: Vec<&str> = report.skipped.iter().map(|(_, r)| r.as_str()).collect();
+        return Err(EvalError::Invalid(format!(
+            "no object gave its views: {}",
+            reasons.join("; ")
+        )));
+    }
+    report
+        .objects
+        .retain(|o| !report.skipped.iter().any(|(s, _)| s == o));
     Ok(report)
 }

@@ -157,6 +157,9 @@ pub struct EvalReport {
     pub graspit: BTreeMap<(Method, String), GraspItCell>,
     /// (source, gripper, object) → trials.
     pub success: BTreeMap<(Method, String, String), SuccessCell>,
+    /// Objects left out, with why: too few of their views kept enough points inside the
+    /// image (`dataset::DatasetError::TooFewViews`). Not in `objects`.
+    pub skipped: Vec<(String, String)>,
 }
 
 impl EvalReport {
@@ -258,8 +261,14 @@ impl EvalReport {
             .iter()
             .map(|(o, without, with)| json!({"object": o, "without_completion": without, "with_completion": with}))
             .collect();
+        let skipped: Vec<Value> = self
+            .skipped
+            .iter()
+            .map(|(object, reason)| json!({"object": object, "reason": reason}))
+            .collect();
         json!({
             "objects": self.objects,
+            "skipped_objects": skipped,
             "views_per_object": self.views_per_object,
             "seed": self.seed,
             "checkpoint": self.checkpoint,
@@ -405,6 +414,13 @@ impl EvalReport {
     /// Both tables with their headers and the paper's numbers.
     pub fn markdown(&self) -> String {
         let mut s = String::new();
+        if !self.skipped.is_empty() {
+            s.push_str("Left out (too few views kept enough points inside the image):\n\n");
+            for (_, reason) in &self.skipped {
+                s.push_str(&format!("- {reason}\n"));
+            }
+            s.push('\n');
+        }
         if !self.graspit.is_empty() {
             s.push_str(&format!(
                 "## GraspIt!-style errors ({} gripper, {} grasps planned per object over {} views)\n\n\
