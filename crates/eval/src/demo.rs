@@ -39,7 +39,6 @@ use dataset::build::{BuildConfig, Source, build_dataset};
 use dataset::pairs::{PairConfig, PairFrame};
 use dataset::reader::DatasetReader;
 use dataset::synthetic::{ObjectCatalog, SceneConfig, SensorModel};
-use dataset::views::{ViewConfig, render_object_views};
 use grasp_proposal::ros2::GraspArray;
 use grasp_proposal::{Grasp, HandGeometry};
 use grasp_sim::{GripperModel, McapRecorder, TrialConfig, TrialRecording, simulate_grasp_recorded};
@@ -54,6 +53,7 @@ use crate::error::{Context, EvalError, Result};
 use crate::grasp_eval::{
     Method, RestView, TrialTally, builtin_gripper, planning_hand, try_gpg_grasps, unfit_reason,
 };
+use crate::grasp_experiments::{HeldOutViews, held_out_views};
 use crate::progress::Progress;
 use crate::shipped::{shipped_checkpoint, shipped_scans};
 
@@ -193,17 +193,19 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
 
     let mut views_out = Vec::new();
     let mut success = Vec::new();
+    let mut skipped: Vec<(String, String)> = Vec::new();
     progress.begin("grasps", plan.names.len() * plan.views);
     for (o, name) in plan.names.iter().enumerate() {
         progress.item(name);
-        let views = render_object_views(
-            &catalog,
-            name,
-            plan.views,
-            &ViewConfig::default(),
-            args.seed ^ 0xDE30,
-        )
-        .with_context(|| format!("rendering views of {name}"))?;
+        let views = match held_out_views(&catalog, name, plan.views, args.seed ^ 0xDE30)? {
+            HeldOutViews::Views(views) => views,
+            HeldOutViews::LeftOut(reason) => {
+                progress.note(&format!("left out of the grasps: {reason}"));
+                progress.advance(plan.views);
+                skipped.push((name.clone(), reason));
+                continue;
+            }
+        };
         for (v, view) in views.iter().enumerate() {
             let rest = RestView::new(view)?;
             let seed = args.seed ^ ((o as u64) << 32 | v as u64);
@@ -319,7 +321,19 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
         }
     }
     progress.end();
+    if skipped.len() == plan.names.len() {
+        let reasons: Vec<&str> = skipped.iter().map(|(_, r)| r.as_str()).collect();
+        return Err(EvalError::Invalid(format!(
+            "no object gave its grasp views: {}",
+            reasons.join("; ")
+        )));
+    }
     let mcap = recorder.finish()?;
+    let objects = plan
+        .names
+        .into_iter()
+        .filter(|o| !skipped.iter().any(|(s, _)| s == o))
+        .collect();
     let (view_scores, view_figures): (Vec<_>, Vec<_>) =
         views_out.into_iter().map(|(s, c, g)| (s, (c, g))).unzip();
     Ok(DemoReport {
@@ -327,7 +341,8 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
         models: args.models.clone(),
         seed: args.seed,
         quick: args.quick,
-        objects: plan.names,
+        objects,
+        skipped,
         views_per_object: plan.views,
         top: plan.top,
         dataset: dataset_dir,

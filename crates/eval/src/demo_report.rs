@@ -83,8 +83,11 @@ pub struct DemoReport {
     pub seed: u64,
     /// Whether this was the `--quick` smoke run.
     pub quick: bool,
-    /// Names of the objects, in order.
+    /// Names of the objects whose grasps were tried, in order.
     pub objects: Vec<String>,
+    /// Objects left out of the grasps, with why: too few of their views kept enough points
+    /// inside the image (`dataset::DatasetError::TooFewViews`). Not in `objects`.
+    pub skipped: Vec<(String, String)>,
     /// Held-out grasp views per object.
     pub views_per_object: usize,
     /// Top-ranked grasps tried per view, source and gripper.
@@ -363,6 +366,10 @@ impl DemoReport {
             "seed": self.seed,
             "quick": self.quick,
             "objects": self.objects,
+            "skipped_objects": self.skipped.iter().map(|(object, reason)| json!({
+                "object": object,
+                "reason": reason,
+            })).collect::<Vec<_>>(),
             "views_per_object": self.views_per_object,
             "top": self.top,
             "dataset": self.dataset,
@@ -418,6 +425,15 @@ pub fn write_demo_report(report: &DemoReport, out: &Path) -> Result<DemoFiles> {
         report.elapsed_s,
         files.mcap,
     ));
+    if !report.skipped.is_empty() {
+        md.push_str(
+            "Left out of the grasps (too few views kept enough points inside the image):\n\n",
+        );
+        for (_, reason) in &report.skipped {
+            md.push_str(&format!("- {reason}\n"));
+        }
+        md.push('\n');
+    }
 
     md.push_str("## Completion on the held-out dataset\n\n");
     md.push_str(&format!(

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use completion::Completer;
 use dataset::DatasetError;
 use dataset::synthetic::ObjectCatalog;
-use dataset::views::{ViewConfig, render_object_views};
+use dataset::views::{ObjectView, ViewConfig, render_object_views};
 use grasp_proposal::HandGeometry;
 use grasp_sim::{GripperModel, TrialConfig};
 
@@ -19,6 +19,31 @@ use crate::grasp_eval::{
 };
 use crate::grasp_report::EvalReport;
 use crate::progress::Progress;
+
+/// The held-out views of one object, or why it is left out.
+pub enum HeldOutViews {
+    /// The views asked for (`dataset::views::render_object_views`, default settings).
+    Views(Vec<ObjectView>),
+    /// Too few of its views kept enough points inside the image
+    /// (`dataset::DatasetError::TooFewViews`, its message): a property of the object (a toy
+    /// airplane wider than the image), so a run over many objects leaves it out and goes on.
+    LeftOut(String),
+}
+
+/// `count` held-out views of `name` from `seed` ([`HeldOutViews`]); every other error of the
+/// views is an error.
+pub fn held_out_views(
+    catalog: &ObjectCatalog,
+    name: &str,
+    count: usize,
+    seed: u64,
+) -> Result<HeldOutViews> {
+    match render_object_views(catalog, name, count, &ViewConfig::default(), seed) {
+        Ok(views) => Ok(HeldOutViews::Views(views)),
+        Err(e @ DatasetError::TooFewViews { .. }) => Ok(HeldOutViews::LeftOut(e.to_string())),
+        Err(e) => Err(e).with_context(|| format!("rendering views of {name}")),
+    }
+}
 
 /// What [`run_grasp_experiments`] runs: `cargo xtask eval-grasp`'s flags.
 #[derive(Clone, Debug)]
@@ -122,23 +147,14 @@ pub fn run_grasp_experiments(
     };
     for (o, name) in names.iter().enumerate() {
         progress.item(name);
-        let views = match render_object_views(
-            &catalog,
-            name,
-            args.views,
-            &ViewConfig::default(),
-            args.seed,
-        ) {
-            Ok(views) => views,
-            // An object the camera cannot see whole often enough (a toy airplane wider than
-            // the image) is left out with its reason rather than ending a long run.
-            Err(e @ DatasetError::TooFewViews { .. }) => {
-                progress.note(&format!("left out: {e}"));
+        let views = match held_out_views(&catalog, name, args.views, args.seed)? {
+            HeldOutViews::Views(views) => views,
+            HeldOutViews::LeftOut(reason) => {
+                progress.note(&format!("left out: {reason}"));
                 progress.advance(args.views);
-                report.skipped.push((name.clone(), e.to_string()));
+                report.skipped.push((name.clone(), reason));
                 continue;
             }
-            Err(e) => return Err(e).with_context(|| format!("rendering views of {name}")),
         };
         for (v, view) in views.iter().enumerate() {
             let rest = RestView::new(view)?;
@@ -204,4 +220,37 @@ pub fn run_grasp_experiments(
         .objects
         .retain(|o| !report.skipped.iter().any(|(s, _)| s == o));
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An object the camera never sees whole is left out with the views' own message; one
+    /// it sees is rendered.
+    #[test]
+    fn held_out_views_leave_out_an_object_never_seen_whole() {
+        let dir = tempfile::tempdir().unwrap();
+        for (name, size) in [("board", [0.6, 0.4, 0.03]), ("small", [0.05, 0.05, 0.08])] {
+            std::fs::create_dir_all(dir.path().join(name)).unwrap();
+            let mesh = cloud::mesh::TriangleMesh::cuboid(size).unwrap();
+            let path = dir.path().join(name).join(format!("{name}.stl"));
+            cloud::io::stl::write_stl(&path, &mesh).unwrap();
+        }
+        let catalog = ObjectCatalog::load_dir(dir.path()).unwrap();
+        match held_out_views(&catalog, "board", 1, 0).unwrap() {
+            HeldOutViews::LeftOut(reason) => assert!(
+                reason.starts_with("board: only 0 of 1 views")
+                    && reason.contains("inside the image"),
+                "{reason}"
+            ),
+            HeldOutViews::Views(v) => panic!("{} views of the board", v.len()),
+        }
+        match held_out_views(&catalog, "small", 1, 0).unwrap() {
+            HeldOutViews::Views(v) => assert_eq!(v.len(), 1),
+            HeldOutViews::LeftOut(reason) => panic!("{reason}"),
+        }
+        let unknown = held_out_views(&catalog, "teapot", 1, 0).err().unwrap();
+        assert!(unknown.to_string().contains("teapot"), "{unknown}");
+    }
 }
