@@ -53,7 +53,7 @@ use crate::error::{Context, EvalError, Result};
 use crate::grasp_eval::{
     Method, RestView, TrialTally, builtin_gripper, planning_hand, try_gpg_grasps, unfit_reason,
 };
-use crate::grasp_experiments::{HeldOutViews, held_out_views};
+use crate::grasp_experiments::{HeldOutViews, LeftOut, held_out_views};
 use crate::progress::Progress;
 use crate::shipped::{shipped_checkpoint, shipped_scans};
 
@@ -193,7 +193,7 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
 
     let mut views_out = Vec::new();
     let mut success = Vec::new();
-    let mut skipped: Vec<(String, String)> = Vec::new();
+    let mut skipped = LeftOut::default();
     progress.begin("grasps", plan.names.len() * plan.views);
     for (o, name) in plan.names.iter().enumerate() {
         progress.item(name);
@@ -202,7 +202,7 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
             HeldOutViews::LeftOut(reason) => {
                 progress.note(&format!("left out of the grasps: {reason}"));
                 progress.advance(plan.views);
-                skipped.push((name.clone(), reason));
+                skipped.0.push((name.clone(), reason));
                 continue;
             }
         };
@@ -321,19 +321,8 @@ pub fn run_demo(args: &DemoConfig, progress: &dyn Progress) -> Result<DemoReport
         }
     }
     progress.end();
-    if skipped.len() == plan.names.len() {
-        let reasons: Vec<&str> = skipped.iter().map(|(_, r)| r.as_str()).collect();
-        return Err(EvalError::Invalid(format!(
-            "no object gave its grasp views: {}",
-            reasons.join("; ")
-        )));
-    }
+    let objects = skipped.objects_tried(&plan.names)?;
     let mcap = recorder.finish()?;
-    let objects = plan
-        .names
-        .into_iter()
-        .filter(|o| !skipped.iter().any(|(s, _)| s == o))
-        .collect();
     let (view_scores, view_figures): (Vec<_>, Vec<_>) =
         views_out.into_iter().map(|(s, c, g)| (s, (c, g))).unzip();
     Ok(DemoReport {

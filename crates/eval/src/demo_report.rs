@@ -19,6 +19,7 @@ use serde_json::{Value, json};
 use crate::completion_eval::{ObjectScores, render_tables};
 use crate::error::{Context, EvalError, Result};
 use crate::grasp_eval::{Method, TrialTally, wilson_interval};
+use crate::grasp_experiments::LeftOut;
 use crate::plot::{Bar, render_clouds, write_bar_chart};
 use crate::plot_grasps::render_grasps;
 use crate::table::{MarkdownTable, write_text_atomically};
@@ -87,7 +88,7 @@ pub struct DemoReport {
     pub objects: Vec<String>,
     /// Objects left out of the grasps, with why: too few of their views kept enough points
     /// inside the image (`dataset::DatasetError::TooFewViews`). Not in `objects`.
-    pub skipped: Vec<(String, String)>,
+    pub skipped: LeftOut,
     /// Held-out grasp views per object.
     pub views_per_object: usize,
     /// Top-ranked grasps tried per view, source and gripper.
@@ -366,10 +367,7 @@ impl DemoReport {
             "seed": self.seed,
             "quick": self.quick,
             "objects": self.objects,
-            "skipped_objects": self.skipped.iter().map(|(object, reason)| json!({
-                "object": object,
-                "reason": reason,
-            })).collect::<Vec<_>>(),
+            "skipped_objects": self.skipped.to_json(),
             "views_per_object": self.views_per_object,
             "top": self.top,
             "dataset": self.dataset,
@@ -425,15 +423,7 @@ pub fn write_demo_report(report: &DemoReport, out: &Path) -> Result<DemoFiles> {
         report.elapsed_s,
         files.mcap,
     ));
-    if !report.skipped.is_empty() {
-        md.push_str(
-            "Left out of the grasps (too few views kept enough points inside the image):\n\n",
-        );
-        for (_, reason) in &report.skipped {
-            md.push_str(&format!("- {reason}\n"));
-        }
-        md.push('\n');
-    }
+    md.push_str(&report.skipped.markdown("Left out of the grasps"));
 
     md.push_str("## Completion on the held-out dataset\n\n");
     md.push_str(&format!(

@@ -798,11 +798,10 @@ mod tests {
         let views = render_object_views(&catalog, "mug", 1, &ViewConfig::default(), 2).unwrap();
         let rest = RestView::new(&views[0]).unwrap();
         let completer = Completer::load(&crate::shipped::shipped_checkpoint()).unwrap();
-        let got = rest
+        let got = &rest
             .cloud(Method::OursCamera, Some(&completer), 3)
             .unwrap()
             .unwrap();
-        let got = &got;
         let partial = PointCloud::new(views[0].partial_camera.clone());
         let fused = completer
             .complete_fused_in(&partial, &Point3::origin(), Silhouette::Whole, 3)

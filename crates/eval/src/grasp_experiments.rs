@@ -11,6 +11,7 @@ use dataset::synthetic::ObjectCatalog;
 use dataset::views::{ObjectView, ViewConfig, render_object_views};
 use grasp_proposal::HandGeometry;
 use grasp_sim::{GripperModel, TrialConfig};
+use serde_json::{Value, json};
 
 use crate::error::{Context, EvalError, Result};
 use crate::grasp_eval::{
@@ -42,6 +43,53 @@ pub fn held_out_views(
         Ok(views) => Ok(HeldOutViews::Views(views)),
         Err(e @ DatasetError::TooFewViews { .. }) => Ok(HeldOutViews::LeftOut(e.to_string())),
         Err(e) => Err(e).with_context(|| format!("rendering views of {name}")),
+    }
+}
+
+/// The objects a run over many objects left out, each with why (the message of
+/// [`HeldOutViews::LeftOut`]), in the order met; the demo and eval-grasp report them alike.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LeftOut(pub Vec<(String, String)>);
+
+impl LeftOut {
+    /// The names of `names` not left out, in order; an error naming every reason when all
+    /// of them are.
+    pub fn objects_tried(&self, names: &[String]) -> Result<Vec<String>> {
+        let tried: Vec<String> = names
+            .iter()
+            .filter(|n| !self.0.iter().any(|(o, _)| o == *n))
+            .cloned()
+            .collect();
+        if tried.is_empty() && !names.is_empty() {
+            let reasons: Vec<&str> = self.0.iter().map(|(_, r)| r.as_str()).collect();
+            return Err(EvalError::Invalid(format!(
+                "no object gave its views: {}",
+                reasons.join("; ")
+            )));
+        }
+        Ok(tried)
+    }
+
+    /// `[{object, reason}]`, the `skipped_objects` of `eval.json` and `demo.json`.
+    pub fn to_json(&self) -> Value {
+        self.0
+            .iter()
+            .map(|(object, reason)| json!({"object": object, "reason": reason}))
+            .collect()
+    }
+
+    /// `what` (too few views kept enough points inside the image), then one line per
+    /// object; empty when nothing was left out.
+    pub fn markdown(&self, what: &str) -> String {
+        if self.0.is_empty() {
+            return String::new();
+        }
+        let mut s = format!("{what} (too few views kept enough points inside the image):\n\n");
+        for (_, reason) in &self.0 {
+            s.push_str(&format!("- {reason}\n"));
+        }
+        s.push('\n');
+        s
     }
 }
 
@@ -143,7 +191,7 @@ pub fn run_grasp_experiments(
         grippers: args.grippers.clone(),
         graspit: BTreeMap::new(),
         success: BTreeMap::new(),
-        skipped: Vec::new(),
+        skipped: LeftOut::default(),
     };
     for (o, name) in names.iter().enumerate() {
         progress.item(name);
@@ -152,7 +200,7 @@ pub fn run_grasp_experiments(
             HeldOutViews::LeftOut(reason) => {
                 progress.note(&format!("left out: {reason}"));
                 progress.advance(args.views);
-                report.skipped.push((name.clone(), reason));
+                report.skipped.0.push((name.clone(), reason));
                 continue;
             }
         };
@@ -209,16 +257,7 @@ pub fn run_grasp_experiments(
         }
     }
     progress.end();
-    if report.skipped.len() == names.len() {
-        let reasons: Vec<&str> = report.skipped.iter().map(|(_, r)| r.as_str()).collect();
-        return Err(EvalError::Invalid(format!(
-            "no object gave its views: {}",
-            reasons.join("; ")
-        )));
-    }
-    report
-        .objects
-        .retain(|o| !report.skipped.iter().any(|(s, _)| s == o));
+    report.objects = report.skipped.objects_tried(&names)?;
     Ok(report)
 }
 
@@ -252,5 +291,34 @@ mod tests {
         }
         let unknown = held_out_views(&catalog, "teapot", 1, 0).err().unwrap();
         assert!(unknown.to_string().contains("teapot"), "{unknown}");
+    }
+
+    /// The objects tried are the others in order; with all left out, an error names each
+    /// reason; the JSON and markdown list every one, and nothing when none.
+    #[test]
+    fn left_out_objects_are_named_and_the_rest_kept_in_order() {
+        let names: Vec<String> = ["a", "b", "c"].map(String::from).to_vec();
+        let mut left = LeftOut::default();
+        assert_eq!(left.objects_tried(&names).unwrap(), names);
+        assert!(left.markdown("Left out").is_empty());
+        assert_eq!(left.to_json(), json!([]));
+        left.0.push(("b".into(), "b: only 0 of 1 views".into()));
+        assert_eq!(left.objects_tried(&names).unwrap(), ["a", "c"]);
+        assert_eq!(
+            left.to_json(),
+            json!([{"object": "b", "reason": "b: only 0 of 1 views"}])
+        );
+        let md = left.markdown("Left out");
+        assert!(
+            md.starts_with("Left out (") && md.contains("- b: only 0 of 1 views\n"),
+            "{md}"
+        );
+        left.0.push(("a".into(), "a: why".into()));
+        left.0.push(("c".into(), "c: why".into()));
+        let e = left.objects_tried(&names).unwrap_err().to_string();
+        assert!(
+            e.contains("no object gave its views") && e.contains("a: why") && e.contains("c: why"),
+            "{e}"
+        );
     }
 }

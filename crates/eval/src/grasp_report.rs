@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use serde_json::{Value, json};
 
 use crate::grasp_eval::{GraspItRecord, GraspItView, Method, TrialTally, wilson_interval};
+use crate::grasp_experiments::LeftOut;
 
 /// How a trial passes, as the tables say it.
 pub const PASS_RULE: &str = "A trial passes when, after the hold, the object is at least 5 cm above \
@@ -159,7 +160,7 @@ pub struct EvalReport {
     pub success: BTreeMap<(Method, String, String), SuccessCell>,
     /// Objects left out, with why: too few of their views kept enough points inside the
     /// image (`dataset::DatasetError::TooFewViews`). Not in `objects`.
-    pub skipped: Vec<(String, String)>,
+    pub skipped: LeftOut,
 }
 
 impl EvalReport {
@@ -261,14 +262,9 @@ impl EvalReport {
             .iter()
             .map(|(o, without, with)| json!({"object": o, "without_completion": without, "with_completion": with}))
             .collect();
-        let skipped: Vec<Value> = self
-            .skipped
-            .iter()
-            .map(|(object, reason)| json!({"object": object, "reason": reason}))
-            .collect();
         json!({
             "objects": self.objects,
-            "skipped_objects": skipped,
+            "skipped_objects": self.skipped.to_json(),
             "views_per_object": self.views_per_object,
             "seed": self.seed,
             "checkpoint": self.checkpoint,
@@ -414,13 +410,7 @@ impl EvalReport {
     /// Both tables with their headers and the paper's numbers.
     pub fn markdown(&self) -> String {
         let mut s = String::new();
-        if !self.skipped.is_empty() {
-            s.push_str("Left out (too few views kept enough points inside the image):\n\n");
-            for (_, reason) in &self.skipped {
-                s.push_str(&format!("- {reason}\n"));
-            }
-            s.push('\n');
-        }
+        s.push_str(&self.skipped.markdown("Left out"));
         if !self.graspit.is_empty() {
             s.push_str(&format!(
                 "## GraspIt!-style errors ({} gripper, {} grasps planned per object over {} views)\n\n\
