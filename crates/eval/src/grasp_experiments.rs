@@ -15,10 +15,10 @@ use serde_json::{Value, json};
 
 use crate::error::{Context, EvalError, Result};
 use crate::grasp_eval::{
-    GraspItView, Method, Protocol, RestView, SuccessView, builtin_gripper, graspit_view,
-    success_view, unfit_per_gripper,
+    Method, Protocol, RestView, SuccessView, builtin_gripper, success_view, unfit_per_gripper,
 };
 use crate::grasp_report::EvalReport;
+use crate::graspit_eval::{GraspItView, graspit_view};
 use crate::progress::Progress;
 
 /// The held-out views of one object, or why it is left out.

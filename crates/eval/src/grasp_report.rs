@@ -10,8 +10,9 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
 
-use crate::grasp_eval::{GraspItRecord, GraspItView, Method, TrialTally, wilson_interval};
+use crate::grasp_eval::{Method, TrialTally, wilson_interval};
 use crate::grasp_experiments::LeftOut;
+use crate::graspit_eval::{GraspItRecord, GraspItView};
 
 /// How a trial passes, as the tables say it.
 pub const PASS_RULE: &str = "A trial passes when, after the hold, the object is at least 5 cm above \

@@ -37,6 +37,7 @@ pub mod error;
 pub mod grasp_eval;
 pub mod grasp_experiments;
 pub mod grasp_report;
+pub mod graspit_eval;
 pub mod plot;
 pub mod plot_grasps;
 pub mod plot_runs;
