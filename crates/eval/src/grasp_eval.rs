@@ -36,10 +36,10 @@ use completion::visibility::DEFAULT_MARGIN_M;
 use completion::{Completer, Silhouette, fuse_by_visibility, mirror_completion};
 use dataset::views::ObjectView;
 use grasp_proposal::{
-    AntipodalConfig, GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane,
+    AntipodalConfig, FingerSpans, GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane,
     propose_antipodal,
 };
-use grasp_quality::GraspPlanner;
+use grasp_quality::{GraspPlanner, Scorer};
 use grasp_sim::{
     BuiltinGripper, GripperModel, ObjectOptions, SimObject, TrialConfig, TrialReport,
     simulate_grasps,
@@ -283,14 +283,28 @@ pub fn planning_hand(gripper: &GripperModel, fallback: &HandGeometry) -> HandGeo
     gripper.planning_hand().unwrap_or(*fallback)
 }
 
+/// Where `gripper`'s fingers press along the hand's z axis
+/// ([`GripperModel::planning_finger_spans`]), else one finger a side over the height of
+/// `hand`, its planning hand (`grasp_proposal::FingerSpans::whole`). The 3-finger
+/// gripper's pair presses at z = ±3 cm: a score that reads one contact a side from every
+/// point between its boxes credits the pair with points between its two fingers.
+pub fn planning_finger_spans(gripper: &GripperModel, hand: &HandGeometry) -> FingerSpans {
+    gripper
+        .planning_finger_spans()
+        .unwrap_or_else(|_| FingerSpans::whole(hand))
+}
+
 /// Top-K GPG grasps of one cloud (rest frame: the table is z = 0), ranked by the analytic
-/// cloud score, with their scores: `grasp_quality::GraspPlanner` with the table and the
-/// cloud filled down to it ([`SUPPORT_FILL_STEP_M`]). `min_closing_height` is the gripper's
+/// cloud score with each finger's contact read where `fingers` puts it
+/// (`grasp_quality::Scorer::AnalyticPerFinger`), with their scores:
+/// `grasp_quality::GraspPlanner` with the table and the cloud filled down to it
+/// ([`SUPPORT_FILL_STEP_M`]). `min_closing_height` is the gripper's
 /// ([`GpgConfig::min_closing_height`]).
 pub fn ranked_gpg_grasps(
     points: &[Point3<f32>],
     viewpoint: Option<Point3<f32>>,
     hand: &HandGeometry,
+    fingers: &FingerSpans,
     min_closing_height: f32,
     k: usize,
     seed: u64,
@@ -312,7 +326,8 @@ pub fn ranked_gpg_grasps(
     let mut planner = GraspPlanner::new(*hand)
         .with_gpg(config)
         .with_table(table_plane(0.0, APPROACH_BACK_M))
-        .with_fill_below(SUPPORT_FILL_STEP_M);
+        .with_fill_below(SUPPORT_FILL_STEP_M)
+        .with_scorer(Scorer::AnalyticPerFinger(fingers.clone()));
     let planned = planner
         .plan(&PointCloud::new(points.to_vec()), seed)
         .context("planning GPG grasps")?;
@@ -482,7 +497,9 @@ pub fn try_gpg_grasps(
     // The 3-finger gripper's pair straddles objects shorter than its gap: GPG must see
     // points under every finger.
     let min_height = gripper.planning_min_closing_height();
-    let (grasps, scores) = ranked_gpg_grasps(points, viewpoint, &hand, min_height, k, seed)?;
+    let fingers = planning_finger_spans(gripper, &hand);
+    let (grasps, scores) =
+        ranked_gpg_grasps(points, viewpoint, &hand, &fingers, min_height, k, seed)?;
     let reports = simulate_grasps(&rest.truth, &grasps, gripper, trial, &|| {})
         .into_iter()
         .collect::<Result<Vec<_>, _>>()

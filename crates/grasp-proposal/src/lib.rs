@@ -59,6 +59,7 @@
 pub mod antipodal;
 pub mod collision;
 pub mod error;
+pub mod fingers;
 pub mod frames;
 pub mod gpg;
 pub mod grasp;
@@ -71,6 +72,7 @@ pub mod support;
 pub use antipodal::{AntipodalConfig, propose_antipodal};
 pub use collision::HandBoxes;
 pub use error::{GraspError, Result};
+pub use fingers::FingerSpans;
 pub use frames::NormalOrientation;
 pub use gpg::{GpgConfig, propose_gpg};
 pub use grasp::Grasp;

@@ -16,7 +16,7 @@
 
 use cloud::kdtree::KdTree;
 use grasp_proposal::collision::{grasp_collides_with_points, to_hand_frame};
-use grasp_proposal::{Grasp, HandGeometry};
+use grasp_proposal::{FingerSpans, Grasp, HandGeometry};
 use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector3};
 
 use crate::contacts::{Contact, Finger, GraspContacts};
@@ -132,11 +132,28 @@ impl CloudForQuality {
     }
 }
 
-/// The contacts of `grasp` on the cloud; see the module documentation.
+/// The contacts of `grasp` on the cloud, one finger per side spanning the hand's height
+/// ([`FingerSpans::whole`]); see the module documentation.
 pub fn find_contacts_in_cloud(
     cloud: &CloudForQuality,
     grasp: &Grasp,
     hand: &HandGeometry,
+    config: &CloudContactConfig,
+) -> GraspContacts {
+    find_finger_contacts_in_cloud(cloud, grasp, hand, &FingerSpans::whole(hand), config)
+}
+
+/// The contacts of `grasp` on the cloud with each finger where `fingers` says it is: a
+/// finger meets the first points of the closing region within its own z span, and a side
+/// with several fingers presses only if every one of them meets a point. Such a side's
+/// contact is its fingers' as one: their mean point and the unit mean of their normals (two
+/// equal parallel forces act as their sum at the midpoint), `None` when the normals cancel.
+/// With [`FingerSpans::whole`] this is [`find_contacts_in_cloud`].
+pub fn find_finger_contacts_in_cloud(
+    cloud: &CloudForQuality,
+    grasp: &Grasp,
+    hand: &HandGeometry,
+    fingers: &FingerSpans,
     config: &CloudContactConfig,
 ) -> GraspContacts {
     let (half_w, half_h) = (0.5 * grasp.width, 0.5 * hand.hand_height);
@@ -149,27 +166,29 @@ pub fn find_contacts_in_cloud(
             q.x >= 0.0 && q.x <= hand.hand_depth && q.y.abs() <= half_w && q.z.abs() <= half_h
         })
         .collect();
-    if inside.is_empty() {
-        return GraspContacts::NoContact;
-    }
-    let y_min = inside
-        .iter()
-        .map(|(_, q)| q.y)
-        .fold(f32::INFINITY, f32::min);
-    let y_max = inside
-        .iter()
-        .map(|(_, q)| q.y)
-        .fold(f32::NEG_INFINITY, f32::max);
     let closing = grasp.closing().cast::<f64>();
-    let contact = |finger: Finger, extreme: f32| -> Option<Contact> {
-        let band: Vec<usize> = inside
+    // One finger: the points of its span nearest to it, their centroid and PCA normal.
+    let finger_contact = |finger: Finger, [lo, hi]: [f32; 2]| -> Option<Contact> {
+        let span: Vec<&(usize, Vector3<f32>)> = inside
+            .iter()
+            .filter(|(_, q)| q.z >= lo && q.z <= hi)
+            .collect();
+        let ys = span.iter().map(|(_, q)| q.y);
+        let extreme = match finger {
+            Finger::Left => ys.fold(f32::INFINITY, f32::min),
+            Finger::Right => ys.fold(f32::NEG_INFINITY, f32::max),
+        };
+        if !extreme.is_finite() {
+            return None;
+        }
+        let band: Vec<usize> = span
             .iter()
             .filter(|(_, q)| (q.y - extreme).abs() <= config.contact_band)
-            .map(|&(i, _)| i)
+            .map(|(i, _)| *i)
             .collect();
         let centre = band.iter().fold(Vector3::<f64>::zeros(), |s, &i| {
             s + cloud.points[i].coords.cast()
-        }) / band.len().max(1) as f64;
+        }) / band.len() as f64;
         let point = Point3::from(centre);
         let mut normal = cloud.normal_at(&point.cast::<f32>(), config.normal_radius)?;
         // Outward faces the finger: −closing for the left finger, +closing for the right.
@@ -191,7 +210,32 @@ pub fn find_contacts_in_cloud(
             travel,
         })
     };
-    match (contact(Finger::Left, y_min), contact(Finger::Right, y_max)) {
+    let side_contact = |finger: Finger, spans: &[[f32; 2]]| -> Option<Contact> {
+        let each: Vec<Contact> = spans
+            .iter()
+            .map(|&span| finger_contact(finger, span))
+            .collect::<Option<_>>()?;
+        if let [one] = each.as_slice() {
+            return Some(*one);
+        }
+        let n = each.len() as f64;
+        let mean = |f: &dyn Fn(&Contact) -> Vector3<f64>| {
+            each.iter().fold(Vector3::zeros(), |s, c| s + f(c)) / n
+        };
+        Some(Contact {
+            finger,
+            point: Point3::from(mean(&|c| c.point.coords)),
+            normal: mean(&|c| c.normal).try_normalize(1e-9)?,
+            travel: each.iter().map(|c| c.travel).sum::<f64>() / n,
+        })
+    };
+    if inside.is_empty() {
+        return GraspContacts::NoContact;
+    }
+    match (
+        side_contact(Finger::Left, &fingers.left),
+        side_contact(Finger::Right, &fingers.right),
+    ) {
         (Some(l), Some(r)) => GraspContacts::TwoContacts([l, r]),
         (Some(c), None) | (None, Some(c)) => GraspContacts::OneContact(c),
         (None, None) => GraspContacts::NoContact,
@@ -208,8 +252,23 @@ pub fn evaluate_grasp_on_cloud(
     contacts: &CloudContactConfig,
     quality: &QualityConfig,
 ) -> Result<GraspQuality> {
+    let fingers = FingerSpans::whole(hand);
+    evaluate_finger_grasp_on_cloud(cloud, grasp, hand, &fingers, contacts, quality)
+}
+
+/// [`evaluate_grasp_on_cloud`] with each finger's contact read within its own span
+/// ([`find_finger_contacts_in_cloud`]). Errors also when `fingers` is invalid.
+pub fn evaluate_finger_grasp_on_cloud(
+    cloud: &CloudForQuality,
+    grasp: &Grasp,
+    hand: &HandGeometry,
+    fingers: &FingerSpans,
+    contacts: &CloudContactConfig,
+    quality: &QualityConfig,
+) -> Result<GraspQuality> {
     quality.validate()?;
     hand.validate()?;
+    fingers.validate()?;
     check_positive("contact_band", contacts.contact_band as f64)?;
     check_positive("normal_radius", contacts.normal_radius as f64)?;
     if !(grasp.width.is_finite() && grasp.width > 0.0) {
@@ -219,7 +278,7 @@ pub fn evaluate_grasp_on_cloud(
             found: grasp.width.to_string(),
         });
     }
-    let found = find_contacts_in_cloud(cloud, grasp, hand, contacts);
+    let found = find_finger_contacts_in_cloud(cloud, grasp, hand, fingers, contacts);
     let collides = quality
         .reject_colliding
         .then(|| grasp_collides_with_points(grasp, hand, &cloud.points, contacts.collision_margin));
@@ -284,6 +343,97 @@ mod tests {
             r.normal
         );
         assert!((l.travel - 0.01).abs() < 2e-3 && (r.travel - 0.01).abs() < 2e-3);
+    }
+
+    /// Three vertical faces as a 1 mm × 2 mm grid, z ∈ [0.11, 0.14]: the right face at
+    /// x = 0.025 for |y| ≤ `half_y`, the left face at x = −0.025 for y ∈ [0, `half_y`] and at
+    /// x = −0.015 for y ∈ [−`half_y`, 0): a step in the left face.
+    fn stepped_faces(half_y: f32) -> Vec<Point3<f32>> {
+        let n = (half_y * 1000.0).round() as i32;
+        let mut pts = Vec::new();
+        for iy in -n..=n {
+            let y = iy as f32 * 1e-3;
+            for iz in 0..=15 {
+                let z = 0.11 + iz as f32 * 2e-3;
+                pts.push(Point3::new(0.025, y, z));
+                pts.push(Point3::new(if y >= 0.0 { -0.025 } else { -0.015 }, y, z));
+            }
+        }
+        pts
+    }
+
+    /// A 3-finger layout in the hand frame of [`grasp_across_x`] (hand z = −world y): the
+    /// pair on the left at z = ±3 cm, the lone finger on the right at z = 0, in a hand 9 cm
+    /// tall.
+    fn three_fingers() -> (HandGeometry, FingerSpans) {
+        let hand = HandGeometry {
+            hand_height: 0.09,
+            ..HandGeometry::default()
+        };
+        let spans = FingerSpans {
+            left: vec![[0.0175, 0.0425], [-0.0425, -0.0175]],
+            right: vec![[-0.0125, 0.0125]],
+        };
+        (hand, spans)
+    }
+
+    #[test]
+    fn each_finger_meets_the_points_of_its_own_span() {
+        let (hand, spans) = three_fingers();
+        let c = CloudForQuality::new(&stepped_faces(0.045)).unwrap();
+        let config = CloudContactConfig::default();
+        // One finger per side: the left contact is the face nearest it, at x = −0.025.
+        let GraspContacts::TwoContacts([l, _]) =
+            find_contacts_in_cloud(&c, &grasp_across_x(), &hand, &config)
+        else {
+            panic!("expected two contacts");
+        };
+        assert!((l.point.x + 0.025).abs() < 1e-6, "{:?}", l.point);
+        assert!(l.point.y > 0.0, "{:?}", l.point);
+        // The pair: one finger on each level of the step (world y = ±3 cm), pressing as
+        // one at their midpoint; the lone finger on the right face at y = 0.
+        let GraspContacts::TwoContacts([l, r]) =
+            find_finger_contacts_in_cloud(&c, &grasp_across_x(), &hand, &spans, &config)
+        else {
+            panic!("expected two contacts");
+        };
+        assert!((l.point.x + 0.020).abs() < 1e-6, "{:?}", l.point);
+        assert!(l.point.y.abs() < 1e-3, "{:?}", l.point);
+        assert!(l.normal.x < -0.999 && r.normal.x > 0.999, "{l:?} {r:?}");
+        assert!((l.travel - 0.015).abs() < 1e-6, "{}", l.travel);
+        assert!(
+            (r.point.x - 0.025).abs() < 1e-6 && r.point.y.abs() < 1e-3,
+            "{r:?}"
+        );
+        // A post 2 cm wide: only the lone finger meets it, though one-finger-a-side boxes
+        // find both faces.
+        let post = CloudForQuality::new(&stepped_faces(0.01)).unwrap();
+        assert_eq!(
+            find_contacts_in_cloud(&post, &grasp_across_x(), &hand, &config).count(),
+            2
+        );
+        let GraspContacts::OneContact(r) =
+            find_finger_contacts_in_cloud(&post, &grasp_across_x(), &hand, &spans, &config)
+        else {
+            panic!("expected the lone finger's contact only");
+        };
+        assert_eq!(r.finger, Finger::Right);
+        // Invalid spans are refused by the evaluation, naming the side.
+        let bad = FingerSpans {
+            right: vec![],
+            ..spans
+        };
+        let e = evaluate_finger_grasp_on_cloud(
+            &c,
+            &grasp_across_x(),
+            &hand,
+            &bad,
+            &config,
+            &QualityConfig::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("right"), "{e}");
     }
 
     /// The two side faces of a short wedge, as a 1 mm grid: x = ±(0.025 + (z − 0.005)·tan θ)

@@ -77,7 +77,9 @@ mod sampler;
 pub mod scoring;
 pub mod wrench;
 
-pub use cloud_quality::{CloudContactConfig, CloudForQuality, evaluate_grasp_on_cloud};
+pub use cloud_quality::{
+    CloudContactConfig, CloudForQuality, evaluate_finger_grasp_on_cloud, evaluate_grasp_on_cloud,
+};
 pub use contacts::{Contact, ContactConfig, Finger, GraspContacts, find_contacts};
 pub use error::{QualityError, Result};
 pub use label::{ClassThresholds, FRICTION_STEPS};
@@ -86,4 +88,7 @@ pub use planner::{GraspPlanner, PlannedGrasps};
 pub use pointnetgpd::{crop_closing_region, resample_to};
 pub use quality::{GraspQuality, QualityConfig, evaluate_grasp};
 pub use ranking::{RANK_WEIGHTS, RankTerms};
-pub use scoring::{Scorer, analytic_scores_on_cloud, analytic_scores_on_mesh, rank_order};
+pub use scoring::{
+    Scorer, analytic_scores_on_cloud, analytic_scores_on_cloud_per_finger, analytic_scores_on_mesh,
+    rank_order,
+};

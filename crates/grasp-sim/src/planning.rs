@@ -29,7 +29,7 @@
 //! +y closes towards −y and vice versa. A gripper with no finger on one
 //! side cannot be modelled as two opposed jaws, and is refused. Metres.
 
-use grasp_proposal::HandGeometry;
+use grasp_proposal::{FingerSpans, HandGeometry};
 use nalgebra::Isometry3;
 
 use crate::convert::pose_to_rapier;
@@ -172,6 +172,34 @@ impl GripperModel {
 }
 
 impl GripperModel {
+    /// Where each finger presses along the hand's z axis, fully open: the z interval of each
+    /// finger's colliders, the fingers told apart by side as [`GripperModel::planning_hand`]
+    /// does (`grasp_proposal::fingers`). A scorer reads each finger's contact within its own
+    /// interval: the 3-finger gripper's pair presses at z = ±3 cm, not between.
+    ///
+    /// Errors when a finger has no collider or a side has no finger.
+    pub fn planning_finger_spans(&self) -> Result<FingerSpans> {
+        let invalid = |m: String| SimError::invalid("planning_finger_spans", m);
+        let mut spans = FingerSpans {
+            left: Vec::new(),
+            right: Vec::new(),
+        };
+        for (name, [_, y, z]) in self.fingers.iter().zip(self.finger_bounds(0.0)) {
+            if !y.iter().chain(&z).all(|v| v.is_finite()) {
+                return Err(invalid(format!("finger `{name}` has no collider")));
+            }
+            if y[0] + y[1] >= 0.0 {
+                spans.right.push(z);
+            } else {
+                spans.left.push(z);
+            }
+        }
+        spans
+            .validate()
+            .map_err(|e| invalid(format!("`{}`: {e}", self.name)))?;
+        Ok(spans)
+    }
+
     /// How far the object must reach along the hand's z axis, metres, for every finger to
     /// meet it: on a side whose open fingers leave the hand's centre plane z = 0 uncovered
     /// (the 3-finger gripper's pair at z = ±3 cm), an object centred there must extend past
@@ -278,6 +306,50 @@ mod tests {
         }
     }
 
+    /// Spans read off the URDFs' link boxes: the parallel jaw's pads are as tall as its
+    /// palm (0.03 m), the 3-finger gripper's lone finger (0.025 m links at z = 0) is on +y
+    /// and its pair (at z = ±0.03) on −y, the Barrett's spread pair (links 0.025 m tall at
+    /// z = ±0.025, on 0.02 m spread bases) on −y.
+    #[test]
+    fn finger_spans_follow_the_link_boxes() {
+        let spans = |k| {
+            GripperModel::builtin(k)
+                .unwrap()
+                .planning_finger_spans()
+                .unwrap()
+        };
+        let close = |got: &[[f32; 2]], want: &[[f32; 2]]| {
+            got.len() == want.len()
+                && got
+                    .iter()
+                    .zip(want)
+                    .all(|(g, w)| (g[0] - w[0]).abs() < 1e-5 && (g[1] - w[1]).abs() < 1e-5)
+        };
+        let pj = spans(BuiltinGripper::ParallelJaw);
+        assert!(close(&pj.left, &[[-0.015, 0.015]]), "{pj:?}");
+        assert!(close(&pj.right, &[[-0.015, 0.015]]), "{pj:?}");
+        let three = spans(BuiltinGripper::ThreeFinger);
+        assert!(close(&three.right, &[[-0.0125, 0.0125]]), "{three:?}");
+        let mut pair = three.left.clone();
+        pair.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        assert!(
+            close(&pair, &[[-0.0425, -0.0175], [0.0175, 0.0425]]),
+            "{three:?}"
+        );
+        let barrett = spans(BuiltinGripper::Barrett);
+        assert_eq!(
+            (barrett.left.len(), barrett.right.len()),
+            (2, 1),
+            "{barrett:?}"
+        );
+        let mut pair = barrett.left.clone();
+        pair.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        assert!(
+            close(&pair, &[[-0.0375, -0.0125], [0.0125, 0.0375]]),
+            "{barrett:?}"
+        );
+    }
+
     #[test]
     fn a_gripper_with_fingers_on_one_side_is_refused() {
         let mut g = GripperModel::builtin(BuiltinGripper::ParallelJaw).unwrap();
@@ -285,5 +357,7 @@ mod tests {
         g.root_from_hand = Isometry3::translation(0.0, -0.1, 0.0);
         let e = g.planning_hand().unwrap_err().to_string();
         assert!(e.contains("one side"), "{e}");
+        let e = g.planning_finger_spans().unwrap_err().to_string();
+        assert!(e.contains("left") && e.contains("no finger"), "{e}");
     }
 }
