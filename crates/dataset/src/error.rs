@@ -90,8 +90,9 @@ pub enum DatasetError {
     /// settings (a mesh too large for the camera to see whole, too small to yield points),
     /// so an experiment over many objects can leave this one out and go on.
     #[error(
-        "{object}: only {kept} of {wanted} views kept {min_points} points{} after {draws} draws",
-        if *inside_image { " inside the image" } else { "" }
+        "{object}: only {kept} of {wanted} views kept {min_points} points{} after {draws} draws{}",
+        if *inside_image { " inside the image" } else { "" },
+        if *fell_off > 0 { format!(" ({fell_off} of them fell off the table)") } else { String::new() }
     )]
     TooFewViews {
         /// The object's name.
@@ -106,6 +107,23 @@ pub enum DatasetError {
         inside_image: bool,
         /// Scenes drawn.
         draws: u32,
+        /// Draws in which the object fell off the table ([`DatasetError::FellOffTable`]).
+        fell_off: u32,
+    },
+    /// Every object of a scene fell off the table while it settled
+    /// (`synthetic::generate_scene_from`): an object too large for the table, or dropped so
+    /// that it rolls off.
+    #[error(
+        "every object fell off the {:.2} × {:.2} m table while settling: {}",
+        table_size_m.0,
+        table_size_m.1,
+        objects.join(", ")
+    )]
+    FellOffTable {
+        /// The table's size, metres.
+        table_size_m: (f32, f32),
+        /// The objects dropped.
+        objects: Vec<String>,
     },
     /// A caller-supplied parameter is out of range.
     #[error("invalid parameter `{name}`: {message}")]

@@ -80,6 +80,7 @@ impl SkipKind {
             DatasetError::BadField { .. } => SkipKind::BadField,
             DatasetError::InvalidParameter { .. }
             | DatasetError::TooFewViews { .. }
+            | DatasetError::FellOffTable { .. }
             | DatasetError::Cloud(_)
             | DatasetError::ResumeMismatch { .. }
             | DatasetError::UnrecordedBuild { .. } => return None,
@@ -139,6 +140,7 @@ impl SkipRecord {
             }
             DatasetError::InvalidParameter { name, .. } => (String::new(), Some(name.to_string())),
             DatasetError::TooFewViews { .. } => (String::new(), Some("views".to_string())),
+            DatasetError::FellOffTable { .. } => (String::new(), Some("table_size_m".to_string())),
             DatasetError::Cloud(_) => (String::new(), None),
             DatasetError::ResumeMismatch { dir, parameter, .. } => {
                 (dir.display().to_string(), Some(parameter.clone()))

@@ -118,12 +118,9 @@ pub fn render_object_views(
     };
     let mut views = Vec::with_capacity(count);
     let mut attempt = 0u32;
-    let mut last_error = None;
+    let mut fell_off = 0u32;
     while views.len() < count {
         if attempt as usize >= MAX_ATTEMPTS_PER_VIEW * count.max(1) {
-            if let Some(e) = last_error {
-                return Err(e);
-            }
             return Err(DatasetError::TooFewViews {
                 object: name.to_string(),
                 kept: views.len(),
@@ -131,18 +128,21 @@ pub fn render_object_views(
                 min_points: config.pair.min_visible_points,
                 inside_image: config.pair.skip_off_image,
                 draws: attempt,
+                fell_off,
             });
         }
         let scene_seed = sample_seed(seed, name, attempt, 0);
         attempt += 1;
-        // A lone object can still bounce off the table: draw again, and
-        // report the last such error if every draw fails.
+        // A lone object can still bounce off the table: draw again, and count it. An
+        // object too large for the table falls off in every draw, and is then an object
+        // no view can be kept of, as one the camera cannot see whole.
         let scene = match generate_scene_from(&single, &scene_config, scene_seed) {
             Ok(scene) => scene,
-            Err(e) => {
-                last_error = Some(e);
+            Err(DatasetError::FellOffTable { .. }) => {
+                fell_off += 1;
                 continue;
             }
+            Err(e) => return Err(e),
         };
         let Some(object) = scene.objects.first() else {
             continue;
@@ -315,6 +315,44 @@ mod tests {
         assert!(
             text.starts_with("box: only 0 of 2 views kept") && text.contains("inside the image"),
             "{text}"
+        );
+        assert!(!text.contains("fell off"), "{text}");
+    }
+
+    /// On a table smaller than the object, every draw falls off: the typed error counts
+    /// them, and a scene setting no draw can satisfy still fails at once with its own error.
+    #[test]
+    fn an_object_that_falls_off_every_draw_is_a_typed_error() {
+        let catalog = ObjectCatalog::procedural();
+        let mut config = ViewConfig::default();
+        config.scene.table_size_m = (0.01, 0.01);
+        let e = render_object_views(&catalog, "box", 1, &config, 3).unwrap_err();
+        let DatasetError::TooFewViews {
+            kept,
+            draws,
+            fell_off,
+            ..
+        } = &e
+        else {
+            panic!("expected TooFewViews, got {e}");
+        };
+        assert_eq!((*kept, *draws as usize), (0, MAX_ATTEMPTS_PER_VIEW));
+        assert_eq!(*fell_off, *draws);
+        assert!(
+            e.to_string().contains("10 of them fell off the table"),
+            "{e}"
+        );
+        config.scene.table_size_m = (0.0, 0.6);
+        let e = render_object_views(&catalog, "box", 1, &config, 3).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                DatasetError::InvalidParameter {
+                    name: "table_size_m",
+                    ..
+                }
+            ),
+            "{e}"
         );
     }
 }

@@ -25,9 +25,10 @@ use crate::progress::Progress;
 pub enum HeldOutViews {
     /// The views asked for (`dataset::views::render_object_views`, default settings).
     Views(Vec<ObjectView>),
-    /// Too few of its views kept enough points inside the image
-    /// (`dataset::DatasetError::TooFewViews`, its message): a property of the object (a toy
-    /// airplane wider than the image), so a run over many objects leaves it out and goes on.
+    /// Too few of its views kept enough points inside the image, or it fell off the table in
+    /// the draws (`dataset::DatasetError::TooFewViews`, its message): a property of the
+    /// object (a toy airplane wider than the image, a board larger than the table), so a run
+    /// over many objects leaves it out and goes on.
     LeftOut(String),
 }
 

@@ -254,6 +254,7 @@ pub fn generate_scene_from(
     }
     let settled = settle_on_table(config.table_size_m, &drops, &config.physics)?;
     let (settle_steps, at_rest) = (settled.steps, settled.at_rest);
+    let dropped: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
     let objects: Vec<SceneObject> = objects
         .into_iter()
         .zip(settled.poses)
@@ -265,10 +266,10 @@ pub fn generate_scene_from(
         })
         .collect();
     if objects.is_empty() {
-        return Err(DatasetError::invalid(
-            "table_size_m",
-            "every object fell off the table",
-        ));
+        return Err(DatasetError::FellOffTable {
+            table_size_m: config.table_size_m,
+            objects: dropped,
+        });
     }
 
     let radius = uniform(&mut rng, config.camera_radius_m);
