@@ -223,4 +223,51 @@ mod tests {
             "{e:?}"
         );
     }
+
+    /// Per-finger scoring with one finger a side over the hand's height is the plain
+    /// analytic score, grasp for grasp; with the 3-finger pair at z = ±3 cm, a post 2 cm
+    /// wide (which only the lone finger meets) scores lower than a 9 cm slab.
+    #[test]
+    fn per_finger_scores_reduce_to_the_analytic_ones_and_see_the_pair() {
+        use nalgebra::Vector3;
+        let hand = HandGeometry {
+            hand_height: 0.09,
+            ..HandGeometry::default()
+        };
+        // Two vertical faces 5 cm apart along x, |y| <= half_y, z in [0.11, 0.14].
+        let faces = |half_y: f32| -> Vec<Point3<f32>> {
+            let n = (half_y * 1000.0).round() as i32;
+            let mut pts = Vec::new();
+            for iy in -n..=n {
+                for iz in 0..=15 {
+                    let (y, z) = (iy as f32 * 1e-3, 0.11 + iz as f32 * 2e-3);
+                    pts.push(Point3::new(0.025, y, z));
+                    pts.push(Point3::new(-0.025, y, z));
+                }
+            }
+            pts
+        };
+        // From above, closing along x, rotated about the approach by a few angles.
+        let grasps: Vec<Grasp> = (0..5)
+            .map(|k| {
+                let a = 0.1 * k as f32;
+                let closing = Vector3::new(a.cos(), a.sin(), 0.0);
+                Grasp::from_axes(Point3::new(0.0, 0.0, 0.15), -Vector3::z(), closing, 0.07).unwrap()
+            })
+            .collect();
+        let slab = faces(0.045);
+        let plain = Scorer::Analytic.score(&grasps, &slab, &hand, 0).unwrap();
+        let whole = Scorer::AnalyticPerFinger(FingerSpans::whole(&hand))
+            .score(&grasps, &slab, &hand, 0)
+            .unwrap();
+        assert_eq!(plain, whole);
+        let three = FingerSpans {
+            left: vec![[0.0175, 0.0425], [-0.0425, -0.0175]],
+            right: vec![[-0.0125, 0.0125]],
+        };
+        let mut scorer = Scorer::AnalyticPerFinger(three);
+        let on_slab = scorer.score(&grasps[..1], &slab, &hand, 0).unwrap()[0].unwrap();
+        let on_post = scorer.score(&grasps[..1], &faces(0.01), &hand, 0).unwrap()[0].unwrap();
+        assert!(on_post < on_slab, "post {on_post} vs slab {on_slab}");
+    }
 }
