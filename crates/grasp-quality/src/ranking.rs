@@ -25,10 +25,11 @@
 //! the centre's depth between the fingers against 0.60 for closure alone);
 //! closure and ε still break the remaining ties. The weights are chosen, not
 //! fitted. `eval-grasp` reports the AUC of this score against trial outcomes
-//! per gripper, so a change of weights is measured: on the true clouds of 2
-//! settled views per object it read 0.83 / 0.67 (parallel / 3-finger) on the
-//! 13 `ycb` scans, 0.66 / 0.62 on the 28 `ycb-extra` ones and 0.41 / 0.72 on
-//! the procedural objects, where the parallel-jaw ranking is worse than chance.
+//! per gripper, so a change of weights is measured: on the partial and true
+//! clouds of 2 settled views per object, filled down to the table, with each
+//! finger's contact read within its own span (2026-12-25), it read 0.95 / 0.83
+//! (parallel / 3-finger) on the 13 `ycb` scans, 0.63 / 0.76 on 27 of the 28
+//! `ycb-extra` ones and 0.56 / 0.91 on the procedural objects.
 
 use grasp_proposal::{Grasp, HandGeometry};
 use nalgebra::{Point3, Vector3};
