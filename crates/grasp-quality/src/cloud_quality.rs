@@ -215,8 +215,11 @@ pub fn find_finger_contacts_in_cloud(
             .iter()
             .map(|&span| finger_contact(finger, span))
             .collect::<Option<_>>()?;
-        if let [one] = each.as_slice() {
-            return Some(*one);
+        // A side without fingers presses nothing (and a mean over none would be NaN).
+        match each.as_slice() {
+            [] => return None,
+            [one] => return Some(*one),
+            _ => {}
         }
         let n = each.len() as f64;
         let mean = |f: &dyn Fn(&Contact) -> Vector3<f64>| {
@@ -297,7 +300,7 @@ pub fn evaluate_finger_grasp_on_cloud(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use cloud::procedural::{BoxParams, ObjectParams, generate_with};
     use cloud::sampling::sample_points_uniformly;
@@ -312,7 +315,7 @@ mod tests {
     }
 
     /// A grasp from above (approach −z), closing along x across the 5 cm faces.
-    fn grasp_across_x() -> Grasp {
+    pub(crate) fn grasp_across_x() -> Grasp {
         Grasp::from_axes(
             Point3::new(0.0, 0.0, 0.15),
             -Vector3::z(),
@@ -348,7 +351,7 @@ mod tests {
     /// Three vertical faces as a 1 mm × 2 mm grid, z ∈ [0.11, 0.14]: the right face at
     /// x = 0.025 for |y| ≤ `half_y`, the left face at x = −0.025 for y ∈ [0, `half_y`] and at
     /// x = −0.015 for y ∈ [−`half_y`, 0): a step in the left face.
-    fn stepped_faces(half_y: f32) -> Vec<Point3<f32>> {
+    pub(crate) fn stepped_faces(half_y: f32) -> Vec<Point3<f32>> {
         let n = (half_y * 1000.0).round() as i32;
         let mut pts = Vec::new();
         for iy in -n..=n {
@@ -365,7 +368,7 @@ mod tests {
     /// A 3-finger layout in the hand frame of [`grasp_across_x`] (hand z = −world y): the
     /// pair on the left at z = ±3 cm, the lone finger on the right at z = 0, in a hand 9 cm
     /// tall.
-    fn three_fingers() -> (HandGeometry, FingerSpans) {
+    pub(crate) fn three_fingers() -> (HandGeometry, FingerSpans) {
         let hand = HandGeometry {
             hand_height: 0.09,
             ..HandGeometry::default()
@@ -416,6 +419,17 @@ mod tests {
             find_finger_contacts_in_cloud(&post, &grasp_across_x(), &hand, &spans, &config)
         else {
             panic!("expected the lone finger's contact only");
+        };
+        assert_eq!(r.finger, Finger::Right);
+        // A side given no finger has no contact, rather than a mean over none.
+        let no_left = FingerSpans {
+            left: vec![],
+            ..spans.clone()
+        };
+        let GraspContacts::OneContact(r) =
+            find_finger_contacts_in_cloud(&c, &grasp_across_x(), &hand, &no_left, &config)
+        else {
+            panic!("expected the right side's contact only");
         };
         assert_eq!(r.finger, Finger::Right);
         // Invalid spans are refused by the evaluation, naming the side.

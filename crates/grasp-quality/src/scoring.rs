@@ -7,9 +7,7 @@ use grasp_proposal::{FingerSpans, Grasp, HandGeometry};
 use nalgebra::Point3;
 use rayon::prelude::*;
 
-use crate::cloud_quality::{
-    CloudForQuality, evaluate_finger_grasp_on_cloud, evaluate_grasp_on_cloud,
-};
+use crate::cloud_quality::{CloudForQuality, evaluate_finger_grasp_on_cloud};
 use crate::error::{QualityError, Result};
 use crate::object::ObjectForQuality;
 use crate::pointnetgpd::{PointNetGpd, crop_closing_region};
@@ -62,14 +60,10 @@ impl Scorer {
             }
             Scorer::AnalyticOnMesh(object) => analytic_scores_on_mesh(grasps, object, hand)?,
             Scorer::Analytic => {
-                let prepared = CloudForQuality::new(cloud)
-                    .map_err(|e| QualityError::step("preparing the cloud for scoring", e))?;
-                analytic_scores_on_cloud(grasps, &prepared, hand)?
+                analytic_scores_on_points(grasps, cloud, hand, &FingerSpans::whole(hand))?
             }
             Scorer::AnalyticPerFinger(fingers) => {
-                let prepared = CloudForQuality::new(cloud)
-                    .map_err(|e| QualityError::step("preparing the cloud for scoring", e))?;
-                analytic_scores_on_cloud_per_finger(grasps, &prepared, hand, fingers)?
+                analytic_scores_on_points(grasps, cloud, hand, fingers)?
             }
         };
         Ok(scores.into_iter().map(Some).collect())
@@ -139,18 +133,16 @@ pub fn analytic_scores_on_cloud(
     prepared: &CloudForQuality,
     hand: &HandGeometry,
 ) -> Result<Vec<f32>> {
-    let contacts = Default::default();
-    rank_scores(grasps, hand, prepared.centroid(), |g, config| {
-        evaluate_grasp_on_cloud(prepared, g, hand, &contacts, config)
-    })
-    .map_err(|e| QualityError::step("scoring grasps on the cloud", e))
+    analytic_scores_on_cloud_per_finger(grasps, prepared, hand, &FingerSpans::whole(hand))
 }
 
 /// [`analytic_scores_on_cloud`] with each finger's contact read within its own z span
-/// ([`crate::cloud_quality::find_finger_contacts_in_cloud`]). On the validation objects
-/// (`demo --seed` 7, 8 and 9, 72 views) it raised the 3-finger grasps that held from 193 to
-/// 202 of 480 planned on the partial, 211 to 247 on the completion and 253 to 276 on the
-/// truth; the parallel jaw's pads span its height, so its scores are unchanged.
+/// ([`crate::cloud_quality::find_finger_contacts_in_cloud`]). On the validation objects it
+/// raised the 3-finger grasps that held, planned on the partial / the completion / the
+/// truth: from 193 / 211 / 253 to 202 / 247 / 276 of 480 on `demo --seed` 7, 8 and 9 (72
+/// views, where it was chosen) and from 383 / 396 / 515 to 424 / 433 / 532 of 930 on
+/// `--seed` 11 … 16 (144 fresh views); the parallel jaw's pads span its height, so its
+/// scores are unchanged.
 pub fn analytic_scores_on_cloud_per_finger(
     grasps: &[Grasp],
     prepared: &CloudForQuality,
@@ -162,6 +154,18 @@ pub fn analytic_scores_on_cloud_per_finger(
         evaluate_finger_grasp_on_cloud(prepared, g, hand, fingers, &contacts, config)
     })
     .map_err(|e| QualityError::step("scoring grasps on the cloud", e))
+}
+
+/// [`analytic_scores_on_cloud_per_finger`] on a cloud prepared here.
+fn analytic_scores_on_points(
+    grasps: &[Grasp],
+    cloud: &[Point3<f32>],
+    hand: &HandGeometry,
+    fingers: &FingerSpans,
+) -> Result<Vec<f32>> {
+    let prepared = CloudForQuality::new(cloud)
+        .map_err(|e| QualityError::step("preparing the cloud for scoring", e))?;
+    analytic_scores_on_cloud_per_finger(grasps, &prepared, hand, fingers)
 }
 
 /// [`RankTerms::score`] of each grasp's quality, `mu_max` the widest friction step tested.
@@ -229,45 +233,28 @@ mod tests {
     /// wide (which only the lone finger meets) scores lower than a 9 cm slab.
     #[test]
     fn per_finger_scores_reduce_to_the_analytic_ones_and_see_the_pair() {
-        use nalgebra::Vector3;
-        let hand = HandGeometry {
-            hand_height: 0.09,
-            ..HandGeometry::default()
-        };
-        // Two vertical faces 5 cm apart along x, |y| <= half_y, z in [0.11, 0.14].
-        let faces = |half_y: f32| -> Vec<Point3<f32>> {
-            let n = (half_y * 1000.0).round() as i32;
-            let mut pts = Vec::new();
-            for iy in -n..=n {
-                for iz in 0..=15 {
-                    let (y, z) = (iy as f32 * 1e-3, 0.11 + iz as f32 * 2e-3);
-                    pts.push(Point3::new(0.025, y, z));
-                    pts.push(Point3::new(-0.025, y, z));
-                }
-            }
-            pts
-        };
-        // From above, closing along x, rotated about the approach by a few angles.
+        use crate::cloud_quality::tests::{grasp_across_x, stepped_faces, three_fingers};
+        use nalgebra::{UnitQuaternion, Vector3};
+        let (hand, three) = three_fingers();
+        // The grasp from above across the faces, turned about its approach by a few angles.
         let grasps: Vec<Grasp> = (0..5)
             .map(|k| {
-                let a = 0.1 * k as f32;
-                let closing = Vector3::new(a.cos(), a.sin(), 0.0);
-                Grasp::from_axes(Point3::new(0.0, 0.0, 0.15), -Vector3::z(), closing, 0.07).unwrap()
+                let mut g = grasp_across_x();
+                let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.1 * k as f32);
+                g.pose.rotation = turn * g.pose.rotation;
+                g
             })
             .collect();
-        let slab = faces(0.045);
+        let slab = stepped_faces(0.045);
         let plain = Scorer::Analytic.score(&grasps, &slab, &hand, 0).unwrap();
         let whole = Scorer::AnalyticPerFinger(FingerSpans::whole(&hand))
             .score(&grasps, &slab, &hand, 0)
             .unwrap();
         assert_eq!(plain, whole);
-        let three = FingerSpans {
-            left: vec![[0.0175, 0.0425], [-0.0425, -0.0175]],
-            right: vec![[-0.0125, 0.0125]],
-        };
         let mut scorer = Scorer::AnalyticPerFinger(three);
         let on_slab = scorer.score(&grasps[..1], &slab, &hand, 0).unwrap()[0].unwrap();
-        let on_post = scorer.score(&grasps[..1], &faces(0.01), &hand, 0).unwrap()[0].unwrap();
+        let post = stepped_faces(0.01);
+        let on_post = scorer.score(&grasps[..1], &post, &hand, 0).unwrap()[0].unwrap();
         assert!(on_post < on_slab, "post {on_post} vs slab {on_slab}");
     }
 }
