@@ -79,13 +79,16 @@ impl LeftOut {
             .collect()
     }
 
-    /// `what` (too few views kept enough points inside the image), then one line per
-    /// object; empty when nothing was left out.
+    /// `what` (too few views kept: seen whole inside the image with enough points, and
+    /// resting on the table), then one line per object; empty when nothing was left out.
     pub fn markdown(&self, what: &str) -> String {
         if self.0.is_empty() {
             return String::new();
         }
-        let mut s = format!("{what} (too few views kept enough points inside the image):\n\n");
+        let mut s = format!(
+            "{what} (too few views kept: each needs enough points inside the image, and the \
+             object resting on the table):\n\n"
+        );
         for (_, reason) in &self.0 {
             s.push_str(&format!("- {reason}\n"));
         }

@@ -254,7 +254,12 @@ pub fn generate_scene_from(
     }
     let settled = settle_on_table(config.table_size_m, &drops, &config.physics)?;
     let (settle_steps, at_rest) = (settled.steps, settled.at_rest);
-    let dropped: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
+    if settled.poses.iter().all(Option::is_none) {
+        return Err(DatasetError::FellOffTable {
+            table_size_m: config.table_size_m,
+            objects: objects.iter().map(|o| o.name.clone()).collect(),
+        });
+    }
     let objects: Vec<SceneObject> = objects
         .into_iter()
         .zip(settled.poses)
@@ -265,12 +270,6 @@ pub fn generate_scene_from(
             })
         })
         .collect();
-    if objects.is_empty() {
-        return Err(DatasetError::FellOffTable {
-            table_size_m: config.table_size_m,
-            objects: dropped,
-        });
-    }
 
     let radius = uniform(&mut rng, config.camera_radius_m);
     let height = uniform(&mut rng, config.camera_height_m);
