@@ -1,6 +1,8 @@
-//! `cargo xtask grasps`: proposes parallel-jaw grasps on a cloud with GPG, scores them, and
-//! prints or writes the top K (metres, the cloud's frame) with the count each filter removed:
-//! as JSON, or with an `.mcap` `--output` as ROS 2 messages (`grasp_proposal::ros2`).
+//! `cargo xtask grasps`: proposes grasps on a cloud with GPG, scores them, and prints or
+//! writes the top K (metres, the cloud's frame) with the count each filter removed: as JSON,
+//! or with an `.mcap` `--output` as ROS 2 messages (`grasp_proposal::ros2`). The hand is a
+//! box model: a `--hand` file, or with `--gripper` a shipped gripper's own (the one the
+//! experiments plan with), whose fingers the analytic score then reads one by one.
 
 use std::path::PathBuf;
 
@@ -11,9 +13,12 @@ use grasp_proposal::json::{GraspRecord, GraspsFile, write_grasps_json};
 use grasp_proposal::ros2::{
     CLOUD_TOPIC, GRASPS_TOPIC, GraspArray, grasp_topics, write_grasps_mcap,
 };
-use grasp_proposal::{GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane};
+use grasp_proposal::{
+    FingerSpans, GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane,
+};
 use grasp_quality::pointnetgpd::PointNetGpd;
 use grasp_quality::{GraspPlanner, ObjectForQuality};
+use grasp_sim::{BuiltinGripper, GripperModel};
 
 use crate::input::{parse_plane, parse_point, read_metric_cloud};
 use crate::output::{MarkdownTable, check_threads, is_mcap, refuse_overwriting_input};
@@ -24,7 +29,7 @@ pub enum Scorer {
     /// A continuous score from force closure over PointNetGPD's friction steps, Ferrari–Canny
     /// ε, the object centre's distance from the grasp axis, the contacts' depth between the
     /// fingers and the contact count (`grasp_quality::ranking`), from contacts found on the
-    /// cloud (or on `--mesh` when given).
+    /// cloud (or on `--mesh` when given; with `--gripper` each finger's contact where it is).
     Analytic,
     /// A PointNetGPD classifier trained by `cargo xtask train-grasp` (`--checkpoint`).
     Pointnetgpd,
@@ -36,6 +41,7 @@ pub enum Scorer {
 #[command(after_help = "Examples:\n  \
 cargo xtask grasps --input completed.ply --top 10 --json\n  \
 cargo xtask grasps --input object.ply --table 0,0,1,0 --top 10   # standing on z = 0\n  \
+cargo xtask grasps --input object.ply --table 0,0,1,0 --fill-below 0.004 --gripper three-finger --output g.json\n  \
 cargo xtask grasps --input partial.pcd --viewpoint 0,0,0 --scorer pointnetgpd --checkpoint runs/gpd/pointnetgpd.safetensors --png grasps.png\n\n\
 Grasp position is the palm centre between the finger bases, rotation the hand frame\n\
 (x approach, y closing) as a [w, x, y, z] quaternion, width the finger opening; metres.\n\n\
@@ -62,8 +68,15 @@ pub struct GraspsArgs {
     #[arg(long)]
     mesh: Option<PathBuf>,
     /// Hand geometry file (PointNetGPD `params.json`); default Robotiq 2F-85.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "gripper")]
     hand: Option<PathBuf>,
+    /// Plan for a shipped gripper as the experiments do (`parallel`, `three-finger`,
+    /// `barrett`; `sim-grasp --gripper` runs the grasps with it): its open fingers' box
+    /// model, the height its points must span so that every finger meets them, and the
+    /// analytic score reading each finger's contact where that finger is (the 3-finger
+    /// pair at z = ±3 cm, the lone finger between). Not with `--hand` or `--mesh`.
+    #[arg(long, value_parser = ["parallel", "three-finger", "barrett"])]
+    gripper: Option<String>,
     /// Camera position `X,Y,Z` (metres) for single-view clouds: normals are turned towards it.
     /// Without it normals point away from the cloud's centroid (complete clouds).
     #[arg(long, value_parser = parse_point)]
@@ -125,9 +138,20 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
     if args.scorer == Scorer::Pointnetgpd && args.checkpoint.is_none() {
         bail!("--scorer pointnetgpd needs --checkpoint (train one with `cargo xtask train-grasp`)");
     }
-    let hand = match &args.hand {
-        Some(p) => HandGeometry::from_json_file(p)?,
-        None => HandGeometry::default(),
+    if args.gripper.is_some() && args.mesh.is_some() {
+        bail!(
+            "--gripper reads each finger's contact on the cloud; --mesh scores one contact a \
+             side on the mesh: give one of them"
+        );
+    }
+    let gripper = match &args.gripper {
+        Some(name) => Some(GripperPlan::new(name)?),
+        None => None,
+    };
+    let hand = match (&gripper, &args.hand) {
+        (Some(g), _) => g.hand,
+        (None, Some(p)) => HandGeometry::from_json_file(p)?,
+        (None, None) => HandGeometry::default(),
     };
     for out in args.output.iter().chain(&args.png) {
         refuse_overwriting_input(&args.input, out)?;
@@ -178,12 +202,13 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
             Some(v) => NormalOrientation::TowardsViewpoint(v),
             None => NormalOrientation::AwayFromCentroid,
         },
+        min_closing_height: gripper.as_ref().map_or(0.0, |g| g.min_closing_height),
         ..GpgConfig::default()
     };
     check_threads(args.threads)?;
     let mut planner = GraspPlanner::new(hand)
         .with_gpg(config)
-        .with_scorer(scorer(&args)?);
+        .with_scorer(scorer(&args, gripper)?);
     if let Some(step) = args.fill_below {
         planner = planner.with_fill_below(step);
     }
@@ -240,8 +265,35 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The library's scorer for `--scorer` (with `--mesh` / `--checkpoint` loaded).
-fn scorer(args: &GraspsArgs) -> anyhow::Result<grasp_quality::Scorer> {
+/// What `--gripper` plans with, read off the shipped gripper's URDF colliders
+/// (`grasp_sim::GripperModel::planning_hand` and its siblings).
+struct GripperPlan {
+    hand: HandGeometry,
+    fingers: FingerSpans,
+    min_closing_height: f32,
+}
+
+impl GripperPlan {
+    fn new(name: &str) -> anyhow::Result<GripperPlan> {
+        let kind = BuiltinGripper::from_name(name)
+            .with_context(|| format!("--gripper: unknown gripper `{name}`"))?;
+        let model = GripperModel::builtin(kind)
+            .with_context(|| format!("--gripper: loading the shipped `{name}` gripper"))?;
+        let context = || format!("--gripper {name}: its planning model");
+        Ok(GripperPlan {
+            hand: model.planning_hand().with_context(context)?,
+            fingers: model.planning_finger_spans().with_context(context)?,
+            min_closing_height: model.planning_min_closing_height(),
+        })
+    }
+}
+
+/// The library's scorer for `--scorer` (with `--mesh` / `--checkpoint` loaded, and with
+/// `--gripper` the analytic score per finger).
+fn scorer(
+    args: &GraspsArgs,
+    gripper: Option<GripperPlan>,
+) -> anyhow::Result<grasp_quality::Scorer> {
     Ok(match args.scorer {
         Scorer::None => grasp_quality::Scorer::None,
         Scorer::Pointnetgpd => {
@@ -253,15 +305,16 @@ fn scorer(args: &GraspsArgs) -> anyhow::Result<grasp_quality::Scorer> {
                 .with_context(|| format!("loading PointNetGPD checkpoint {}", path.display()))?;
             grasp_quality::Scorer::PointNetGpd(Box::new(net))
         }
-        Scorer::Analytic => match &args.mesh {
-            Some(path) => {
+        Scorer::Analytic => match (&args.mesh, gripper) {
+            (_, Some(g)) => grasp_quality::Scorer::AnalyticPerFinger(g.fingers),
+            (Some(path), None) => {
                 let mesh = cloud::io::read_triangle_mesh(path)
                     .with_context(|| format!("reading mesh {}", path.display()))?;
                 let object = ObjectForQuality::new(&mesh)
                     .with_context(|| format!("preparing mesh {}", path.display()))?;
                 grasp_quality::Scorer::AnalyticOnMesh(Box::new(object))
             }
-            None => grasp_quality::Scorer::Analytic,
+            (None, None) => grasp_quality::Scorer::Analytic,
         },
     })
 }

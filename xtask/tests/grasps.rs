@@ -215,6 +215,111 @@ fn fill_below_plans_as_on_a_cloud_filled_first() {
     assert!(e.contains("step_m"), "{e}");
 }
 
+/// A box of `size` metres standing on z = 0, its surface sampled every 3 mm.
+fn standing_box(size: [f32; 3]) -> PointCloud {
+    let c = box_cloud();
+    let base = [0.05f32, 0.07, 0.12];
+    PointCloud::new(
+        c.points()
+            .iter()
+            .map(|p| {
+                Point3::new(
+                    p.x * size[0] / base[0],
+                    p.y * size[1] / base[1],
+                    p.z * size[2] / base[2],
+                )
+            })
+            .collect(),
+    )
+}
+
+/// `--gripper` plans with a shipped gripper's own box model and height rule: the 3-finger
+/// pair presses at z = ±3 cm, so a 3 cm cube is too short for it (every finger must meet the
+/// object, 4.5 cm), while the parallel jaw and the Barrett hand grasp it; on a 12 cm box the
+/// 3-finger grasps open no wider than its fingers do. It is refused with `--hand` or `--mesh`.
+#[test]
+fn gripper_plans_with_that_grippers_fingers() {
+    let dir = tempfile::tempdir().unwrap();
+    let cube = write_cloud(dir.path(), "cube.ply", &standing_box([0.03, 0.03, 0.03]));
+    let tall = write_cloud(dir.path(), "box.ply", &box_cloud());
+    let plan = |input: &str, gripper: &str| -> serde_json::Value {
+        let out = ok(&xtask(&[
+            "grasps",
+            "--input",
+            input,
+            "--table",
+            "0,0,1,0",
+            "--fill-below",
+            "0.004",
+            "--gripper",
+            gripper,
+            "--json",
+        ]));
+        serde_json::from_str(&out).unwrap()
+    };
+    let three = plan(&cube, "three-finger");
+    assert!(three["grasps"].as_array().unwrap().is_empty(), "{three}");
+    assert!(
+        three["rejected"]["too_short"].as_u64().unwrap() > 0,
+        "{three}"
+    );
+    for gripper in ["parallel", "barrett"] {
+        let v = plan(&cube, gripper);
+        assert!(
+            !v["grasps"].as_array().unwrap().is_empty(),
+            "{gripper}: {v}"
+        );
+    }
+
+    let model = grasp_sim::GripperModel::builtin(grasp_sim::BuiltinGripper::ThreeFinger).unwrap();
+    let hand = model.planning_hand().unwrap();
+    let v = plan(&tall, "three-finger");
+    let grasps = v["grasps"].as_array().unwrap();
+    assert!(!grasps.is_empty(), "{v}");
+    for g in grasps {
+        let width = g["width"].as_f64().unwrap() as f32;
+        assert!(
+            width <= hand.max_width + 1e-6,
+            "width {width} > {}",
+            hand.max_width
+        );
+        assert!(g["score"].as_f64().is_some(), "scored: {g}");
+    }
+    // The parallel jaw's model is the default hand's, but its score is per finger and its
+    // height rule is none: on the tall box it plans what the default plans.
+    let parallel = plan(&tall, "parallel");
+    let default = ok(&xtask(&[
+        "grasps",
+        "--input",
+        &tall,
+        "--table",
+        "0,0,1,0",
+        "--fill-below",
+        "0.004",
+        "--json",
+    ]));
+    let default: serde_json::Value = serde_json::from_str(&default).unwrap();
+    assert_eq!(parallel["grasps"], default["grasps"]);
+
+    for (flag, value) in [("--hand", "hand.json"), ("--mesh", "box.obj")] {
+        let out = xtask(&[
+            "grasps",
+            "--input",
+            &tall,
+            "--gripper",
+            "three-finger",
+            flag,
+            value,
+        ]);
+        assert!(!out.status.success());
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(e.contains("--gripper") && e.contains(flag), "{flag}: {e}");
+    }
+    let out = xtask(&["grasps", "--input", &tall, "--gripper", "four-finger"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("three-finger"));
+}
+
 #[test]
 fn grasp_dataset_resumes_and_trains_a_classifier_that_scores_grasps() {
     let dir = tempfile::tempdir().unwrap();
