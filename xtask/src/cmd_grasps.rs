@@ -13,12 +13,10 @@ use grasp_proposal::json::{GraspRecord, GraspsFile, write_grasps_json};
 use grasp_proposal::ros2::{
     CLOUD_TOPIC, GRASPS_TOPIC, GraspArray, grasp_topics, write_grasps_mcap,
 };
-use grasp_proposal::{
-    FingerSpans, GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane,
-};
+use grasp_proposal::{GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportPlane};
 use grasp_quality::pointnetgpd::PointNetGpd;
 use grasp_quality::{GraspPlanner, ObjectForQuality};
-use grasp_sim::{BuiltinGripper, GripperModel};
+use grasp_sim::{BuiltinGripper, GripperModel, GripperPlanning};
 
 use crate::input::{parse_plane, parse_point, read_metric_cloud};
 use crate::output::{MarkdownTable, check_threads, is_mcap, refuse_overwriting_input};
@@ -145,7 +143,7 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
         );
     }
     let gripper = match &args.gripper {
-        Some(name) => Some(GripperPlan::new(name)?),
+        Some(name) => Some(gripper_planning(name)?),
         None => None,
     };
     let hand = match (&gripper, &args.hand) {
@@ -265,34 +263,20 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// What `--gripper` plans with, read off the shipped gripper's URDF colliders
-/// (`grasp_sim::GripperModel::planning_hand` and its siblings).
-struct GripperPlan {
-    hand: HandGeometry,
-    fingers: FingerSpans,
-    min_closing_height: f32,
-}
-
-impl GripperPlan {
-    fn new(name: &str) -> anyhow::Result<GripperPlan> {
-        let kind = BuiltinGripper::from_name(name)
-            .with_context(|| format!("--gripper: unknown gripper `{name}`"))?;
-        let model = GripperModel::builtin(kind)
-            .with_context(|| format!("--gripper: loading the shipped `{name}` gripper"))?;
-        let context = || format!("--gripper {name}: its planning model");
-        Ok(GripperPlan {
-            hand: model.planning_hand().with_context(context)?,
-            fingers: model.planning_finger_spans().with_context(context)?,
-            min_closing_height: model.planning_min_closing_height(),
-        })
-    }
+/// The shipped gripper `--gripper` names, as a planner sees it.
+fn gripper_planning(name: &str) -> anyhow::Result<GripperPlanning> {
+    let kind = BuiltinGripper::from_name(name)
+        .with_context(|| format!("--gripper: unknown gripper `{name}`"))?;
+    GripperModel::builtin(kind)
+        .and_then(|model| model.planning())
+        .with_context(|| format!("--gripper {name}: the shipped gripper's planning model"))
 }
 
 /// The library's scorer for `--scorer` (with `--mesh` / `--checkpoint` loaded, and with
 /// `--gripper` the analytic score per finger).
 fn scorer(
     args: &GraspsArgs,
-    gripper: Option<GripperPlan>,
+    gripper: Option<GripperPlanning>,
 ) -> anyhow::Result<grasp_quality::Scorer> {
     Ok(match args.scorer {
         Scorer::None => grasp_quality::Scorer::None,

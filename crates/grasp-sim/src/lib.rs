@@ -81,6 +81,7 @@ pub use object::{
 };
 pub use package::PackageMap;
 pub use pass_rule::{FrictionModel, PassRule};
+pub use planning::GripperPlanning;
 pub use record::McapRecorder;
 pub use trial::{
     FingerContacts, JointValue, TrialConfig, TrialOutcome, TrialPhase, TrialReport, simulate_grasp,

@@ -1,5 +1,6 @@
 //! The parallel-jaw box model a grasp planner should assume for a gripper:
-//! [`GripperModel::planning_hand`].
+//! [`GripperModel::planning_hand`] (with its finger spans and height rule,
+//! [`GripperModel::planning`]).
 //!
 //! Planners (GPG, the antipodal sampler of `grasp-proposal`) and the
 //! analytic scorer see a hand as [`HandGeometry`]'s boxes in the GPG hand
@@ -234,6 +235,31 @@ impl GripperModel {
         }
         2.0 * half
     }
+
+    /// All a planner needs of this gripper at once: [`GripperModel::planning_hand`],
+    /// [`GripperModel::planning_finger_spans`] and
+    /// [`GripperModel::planning_min_closing_height`], with their errors.
+    pub fn planning(&self) -> Result<GripperPlanning> {
+        Ok(GripperPlanning {
+            hand: self.planning_hand()?,
+            fingers: self.planning_finger_spans()?,
+            min_closing_height: self.planning_min_closing_height(),
+        })
+    }
+}
+
+/// What a grasp planner should assume of one gripper ([`GripperModel::planning`]): its
+/// open hand as boxes, where each finger presses along the hand's z axis (the analytic
+/// score's `FingerSpans`), and how far along z the object must reach for every finger to
+/// meet it (GPG's `min_closing_height`). Metres.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GripperPlanning {
+    /// The open hand's boxes ([`GripperModel::planning_hand`]).
+    pub hand: HandGeometry,
+    /// Where each finger presses ([`GripperModel::planning_finger_spans`]).
+    pub fingers: FingerSpans,
+    /// [`GripperModel::planning_min_closing_height`].
+    pub min_closing_height: f32,
 }
 
 #[cfg(test)]
@@ -246,6 +272,17 @@ mod tests {
             .unwrap()
             .planning_hand()
             .unwrap()
+    }
+
+    #[test]
+    fn planning_bundles_the_three_models() {
+        for kind in BuiltinGripper::ALL {
+            let g = GripperModel::builtin(kind).unwrap();
+            let p = g.planning().unwrap();
+            assert_eq!(p.hand, g.planning_hand().unwrap(), "{kind:?}");
+            assert_eq!(p.fingers, g.planning_finger_spans().unwrap(), "{kind:?}");
+            assert_eq!(p.min_closing_height, g.planning_min_closing_height());
+        }
     }
 
     #[test]

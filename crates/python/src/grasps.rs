@@ -13,7 +13,8 @@ use grasp_proposal::{GpgConfig, Grasp, HandGeometry, NormalOrientation, SupportP
 use grasp_quality::pointnetgpd::PointNetGpd;
 use grasp_quality::{GraspPlanner, ObjectForQuality, Scorer};
 use grasp_sim::{
-    BuiltinGripper, GraspTrials, GripperModel, MAX_OBJECT_DIAGONAL_M, MIN_OBJECT_DIAGONAL_M,
+    BuiltinGripper, GraspTrials, GripperModel, GripperPlanning, MAX_OBJECT_DIAGONAL_M,
+    MIN_OBJECT_DIAGONAL_M,
 };
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use numpy::PyArray1;
@@ -61,13 +62,25 @@ fn scorer(name: &str, mesh: Option<PathBuf>, checkpoint: Option<PathBuf>) -> PyR
     }
 }
 
+/// `gripper=`: a shipped gripper's planning model, as `cargo xtask grasps --gripper`.
+fn gripper_planning(name: &str) -> PyResult<GripperPlanning> {
+    let kind = BuiltinGripper::from_name(name).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "gripper: expected \"parallel\", \"three-finger\" or \"barrett\", got {name:?}"
+        ))
+    })?;
+    GripperModel::builtin(kind)
+        .and_then(|model| model.planning())
+        .map_err(|e| value_error(format!("gripper {name:?}: {e}")))
+}
+
 /// GPG grasps on `points` (one object, metres), ranked best first; a dict of numpy arrays
 /// that `transsc.propose_grasps` turns into a `Grasps`.
 #[pyfunction]
 #[pyo3(signature = (
     points, table=None, approach_cone=None, top=None, scorer="analytic", mesh=None,
     checkpoint=None, hand=None, viewpoint=None, samples=100, seed=0, threads=None,
-    fill_below=None
+    fill_below=None, gripper=None
 ))]
 #[allow(clippy::too_many_arguments)]
 pub fn propose_grasps<'py>(
@@ -85,6 +98,7 @@ pub fn propose_grasps<'py>(
     seed: u64,
     threads: Option<usize>,
     fill_below: Option<f32>,
+    gripper: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let cloud = PointCloud::new(arrays::points(points, "points")?);
     if top == Some(0) {
@@ -103,9 +117,25 @@ pub fn propose_grasps<'py>(
     if fill_below.is_some() && table.is_none() {
         return Err(PyValueError::new_err("fill_below= needs table="));
     }
-    let hand = match &hand {
-        Some(path) => HandGeometry::from_json_file(path).map_err(value_error)?,
-        None => HandGeometry::default(),
+    let gripper = match gripper {
+        Some(_) if hand.is_some() => {
+            return Err(PyValueError::new_err(
+                "gripper= plans with that gripper's own hand: give it or hand=, not both",
+            ));
+        }
+        Some(_) if mesh.is_some() => {
+            return Err(PyValueError::new_err(
+                "gripper= reads each finger's contact on the cloud; mesh= scores one contact \
+                 a side on the mesh: give one of them",
+            ));
+        }
+        Some(name) => Some(gripper_planning(name)?),
+        None => None,
+    };
+    let hand = match (&gripper, &hand) {
+        (Some(g), _) => g.hand,
+        (None, Some(path)) => HandGeometry::from_json_file(path).map_err(value_error)?,
+        (None, None) => HandGeometry::default(),
     };
     let support = match table {
         Some(plane) => {
@@ -127,9 +157,13 @@ pub fn propose_grasps<'py>(
             Some(v) => NormalOrientation::TowardsViewpoint(v),
             None => NormalOrientation::AwayFromCentroid,
         },
+        min_closing_height: gripper.as_ref().map_or(0.0, |g| g.min_closing_height),
         ..GpgConfig::default()
     };
-    let scorer = self::scorer(scorer, mesh, checkpoint)?;
+    let scorer = match (self::scorer(scorer, mesh, checkpoint)?, gripper) {
+        (Scorer::Analytic, Some(g)) => Scorer::AnalyticPerFinger(g.fingers),
+        (other, _) => other,
+    };
     let planned = py.detach(|| {
         let mut planner = GraspPlanner::new(hand).with_gpg(config).with_scorer(scorer);
         if let Some(step) = fill_below {

@@ -51,6 +51,40 @@ def test_propose_grasps_equals_xtask_grasps(tmp_path, scan_cloud, xtask):
         assert filled.scores[i] == np.float32(g["score"])
 
 
+def test_gripper_plans_as_xtask_grasps_gripper(tmp_path, scan_cloud, xtask):
+    src = tmp_path / "object.npy"
+    np.save(src, scan_cloud)
+    table = (0.0, 0.0, 1.0, -float(scan_cloud[:, 2].min()))
+    grasps = transsc.propose_grasps(
+        scan_cloud, table=table, top=8, samples=60, seed=1, fill_below=0.004,
+        gripper="three-finger",
+    )
+    cli = json.loads(
+        xtask(
+            "grasps", "--input", src, "--top", 8, "--samples", 60, "--seed", 1, "--json",
+            f"--table={','.join(map(str, table))}", "--fill-below", 0.004,
+            "--gripper", "three-finger",
+        )
+    )
+    assert len(grasps) == len(cli["grasps"]) > 0
+    for i, g in enumerate(cli["grasps"]):
+        np.testing.assert_array_equal(grasps.positions[i], np.float32(g["position"]))
+        assert grasps.widths[i] == np.float32(g["width"])
+        assert grasps.scores[i] == np.float32(g["score"])
+    assert grasps.rejected == cli["rejected"]
+    # Its own fingers: not the default hand's grasps.
+    default = transsc.propose_grasps(
+        scan_cloud, table=table, top=8, samples=60, seed=1, fill_below=0.004
+    )
+    assert not np.array_equal(default.scores, grasps.scores)
+    with pytest.raises(ValueError, match="gripper: expected"):
+        transsc.propose_grasps(scan_cloud, gripper="suction")
+    with pytest.raises(ValueError, match="hand="):
+        transsc.propose_grasps(scan_cloud, gripper="three-finger", hand="params.json")
+    with pytest.raises(ValueError, match="mesh="):
+        transsc.propose_grasps(scan_cloud, gripper="three-finger", mesh="mesh.ply")
+
+
 def test_simulated_trials_equal_xtask_sim_grasp(tmp_path, scan_mesh, scan_cloud, xtask):
     grasps = transsc.propose_grasps(scan_cloud, top=3, samples=40, seed=2)
     trials = transsc.simulate_grasps(scan_mesh, grasps, seed=5, threads=2)

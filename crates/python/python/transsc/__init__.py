@@ -276,6 +276,7 @@ def propose_grasps(
     seed: int = 0,
     threads: Optional[int] = None,
     fill_below: Optional[float] = None,
+    gripper: Optional[str] = None,
 ) -> Grasps:
     """GPG grasps on one object's cloud ``(N, 3)``, ranked best first, the ``top`` best kept
     (``None``: all), as ``cargo xtask grasps`` plans them.
@@ -289,7 +290,11 @@ def propose_grasps(
     single-view cloud (normals turned towards it); without it normals point away from the
     centroid, right for complete clouds. ``fill_below`` (with ``table``): plan and score on the
     cloud filled down to the table, a column of points under each point this many metres
-    apart (0.004 in the experiments), since no camera above the table sees under an object."""
+    apart (0.004 in the experiments), since no camera above the table sees under an object.
+    ``gripper``: ``"parallel"``, ``"three-finger"`` or ``"barrett"`` plans for that shipped
+    gripper as the experiments do (``cargo xtask grasps --gripper``): its open fingers' boxes
+    instead of ``hand``, the height every finger needs of the object, and the analytic score
+    reading each finger's contact where that finger is; not with ``hand`` or ``mesh``."""
     fs = lambda p: None if p is None else os.fspath(p)  # noqa: E731
     out = _core.propose_grasps(
         points,
@@ -305,6 +310,7 @@ def propose_grasps(
         seed=seed,
         threads=threads,
         fill_below=fill_below,
+        gripper=gripper,
     )
     return Grasps(**out)
 
