@@ -179,6 +179,27 @@ fn the_quick_demo_writes_a_report_figures_and_a_readable_recording() {
         }
     }
 
+    // Pooled alone, the run gives back its own gain: the same views, resamples and seed.
+    let run = eval::demo_pool::DemoRun::read(&out).unwrap();
+    let pooled = eval::demo_pool::pool_demo_runs(
+        std::slice::from_ref(&run),
+        eval::demo_report::GAIN_RESAMPLES,
+        run.seed,
+    )
+    .unwrap();
+    for (g, p) in gains.iter().zip(&pooled.gains) {
+        assert_eq!(g["gripper"], p.gripper.as_str());
+        assert_eq!(g["views"].as_u64().unwrap() as usize, p.views, "{g}");
+        match p.gain {
+            Some((d, (lo, hi))) => assert_eq!(
+                [&g["difference"], &g["ci95"][0], &g["ci95"][1]].map(Value::as_f64),
+                [Some(d), Some(lo), Some(hi)],
+                "{g}"
+            ),
+            None => assert!(g["difference"].is_null(), "{g}"),
+        }
+    }
+
     // Completion: better than its input, not better than a resampling of the truth.
     let c = &json["completion_normalised"];
     let (partial, ours, oracle) = (

@@ -21,6 +21,7 @@ pub mod cmd_export_model;
 pub mod cmd_grasp_dataset;
 pub mod cmd_grasps;
 pub mod cmd_metrics;
+pub mod cmd_pool_demos;
 pub mod cmd_sim_grasp;
 pub mod cmd_train;
 pub mod cmd_train_grasp;
@@ -58,6 +59,8 @@ pub enum Command {
     MergeDataset(cmd_build_dataset::MergeDatasetArgs),
     /// The main job end to end: dataset, completion, grasps, simulated trials, report + MCAP.
     Demo(cmd_demo::DemoArgs),
+    /// Pool several `demo` runs (one per seed): trials, the completion's gain and its interval.
+    PoolDemos(cmd_pool_demos::PoolDemosArgs),
     /// Compare two point-cloud files: Chamfer (L2 and L1), EMD and F-score.
     Metrics(cmd_metrics::MetricsArgs),
     /// Train a completion network on a dataset directory (resumable).
@@ -93,6 +96,7 @@ pub fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::DatasetStats(args) => cmd_dataset_stats::run(args),
         Command::MergeDataset(args) => cmd_build_dataset::run_merge(args),
         Command::Demo(args) => cmd_demo::run(args),
+        Command::PoolDemos(args) => cmd_pool_demos::run(args),
         Command::Metrics(args) => cmd_metrics::run(args),
         Command::Train(args) => cmd_train::run(args),
         Command::CompareRuns(args) => cmd_compare_runs::run(args),

@@ -192,6 +192,55 @@ fn demo_is_deterministic_and_names_a_missing_checkpoint() {
         );
     }
 
+    // Two runs of one seed are the same views: `pool-demos` refuses to count them twice,
+    // naming both; one of them alone pools to its own per-gripper totals.
+    let out = xtask()
+        .arg("pool-demos")
+        .arg(&d1)
+        .arg(&d2)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("one") && err.contains("two") && err.contains("seed 1"),
+        "{err}"
+    );
+    let out = xtask()
+        .args(["pool-demos", "--json"])
+        .arg(&d1)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let pooled: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for row in first["success"].as_array().unwrap() {
+        if row["object"] != "all" {
+            continue;
+        }
+        let same = pooled["tallies"].as_array().unwrap().iter().find(|t| {
+            t["object"].is_null() && t["gripper"] == row["gripper"] && t["source"] == row["source"]
+        });
+        match same {
+            Some(t) => assert_eq!(
+                (&t["passed"], &t["trials"]),
+                (&row["passed"], &row["trials"]),
+                "{row}"
+            ),
+            None => assert_eq!(row["trials"], 0, "{row}"),
+        }
+    }
+    let out = xtask()
+        .arg("pool-demos")
+        .arg(dir.path().join("nowhere"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nowhere"));
+
     let missing = dir.path().join("no-such-model.safetensors");
     let out = xtask()
         .args(["demo", "--quick", "--checkpoint"])

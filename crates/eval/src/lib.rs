@@ -32,6 +32,7 @@
 pub mod ablation;
 pub mod completion_eval;
 pub mod demo;
+pub mod demo_pool;
 pub mod demo_report;
 pub mod error;
 pub mod grasp_eval;

@@ -183,6 +183,20 @@ pub fn auc(scored: &[(f32, bool)]) -> Option<f64> {
 /// One view tried by two sources on the same true object: `(passed, trials)` of each.
 pub type PairedView = [(usize, usize); 2];
 
+/// The second source's pooled success rate (Σ passed / Σ trials) minus the first's over
+/// `views`; `None` when either has no trial.
+pub fn rate_difference<'a>(views: impl IntoIterator<Item = &'a PairedView>) -> Option<f64> {
+    let mut sums = [0usize; 4];
+    for [(pa, na), (pb, nb)] in views {
+        sums[0] += pa;
+        sums[1] += na;
+        sums[2] += pb;
+        sums[3] += nb;
+    }
+    (sums[1] > 0 && sums[3] > 0)
+        .then(|| sums[2] as f64 / sums[3] as f64 - sums[0] as f64 / sums[1] as f64)
+}
+
 /// How much the second source's pooled success rate beats the first's over the same views
 /// (Σ passed / Σ trials, second minus first), with a 95 % percentile bootstrap interval:
 /// the views resampled with replacement `resamples` times (ChaCha8 of `seed`), so trials of
@@ -195,26 +209,14 @@ pub fn paired_rate_difference(
     seed: u64,
 ) -> Option<(f64, (f64, f64))> {
     use rand::{Rng, SeedableRng};
-    let difference = |sample: &mut dyn Iterator<Item = &PairedView>| {
-        let mut sums = [0usize; 4];
-        for [(pa, na), (pb, nb)] in sample {
-            sums[0] += pa;
-            sums[1] += na;
-            sums[2] += pb;
-            sums[3] += nb;
-        }
-        (sums[1] > 0 && sums[3] > 0)
-            .then(|| sums[2] as f64 / sums[3] as f64 - sums[0] as f64 / sums[1] as f64)
-    };
-    let point = difference(&mut views.iter())?;
+    let point = rate_difference(views)?;
     if resamples == 0 {
         return None;
     }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut draws: Vec<f64> = (0..resamples)
         .filter_map(|_| {
-            let mut picks = (0..views.len()).map(|_| &views[rng.random_range(0..views.len())]);
-            difference(&mut picks)
+            rate_difference((0..views.len()).map(|_| &views[rng.random_range(0..views.len())]))
         })
         .collect();
     draws.sort_by(f64::total_cmp);
