@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::bail;
+use anyhow::{Context, bail};
 use clap::Args;
 use eval::demo_pool::{DemoRun, pool_demo_runs};
 
@@ -25,6 +25,10 @@ pub struct PoolDemosArgs {
     /// Seeds the resampling.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Also draw the success rates into this PNG: per gripper, all objects then each
+    /// object; partial grey, completed blue, truth green, 95 % whiskers.
+    #[arg(long)]
+    png: Option<PathBuf>,
     /// Print one JSON object `{runs, tallies, gains, resamples, seed}` instead of tables.
     #[arg(long)]
     json: bool,
@@ -40,6 +44,17 @@ pub fn run(args: PoolDemosArgs) -> anyhow::Result<()> {
         .map(|p| DemoRun::read(p))
         .collect::<Result<Vec<_>, _>>()?;
     let pooled = pool_demo_runs(&runs, args.resamples, args.seed)?;
+    if let Some(png) = &args.png {
+        pooled
+            .write_png(png)
+            .with_context(|| format!("writing {}", png.display()))?;
+        let groups: Vec<String> = pooled
+            .png_groups()
+            .into_iter()
+            .map(|(g, o)| format!("{g} {}", o.as_deref().unwrap_or("all")))
+            .collect();
+        eprintln!("{}: groups {}", png.display(), groups.join(", "));
+    }
     if args.json {
         println!("{}", serde_json::to_string(&pooled.to_json())?);
     } else {

@@ -206,8 +206,10 @@ fn demo_is_deterministic_and_names_a_missing_checkpoint() {
         err.contains("one") && err.contains("two") && err.contains("seed 1"),
         "{err}"
     );
+    let png = dir.path().join("pooled.png");
     let out = xtask()
-        .args(["pool-demos", "--json"])
+        .args(["pool-demos", "--json", "--png"])
+        .arg(&png)
         .arg(&d1)
         .output()
         .unwrap();
@@ -233,6 +235,12 @@ fn demo_is_deterministic_and_names_a_missing_checkpoint() {
             None => assert_eq!(row["trials"], 0, "{row}"),
         }
     }
+    let bytes = std::fs::read(&png).unwrap();
+    assert!(
+        bytes.starts_with(b"\x89PNG") && bytes.len() > 500,
+        "{} bytes",
+        bytes.len()
+    );
     let out = xtask()
         .arg("pool-demos")
         .arg(dir.path().join("nowhere"))

@@ -13,8 +13,9 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
 
-use crate::demo_report::GRIPPERS;
+use crate::demo_report::{GRIPPERS, SOURCE_COLORS};
 use crate::error::{EvalError, Result};
+use crate::plot::{Bar, write_bar_chart};
 use crate::table::MarkdownTable;
 use crate::tally::{PairedView, paired_rate_difference, rate_difference, wilson_interval};
 
@@ -402,6 +403,53 @@ impl PooledDemos {
         out
     }
 
+    /// The groups of [`PooledDemos::write_png`], in order: per gripper, every object and
+    /// then each object (`None`: every object).
+    pub fn png_groups(&self) -> Vec<(String, Option<String>)> {
+        let objects: std::collections::BTreeSet<&str> = self
+            .tallies
+            .iter()
+            .filter_map(|t| t.object.as_deref())
+            .collect();
+        GRIPPERS
+            .iter()
+            .flat_map(|g| {
+                std::iter::once(None)
+                    .chain(objects.iter().map(|o| Some(o.to_string())))
+                    .map(move |o| (g.to_string(), o))
+            })
+            .collect()
+    }
+
+    /// A bar chart of the success rates: one group per [`PooledDemos::png_groups`] entry,
+    /// bars for the partial (grey), the completed (blue) and the true cloud (green) with
+    /// their Wilson intervals, y from 0 to 1; a source without trials there has no bar.
+    pub fn write_png(&self, path: &Path) -> Result<()> {
+        let groups: Vec<Vec<Bar>> = self
+            .png_groups()
+            .iter()
+            .map(|(gripper, object)| {
+                POOLED_SOURCES
+                    .iter()
+                    .map(|s| match self.tally(gripper, s, object.as_deref()) {
+                        Some(t) if t.trials > 0 => {
+                            let (rate, interval) = t.rate();
+                            Bar {
+                                value: rate,
+                                interval: Some(interval),
+                            }
+                        }
+                        _ => Bar {
+                            value: 0.0,
+                            interval: None,
+                        },
+                    })
+                    .collect()
+            })
+            .collect();
+        write_bar_chart(path, &SOURCE_COLORS, &groups, 1.0)
+    }
+
     /// The same as one JSON object: `runs`, `tallies`, `gains`, `resamples`, `seed`.
     pub fn to_json(&self) -> Value {
         json!({
@@ -515,6 +563,16 @@ mod tests {
         let md = pooled.markdown();
         assert!(md.contains("+15.6") && md.contains("1 / 1 / 0"), "{md}");
         assert_eq!(pooled.to_json()["gains"][0]["views"], 2);
+        let groups: Vec<(String, Option<String>)> = ["parallel", "three-finger"]
+            .iter()
+            .flat_map(|g| {
+                [None, Some("box"), Some("mug")].map(|o| (g.to_string(), o.map(String::from)))
+            })
+            .collect();
+        assert_eq!(pooled.png_groups(), groups);
+        let png = dir.path().join("pooled.png");
+        pooled.write_png(&png).unwrap();
+        assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
     }
 
     #[test]

@@ -29,7 +29,7 @@ use crate::tally::{PairedView, paired_rate_difference};
 pub const GRIPPERS: [&str; 2] = ["parallel", "three-finger"];
 /// Where grasps are proposed: without completion, with it, and on the truth (the ceiling).
 pub const SOURCES: [Method; 3] = [Method::Partial, Method::OursCamera, Method::GroundTruth];
-const SOURCE_COLORS: [[u8; 3]; 3] = [[150, 150, 150], [31, 119, 180], [44, 160, 44]];
+pub(crate) const SOURCE_COLORS: [[u8; 3]; 3] = [[150, 150, 150], [31, 119, 180], [44, 160, 44]];
 
 /// EMD (m) and CD-L2 (m²) of one cloud against the true shape.
 #[derive(Debug, Clone, Copy, Serialize)]
