@@ -73,7 +73,7 @@ pub struct GraspsArgs {
     /// model, the height its points must span so that every finger meets them, and the
     /// analytic score reading each finger's contact where that finger is (the 3-finger
     /// pair at z = ±3 cm, the lone finger between). Not with `--hand` or `--mesh`.
-    #[arg(long, value_parser = ["parallel", "three-finger", "barrett"])]
+    #[arg(long, value_parser = ["parallel", "three-finger", "barrett"], conflicts_with = "mesh")]
     gripper: Option<String>,
     /// Camera position `X,Y,Z` (metres) for single-view clouds: normals are turned towards it.
     /// Without it normals point away from the cloud's centroid (complete clouds).
@@ -135,12 +135,6 @@ pub fn run(args: GraspsArgs) -> anyhow::Result<()> {
     }
     if args.scorer == Scorer::Pointnetgpd && args.checkpoint.is_none() {
         bail!("--scorer pointnetgpd needs --checkpoint (train one with `cargo xtask train-grasp`)");
-    }
-    if args.gripper.is_some() && args.mesh.is_some() {
-        bail!(
-            "--gripper reads each finger's contact on the cloud; --mesh scores one contact a \
-             side on the mesh: give one of them"
-        );
     }
     let gripper = match &args.gripper {
         Some(name) => Some(gripper_planning(name)?),
@@ -290,6 +284,7 @@ fn scorer(
             grasp_quality::Scorer::PointNetGpd(Box::new(net))
         }
         Scorer::Analytic => match (&args.mesh, gripper) {
+            // clap refuses --gripper with --mesh: the mesh score reads one contact a side.
             (_, Some(g)) => grasp_quality::Scorer::AnalyticPerFinger(g.fingers),
             (Some(path), None) => {
                 let mesh = cloud::io::read_triangle_mesh(path)

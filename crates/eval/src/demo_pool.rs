@@ -13,15 +13,14 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
 
-use crate::demo_report::{GRIPPERS, SOURCE_COLORS};
+use crate::demo_report::{GRIPPERS, SOURCE_COLORS, SOURCES};
 use crate::error::{EvalError, Result};
+use crate::grasp_eval::Method;
 use crate::plot::{Bar, write_bar_chart};
 use crate::table::MarkdownTable;
-use crate::tally::{PairedView, paired_rate_difference, rate_difference, wilson_interval};
-
-/// The sources a pooled table lists, in `demo.json`'s names: without completion, with it,
-/// and the truth (the ceiling).
-pub const POOLED_SOURCES: [&str; 3] = ["partial", "ours-camera", "ground-truth"];
+use crate::tally::{
+    PairedView, pair_views, paired_rate_difference, rate_difference, wilson_interval,
+};
 
 /// One view's trials in one run (`demo.json`'s `success_per_view` row).
 #[derive(Debug, Clone, PartialEq)]
@@ -303,23 +302,26 @@ pub fn pool_demo_runs(runs: &[DemoRun], resamples: usize, seed: u64) -> Result<P
 }
 
 /// The views of `run` that both the partial and the completion were tried on with
-/// `gripper`, as the run's own `completion_gain` pairs them.
+/// `gripper`, paired as the run's own `completion_gain` pairs them (in its order).
 fn paired_views(run: &DemoRun, gripper: &str) -> Vec<PairedView> {
-    let tried = |source: &str| -> BTreeMap<(&str, u64), (usize, usize)> {
+    let tried = |source: Method| {
         run.views
             .iter()
-            .filter(|v| v.gripper == gripper && v.source == source && v.tried)
+            .filter(move |v| v.gripper == gripper && v.source == source.name() && v.tried)
             .map(|v| ((v.object.as_str(), v.view), (v.passed, v.trials)))
-            .collect()
     };
-    let partial = tried("partial");
-    tried("ours-camera")
-        .into_iter()
-        .filter_map(|(key, ours)| partial.get(&key).map(|&p| [p, ours]))
-        .collect()
+    pair_views(tried(Method::Partial), tried(Method::OursCamera))
 }
 
 impl PooledDemos {
+    /// Every object with trials, by name.
+    fn objects(&self) -> std::collections::BTreeSet<&str> {
+        self.tallies
+            .iter()
+            .filter_map(|t| t.object.as_deref())
+            .collect()
+    }
+
     fn tally(&self, gripper: &str, source: &str, object: Option<&str>) -> Option<&PooledTally> {
         self.tallies
             .iter()
@@ -366,9 +368,9 @@ impl PooledDemos {
             table.push([
                 g.gripper.clone(),
                 g.views.to_string(),
-                cell(self.tally(&g.gripper, POOLED_SOURCES[0], None)),
-                cell(self.tally(&g.gripper, POOLED_SOURCES[1], None)),
-                cell(self.tally(&g.gripper, POOLED_SOURCES[2], None)),
+                cell(self.tally(&g.gripper, SOURCES[0].name(), None)),
+                cell(self.tally(&g.gripper, SOURCES[1].name(), None)),
+                cell(self.tally(&g.gripper, SOURCES[2].name(), None)),
                 match g.gain {
                     Some((d, (lo, hi))) => {
                         format!("{:+.1} [{:+.1}, {:+.1}]", 100.0 * d, 100.0 * lo, 100.0 * hi)
@@ -381,14 +383,9 @@ impl PooledDemos {
         out.push_str(&table.render());
         let mut per_object =
             MarkdownTable::new(["gripper", "object", "partial", "completed", "truth"]);
-        let objects: std::collections::BTreeSet<&str> = self
-            .tallies
-            .iter()
-            .filter_map(|t| t.object.as_deref())
-            .collect();
         for g in GRIPPERS {
-            for &o in &objects {
-                let counts = POOLED_SOURCES.map(|s| self.tally(g, s, Some(o)));
+            for o in self.objects() {
+                let counts = SOURCES.map(|s| self.tally(g, s.name(), Some(o)));
                 if counts.iter().all(Option::is_none) {
                     continue;
                 }
@@ -406,11 +403,7 @@ impl PooledDemos {
     /// The groups of [`PooledDemos::write_png`], in order: per gripper, every object and
     /// then each object (`None`: every object).
     pub fn png_groups(&self) -> Vec<(String, Option<String>)> {
-        let objects: std::collections::BTreeSet<&str> = self
-            .tallies
-            .iter()
-            .filter_map(|t| t.object.as_deref())
-            .collect();
+        let objects = self.objects();
         GRIPPERS
             .iter()
             .flat_map(|g| {
@@ -429,9 +422,9 @@ impl PooledDemos {
             .png_groups()
             .iter()
             .map(|(gripper, object)| {
-                POOLED_SOURCES
+                SOURCES
                     .iter()
-                    .map(|s| match self.tally(gripper, s, object.as_deref()) {
+                    .map(|s| match self.tally(gripper, s.name(), object.as_deref()) {
                         Some(t) if t.trials > 0 => {
                             let (rate, interval) = t.rate();
                             Bar {
@@ -454,11 +447,14 @@ impl PooledDemos {
     pub fn to_json(&self) -> Value {
         json!({
             "runs": self.runs.iter().map(|(p, s)| json!({"path": p, "seed": s})).collect::<Vec<_>>(),
-            "tallies": self.tallies.iter().map(|t| json!({
-                "gripper": t.gripper, "source": t.source, "object": t.object,
-                "passed": t.passed, "trials": t.trials,
-                "success_rate": t.rate().0, "ci95": [t.rate().1.0, t.rate().1.1],
-            })).collect::<Vec<_>>(),
+            "tallies": self.tallies.iter().map(|t| {
+                let (rate, (lo, hi)) = t.rate();
+                json!({
+                    "gripper": t.gripper, "source": t.source, "object": t.object,
+                    "passed": t.passed, "trials": t.trials,
+                    "success_rate": rate, "ci95": [lo, hi],
+                })
+            }).collect::<Vec<_>>(),
             "gains": self.gains.iter().map(|g| json!({
                 "gripper": g.gripper, "views": g.views,
                 "difference": g.gain.map(|x| x.0),
@@ -550,10 +546,7 @@ mod tests {
         assert!((d - (10.0 / 18.0 - 8.0 / 20.0)).abs() < 1e-12, "{d}");
         // Two views: every resample is one of them twice or both, so the interval spans
         // the two single-view gains.
-        assert!(
-            (lo - (0.5 - 0.5)).abs() < 1e-12 && (hi - 0.3).abs() < 1e-12,
-            "{lo} {hi}"
-        );
+        assert!(lo.abs() < 1e-12 && (hi - 0.3).abs() < 1e-12, "{lo} {hi}");
         assert_eq!(g.per_run.len(), 2);
         assert!((g.per_run[0].unwrap() - 0.3).abs() < 1e-12);
         assert!((g.per_run[1].unwrap() - 0.0).abs() < 1e-12);

@@ -23,7 +23,7 @@ use crate::grasp_experiments::LeftOut;
 use crate::plot::{Bar, render_clouds, write_bar_chart};
 use crate::plot_grasps::render_grasps;
 use crate::table::{MarkdownTable, write_text_atomically};
-use crate::tally::{PairedView, paired_rate_difference};
+use crate::tally::{pair_views, paired_rate_difference};
 
 /// The grippers of the with/without-completion trials.
 pub const GRIPPERS: [&str; 2] = ["parallel", "three-finger"];
@@ -247,10 +247,7 @@ impl DemoReport {
                             )
                         })
                 };
-                let partial: BTreeMap<_, _> = tried(Method::Partial).collect();
-                let views: Vec<PairedView> = tried(Method::OursCamera)
-                    .filter_map(|(key, ours)| partial.get(&key).map(|&p| [p, ours]))
-                    .collect();
+                let views = pair_views(tried(Method::Partial), tried(Method::OursCamera));
                 CompletionGain {
                     gripper: gripper.to_string(),
                     views: views.len(),

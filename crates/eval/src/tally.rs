@@ -183,6 +183,19 @@ pub fn auc(scored: &[(f32, bool)]) -> Option<f64> {
 /// One view tried by two sources on the same true object: `(passed, trials)` of each.
 pub type PairedView = [(usize, usize); 2];
 
+/// Each view of `second` with the same view (by key) of `first`, in `second`'s order (the
+/// bootstrap's draws follow it); a view only one source was tried on is left out.
+pub fn pair_views<K: Ord>(
+    first: impl IntoIterator<Item = (K, (usize, usize))>,
+    second: impl IntoIterator<Item = (K, (usize, usize))>,
+) -> Vec<PairedView> {
+    let first: std::collections::BTreeMap<K, (usize, usize)> = first.into_iter().collect();
+    second
+        .into_iter()
+        .filter_map(|(key, b)| first.get(&key).map(|&a| [a, b]))
+        .collect()
+}
+
 /// The second source's pooled success rate (Σ passed / Σ trials) minus the first's over
 /// `views`; `None` when either has no trial.
 pub fn rate_difference<'a>(views: impl IntoIterator<Item = &'a PairedView>) -> Option<f64> {
